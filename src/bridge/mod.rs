@@ -1,0 +1,15 @@
+//! The C++ bridges. Every `cxx` type stays inside this module; callers see plain Rust types and
+//! [`BridgeError`] for anything the C++ side threw.
+
+mod ceres;
+mod cgal;
+
+/// An error raised on the C++ side (a thrown exception or a failed precondition), carried as text.
+#[derive(Debug, thiserror::Error)]
+#[error("{context}: {message}")]
+pub struct BridgeError {
+    /// What was being done ("bundle adjustment", "Delaunay triangulation", ...).
+    pub context: &'static str,
+    /// The C++ exception's `what()`.
+    pub message: String,
+}

@@ -1,0 +1,1 @@
+//! File formats: COLMAP's database and sparse models.

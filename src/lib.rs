@@ -1,0 +1,17 @@
+//! glomesh: photos to lean, clean, measured meshes.
+//!
+//! Rooms, lowest first (a room never imports a higher one):
+//! - [`ids`]: identifier newtypes.
+//! - [`camera`]: COLMAP camera models, projection, distortion.
+//! - [`io`]: COLMAP database and sparse models.
+//! - [`bridge`]: the `cxx` bridges to Ceres (bundle adjustment, global positioning) and CGAL
+//!   (Delaunay, validity, mesh predicates), with safe wrappers.
+//! - [`gpu`]: the wgpu context (adapter choice, feature probing) and compute kernels.
+//! - [`mesh`]: marching tetrahedra, smoothers, quality reports, export.
+
+pub mod bridge;
+pub mod camera;
+pub mod gpu;
+pub mod ids;
+pub mod io;
+pub mod mesh;

@@ -1,0 +1,1 @@
+//! Meshes: marching tetrahedra, smoothers, quality, export.
