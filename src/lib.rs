@@ -3,6 +3,7 @@
 //! Rooms, lowest first (a room never imports a higher one):
 //! - [`ids`]: identifier newtypes.
 //! - [`camera`]: COLMAP camera models, projection, distortion.
+//! - [`geometry`]: rigid and similarity transforms, Umeyama, robust estimation (MSAC).
 //! - [`io`]: COLMAP database and sparse models.
 //! - [`bridge`]: the `cxx` bridges to Ceres (bundle adjustment, global positioning) and CGAL
 //!   (Delaunay, validity, mesh predicates), with safe wrappers.
@@ -11,6 +12,7 @@
 
 pub mod bridge;
 pub mod camera;
+pub mod geometry;
 pub mod gpu;
 pub mod ids;
 pub mod io;
