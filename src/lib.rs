@@ -9,9 +9,11 @@
 //!   (Delaunay, validity, mesh predicates), with safe wrappers.
 //! - [`gpu`]: the wgpu context (adapter choice, feature probing) and compute kernels.
 //! - [`mesh`]: marching tetrahedra, smoothers, quality reports, export.
+//! - [`eval`]: pose metrics against a reference.
 
 pub mod bridge;
 pub mod camera;
+pub mod eval;
 pub mod geometry;
 pub mod gpu;
 pub mod ids;
