@@ -1,10 +1,14 @@
-//! Rigid and similarity transforms, their estimation, and robust estimation in general.
+//! Rigid and similarity transforms, their estimation, two-view geometry, triangulation, and robust
+//! estimation in general.
 //!
 //! Poses are `nalgebra::Isometry3<f64>` named by frame (`cam_from_world`, `world_from_cam`);
 //! similarity transforms are [`Sim3`].
 
+pub mod essential;
 pub mod ransac;
 pub mod sim3;
+pub mod triangulation;
 
+pub use essential::{Correspondence, EssentialEstimator};
 pub use ransac::{ransac, Estimator, RansacOptions, RansacReport};
 pub use sim3::{robust_umeyama, umeyama, Sim3, Sim3Error};
