@@ -8,6 +8,7 @@
 //! - [`bridge`]: the `cxx` bridges to Ceres (bundle adjustment, global positioning) and CGAL
 //!   (Delaunay, validity, mesh predicates), with safe wrappers.
 //! - [`gpu`]: the wgpu context (adapter choice, feature probing) and compute kernels.
+//! - [`sfm`]: global structure from motion.
 //! - [`mesh`]: marching tetrahedra, smoothers, quality reports, export.
 //! - [`eval`]: pose metrics against a reference.
 
@@ -19,3 +20,4 @@ pub mod gpu;
 pub mod ids;
 pub mod io;
 pub mod mesh;
+pub mod sfm;

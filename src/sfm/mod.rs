@@ -1,0 +1,4 @@
+//! Global structure from motion (SPEC §2): view graph, relative poses, rotation averaging, global
+//! positioning, tracks, bundle adjustment.
+
+pub mod rotation_averaging;
