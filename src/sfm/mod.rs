@@ -2,3 +2,4 @@
 //! positioning, tracks, bundle adjustment.
 
 pub mod rotation_averaging;
+pub mod tracks;
