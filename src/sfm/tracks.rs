@@ -167,7 +167,7 @@ mod tests {
         assert!(tracks.is_empty() && stats.too_long == 1);
         let (tracks, stats) = build_tracks(
             matches.into_iter().chain([((0, 0), (0, 9))]),
-            |(_, k)| (k != 9).then(|| Vector2::zeros()),
+            |(_, k)| (k != 9).then(Vector2::zeros),
             &TrackOptions::default(),
         );
         assert!(tracks.is_empty() && stats.inconsistent == 1);
