@@ -1,8 +1,11 @@
 //! The C++ bridges. Every `cxx` type stays inside this module; callers see plain Rust types and
 //! [`BridgeError`] for anything the C++ side threw.
 
+pub mod bundle_adjustment;
 mod ceres;
 mod cgal;
+pub mod global_positioning;
+pub mod solver;
 
 /// An error raised on the C++ side (a thrown exception or a failed precondition), carried as text.
 #[derive(Debug, thiserror::Error)]

@@ -1,0 +1,273 @@
+//! Bundle adjustment over COLMAP cameras: the common case built on [`Problem`]. Poses are
+//! `cam_from_world` (x_cam = R·x_world + t, SPEC §0), one intrinsics block per entry of `cameras`
+//! (share a camera between images by pointing several images at it).
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
+
+use super::solver::{BlockId, Loss, Problem, SolverError, SolverOptions, SolverSummary};
+use crate::camera::Camera;
+
+/// A rigid transform from world to camera frame: x_cam = rotation·x_world + translation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CamFromWorld {
+    pub rotation: UnitQuaternion<f64>,
+    pub translation: Vector3<f64>,
+}
+
+impl CamFromWorld {
+    /// The camera centre in world coordinates, c = −Rᵀt.
+    pub fn centre(&self) -> Vector3<f64> {
+        -(self.rotation.inverse() * self.translation)
+    }
+
+    pub fn transform(&self, point_world: Vector3<f64>) -> Vector3<f64> {
+        self.rotation * point_world + self.translation
+    }
+}
+
+/// One 2D observation of a 3D point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// Index into the pose (image) slice.
+    pub image: usize,
+    /// Index into the point slice.
+    pub point: usize,
+    /// Observed pixel, COLMAP convention (top-left pixel centre at (0.5, 0.5)).
+    pub pixel: Vector2<f64>,
+}
+
+/// How the 7-dof similarity gauge of bundle adjustment is held.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Gauge {
+    /// Nothing fixed by this wrapper (the caller holds poses or points constant).
+    Free,
+    /// First pose fixed (rotation and translation), SPEC §2.5 / GLOMAP. The scale stays free: a
+    /// one-dimensional null space that Levenberg–Marquardt's damping keeps still.
+    FirstPose,
+    /// First pose fixed, and the scale held by one coordinate of the second pose's translation (as
+    /// COLMAP's incremental mapper does): the coordinate k maximizing |R₂(c₁ − c₂)|ₖ, the one that
+    /// changes most when the scene is scaled about the first camera.
+    FirstPoseAndScale,
+}
+
+/// Options for [`bundle_adjust`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct BundleAdjustmentOptions {
+    /// Loss on the pixel residual; default Huber δ = 1 px, Ceres `HuberLoss(1.0)` (SPEC §2.5, GLOMAP).
+    pub loss: Loss,
+    /// Refine focal length(s); default true (COLMAP `refine_focal_length`, GLOMAP
+    /// `optimize_intrinsics`).
+    pub refine_focal: bool,
+    /// Refine the principal point; default false (COLMAP and GLOMAP).
+    pub refine_principal_point: bool,
+    /// Refine distortion parameters; default true (COLMAP `refine_extra_params`).
+    pub refine_extra: bool,
+    /// Refine 3D points; default true.
+    pub refine_points: bool,
+    /// Image indices whose poses are held constant (in addition to the gauge); default none.
+    pub constant_poses: Vec<usize>,
+    /// Point indices held constant; default none.
+    pub constant_points: Vec<usize>,
+    /// Default [`Gauge::FirstPose`] (SPEC §2.5).
+    pub gauge: Gauge,
+    /// Default: [`SolverOptions::default`] with 200 iterations (GLOMAP `BundleAdjusterOptions`).
+    pub solver: SolverOptions,
+}
+
+impl Default for BundleAdjustmentOptions {
+    fn default() -> Self {
+        BundleAdjustmentOptions {
+            loss: Loss::Huber(1.0),
+            refine_focal: true,
+            refine_principal_point: false,
+            refine_extra: true,
+            refine_points: true,
+            constant_poses: Vec::new(),
+            constant_points: Vec::new(),
+            gauge: Gauge::FirstPose,
+            solver: SolverOptions {
+                max_iterations: 200,
+                ..SolverOptions::default()
+            },
+        }
+    }
+}
+
+fn quaternion_wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
+    [q.w, q.i, q.j, q.k]
+}
+
+fn invalid(message: String) -> SolverError {
+    SolverError::InvalidInput(message)
+}
+
+/// Refines `cameras`, `cams_from_world` and `points_world` in place to minimise the robustified
+/// pixel reprojection error of `observations`. `image_camera[i]` is the index into `cameras` of
+/// image i's intrinsics. Returns the solver summary; the inputs are only written when Ceres reports
+/// a usable solution.
+pub fn bundle_adjust(
+    cameras: &mut [Camera],
+    image_camera: &[usize],
+    cams_from_world: &mut [CamFromWorld],
+    points_world: &mut [Vector3<f64>],
+    observations: &[Observation],
+    options: &BundleAdjustmentOptions,
+) -> Result<SolverSummary, SolverError> {
+    if image_camera.len() != cams_from_world.len() {
+        return Err(invalid(format!(
+            "{} images have poses but {} have a camera index",
+            cams_from_world.len(),
+            image_camera.len()
+        )));
+    }
+    if let Some((i, &c)) = image_camera
+        .iter()
+        .enumerate()
+        .find(|(_, &c)| c >= cameras.len())
+    {
+        return Err(invalid(format!(
+            "image {i} uses camera {c}, but there are {} cameras",
+            cameras.len()
+        )));
+    }
+    for camera in cameras.iter() {
+        if camera.params.len() != camera.model.num_params() {
+            return Err(invalid(format!(
+                "camera {:?} ({}) has {} parameters, expected {}",
+                camera.id,
+                camera.model.name(),
+                camera.params.len(),
+                camera.model.num_params()
+            )));
+        }
+    }
+
+    let mut problem = Problem::new();
+    let camera_blocks = cameras
+        .iter()
+        .map(|c| problem.add_block(&c.params))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut pose_blocks = Vec::with_capacity(cams_from_world.len());
+    for pose in cams_from_world.iter() {
+        let rotation = problem.add_block(&quaternion_wxyz(&pose.rotation))?;
+        let translation = problem.add_block(pose.translation.as_slice())?;
+        problem.set_quaternion_manifold(rotation)?;
+        pose_blocks.push((rotation, translation));
+    }
+    let point_blocks = points_world
+        .iter()
+        .map(|p| problem.add_block(p.as_slice()))
+        .collect::<Result<Vec<_>, _>>()?;
+
+    for (k, obs) in observations.iter().enumerate() {
+        let (rotation, translation) = *pose_blocks.get(obs.image).ok_or_else(|| {
+            invalid(format!(
+                "observation {k} refers to image {}, but there are {} poses",
+                obs.image,
+                pose_blocks.len()
+            ))
+        })?;
+        let point = *point_blocks.get(obs.point).ok_or_else(|| {
+            invalid(format!(
+                "observation {k} refers to point {}, but there are {} points",
+                obs.point,
+                point_blocks.len()
+            ))
+        })?;
+        let camera = image_camera[obs.image];
+        problem.add_reprojection(
+            rotation,
+            translation,
+            point,
+            camera_blocks[camera],
+            cameras[camera].model,
+            obs.pixel,
+            options.loss,
+        )?;
+    }
+
+    hold_intrinsics(&mut problem, cameras, &camera_blocks, options)?;
+
+    let mut constant_poses = options.constant_poses.clone();
+    if matches!(options.gauge, Gauge::FirstPose | Gauge::FirstPoseAndScale)
+        && !pose_blocks.is_empty()
+    {
+        constant_poses.push(0);
+    }
+    for &i in &constant_poses {
+        let (rotation, translation) = *pose_blocks.get(i).ok_or_else(|| {
+            invalid(format!(
+                "constant pose {i} out of range ({} poses)",
+                pose_blocks.len()
+            ))
+        })?;
+        problem.set_constant(rotation, true)?;
+        problem.set_constant(translation, true)?;
+    }
+    if options.gauge == Gauge::FirstPoseAndScale && cams_from_world.len() >= 2 {
+        let baseline_cam2 = cams_from_world[1].rotation
+            * (cams_from_world[0].centre() - cams_from_world[1].centre());
+        let k = baseline_cam2.iamax();
+        problem.set_constant_coordinates(pose_blocks[1].1, &[k])?;
+    }
+    if !options.refine_points {
+        for &block in &point_blocks {
+            problem.set_constant(block, true)?;
+        }
+    }
+    for &j in &options.constant_points {
+        let block = *point_blocks.get(j).ok_or_else(|| {
+            invalid(format!(
+                "constant point {j} out of range ({} points)",
+                point_blocks.len()
+            ))
+        })?;
+        problem.set_constant(block, true)?;
+    }
+
+    let summary = problem.solve(&options.solver)?;
+    if !summary.usable {
+        return Ok(summary);
+    }
+    for (camera, &block) in cameras.iter_mut().zip(&camera_blocks) {
+        camera.params = problem.values(block)?;
+    }
+    for (pose, &(rotation, translation)) in cams_from_world.iter_mut().zip(&pose_blocks) {
+        let q = problem.values(rotation)?;
+        let t = problem.values(translation)?;
+        pose.rotation = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+        pose.translation = Vector3::new(t[0], t[1], t[2]);
+    }
+    for (point, &block) in points_world.iter_mut().zip(&point_blocks) {
+        let p = problem.values(block)?;
+        *point = Vector3::new(p[0], p[1], p[2]);
+    }
+    Ok(summary)
+}
+
+/// Focal, principal point and distortion coordinates that the options keep fixed.
+fn hold_intrinsics(
+    problem: &mut Problem,
+    cameras: &[Camera],
+    camera_blocks: &[BlockId],
+    options: &BundleAdjustmentOptions,
+) -> Result<(), SolverError> {
+    for (camera, &block) in cameras.iter().zip(camera_blocks) {
+        let model = camera.model;
+        let num_focal = model.num_focal_params();
+        let mut fixed = Vec::new();
+        if !options.refine_focal {
+            fixed.extend(0..num_focal);
+        }
+        if !options.refine_principal_point {
+            fixed.extend(num_focal..num_focal + 2);
+        }
+        if !options.refine_extra {
+            fixed.extend(model.extra_param_range());
+        }
+        if !fixed.is_empty() {
+            problem.set_constant_coordinates(block, &fixed)?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,132 @@
+//! Global positioning (GLOMAP, SPEC §2.4): with rotations known, find camera centres c_i and points
+//! X_j from world bearings v_ij by minimising ρ(‖v_ij − s_ij·(X_j − c_i)‖²) with one scale
+//! s_ij ≥ 1e-5 per observation.
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::solver::{Loss, Problem, SolverError, SolverOptions, SolverSummary};
+
+/// One observation: image `image` sees point `point` along the unit world bearing `bearing_world`
+/// (v = Rᵀ·normalize(K⁻¹x); normalized again here).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BearingObservation {
+    pub image: usize,
+    pub point: usize,
+    pub bearing_world: Vector3<f64>,
+}
+
+/// Options for [`global_positioning`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GlobalPositioningOptions {
+    /// Default Huber δ = 0.1 (GLOMAP `GlobalPositionerOptions.thres_loss_function`, SPEC §2.4).
+    pub loss: Loss,
+    /// Lower bound on every scale; default 1e-5 (SPEC §2.4).
+    pub min_scale: f64,
+    /// Fix the first observation's scale at its initial value 1 to hold the scale gauge; default
+    /// true (SPEC §2.4). The translation gauge stays free (LM damping keeps it still).
+    pub fix_first_scale: bool,
+    /// Default: SPARSE_SCHUR, ≤ 100 iterations (SPEC §2.4).
+    pub solver: SolverOptions,
+}
+
+impl Default for GlobalPositioningOptions {
+    fn default() -> Self {
+        GlobalPositioningOptions {
+            loss: Loss::Huber(0.1),
+            min_scale: 1e-5,
+            fix_first_scale: true,
+            solver: SolverOptions::default(),
+        }
+    }
+}
+
+/// What [`global_positioning`] returns besides the refined centres and points.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GlobalPositioningOutput {
+    /// s_ij per observation, in the order of the observations.
+    pub scales: Vec<f64>,
+    pub summary: SolverSummary,
+}
+
+/// `count` positions uniform in [−half_extent, half_extent]³ from a seeded ChaCha8 stream: GLOMAP's
+/// random initialization (half_extent 100, SPEC §2.4).
+pub fn random_positions(count: usize, half_extent: f64, seed: u64) -> Vec<Vector3<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|_| Vector3::from_fn(|_, _| rng.gen_range(-half_extent..=half_extent)))
+        .collect()
+}
+
+/// Refines `centres_world` and `points_world` in place (written only when the solution is usable).
+pub fn global_positioning(
+    centres_world: &mut [Vector3<f64>],
+    points_world: &mut [Vector3<f64>],
+    observations: &[BearingObservation],
+    options: &GlobalPositioningOptions,
+) -> Result<GlobalPositioningOutput, SolverError> {
+    if !(options.min_scale.is_finite() && options.min_scale >= 0.0) {
+        return Err(SolverError::InvalidInput(format!(
+            "min_scale must be finite and ≥ 0, got {}",
+            options.min_scale
+        )));
+    }
+    let mut problem = Problem::new();
+    let centre_blocks = centres_world
+        .iter()
+        .map(|c| problem.add_block(c.as_slice()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let point_blocks = points_world
+        .iter()
+        .map(|p| problem.add_block(p.as_slice()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut scale_blocks = Vec::with_capacity(observations.len());
+    for (k, obs) in observations.iter().enumerate() {
+        let centre = *centre_blocks.get(obs.image).ok_or_else(|| {
+            SolverError::InvalidInput(format!(
+                "observation {k} refers to image {}, but there are {} centres",
+                obs.image,
+                centre_blocks.len()
+            ))
+        })?;
+        let point = *point_blocks.get(obs.point).ok_or_else(|| {
+            SolverError::InvalidInput(format!(
+                "observation {k} refers to point {}, but there are {} points",
+                obs.point,
+                point_blocks.len()
+            ))
+        })?;
+        let norm = obs.bearing_world.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return Err(SolverError::InvalidInput(format!(
+                "observation {k} has bearing {:?}, which cannot be normalized",
+                obs.bearing_world
+            )));
+        }
+        let scale = problem.add_block(&[1.0])?;
+        problem.set_lower_bound(scale, 0, options.min_scale)?;
+        problem.add_bearing(centre, point, scale, obs.bearing_world / norm, options.loss)?;
+        scale_blocks.push(scale);
+    }
+    if options.fix_first_scale {
+        if let Some(&first) = scale_blocks.first() {
+            problem.set_constant(first, true)?;
+        }
+    }
+
+    let summary = problem.solve(&options.solver)?;
+    let mut scales = Vec::with_capacity(scale_blocks.len());
+    for &block in &scale_blocks {
+        scales.push(problem.values(block)?[0]);
+    }
+    if summary.usable {
+        for (c, &block) in centres_world.iter_mut().zip(&centre_blocks) {
+            *c = Vector3::from_column_slice(&problem.values(block)?);
+        }
+        for (p, &block) in points_world.iter_mut().zip(&point_blocks) {
+            *p = Vector3::from_column_slice(&problem.values(block)?);
+        }
+    }
+    Ok(GlobalPositioningOutput { scales, summary })
+}

@@ -1,0 +1,478 @@
+//! A safe, generic Ceres problem: parameter blocks owned on the C++ side, residual blocks of the
+//! kinds glomesh needs (pixel reprojection for bundle adjustment, bearing for global positioning),
+//! Levenberg–Marquardt solving and read-back. Indices are checked here before they cross the bridge
+//! so that no Ceres `CHECK` can abort the process; anything the C++ side still throws comes back as
+//! [`SolverError::Cpp`].
+
+use std::ops::Range;
+
+use cxx::UniquePtr;
+use nalgebra::{Vector2, Vector3};
+
+use super::ceres::ffi;
+use super::BridgeError;
+use crate::camera::CameraModel;
+
+/// A parameter block of a [`Problem`] (index in insertion order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct BlockId(pub usize);
+
+/// A residual block of a [`Problem`] (index in insertion order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ResidualId(pub usize);
+
+/// Robust loss ρ applied to the squared residual norm s, with Ceres' definitions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Loss {
+    /// ρ(s) = s.
+    Trivial,
+    /// Ceres `HuberLoss(δ)`: ρ(s) = s for s ≤ δ², 2δ√s − δ² otherwise (SPEC §4); δ in residual units.
+    Huber(f64),
+    /// Ceres `CauchyLoss(δ)`: ρ(s) = δ² log(1 + s/δ²).
+    Cauchy(f64),
+}
+
+impl Loss {
+    fn ffi(self) -> Result<(u8, f64), SolverError> {
+        let (kind, scale) = match self {
+            Loss::Trivial => return Ok((0, 1.0)),
+            Loss::Huber(d) => (1, d),
+            Loss::Cauchy(d) => (2, d),
+        };
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(SolverError::InvalidInput(format!(
+                "loss scale must be finite and > 0, got {scale}"
+            )));
+        }
+        Ok((kind, scale))
+    }
+}
+
+/// Ceres' linear solver for the Levenberg–Marquardt step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinearSolver {
+    /// Schur complement on points, sparse Cholesky (SuiteSparse) on the reduced camera system.
+    SparseSchur,
+    /// Schur complement, dense reduced system: best for few cameras.
+    DenseSchur,
+    /// Schur complement solved by conjugate gradients with the SCHUR_JACOBI preconditioner.
+    IterativeSchur,
+    /// Sparse Cholesky on the full normal equations.
+    SparseNormalCholesky,
+    /// Dense QR: tiny problems and tests.
+    DenseQr,
+}
+
+/// Options for [`Problem::solve`] (always Levenberg–Marquardt, quiet).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverOptions {
+    /// Default SPARSE_SCHUR (GLOMAP global positioning and bundle adjustment, SPEC §2.4).
+    pub linear_solver: LinearSolver,
+    /// Default 100 iterations (GLOMAP `OptimizationBaseOptions`, SPEC §2.4).
+    pub max_iterations: usize,
+    /// Relative cost decrease below which the solve stops; default 1e-6 (Ceres' default).
+    pub function_tolerance: f64,
+    /// Default 1e-10 (Ceres' default).
+    pub gradient_tolerance: f64,
+    /// Default 1e-8 (Ceres' default).
+    pub parameter_tolerance: f64,
+    /// Threads for Jacobian evaluation and linear algebra; default: all available cores
+    /// (COLMAP/GLOMAP use all cores).
+    pub num_threads: usize,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            linear_solver: LinearSolver::SparseSchur,
+            max_iterations: 100,
+            function_tolerance: 1e-6,
+            gradient_tolerance: 1e-10,
+            parameter_tolerance: 1e-8,
+            num_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+    }
+}
+
+/// Why the solver stopped (Ceres `TerminationType`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Termination {
+    Convergence,
+    NoConvergence,
+    Failure,
+    UserSuccess,
+    UserFailure,
+}
+
+/// What [`Problem::solve`] reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverSummary {
+    /// ½ Σ ρ(‖r‖²) before and after, as Ceres defines cost.
+    pub initial_cost: f64,
+    pub final_cost: f64,
+    /// Minimizer iterations, including the initial evaluation (Ceres `summary.iterations.size()`).
+    pub iterations: usize,
+    pub termination: Termination,
+    /// Ceres' one-line explanation of the termination.
+    pub message: String,
+    /// Wall time of the whole solve in seconds.
+    pub time_s: f64,
+    /// Ceres `IsSolutionUsable()`: the blocks hold a valid state (converged or ran out of iterations).
+    pub usable: bool,
+    pub num_residuals: usize,
+    pub num_parameters: usize,
+}
+
+/// Errors of the solver layer: bad indices or sizes caught on the Rust side, or a C++ exception.
+#[derive(Debug, thiserror::Error)]
+pub enum SolverError {
+    #[error("parameter block {index} does not exist (problem has {count} blocks)")]
+    UnknownBlock { index: usize, count: usize },
+    #[error("{role} block {index} has {got} values, expected {expected}")]
+    BlockSize {
+        role: &'static str,
+        index: usize,
+        got: usize,
+        expected: usize,
+    },
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
+    #[error(transparent)]
+    Cpp(#[from] BridgeError),
+}
+
+fn cpp(context: &'static str) -> impl FnOnce(cxx::Exception) -> SolverError {
+    move |e| {
+        SolverError::Cpp(BridgeError {
+            context,
+            message: e.what().to_string(),
+        })
+    }
+}
+
+/// A Ceres problem whose parameter blocks live on the C++ side (copied in by [`Problem::add_block`],
+/// read back by [`Problem::values`]).
+pub struct Problem {
+    inner: UniquePtr<ffi::CeresProblem>,
+    block_sizes: Vec<usize>,
+    /// Offset into the flat residual vector and length, per residual block.
+    residual_ranges: Vec<Range<usize>>,
+}
+
+impl Default for Problem {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Problem {
+    pub fn new() -> Self {
+        Problem {
+            inner: ffi::new_problem(),
+            block_sizes: Vec::new(),
+            residual_ranges: Vec::new(),
+        }
+    }
+
+    fn inner(&mut self) -> std::pin::Pin<&mut ffi::CeresProblem> {
+        self.inner.pin_mut()
+    }
+
+    fn check(&self, block: BlockId) -> Result<usize, SolverError> {
+        self.block_sizes
+            .get(block.0)
+            .copied()
+            .ok_or(SolverError::UnknownBlock {
+                index: block.0,
+                count: self.block_sizes.len(),
+            })
+    }
+
+    fn check_size(
+        &self,
+        block: BlockId,
+        expected: usize,
+        role: &'static str,
+    ) -> Result<(), SolverError> {
+        let got = self.check(block)?;
+        if got != expected {
+            return Err(SolverError::BlockSize {
+                role,
+                index: block.0,
+                got,
+                expected,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_distinct(blocks: &[BlockId]) -> Result<(), SolverError> {
+        for (i, a) in blocks.iter().enumerate() {
+            if blocks[i + 1..].contains(a) {
+                return Err(SolverError::InvalidInput(format!(
+                    "a residual references parameter block {} twice",
+                    a.0
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Copies `values` into a new parameter block (variable, no manifold, unbounded).
+    pub fn add_block(&mut self, values: &[f64]) -> Result<BlockId, SolverError> {
+        if values.is_empty() {
+            return Err(SolverError::InvalidInput(
+                "a parameter block needs at least one value".into(),
+            ));
+        }
+        let index = self
+            .inner()
+            .add_block(values)
+            .map_err(cpp("adding a parameter block"))?;
+        self.block_sizes.push(values.len());
+        Ok(BlockId(index))
+    }
+
+    pub fn num_blocks(&self) -> usize {
+        self.block_sizes.len()
+    }
+
+    pub fn num_residual_blocks(&self) -> usize {
+        self.residual_ranges.len()
+    }
+
+    /// Number of values in `block`.
+    pub fn block_size(&self, block: BlockId) -> Result<usize, SolverError> {
+        self.check(block)
+    }
+
+    /// Holds the whole block fixed (or frees it again).
+    pub fn set_constant(&mut self, block: BlockId, constant: bool) -> Result<(), SolverError> {
+        self.check(block)?;
+        self.inner()
+            .set_block_constant(block.0, constant)
+            .map_err(cpp("setting a block constant"))
+    }
+
+    /// Ceres `QuaternionManifold` on a 4-value block holding w, x, y, z (COLMAP order).
+    pub fn set_quaternion_manifold(&mut self, block: BlockId) -> Result<(), SolverError> {
+        self.check_size(block, 4, "quaternion")?;
+        self.inner()
+            .set_quaternion_manifold(block.0)
+            .map_err(cpp("setting a quaternion manifold"))
+    }
+
+    /// Holds the listed coordinates of `block` fixed (Ceres `SubsetManifold`), replacing any
+    /// manifold. An empty list clears the manifold; listing every coordinate makes the block
+    /// constant instead (a SubsetManifold of tangent size 0 is not what Ceres expects).
+    pub fn set_constant_coordinates(
+        &mut self,
+        block: BlockId,
+        coords: &[usize],
+    ) -> Result<(), SolverError> {
+        let size = self.check(block)?;
+        if let Some(&bad) = coords.iter().find(|&&c| c >= size) {
+            return Err(SolverError::InvalidInput(format!(
+                "constant coordinate {bad} out of range for block {} of size {size}",
+                block.0
+            )));
+        }
+        let mut unique = coords.to_vec();
+        unique.sort_unstable();
+        unique.dedup();
+        if unique.len() == size {
+            return self.set_constant(block, true);
+        }
+        self.inner()
+            .set_subset_manifold(block.0, &unique)
+            .map_err(cpp("setting a subset manifold"))
+    }
+
+    /// Lower bound on one coordinate (e.g. the global-positioning scales, s ≥ 1e-5).
+    pub fn set_lower_bound(
+        &mut self,
+        block: BlockId,
+        coord: usize,
+        value: f64,
+    ) -> Result<(), SolverError> {
+        self.check_coord(block, coord)?;
+        self.inner()
+            .set_lower_bound(block.0, coord, value)
+            .map_err(cpp("setting a lower bound"))
+    }
+
+    /// Upper bound on one coordinate.
+    pub fn set_upper_bound(
+        &mut self,
+        block: BlockId,
+        coord: usize,
+        value: f64,
+    ) -> Result<(), SolverError> {
+        self.check_coord(block, coord)?;
+        self.inner()
+            .set_upper_bound(block.0, coord, value)
+            .map_err(cpp("setting an upper bound"))
+    }
+
+    fn check_coord(&self, block: BlockId, coord: usize) -> Result<(), SolverError> {
+        let size = self.check(block)?;
+        if coord >= size {
+            return Err(SolverError::InvalidInput(format!(
+                "coordinate {coord} out of range for block {} of size {size}",
+                block.0
+            )));
+        }
+        Ok(())
+    }
+
+    fn push_residual(&mut self, index: usize, len: usize) -> ResidualId {
+        let start = self.residual_ranges.last().map_or(0, |r| r.end);
+        self.residual_ranges.push(start..start + len);
+        debug_assert_eq!(index + 1, self.residual_ranges.len());
+        ResidualId(index)
+    }
+
+    /// Pixel reprojection residual `project(model, intrinsics, R·X + t) − observed` (2 values),
+    /// with R from the w,x,y,z quaternion in `rotation`, t = `translation` (cam_from_world), X =
+    /// `point_world`, and the projection of [`crate::camera::Camera::project`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_reprojection(
+        &mut self,
+        rotation: BlockId,
+        translation: BlockId,
+        point_world: BlockId,
+        intrinsics: BlockId,
+        model: CameraModel,
+        observed: Vector2<f64>,
+        loss: Loss,
+    ) -> Result<ResidualId, SolverError> {
+        self.check_size(rotation, 4, "rotation")?;
+        self.check_size(translation, 3, "translation")?;
+        self.check_size(point_world, 3, "point")?;
+        self.check_size(intrinsics, model.num_params(), "intrinsics")?;
+        Self::check_distinct(&[rotation, translation, point_world, intrinsics])?;
+        let (kind, scale) = loss.ffi()?;
+        let index = self
+            .inner()
+            .add_reprojection_residual(
+                rotation.0,
+                translation.0,
+                point_world.0,
+                intrinsics.0,
+                model.id(),
+                observed.x,
+                observed.y,
+                kind,
+                scale,
+            )
+            .map_err(cpp("adding a reprojection residual"))?;
+        Ok(self.push_residual(index, 2))
+    }
+
+    /// Global-positioning residual `v − s·(X − c)` (3 values), SPEC §2.4: `centre` c (3), `point`
+    /// X (3), `scale` s (1), `bearing_world` v fixed.
+    pub fn add_bearing(
+        &mut self,
+        centre: BlockId,
+        point: BlockId,
+        scale: BlockId,
+        bearing_world: Vector3<f64>,
+        loss: Loss,
+    ) -> Result<ResidualId, SolverError> {
+        self.check_size(centre, 3, "centre")?;
+        self.check_size(point, 3, "point")?;
+        self.check_size(scale, 1, "scale")?;
+        Self::check_distinct(&[centre, point, scale])?;
+        let (kind, loss_scale) = loss.ffi()?;
+        let index = self
+            .inner()
+            .add_bearing_residual(
+                centre.0,
+                point.0,
+                scale.0,
+                bearing_world.x,
+                bearing_world.y,
+                bearing_world.z,
+                kind,
+                loss_scale,
+            )
+            .map_err(cpp("adding a bearing residual"))?;
+        Ok(self.push_residual(index, 3))
+    }
+
+    /// Runs Levenberg–Marquardt; the blocks hold the result afterwards.
+    pub fn solve(&mut self, options: &SolverOptions) -> Result<SolverSummary, SolverError> {
+        let max_iterations = i32::try_from(options.max_iterations)
+            .map_err(|_| SolverError::InvalidInput("max_iterations too large".into()))?;
+        let num_threads = i32::try_from(options.num_threads.max(1))
+            .map_err(|_| SolverError::InvalidInput("num_threads too large".into()))?;
+        let ffi_options = ffi::SolveOptionsFfi {
+            linear_solver: match options.linear_solver {
+                LinearSolver::SparseSchur => 0,
+                LinearSolver::DenseSchur => 1,
+                LinearSolver::IterativeSchur => 2,
+                LinearSolver::SparseNormalCholesky => 3,
+                LinearSolver::DenseQr => 4,
+            },
+            max_iterations,
+            function_tolerance: options.function_tolerance,
+            gradient_tolerance: options.gradient_tolerance,
+            parameter_tolerance: options.parameter_tolerance,
+            num_threads,
+        };
+        let s = self.inner().solve(&ffi_options).map_err(cpp("solving"))?;
+        Ok(SolverSummary {
+            initial_cost: s.initial_cost,
+            final_cost: s.final_cost,
+            iterations: usize::try_from(s.iterations).unwrap_or(0),
+            termination: match s.termination {
+                0 => Termination::Convergence,
+                1 => Termination::NoConvergence,
+                3 => Termination::UserSuccess,
+                4 => Termination::UserFailure,
+                _ => Termination::Failure,
+            },
+            message: s.message,
+            time_s: s.time_s,
+            usable: s.usable,
+            num_residuals: usize::try_from(s.num_residuals).unwrap_or(0),
+            num_parameters: usize::try_from(s.num_parameters).unwrap_or(0),
+        })
+    }
+
+    /// The current values of `block`.
+    pub fn values(&self, block: BlockId) -> Result<Vec<f64>, SolverError> {
+        self.check(block)?;
+        self.inner
+            .block_values(block.0)
+            .map_err(cpp("reading a block"))
+    }
+
+    /// Overwrites the values of `block` (same size).
+    pub fn set_values(&mut self, block: BlockId, values: &[f64]) -> Result<(), SolverError> {
+        self.check_size(block, values.len(), "new values for")?;
+        self.inner()
+            .set_block_values(block.0, values)
+            .map_err(cpp("writing a block"))
+    }
+
+    /// All residuals at the current state, residual blocks in insertion order (see
+    /// [`Problem::residual_range`]). With `apply_loss`, Ceres scales each block by the loss as in
+    /// its cost (√ρ'-style rescaling); without, these are the raw residuals (pixels, for
+    /// reprojection).
+    pub fn residuals(&mut self, apply_loss: bool) -> Result<Vec<f64>, SolverError> {
+        self.inner()
+            .evaluate_residuals(apply_loss)
+            .map_err(cpp("evaluating residuals"))
+    }
+
+    /// Where residual block `id` sits in [`Problem::residuals`].
+    pub fn residual_range(&self, id: ResidualId) -> Option<Range<usize>> {
+        self.residual_ranges.get(id.0).cloned()
+    }
+}
+
+/// The Ceres version the crate links (e.g. "2.1.0").
+pub fn ceres_version() -> String {
+    ffi::ceres_version()
+}
