@@ -1,0 +1,129 @@
+//! Global positioning through the Ceres bridge: from a random start in [−100, 100]³ the centres
+//! come back up to a similarity.
+
+use std::time::Instant;
+
+use glomesh::bridge::global_positioning::{
+    global_positioning, random_positions, BearingObservation, GlobalPositioningOptions,
+};
+use glomesh::bridge::solver::SolverOptions;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use rand::seq::index::sample;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// Umeyama: (s, R, t) minimising Σ ‖dst − (s R src + t)‖².
+fn similarity(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> (f64, Matrix3<f64>, Vector3<f64>) {
+    let n = src.len() as f64;
+    let mean_src = src.iter().sum::<Vector3<f64>>() / n;
+    let mean_dst = dst.iter().sum::<Vector3<f64>>() / n;
+    let mut cov = Matrix3::zeros();
+    let mut var_src = 0.0;
+    for (s, d) in src.iter().zip(dst) {
+        cov += (d - mean_dst) * (s - mean_src).transpose();
+        var_src += (s - mean_src).norm_squared();
+    }
+    cov /= n;
+    var_src /= n;
+    let svd = cov.svd(true, true);
+    let (u, v_t) = (svd.u.unwrap(), svd.v_t.unwrap());
+    let mut d = Matrix3::identity();
+    if (u.determinant() * v_t.determinant()) < 0.0 {
+        d[(2, 2)] = -1.0;
+    }
+    let r = u * d * v_t;
+    let scale = (svd.singular_values.component_mul(&d.diagonal())).sum() / var_src;
+    (scale, r, mean_dst - scale * r * mean_src)
+}
+
+#[test]
+fn centres_recovered_up_to_similarity_from_random_start() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let num_images = 20;
+    let centres_gt: Vec<Vector3<f64>> = (0..num_images)
+        .map(|_| Vector3::from_fn(|_, _| rng.gen_range(-5.0..5.0)))
+        .collect();
+    let rotations: Vec<UnitQuaternion<f64>> = (0..num_images)
+        .map(|_| {
+            UnitQuaternion::from_scaled_axis(Vector3::from_fn(|_, _| rng.gen_range(-3.0..3.0)))
+        })
+        .collect();
+    let points_gt: Vec<Vector3<f64>> = (0..300)
+        .map(|_| Vector3::from_fn(|_, _| rng.gen_range(-8.0..8.0)))
+        .collect();
+    // Each point seen by 6 random images; bearings measured in the camera frame with ~0.1° noise,
+    // then rotated to the world with the known rotation (v = Rᵀ·b, SPEC §2.4).
+    let noise = 0.1_f64.to_radians();
+    let mut observations = Vec::new();
+    for (j, x) in points_gt.iter().enumerate() {
+        for i in sample(&mut rng, num_images, 6) {
+            let bearing_cam = rotations[i] * (x - centres_gt[i]).normalize();
+            let noisy =
+                (bearing_cam + noise * Vector3::from_fn(|_, _| gaussian(&mut rng))).normalize();
+            observations.push(BearingObservation {
+                image: i,
+                point: j,
+                bearing_world: rotations[i].inverse() * noisy,
+            });
+        }
+    }
+
+    let mut centres = random_positions(num_images, 100.0, 1);
+    let mut points = random_positions(points_gt.len(), 100.0, 2);
+    assert!(centres
+        .iter()
+        .flat_map(|c| c.iter())
+        .all(|v| v.abs() <= 100.0));
+    let options = GlobalPositioningOptions {
+        solver: SolverOptions {
+            num_threads: 2,
+            ..SolverOptions::default()
+        },
+        ..GlobalPositioningOptions::default()
+    };
+    let start = Instant::now();
+    let out = global_positioning(&mut centres, &mut points, &observations, &options).unwrap();
+    let wall = start.elapsed().as_secs_f64();
+    let summary = &out.summary;
+    assert!(summary.usable, "{summary:?}");
+    assert_eq!(out.scales.len(), observations.len());
+    assert_eq!(out.scales[0], 1.0, "first scale is the gauge");
+    assert!(out.scales.iter().all(|&s| s >= 1e-5 - 1e-12));
+
+    let (s, r, t) = similarity(&centres, &centres_gt);
+    let aligned: Vec<Vector3<f64>> = centres.iter().map(|c| s * r * c + t).collect();
+    let max_error = aligned
+        .iter()
+        .zip(&centres_gt)
+        .map(|(a, g)| (a - g).norm())
+        .fold(0.0, f64::max);
+    // Rotations are known, so the alignment should need (almost) no rotation.
+    let residual_rotation = nalgebra::Rotation3::from_matrix(&r).angle().to_degrees();
+    let point_error = points
+        .iter()
+        .zip(&points_gt)
+        .map(|(p, g)| (s * r * p + t - g).norm())
+        .fold(0.0, f64::max);
+    println!(
+        "centre error max {max_error:.4} (scene ±5), point error max {point_error:.4}, \
+         alignment rotation {residual_rotation:.4}°, scale {s:.4}, {} iterations, {:?}, \
+         cost {:.3e} -> {:.3e}, solve {:.3} s, wall {wall:.3} s",
+        summary.iterations,
+        summary.termination,
+        summary.initial_cost,
+        summary.final_cost,
+        summary.time_s
+    );
+    assert!(max_error < 0.05, "centre error {max_error}");
+    assert!(point_error < 0.25, "point error {point_error}");
+    assert!(
+        residual_rotation < 0.5,
+        "alignment rotation {residual_rotation}°"
+    );
+}
