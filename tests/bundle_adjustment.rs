@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use glomesh::bridge::bundle_adjustment::{
-    bundle_adjust, BundleAdjustmentOptions, CamFromWorld, Observation,
+    bundle_adjust, BundleAdjustmentOptions, CamFromWorld, Gauge, Observation,
 };
 use glomesh::bridge::solver::{
     BlockId, LinearSolver, Loss, Problem, SolverError, SolverOptions, Termination,
@@ -469,4 +469,104 @@ fn bad_indices_and_sizes_are_errors_not_aborts() {
         &BundleAdjustmentOptions::default()
     )
     .is_err());
+}
+
+#[test]
+fn bounds_constants_and_linear_solvers() {
+    // A single bearing whose unconstrained optimum is s = −1: the lower bound must hold s at 1e-5.
+    let mut problem = Problem::new();
+    let centre = problem.add_block(&[0.0, 0.0, 0.0]).unwrap();
+    let point = problem.add_block(&[1.0, 0.0, 0.0]).unwrap();
+    let scale = problem.add_block(&[1.0]).unwrap();
+    let unused = problem.add_block(&[3.0, 4.0]).unwrap();
+    problem.set_constant(centre, true).unwrap();
+    problem.set_constant(point, true).unwrap();
+    problem.set_lower_bound(scale, 0, 1e-5).unwrap();
+    let id = problem
+        .add_bearing(centre, point, scale, -Vector3::x(), Loss::Trivial)
+        .unwrap();
+    assert_eq!(problem.residual_range(id), Some(0..3));
+    // r = v − s(X − c) = (−1 − s, 0, 0) at s = 1.
+    assert_eq!(problem.residuals(false).unwrap(), vec![-2.0, 0.0, 0.0]);
+    let summary = problem.solve(&solver(LinearSolver::DenseQr)).unwrap();
+    assert!(summary.usable, "{summary:?}");
+    let s = problem.values(scale).unwrap()[0];
+    assert!((s - 1e-5).abs() < 1e-9, "scale {s}");
+    assert_eq!(problem.values(point).unwrap(), vec![1.0, 0.0, 0.0]);
+    assert_eq!(problem.values(unused).unwrap(), vec![3.0, 4.0]);
+
+    // The same small bundle adjustment through each Schur solver reaches the same cost.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let scene = ring_scene(
+        &mut rng,
+        CameraModel::Pinhole,
+        vec![500.0, 500.0, 500.0, 500.0],
+    );
+    let (observations, _) = observe(&mut rng, &scene, 1.0, 0.0);
+    let (init_poses, init_points) = perturb(&mut rng, &scene.poses, &scene.points);
+    let mut costs = Vec::new();
+    for linear_solver in [
+        LinearSolver::SparseSchur,
+        LinearSolver::DenseSchur,
+        LinearSolver::IterativeSchur,
+    ] {
+        let mut cameras = vec![scene.camera.clone()];
+        let (mut poses, mut points) = (init_poses.clone(), init_points.clone());
+        let options = BundleAdjustmentOptions {
+            refine_focal: false,
+            refine_extra: false,
+            gauge: Gauge::FirstPoseAndScale,
+            solver: SolverOptions {
+                function_tolerance: 1e-10,
+                ..solver(linear_solver)
+            },
+            ..BundleAdjustmentOptions::default()
+        };
+        let summary = bundle_adjust(
+            &mut cameras,
+            &vec![0; poses.len()],
+            &mut poses,
+            &mut points,
+            &observations,
+            &options,
+        )
+        .unwrap();
+        println!(
+            "{linear_solver:?}: cost {:.4} in {} iterations, {:.3} s",
+            summary.final_cost, summary.iterations, summary.time_s
+        );
+        assert!(summary.usable);
+        // FirstPoseAndScale holds one coordinate of the second translation.
+        let moved = (poses[1].translation - init_poses[1].translation).map(f64::abs);
+        assert_eq!(moved.min(), 0.0, "{moved}");
+        costs.push(summary.final_cost);
+    }
+    for cost in &costs[1..] {
+        assert!(
+            (cost - costs[0]).abs() < 1e-4 * costs[0],
+            "costs differ: {costs:?}"
+        );
+    }
+
+    // Non-finite values make Ceres fail the solve, not abort the process.
+    let mut problem = Problem::new();
+    let quat = problem.add_block(&[1.0, 0.0, 0.0, 0.0]).unwrap();
+    let t = problem.add_block(&[0.0, 0.0, 1.0]).unwrap();
+    let x = problem.add_block(&[f64::NAN, 0.0, 1.0]).unwrap();
+    let k = problem.add_block(&[500.0, 320.0, 240.0]).unwrap();
+    problem
+        .add_reprojection(
+            quat,
+            t,
+            x,
+            k,
+            CameraModel::SimplePinhole,
+            Vector2::new(1.0, 2.0),
+            Loss::Trivial,
+        )
+        .unwrap();
+    match problem.solve(&solver(LinearSolver::DenseQr)) {
+        Ok(summary) => assert!(!summary.usable, "{summary:?}"),
+        Err(err) => println!("NaN start: {err}"),
+    }
 }

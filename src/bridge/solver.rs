@@ -159,6 +159,11 @@ pub struct Problem {
     residual_ranges: Vec<Range<usize>>,
 }
 
+// SAFETY: the C++ problem has no thread affinity (no thread-local state, nothing shared with other
+// problems), and `Problem` owns it exclusively, so moving it to another thread is sound. It is not
+// `Sync`: every call goes through `&mut self` or reads through `&self` that Ceres does not mutate.
+unsafe impl Send for Problem {}
+
 impl Default for Problem {
     fn default() -> Self {
         Self::new()
@@ -457,9 +462,9 @@ impl Problem {
     }
 
     /// All residuals at the current state, residual blocks in insertion order (see
-    /// [`Problem::residual_range`]). With `apply_loss`, Ceres scales each block by the loss as in
-    /// its cost (√ρ'-style rescaling); without, these are the raw residuals (pixels, for
-    /// reprojection).
+    /// [`Problem::residual_range`]). Without `apply_loss` these are the raw residuals (pixels for
+    /// reprojection, `v − s·(X − c)` for bearings); with it, each block is rescaled by its loss as
+    /// Ceres does for its Gauss–Newton step (`Problem::EvaluateOptions::apply_loss_function`).
     pub fn residuals(&mut self, apply_loss: bool) -> Result<Vec<f64>, SolverError> {
         self.inner()
             .evaluate_residuals(apply_loss)
