@@ -5,7 +5,8 @@ use glomesh::gpu::{GpuContext, GpuOptions, PrefixSum, PrefixSumError, ScanVarian
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const SIZES: [usize; 8] = [0, 1, 255, 256, 257, 1024, 1025, 1_000_003];
+// 1_100_000 needs three levels (more than 1024² elements); 1_000_003 needs two.
+const SIZES: [usize; 9] = [0, 1, 255, 256, 257, 1024, 1025, 1_000_003, 1_100_000];
 
 fn context() -> GpuContext {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
@@ -69,6 +70,18 @@ fn subgroup_scan_matches_cpu_or_is_refused() {
             Err(PrefixSumError::SubgroupsUnavailable { .. })
         ));
     }
+}
+
+/// The renderer's largest expected size (tile-intersection counts), once, on the best variant.
+#[test]
+fn sixteen_million_scan_matches_cpu() {
+    let ctx = context();
+    let scan = PrefixSum::new(&ctx).expect("pipelines");
+    let input = random_input((1 << 24) + 3, 5);
+    let (gpu, total) = scan.scan_exclusive_vec(&ctx, &input).expect("scan");
+    let (cpu, cpu_total) = scan_exclusive_cpu(&input);
+    assert!(gpu == cpu, "{:?} scan differs from CPU", scan.variant());
+    assert_eq!(total, cpu_total);
 }
 
 #[test]
@@ -152,4 +165,40 @@ fn bad_arguments_are_errors() {
         not_storage,
         Err(PrefixSumError::NotStorage { which: "input" })
     ));
+}
+
+/// The GL backend (llvmpipe under EGL here) has no subgroups: the portable path must still be
+/// exact there and the subgroup path refused. Skipped where no GL adapter exists.
+#[test]
+fn gl_backend_runs_portable_scan() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
+    let options = GpuOptions {
+        adapter_name: None,
+        backends: Some(wgpu::Backends::GL),
+    };
+    let ctx = match GpuContext::with_options(&options) {
+        Ok(ctx) => ctx,
+        Err(error) => {
+            println!("no GL adapter, skipped: {error}");
+            return;
+        }
+    };
+    println!("GL adapter: {:?}", ctx.report());
+    assert_eq!(ctx.adapter_info().backend, wgpu::Backend::Gl);
+    assert_eq!(
+        ScanVariant::best_for(&ctx) == ScanVariant::Subgroup,
+        ctx.features().subgroups
+    );
+    let scan = PrefixSum::with_variant(&ctx, ScanVariant::Portable).expect("pipelines");
+    let input = random_input(5000, 99);
+    let (gpu, total) = scan.scan_exclusive_vec(&ctx, &input).expect("scan");
+    assert_eq!((gpu, total), scan_exclusive_cpu(&input));
+    if !ctx.features().subgroups {
+        assert!(matches!(
+            PrefixSum::with_variant(&ctx, ScanVariant::Subgroup),
+            Err(PrefixSumError::SubgroupsUnavailable { .. })
+        ));
+    }
 }
