@@ -11,7 +11,8 @@ struct Ids {
     @builtin(subgroup_size) sg_size: u32,
 }
 
-// One total per subgroup: WG / 4 (wgpu's smallest subgroup size) slots.
+// One total per subgroup: at most WG / 4 (wgpu's smallest subgroup size) = 32 slots; 64 leaves
+// room for WG = 256.
 var<workgroup> subgroup_totals: array<u32, 64>;
 
 fn exclusive_scan_threads(ids: Ids, value: u32) -> u32 {
@@ -21,7 +22,7 @@ fn exclusive_scan_threads(ids: Ids, value: u32) -> u32 {
         subgroup_totals[subgroup] = within + value;
     }
     workgroupBarrier();
-    // At most 63 earlier subgroups (32 on lavapipe, 7 on NVIDIA); every lane of a subgroup reads
+    // At most 31 earlier subgroups (15 on lavapipe, 3 on NVIDIA); every lane of a subgroup reads
     // the same word, a broadcast, so a loop beats another barrier-bound tree.
     var offset = 0u;
     for (var j = 0u; j < subgroup; j++) {

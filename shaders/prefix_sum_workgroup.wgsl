@@ -8,8 +8,8 @@ struct Ids {
 
 var<workgroup> thread_sums: array<u32, WG>;
 
-// Hillis–Steele: log2(WG) = 8 steps. Its extra additions cost less than Blelloch's second sweep
-// and its barriers at 256 threads.
+// Hillis–Steele: log2(WG) = 7 steps of 2 barriers. Its extra additions cost less than Blelloch's
+// second sweep and its extra barriers.
 fn exclusive_scan_threads(ids: Ids, value: u32) -> u32 {
     thread_sums[ids.lid] = value;
     workgroupBarrier();

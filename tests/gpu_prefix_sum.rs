@@ -5,8 +5,11 @@ use glomesh::gpu::{GpuContext, GpuOptions, PrefixSum, PrefixSumError, ScanVarian
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-// 1_100_000 needs three levels (more than 1024² elements); 1_000_003 needs two.
-const SIZES: [usize; 9] = [0, 1, 255, 256, 257, 1024, 1025, 1_000_003, 1_100_000];
+// Around the 2048-element block and 128-thread boundaries, and two levels at 1_000_003; three
+// levels (more than 2048² elements) are covered by `sixteen_million_scan_matches_cpu`.
+const SIZES: [usize; 11] = [
+    0, 1, 255, 256, 257, 2047, 2048, 2049, 4097, 1_000_003, 4_194_305,
+];
 
 fn context() -> GpuContext {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {

@@ -4,7 +4,7 @@
 //! **wrapping modulo 2^32**, exactly like `u32::wrapping_add` on the CPU. Callers that need
 //! exact counts must keep their totals below 2^32.
 //!
-//! Multi-level: level 0 scans 1024-element blocks of the input into the output and writes each
+//! Multi-level: level 0 scans 2048-element blocks of the input into the output and writes each
 //! block's total to a block-sums array; that array is scanned in place the same way, and so on
 //! until a level has a single block, whose total is the grand total; then every level adds its
 //! scanned block sums back, top-down. 16 M elements take 3 levels. All passes are encoded into
@@ -18,7 +18,7 @@ use wgpu::util::DeviceExt;
 use super::context::{GpuContext, GpuError};
 
 /// Elements per workgroup block; must match `BLOCK` in shaders/prefix_sum.wgsl.
-pub const BLOCK_LEN: u32 = 1024;
+pub const BLOCK_LEN: u32 = 2048;
 
 const COMMON_WGSL: &str = include_str!("../../shaders/prefix_sum.wgsl");
 const WORKGROUP_WGSL: &str = include_str!("../../shaders/prefix_sum_workgroup.wgsl");
@@ -344,9 +344,9 @@ mod tests {
     #[test]
     fn level_lens_reduce_to_one_block() {
         assert_eq!(level_lens(0), vec![0]);
-        assert_eq!(level_lens(1024), vec![1024]);
-        assert_eq!(level_lens(1025), vec![1025, 2]);
-        assert_eq!(level_lens(16 << 20), vec![16 << 20, 16384, 16]);
+        assert_eq!(level_lens(BLOCK_LEN), vec![BLOCK_LEN]);
+        assert_eq!(level_lens(BLOCK_LEN + 1), vec![BLOCK_LEN + 1, 2]);
+        assert_eq!(level_lens(16 << 20), vec![16 << 20, 8192, 4]);
     }
 
     #[test]
