@@ -57,7 +57,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 start.elapsed()
             })
             .collect();
-        println!("len {len:>9}: CPU loop {:>9.2?}", median(cpu_times));
+        // The same loop writing into an existing buffer: no allocation or first-touch page faults.
+        let mut scanned = vec![0u32; values.len()];
+        let cpu_in_place: Vec<Duration> = (0..REPEATS)
+            .map(|_| {
+                let start = Instant::now();
+                let mut run = 0u32;
+                for (out, &value) in scanned.iter_mut().zip(std::hint::black_box(&values)) {
+                    *out = run;
+                    run = run.wrapping_add(value);
+                }
+                std::hint::black_box((&scanned, run));
+                start.elapsed()
+            })
+            .collect();
+        println!(
+            "len {len:>9}: CPU loop {:>9.2?} (new Vec), {:>9.2?} (existing buffer)",
+            median(cpu_times),
+            median(cpu_in_place)
+        );
         let (expected, expected_total) = scan_exclusive_cpu(&values);
 
         let input = ctx.storage_buffer_from_slice("input", &values, wgpu::BufferUsages::empty());
