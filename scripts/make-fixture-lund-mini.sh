@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Rebuilds fixtures/lund-mini from the shared lund photos with COLMAP 3.8 (CPU, headless).
+# Not run by CI: the fixture is committed. Needs colmap 3.8 and python3 with Pillow.
+# Usage: scripts/make-fixture-lund-mini.sh /work/shared/data/lund [OUT_DIR]
+set -euo pipefail
+LUND=${1:?usage: $0 LUND_DATA_DIR [OUT_DIR]}
+OUT=${2:-"$(cd "$(dirname "$0")/.." && pwd)/fixtures/lund-mini"}
+PY=${PYTHON:-python3}
+export QT_QPA_PLATFORM=offscreen
+
+# 12 consecutive photos (01..12) along the facade, 1024x768 -> 512x384, JPEG quality 85.
+mkdir -p "$OUT/images"
+"$PY" - "$LUND/images" "$OUT/images" <<'PYEOF'
+import sys
+from PIL import Image
+src, dst = sys.argv[1], sys.argv[2]
+for i in range(1, 13):
+    name = f"{i:02d}.jpg"
+    im = Image.open(f"{src}/{name}")
+    # Keep the EXIF: COLMAP reads FocalLengthIn35mmFilm from it for the focal prior.
+    exif = im.info.get("exif", b"")
+    im = im.convert("RGB").resize((512, 384), Image.LANCZOS)
+    im.save(f"{dst}/{name}", quality=85, exif=exif)
+PYEOF
+
+rm -rf "$OUT/database.db" "$OUT/sparse" "$OUT/sparse_txt"
+colmap feature_extractor --database_path "$OUT/database.db" --image_path "$OUT/images" \
+  --ImageReader.single_camera 1 --SiftExtraction.use_gpu 0 --SiftExtraction.max_num_features 1024
+colmap exhaustive_matcher --database_path "$OUT/database.db" --SiftMatching.use_gpu 0
+# Default mapper options find no initial pair on this forward-moving sequence (nor does
+# init_min_tri_angle 4 / init_min_num_inliers 50); these relaxed ones register all 12 images.
+MAPPER_ARGS=${MAPPER_ARGS:---Mapper.init_min_tri_angle 1 --Mapper.init_min_num_inliers 30 --Mapper.min_model_size 3 --Mapper.abs_pose_min_num_inliers 15 --Mapper.tri_min_angle 0.5 --Mapper.filter_min_tri_angle 0.5}
+mkdir -p "$OUT/sparse"
+colmap mapper --database_path "$OUT/database.db" --image_path "$OUT/images" \
+  --output_path "$OUT/sparse" $MAPPER_ARGS
+mkdir -p "$OUT/sparse_txt"
+colmap model_converter --input_path "$OUT/sparse/0" --output_path "$OUT/sparse_txt" --output_type TXT
+colmap model_analyzer --path "$OUT/sparse/0"
+# COLMAP leaves the database in WAL mode; read-only readers of a WAL database leave -shm/-wal
+# files next to it, so the committed copy uses the rollback journal (content unchanged).
+sqlite3 "$OUT/database.db" "PRAGMA journal_mode=DELETE;"
+rm -f "$OUT/sparse/0/project.ini"
+cp "$LUND/LICENSE-OpenSfM" "$OUT/LICENSE"
+chmod u+w "$OUT/LICENSE"

@@ -1,0 +1,940 @@
+//! COLMAP 3.8 `database.db`: read (read-only) and write the cameras, images, keypoints,
+//! descriptors, matches and two-view geometries tables (SPEC §1).
+//!
+//! Blobs are little-endian arrays: params f64, keypoints f32 rows×cols, descriptors u8 rows×128,
+//! matches u32 rows×2, F/E/H f64 3×3 row-major, qvec f64×4 (w,x,y,z), tvec f64×3.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, Vector3};
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Camera, CameraError, CameraModel};
+use crate::ids::{CameraId, ImageId};
+
+/// COLMAP's `kMaxNumImages`: the multiplier in `pair_id = MAX_IMAGE_ID·id1 + id2`.
+pub const MAX_IMAGE_ID: u64 = 2_147_483_647;
+
+/// `PRAGMA user_version` that COLMAP 3.8's `database_creator` sets (read from a database it made).
+pub const COLMAP_USER_VERSION: i64 = 3800;
+
+/// Descriptor length of SIFT in COLMAP.
+pub const DESCRIPTOR_DIM: usize = 128;
+
+/// The tables a COLMAP database must have.
+pub const TABLES: [&str; 6] = [
+    "cameras",
+    "images",
+    "keypoints",
+    "descriptors",
+    "matches",
+    "two_view_geometries",
+];
+
+/// COLMAP 3.8's schema, statement for statement as its `database_creator` leaves it in
+/// `sqlite_master` (so a schema comparison against a COLMAP-made database is exact).
+const SCHEMA: [&str; 7] = [
+    "CREATE TABLE IF NOT EXISTS cameras   (camera_id            INTEGER  PRIMARY KEY AUTOINCREMENT  NOT NULL,    model                INTEGER                             NOT NULL,    width                INTEGER                             NOT NULL,    height               INTEGER                             NOT NULL,    params               BLOB,    prior_focal_length   INTEGER                             NOT NULL);",
+    "CREATE TABLE IF NOT EXISTS images   (image_id   INTEGER  PRIMARY KEY AUTOINCREMENT  NOT NULL,    name       TEXT                                NOT NULL UNIQUE,    camera_id  INTEGER                             NOT NULL,    prior_qw   REAL,    prior_qx   REAL,    prior_qy   REAL,    prior_qz   REAL,    prior_tx   REAL,    prior_ty   REAL,    prior_tz   REAL,CONSTRAINT image_id_check CHECK(image_id >= 0 and image_id < 2147483647),FOREIGN KEY(camera_id) REFERENCES cameras(camera_id));",
+    "CREATE UNIQUE INDEX IF NOT EXISTS index_name ON images(name);",
+    "CREATE TABLE IF NOT EXISTS keypoints   (image_id  INTEGER  PRIMARY KEY  NOT NULL,    rows      INTEGER               NOT NULL,    cols      INTEGER               NOT NULL,    data      BLOB,FOREIGN KEY(image_id) REFERENCES images(image_id) ON DELETE CASCADE);",
+    "CREATE TABLE IF NOT EXISTS descriptors   (image_id  INTEGER  PRIMARY KEY  NOT NULL,    rows      INTEGER               NOT NULL,    cols      INTEGER               NOT NULL,    data      BLOB,FOREIGN KEY(image_id) REFERENCES images(image_id) ON DELETE CASCADE);",
+    "CREATE TABLE IF NOT EXISTS matches   (pair_id  INTEGER  PRIMARY KEY  NOT NULL,    rows     INTEGER               NOT NULL,    cols     INTEGER               NOT NULL,    data     BLOB);",
+    "CREATE TABLE IF NOT EXISTS two_view_geometries   (pair_id  INTEGER  PRIMARY KEY  NOT NULL,    rows     INTEGER               NOT NULL,    cols     INTEGER               NOT NULL,    data     BLOB,    config   INTEGER               NOT NULL,    F        BLOB,    E        BLOB,    H        BLOB,    qvec     BLOB,    tvec     BLOB);",
+];
+
+/// A database error, always naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {kind}", path.display())]
+pub struct DbError {
+    pub path: PathBuf,
+    pub kind: DbErrorKind,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DbErrorKind {
+    #[error("no such file")]
+    NotFound,
+    #[error("sqlite: {0}")]
+    Sqlite(#[from] rusqlite::Error),
+    #[error("not a COLMAP database: no table {0:?}")]
+    MissingTable(&'static str),
+    #[error("table {table}, {key} {id}: {what}")]
+    BadRow {
+        table: &'static str,
+        key: &'static str,
+        id: i64,
+        what: String,
+    },
+    #[error("file exists already")]
+    Exists,
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// `pair_id` for two images in either order (COLMAP puts the smaller id first).
+pub fn pair_id(a: ImageId, b: ImageId) -> u64 {
+    let (lo, hi) = if a.0 <= b.0 { (a, b) } else { (b, a) };
+    MAX_IMAGE_ID * u64::from(lo.0) + u64::from(hi.0)
+}
+
+/// The two image ids of a `pair_id`, smaller first.
+pub fn image_ids_from_pair_id(pair_id: u64) -> (ImageId, ImageId) {
+    let id2 = pair_id % MAX_IMAGE_ID;
+    let id1 = pair_id / MAX_IMAGE_ID;
+    // Both are < 2^31 for any pair_id < 2^62; larger values cannot come from pair_id().
+    (
+        ImageId(u32::try_from(id1).unwrap_or(u32::MAX)),
+        ImageId(id2 as u32),
+    )
+}
+
+/// A camera row: the intrinsics and whether the focal length is a trusted prior.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DbCamera {
+    pub camera: Camera,
+    /// `prior_focal_length`: the focal came from EXIF (or the user), not a default guess.
+    pub prior_focal_length: bool,
+}
+
+/// An image row. Priors are NULL (`None`) unless known; COLMAP 3.8 puts GPS (lat, lon, alt)
+/// into `prior_t*` when the EXIF has it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DbImage {
+    pub id: ImageId,
+    pub name: String,
+    pub camera_id: CameraId,
+    /// prior_qw, prior_qx, prior_qy, prior_qz.
+    pub prior_q: [Option<f64>; 4],
+    /// prior_tx, prior_ty, prior_tz.
+    pub prior_t: [Option<f64>; 3],
+}
+
+impl DbImage {
+    pub fn new(id: ImageId, name: impl Into<String>, camera_id: CameraId) -> Self {
+        DbImage {
+            id,
+            name: name.into(),
+            camera_id,
+            prior_q: [None; 4],
+            prior_t: [None; 3],
+        }
+    }
+}
+
+/// Keypoints of one image: rows of `cols` f32 (2: x,y; 4: x,y,scale,orientation;
+/// 6: x,y,a11,a12,a21,a22), pixel coordinates with the top-left pixel centre at (0.5, 0.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Keypoints {
+    pub cols: usize,
+    /// Row-major, `len() * cols` values.
+    pub data: Vec<f32>,
+}
+
+impl Keypoints {
+    /// Keypoints with only positions (cols = 2).
+    pub fn from_xy(xy: &[[f32; 2]]) -> Self {
+        Keypoints {
+            cols: 2,
+            data: xy.iter().flatten().copied().collect(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len().checked_div(self.cols).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The full row of keypoint `i` (x, y, then the shape values).
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.data[i * self.cols..(i + 1) * self.cols]
+    }
+
+    /// Position of keypoint `i` in pixels.
+    pub fn xy(&self, i: usize) -> [f32; 2] {
+        [self.data[i * self.cols], self.data[i * self.cols + 1]]
+    }
+}
+
+/// SIFT descriptors of one image, rows × 128 u8.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Descriptors {
+    pub data: Vec<u8>,
+}
+
+impl Descriptors {
+    pub fn len(&self) -> usize {
+        self.data.len() / DESCRIPTOR_DIM
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    pub fn row(&self, i: usize) -> &[u8] {
+        &self.data[i * DESCRIPTOR_DIM..(i + 1) * DESCRIPTOR_DIM]
+    }
+}
+
+/// `TwoViewGeometry::ConfigurationType` in COLMAP 3.8.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum TwoViewConfig {
+    Undefined = 0,
+    Degenerate = 1,
+    Calibrated = 2,
+    Uncalibrated = 3,
+    Planar = 4,
+    Panoramic = 5,
+    PlanarOrPanoramic = 6,
+    Watermark = 7,
+    Multiple = 8,
+}
+
+impl TwoViewConfig {
+    pub const ALL: [TwoViewConfig; 9] = [
+        TwoViewConfig::Undefined,
+        TwoViewConfig::Degenerate,
+        TwoViewConfig::Calibrated,
+        TwoViewConfig::Uncalibrated,
+        TwoViewConfig::Planar,
+        TwoViewConfig::Panoramic,
+        TwoViewConfig::PlanarOrPanoramic,
+        TwoViewConfig::Watermark,
+        TwoViewConfig::Multiple,
+    ];
+
+    pub fn from_id(id: i64) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| *c as i64 == id)
+    }
+
+    /// COLMAP's name for the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            TwoViewConfig::Undefined => "UNDEFINED",
+            TwoViewConfig::Degenerate => "DEGENERATE",
+            TwoViewConfig::Calibrated => "CALIBRATED",
+            TwoViewConfig::Uncalibrated => "UNCALIBRATED",
+            TwoViewConfig::Planar => "PLANAR",
+            TwoViewConfig::Panoramic => "PANORAMIC",
+            TwoViewConfig::PlanarOrPanoramic => "PLANAR_OR_PANORAMIC",
+            TwoViewConfig::Watermark => "WATERMARK",
+            TwoViewConfig::Multiple => "MULTIPLE",
+        }
+    }
+}
+
+/// Matches of an image pair: rows of (index in image 1, index in image 2), image 1 < image 2.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairMatches {
+    pub image_id1: ImageId,
+    pub image_id2: ImageId,
+    pub matches: Vec<[u32; 2]>,
+}
+
+/// A verified two-view geometry. COLMAP 3.8 always stores F, E, H, qvec and tvec (zeros where
+/// not estimated); a NULL or empty blob reads as `None`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TwoViewGeometry {
+    pub image_id1: ImageId,
+    pub image_id2: ImageId,
+    pub config: TwoViewConfig,
+    pub inlier_matches: Vec<[u32; 2]>,
+    pub f: Option<Matrix3<f64>>,
+    pub e: Option<Matrix3<f64>>,
+    pub h: Option<Matrix3<f64>>,
+    /// Relative rotation image 2 from image 1, quaternion w, x, y, z.
+    pub qvec: Option<[f64; 4]>,
+    pub tvec: Option<Vector3<f64>>,
+}
+
+/// Row counts, as cheap aggregate queries.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DbCounts {
+    pub cameras: u64,
+    pub images: u64,
+    pub keypoints: u64,
+    /// Rows of `matches` with at least one match.
+    pub matched_pairs: u64,
+    pub matches: u64,
+    /// Number of two-view geometries per configuration (all 9, zero included).
+    pub two_view_geometries: BTreeMap<String, u64>,
+    pub inlier_matches: u64,
+}
+
+/// A COLMAP database opened read-only.
+pub struct ColmapDatabase {
+    conn: Connection,
+    path: PathBuf,
+}
+
+fn f64s(blob: &[u8]) -> Option<Vec<f64>> {
+    (blob.len() % 8 == 0).then(|| {
+        blob.chunks_exact(8)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect()
+    })
+}
+
+fn f64_bytes(values: &[f64]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+fn u32_pairs(blob: &[u8]) -> Vec<[u32; 2]> {
+    blob.chunks_exact(8)
+        .map(|c| {
+            [
+                u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+                u32::from_le_bytes([c[4], c[5], c[6], c[7]]),
+            ]
+        })
+        .collect()
+}
+
+fn u32_pair_bytes(pairs: &[[u32; 2]]) -> Vec<u8> {
+    pairs
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect()
+}
+
+fn matrix_blob(m: &Option<Matrix3<f64>>) -> Option<Vec<u8>> {
+    // Row-major on disk; nalgebra is column-major, so write the transpose's storage.
+    m.map(|m| f64_bytes(m.transpose().as_slice()))
+}
+
+impl ColmapDatabase {
+    /// Opens `path` read-only and checks that it has COLMAP's tables.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, DbError> {
+        let path = path.as_ref().to_path_buf();
+        let err = |kind| DbError {
+            path: path.clone(),
+            kind,
+        };
+        if !path.is_file() {
+            return Err(err(DbErrorKind::NotFound));
+        }
+        let conn = Connection::open_with_flags(
+            &path,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(|e| err(e.into()))?;
+        let db = ColmapDatabase { conn, path };
+        for table in TABLES {
+            let found: Option<String> = db
+                .conn
+                .query_row(
+                    "SELECT name FROM sqlite_master WHERE type = 'table' AND name = ?1",
+                    [table],
+                    |row| row.get(0),
+                )
+                .optional()
+                .map_err(|e| db.err(e.into()))?;
+            if found.is_none() {
+                return Err(db.err(DbErrorKind::MissingTable(table)));
+            }
+        }
+        Ok(db)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn err(&self, kind: DbErrorKind) -> DbError {
+        DbError {
+            path: self.path.clone(),
+            kind,
+        }
+    }
+
+    fn sql(&self, e: rusqlite::Error) -> DbError {
+        self.err(DbErrorKind::Sqlite(e))
+    }
+
+    fn bad(&self, table: &'static str, key: &'static str, id: i64, what: String) -> DbError {
+        self.err(DbErrorKind::BadRow {
+            table,
+            key,
+            id,
+            what,
+        })
+    }
+
+    fn id_u32(&self, table: &'static str, key: &'static str, id: i64) -> Result<u32, DbError> {
+        u32::try_from(id).map_err(|_| self.bad(table, key, id, "id out of range".into()))
+    }
+
+    pub fn cameras(&self) -> Result<BTreeMap<CameraId, DbCamera>, DbError> {
+        let mut stmt = self
+            .conn
+            .prepare(
+                "SELECT camera_id, model, width, height, params, prior_focal_length FROM cameras",
+            )
+            .map_err(|e| self.sql(e))?;
+        let rows = stmt
+            .query_map([], |row| {
+                Ok((
+                    row.get::<_, i64>(0)?,
+                    row.get::<_, i64>(1)?,
+                    row.get::<_, i64>(2)?,
+                    row.get::<_, i64>(3)?,
+                    row.get::<_, Option<Vec<u8>>>(4)?,
+                    row.get::<_, i64>(5)?,
+                ))
+            })
+            .map_err(|e| self.sql(e))?;
+        let mut cameras = BTreeMap::new();
+        for row in rows {
+            let (id, model, width, height, params, prior) = row.map_err(|e| self.sql(e))?;
+            let bad = |what: String| self.bad("cameras", "camera_id", id, what);
+            let model = CameraModel::from_id(model).map_err(|e| bad(e.to_string()))?;
+            let params = f64s(&params.unwrap_or_default())
+                .ok_or_else(|| bad("params blob is not a whole number of f64".into()))?;
+            let (width, height) = match (u64::try_from(width), u64::try_from(height)) {
+                (Ok(w), Ok(h)) => (w, h),
+                _ => return Err(bad(format!("negative size {width}x{height}"))),
+            };
+            let camera_id = CameraId(self.id_u32("cameras", "camera_id", id)?);
+            let camera = Camera::new(camera_id, model, width, height, params)
+                .map_err(|e: CameraError| bad(e.to_string()))?;
+            cameras.insert(
+                camera_id,
+                DbCamera {
+                    camera,
+                    prior_focal_length: prior != 0,
+                },
+            );
+        }
+        Ok(cameras)
+    }
+
+    pub fn images(&self) -> Result<BTreeMap<ImageId, DbImage>, DbError> {
+        let mut stmt = self
+            .conn
+            .prepare(
+                "SELECT image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, \
+                 prior_tx, prior_ty, prior_tz FROM images",
+            )
+            .map_err(|e| self.sql(e))?;
+        let rows = stmt
+            .query_map([], |row| {
+                Ok((
+                    row.get::<_, i64>(0)?,
+                    row.get::<_, String>(1)?,
+                    row.get::<_, i64>(2)?,
+                    [row.get(3)?, row.get(4)?, row.get(5)?, row.get(6)?],
+                    [row.get(7)?, row.get(8)?, row.get(9)?],
+                ))
+            })
+            .map_err(|e| self.sql(e))?;
+        let mut images = BTreeMap::new();
+        for row in rows {
+            let (id, name, camera_id, prior_q, prior_t) = row.map_err(|e| self.sql(e))?;
+            let image_id = ImageId(self.id_u32("images", "image_id", id)?);
+            let camera_id = CameraId(self.id_u32("images", "image_id", camera_id)?);
+            images.insert(
+                image_id,
+                DbImage {
+                    id: image_id,
+                    name,
+                    camera_id,
+                    prior_q,
+                    prior_t,
+                },
+            );
+        }
+        Ok(images)
+    }
+
+    fn keypoints_from_row(
+        &self,
+        id: i64,
+        rows: i64,
+        cols: i64,
+        data: Option<Vec<u8>>,
+    ) -> Result<Keypoints, DbError> {
+        let bad = |what: String| self.bad("keypoints", "image_id", id, what);
+        if ![2, 4, 6].contains(&cols) && rows > 0 {
+            return Err(bad(format!("cols is {cols}, expected 2, 4 or 6")));
+        }
+        let data = data.unwrap_or_default();
+        let expected = usize::try_from(rows)
+            .ok()
+            .and_then(|r| r.checked_mul(cols as usize * 4));
+        if expected != Some(data.len()) {
+            return Err(bad(format!(
+                "data has {} bytes, expected {rows}x{cols} f32",
+                data.len()
+            )));
+        }
+        let data = data
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        Ok(Keypoints {
+            cols: cols.max(2) as usize,
+            data,
+        })
+    }
+
+    /// Keypoints of one image, `None` if the image has no keypoints row.
+    pub fn keypoints(&self, image_id: ImageId) -> Result<Option<Keypoints>, DbError> {
+        let row = self
+            .conn
+            .query_row(
+                "SELECT rows, cols, data FROM keypoints WHERE image_id = ?1",
+                [image_id.0],
+                |row| Ok((row.get(0)?, row.get(1)?, row.get(2)?)),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        row.map(|(rows, cols, data)| {
+            self.keypoints_from_row(i64::from(image_id.0), rows, cols, data)
+        })
+        .transpose()
+    }
+
+    pub fn all_keypoints(&self) -> Result<BTreeMap<ImageId, Keypoints>, DbError> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT image_id, rows, cols, data FROM keypoints")
+            .map_err(|e| self.sql(e))?;
+        let rows = stmt
+            .query_map([], |row| {
+                Ok((row.get(0)?, row.get(1)?, row.get(2)?, row.get(3)?))
+            })
+            .map_err(|e| self.sql(e))?;
+        let mut all = BTreeMap::new();
+        for row in rows {
+            let (id, rows, cols, data) = row.map_err(|e| self.sql(e))?;
+            let image_id = ImageId(self.id_u32("keypoints", "image_id", id)?);
+            all.insert(image_id, self.keypoints_from_row(id, rows, cols, data)?);
+        }
+        Ok(all)
+    }
+
+    /// Descriptors of one image, `None` if the image has no descriptors row.
+    pub fn descriptors(&self, image_id: ImageId) -> Result<Option<Descriptors>, DbError> {
+        let row: Option<(i64, i64, Option<Vec<u8>>)> = self
+            .conn
+            .query_row(
+                "SELECT rows, cols, data FROM descriptors WHERE image_id = ?1",
+                [image_id.0],
+                |row| Ok((row.get(0)?, row.get(1)?, row.get(2)?)),
+            )
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        let Some((rows, cols, data)) = row else {
+            return Ok(None);
+        };
+        let id = i64::from(image_id.0);
+        if cols != DESCRIPTOR_DIM as i64 && rows > 0 {
+            return Err(self.bad(
+                "descriptors",
+                "image_id",
+                id,
+                format!("cols is {cols}, expected {DESCRIPTOR_DIM}"),
+            ));
+        }
+        let data = data.unwrap_or_default();
+        if rows < 0 || data.len() as u64 != rows as u64 * DESCRIPTOR_DIM as u64 {
+            return Err(self.bad(
+                "descriptors",
+                "image_id",
+                id,
+                format!(
+                    "data has {} bytes, expected {rows}x{DESCRIPTOR_DIM}",
+                    data.len()
+                ),
+            ));
+        }
+        Ok(Some(Descriptors { data }))
+    }
+
+    fn pair_rows(
+        &self,
+        table: &'static str,
+        rows: i64,
+        cols: i64,
+        pair: i64,
+        data: Option<Vec<u8>>,
+    ) -> Result<((ImageId, ImageId), Vec<[u32; 2]>), DbError> {
+        let bad = |what: String| self.bad(table, "pair_id", pair, what);
+        let pair_u = u64::try_from(pair).map_err(|_| bad("negative pair_id".into()))?;
+        let ids = image_ids_from_pair_id(pair_u);
+        if ids.0 .0 == u32::MAX {
+            return Err(bad("pair_id out of range".into()));
+        }
+        let data = data.unwrap_or_default();
+        if rows > 0 && cols != 2 {
+            return Err(bad(format!("cols is {cols}, expected 2")));
+        }
+        if rows < 0 || data.len() as u64 != rows as u64 * 8 {
+            return Err(bad(format!(
+                "data has {} bytes, expected {rows}x2 u32",
+                data.len()
+            )));
+        }
+        Ok((ids, u32_pairs(&data)))
+    }
+
+    /// All rows of `matches` (empty ones included), by pair.
+    pub fn matches(&self) -> Result<Vec<PairMatches>, DbError> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT pair_id, rows, cols, data FROM matches ORDER BY pair_id")
+            .map_err(|e| self.sql(e))?;
+        let rows = stmt
+            .query_map([], |row| {
+                Ok((row.get(0)?, row.get(1)?, row.get(2)?, row.get(3)?))
+            })
+            .map_err(|e| self.sql(e))?;
+        let mut all = Vec::new();
+        for row in rows {
+            let (pair, rows, cols, data) = row.map_err(|e| self.sql(e))?;
+            let ((image_id1, image_id2), matches) =
+                self.pair_rows("matches", rows, cols, pair, data)?;
+            all.push(PairMatches {
+                image_id1,
+                image_id2,
+                matches,
+            });
+        }
+        Ok(all)
+    }
+
+    /// All rows of `two_view_geometries`, by pair.
+    pub fn two_view_geometries(&self) -> Result<Vec<TwoViewGeometry>, DbError> {
+        type Row = (i64, i64, i64, Option<Vec<u8>>, i64, [Option<Vec<u8>>; 5]);
+        let mut stmt = self
+            .conn
+            .prepare(
+                "SELECT pair_id, rows, cols, data, config, F, E, H, qvec, tvec \
+                 FROM two_view_geometries ORDER BY pair_id",
+            )
+            .map_err(|e| self.sql(e))?;
+        let rows = stmt
+            .query_map([], |row| -> rusqlite::Result<Row> {
+                Ok((
+                    row.get(0)?,
+                    row.get(1)?,
+                    row.get(2)?,
+                    row.get(3)?,
+                    row.get(4)?,
+                    [
+                        row.get(5)?,
+                        row.get(6)?,
+                        row.get(7)?,
+                        row.get(8)?,
+                        row.get(9)?,
+                    ],
+                ))
+            })
+            .map_err(|e| self.sql(e))?;
+        let mut all = Vec::new();
+        for row in rows {
+            let (pair, rows, cols, data, config, [f, e, h, q, t]) = row.map_err(|e| self.sql(e))?;
+            let ((image_id1, image_id2), inlier_matches) =
+                self.pair_rows("two_view_geometries", rows, cols, pair, data)?;
+            let bad = |what: String| self.bad("two_view_geometries", "pair_id", pair, what);
+            let config = TwoViewConfig::from_id(config)
+                .ok_or_else(|| bad(format!("unknown config {config} (known: 0..=8)")))?;
+            let fixed = |blob: Option<Vec<u8>>, n: usize, name: &str| -> Result<_, DbError> {
+                match blob {
+                    None => Ok(None),
+                    Some(b) if b.is_empty() => Ok(None),
+                    Some(b) if b.len() == n * 8 => Ok(f64s(&b)),
+                    Some(b) => Err(bad(format!(
+                        "{name} has {} bytes, expected {n} f64",
+                        b.len()
+                    ))),
+                }
+            };
+            let matrix = |blob, name| -> Result<Option<Matrix3<f64>>, DbError> {
+                Ok(fixed(blob, 9, name)?.map(|v| Matrix3::from_row_slice(&v)))
+            };
+            all.push(TwoViewGeometry {
+                image_id1,
+                image_id2,
+                config,
+                inlier_matches,
+                f: matrix(f, "F")?,
+                e: matrix(e, "E")?,
+                h: matrix(h, "H")?,
+                qvec: fixed(q, 4, "qvec")?.map(|v| [v[0], v[1], v[2], v[3]]),
+                tvec: fixed(t, 3, "tvec")?.map(|v| Vector3::new(v[0], v[1], v[2])),
+            });
+        }
+        Ok(all)
+    }
+
+    fn count(&self, sql: &str) -> Result<u64, DbError> {
+        let n: Option<i64> = self
+            .conn
+            .query_row(sql, [], |row| row.get(0))
+            .map_err(|e| self.sql(e))?;
+        Ok(n.unwrap_or(0).max(0) as u64)
+    }
+
+    /// Row and element counts, without decoding blobs.
+    pub fn counts(&self) -> Result<DbCounts, DbError> {
+        let mut two_view_geometries: BTreeMap<String, u64> = TwoViewConfig::ALL
+            .iter()
+            .map(|c| (c.name().to_string(), 0))
+            .collect();
+        let mut stmt = self
+            .conn
+            .prepare("SELECT config, COUNT(*) FROM two_view_geometries GROUP BY config")
+            .map_err(|e| self.sql(e))?;
+        let rows = stmt
+            .query_map([], |row| Ok((row.get::<_, i64>(0)?, row.get::<_, i64>(1)?)))
+            .map_err(|e| self.sql(e))?;
+        for row in rows {
+            let (config, n) = row.map_err(|e| self.sql(e))?;
+            let name = TwoViewConfig::from_id(config)
+                .map(|c| c.name().to_string())
+                .unwrap_or_else(|| format!("UNKNOWN_{config}"));
+            *two_view_geometries.entry(name).or_insert(0) += n.max(0) as u64;
+        }
+        Ok(DbCounts {
+            cameras: self.count("SELECT COUNT(*) FROM cameras")?,
+            images: self.count("SELECT COUNT(*) FROM images")?,
+            keypoints: self.count("SELECT SUM(rows) FROM keypoints")?,
+            matched_pairs: self.count("SELECT COUNT(*) FROM matches WHERE rows > 0")?,
+            matches: self.count("SELECT SUM(rows) FROM matches")?,
+            two_view_geometries,
+            inlier_matches: self.count("SELECT SUM(rows) FROM two_view_geometries")?,
+        })
+    }
+}
+
+/// Writes a new COLMAP 3.8 database. Rows go into one transaction in a temp file next to the
+/// target; [`DatabaseWriter::finish`] commits and renames it into place.
+pub struct DatabaseWriter {
+    conn: Connection,
+    tmp: PathBuf,
+    path: PathBuf,
+}
+
+impl DatabaseWriter {
+    /// Starts a database at `path`, which must not exist yet.
+    pub fn create(path: impl AsRef<Path>) -> Result<Self, DbError> {
+        let path = path.as_ref().to_path_buf();
+        let err = |kind| DbError {
+            path: path.clone(),
+            kind,
+        };
+        if path.exists() {
+            return Err(err(DbErrorKind::Exists));
+        }
+        let tmp = super::temp_sibling(&path);
+        let _ = std::fs::remove_file(&tmp);
+        let conn = Connection::open(&tmp).map_err(|e| err(e.into()))?;
+        let setup = || -> rusqlite::Result<()> {
+            for statement in SCHEMA {
+                conn.execute_batch(statement)?;
+            }
+            conn.pragma_update(None, "user_version", COLMAP_USER_VERSION)?;
+            conn.execute_batch("BEGIN")
+        };
+        setup().map_err(|e| err(e.into()))?;
+        Ok(DatabaseWriter { conn, tmp, path })
+    }
+
+    fn err(&self, e: rusqlite::Error) -> DbError {
+        DbError {
+            path: self.path.clone(),
+            kind: e.into(),
+        }
+    }
+
+    pub fn add_camera(&mut self, camera: &DbCamera) -> Result<(), DbError> {
+        let c = &camera.camera;
+        self.conn
+            .execute(
+                "INSERT INTO cameras (camera_id, model, width, height, params, prior_focal_length) \
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+                params![
+                    c.id.0,
+                    c.model.id(),
+                    c.width as i64,
+                    c.height as i64,
+                    f64_bytes(&c.params),
+                    i64::from(camera.prior_focal_length)
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    pub fn add_image(&mut self, image: &DbImage) -> Result<(), DbError> {
+        let [qw, qx, qy, qz] = image.prior_q;
+        let [tx, ty, tz] = image.prior_t;
+        self.conn
+            .execute(
+                "INSERT INTO images (image_id, name, camera_id, prior_qw, prior_qx, prior_qy, \
+                 prior_qz, prior_tx, prior_ty, prior_tz) \
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                params![
+                    image.id.0,
+                    image.name,
+                    image.camera_id.0,
+                    qw,
+                    qx,
+                    qy,
+                    qz,
+                    tx,
+                    ty,
+                    tz
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    pub fn add_keypoints(
+        &mut self,
+        image_id: ImageId,
+        keypoints: &Keypoints,
+    ) -> Result<(), DbError> {
+        let data: Vec<u8> = keypoints
+            .data
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        self.conn
+            .execute(
+                "INSERT INTO keypoints (image_id, rows, cols, data) VALUES (?1, ?2, ?3, ?4)",
+                params![
+                    image_id.0,
+                    keypoints.len() as i64,
+                    keypoints.cols as i64,
+                    data
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    pub fn add_descriptors(
+        &mut self,
+        image_id: ImageId,
+        descriptors: &Descriptors,
+    ) -> Result<(), DbError> {
+        self.conn
+            .execute(
+                "INSERT INTO descriptors (image_id, rows, cols, data) VALUES (?1, ?2, ?3, ?4)",
+                params![
+                    image_id.0,
+                    descriptors.len() as i64,
+                    DESCRIPTOR_DIM as i64,
+                    descriptors.data
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    /// Matches between images `a` and `b` as (index in a, index in b); stored with the smaller
+    /// id first (columns swapped when a > b).
+    pub fn add_matches(
+        &mut self,
+        a: ImageId,
+        b: ImageId,
+        matches: &[[u32; 2]],
+    ) -> Result<(), DbError> {
+        let swapped: Vec<[u32; 2]>;
+        let matches = if a.0 > b.0 {
+            swapped = matches.iter().map(|m| [m[1], m[0]]).collect();
+            &swapped
+        } else {
+            matches
+        };
+        self.conn
+            .execute(
+                "INSERT INTO matches (pair_id, rows, cols, data) VALUES (?1, ?2, 2, ?3)",
+                params![
+                    pair_id(a, b) as i64,
+                    matches.len() as i64,
+                    u32_pair_bytes(matches)
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    /// A two-view geometry as given (image_id1 < image_id2 expected, as COLMAP stores them).
+    pub fn add_two_view_geometry(&mut self, geometry: &TwoViewGeometry) -> Result<(), DbError> {
+        let g = geometry;
+        let qvec = g.qvec.map(|q| f64_bytes(&q));
+        let tvec = g.tvec.map(|t| f64_bytes(t.as_slice()));
+        self.conn
+            .execute(
+                "INSERT INTO two_view_geometries (pair_id, rows, cols, data, config, F, E, H, \
+                 qvec, tvec) VALUES (?1, ?2, 2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                params![
+                    pair_id(g.image_id1, g.image_id2) as i64,
+                    g.inlier_matches.len() as i64,
+                    u32_pair_bytes(&g.inlier_matches),
+                    g.config as i64,
+                    matrix_blob(&g.f),
+                    matrix_blob(&g.e),
+                    matrix_blob(&g.h),
+                    qvec,
+                    tvec
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    /// Commits, closes and renames the database into place.
+    pub fn finish(self) -> Result<(), DbError> {
+        let DatabaseWriter { conn, tmp, path } = self;
+        let err = |kind| DbError {
+            path: path.clone(),
+            kind,
+        };
+        conn.execute_batch("COMMIT").map_err(|e| err(e.into()))?;
+        // Rollback-journal mode, not COLMAP's WAL: read-only readers of a WAL database leave
+        // `-shm`/`-wal` files behind, and COLMAP switches a database to WAL itself on open.
+        conn.close().map_err(|(_, e)| err(e.into()))?;
+        std::fs::rename(&tmp, &path).map_err(|e| err(e.into()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pair_ids_round_trip_and_order() {
+        let (a, b) = (ImageId(7), ImageId(3));
+        assert_eq!(pair_id(a, b), pair_id(b, a));
+        assert_eq!(pair_id(b, a), 2_147_483_647 * 3 + 7);
+        assert_eq!(image_ids_from_pair_id(pair_id(a, b)), (b, a));
+        let big = (ImageId(2_147_483_646), ImageId(2_147_483_645));
+        assert_eq!(
+            image_ids_from_pair_id(pair_id(big.0, big.1)),
+            (big.1, big.0)
+        );
+    }
+
+    #[test]
+    fn config_ids() {
+        for (i, c) in TwoViewConfig::ALL.iter().enumerate() {
+            assert_eq!(TwoViewConfig::from_id(i as i64), Some(*c));
+        }
+        assert_eq!(TwoViewConfig::from_id(9), None);
+        assert_eq!(
+            TwoViewConfig::PlanarOrPanoramic.name(),
+            "PLANAR_OR_PANORAMIC"
+        );
+    }
+}

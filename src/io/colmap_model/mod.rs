@@ -1,0 +1,342 @@
+//! COLMAP 3.8 sparse models (`cameras`, `images`, `points3D`), binary and text (SPEC §1).
+//!
+//! Reading then writing either format gives back the same bytes: numbers in text are printed as
+//! C++ streams print them at precision 17 (`%.17g`), and records are written in the order they
+//! were read ([`RecordOrder`]), since COLMAP writes hash-map order, not id order.
+
+mod bin;
+mod stats;
+mod txt;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Camera;
+use crate::ids::{CameraId, ImageId, Point3DId};
+
+pub use stats::ModelStats;
+
+/// A rigid transform `x_b = R·x_a + t`; as `cam_from_world` it maps world points into the camera.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rigid3 {
+    /// Kept exactly as read (w, x, y, z) so files round-trip bit for bit.
+    pub rotation: UnitQuaternion<f64>,
+    pub translation: Vector3<f64>,
+}
+
+impl Rigid3 {
+    /// From COLMAP's qvec (w, x, y, z) and tvec, without renormalizing the quaternion.
+    pub fn from_qvec_tvec(qvec: [f64; 4], tvec: [f64; 3]) -> Self {
+        Rigid3 {
+            rotation: UnitQuaternion::new_unchecked(Quaternion::new(
+                qvec[0], qvec[1], qvec[2], qvec[3],
+            )),
+            translation: Vector3::from(tvec),
+        }
+    }
+
+    /// COLMAP's qvec (w, x, y, z).
+    pub fn qvec(&self) -> [f64; 4] {
+        let q = self.rotation.quaternion();
+        [q.w, q.i, q.j, q.k]
+    }
+
+    pub fn transform_point(&self, point: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation * point + self.translation
+    }
+
+    pub fn inverse(&self) -> Rigid3 {
+        let rotation = self.rotation.inverse();
+        Rigid3 {
+            rotation,
+            translation: -(rotation * self.translation),
+        }
+    }
+}
+
+/// One keypoint of a registered image and the 3D point it observes, if any.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Point2D {
+    /// Pixels, top-left pixel centre at (0.5, 0.5).
+    pub xy: Vector2<f64>,
+    pub point3d_id: Option<Point3DId>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub id: ImageId,
+    pub camera_id: CameraId,
+    pub name: String,
+    pub cam_from_world: Rigid3,
+    pub points2d: Vec<Point2D>,
+}
+
+impl Image {
+    /// Number of keypoints that observe a 3D point.
+    pub fn num_observations(&self) -> usize {
+        self.points2d
+            .iter()
+            .filter(|p| p.point3d_id.is_some())
+            .count()
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Point3D {
+    pub xyz: Vector3<f64>,
+    pub rgb: [u8; 3],
+    /// COLMAP's stored mean reprojection error over the track, pixels (−1 if unknown).
+    pub error: f64,
+    /// (image, index into that image's `points2d`).
+    pub track: Vec<(ImageId, u32)>,
+}
+
+/// The order in which records appeared in the files read; writers emit these ids first (those
+/// still present), then any others by increasing id. Empty for models built in memory.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RecordOrder {
+    pub cameras: Vec<CameraId>,
+    pub images: Vec<ImageId>,
+    pub points: Vec<Point3DId>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SparseModel {
+    pub cameras: BTreeMap<CameraId, Camera>,
+    /// Registered images.
+    pub images: BTreeMap<ImageId, Image>,
+    pub points: BTreeMap<Point3DId, Point3D>,
+    pub order: RecordOrder,
+}
+
+/// Which files a model lives in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ModelFormat {
+    /// `cameras.bin`, `images.bin`, `points3D.bin`.
+    Binary,
+    /// `cameras.txt`, `images.txt`, `points3D.txt`.
+    Text,
+}
+
+impl ModelFormat {
+    pub fn extension(self) -> &'static str {
+        match self {
+            ModelFormat::Binary => "bin",
+            ModelFormat::Text => "txt",
+        }
+    }
+}
+
+/// A sparse-model error, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {kind}", path.display())]
+pub struct ModelError {
+    pub path: PathBuf,
+    pub kind: ModelErrorKind,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelErrorKind {
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("truncated: needs {needed} more bytes at offset {offset} (file has {len})")]
+    Truncated {
+        offset: usize,
+        needed: usize,
+        len: usize,
+    },
+    #[error("{0} unexpected bytes after the last record")]
+    TrailingBytes(usize),
+    #[error("line {line}: {what}")]
+    Parse { line: usize, what: String },
+    #[error("{0}")]
+    Invalid(String),
+    #[error("no cameras.bin or cameras.txt in this directory")]
+    NoModel,
+}
+
+impl ModelError {
+    pub(crate) fn new(path: &Path, kind: ModelErrorKind) -> Self {
+        ModelError {
+            path: path.to_path_buf(),
+            kind,
+        }
+    }
+}
+
+fn file_names(format: ModelFormat) -> [String; 3] {
+    let ext = format.extension();
+    ["cameras", "images", "points3D"].map(|name| format!("{name}.{ext}"))
+}
+
+/// Which format the model in `dir` has (binary preferred if both are present).
+pub fn detect_format(dir: &Path) -> Result<ModelFormat, ModelError> {
+    if !dir.is_dir() {
+        return Err(ModelError::new(
+            dir,
+            ModelErrorKind::Io(std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "no such directory",
+            )),
+        ));
+    }
+    [ModelFormat::Binary, ModelFormat::Text]
+        .into_iter()
+        .find(|format| dir.join(&file_names(*format)[0]).is_file())
+        .ok_or_else(|| ModelError::new(dir, ModelErrorKind::NoModel))
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, ModelError> {
+    std::fs::read(path).map_err(|e| ModelError::new(path, e.into()))
+}
+
+/// Reads the model in `dir` (binary or text, detected) and checks that it is consistent.
+pub fn read_model(dir: impl AsRef<Path>) -> Result<SparseModel, ModelError> {
+    let dir = dir.as_ref();
+    read_model_as(dir, detect_format(dir)?)
+}
+
+/// Reads the model in `dir` in the given format and checks that it is consistent.
+pub fn read_model_as(dir: &Path, format: ModelFormat) -> Result<SparseModel, ModelError> {
+    let [cameras_path, images_path, points_path] = file_names(format).map(|n| dir.join(n));
+    let mut model = SparseModel::default();
+    let cameras = read_file(&cameras_path)?;
+    let images = read_file(&images_path)?;
+    let points = read_file(&points_path)?;
+    match format {
+        ModelFormat::Binary => {
+            bin::read_cameras(&cameras_path, &cameras, &mut model)?;
+            bin::read_images(&images_path, &images, &mut model)?;
+            bin::read_points(&points_path, &points, &mut model)?;
+        }
+        ModelFormat::Text => {
+            txt::read_cameras(&cameras_path, &cameras, &mut model)?;
+            txt::read_images(&images_path, &images, &mut model)?;
+            txt::read_points(&points_path, &points, &mut model)?;
+        }
+    }
+    validate(&model, &images_path, &points_path)?;
+    Ok(model)
+}
+
+/// Checks the cross-references that statistics and projections rely on.
+fn validate(model: &SparseModel, images_path: &Path, points_path: &Path) -> Result<(), ModelError> {
+    let invalid = |path: &Path, what: String| ModelError::new(path, ModelErrorKind::Invalid(what));
+    for image in model.images.values() {
+        if !model.cameras.contains_key(&image.camera_id) {
+            return Err(invalid(
+                images_path,
+                format!(
+                    "image {} uses camera {}, which is not in the model",
+                    image.id, image.camera_id
+                ),
+            ));
+        }
+        for p in &image.points2d {
+            if let Some(id) = p.point3d_id {
+                if !model.points.contains_key(&id) {
+                    return Err(invalid(
+                        images_path,
+                        format!(
+                            "image {} observes point {id}, which is not in the model",
+                            image.id
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    for (id, point) in &model.points {
+        for &(image_id, idx) in &point.track {
+            let ok = model
+                .images
+                .get(&image_id)
+                .and_then(|image| image.points2d.get(idx as usize))
+                .is_some_and(|p| p.point3d_id == Some(*id));
+            if !ok {
+                return Err(invalid(
+                    points_path,
+                    format!(
+                        "point {id}: track element ({image_id}, {idx}) is not an observation of it"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Ids in file order first, then the rest ascending.
+fn ordered<K: Ord + Copy, V>(map: &BTreeMap<K, V>, order: &[K]) -> Vec<K> {
+    let mut seen = std::collections::BTreeSet::new();
+    let mut ids: Vec<K> = order
+        .iter()
+        .filter(|id| map.contains_key(id) && seen.insert(**id))
+        .copied()
+        .collect();
+    ids.extend(map.keys().filter(|id| !seen.contains(id)).copied());
+    ids
+}
+
+/// Writes the model into `dir` (created if missing), each file atomically.
+pub fn write_model(
+    dir: impl AsRef<Path>,
+    model: &SparseModel,
+    format: ModelFormat,
+) -> Result<(), ModelError> {
+    let dir = dir.as_ref();
+    std::fs::create_dir_all(dir).map_err(|e| ModelError::new(dir, e.into()))?;
+    let [cameras_path, images_path, points_path] = file_names(format).map(|n| dir.join(n));
+    let (cameras, images, points) = match format {
+        ModelFormat::Binary => (
+            bin::write_cameras(model),
+            bin::write_images(model),
+            bin::write_points(model),
+        ),
+        ModelFormat::Text => (
+            txt::write_cameras(model),
+            txt::write_images(model),
+            txt::write_points(model),
+        ),
+    };
+    for (path, bytes) in [
+        (cameras_path, cameras),
+        (images_path, images),
+        (points_path, points),
+    ] {
+        super::write_atomic(&path, &bytes).map_err(|e| ModelError::new(&path, e.into()))?;
+    }
+    Ok(())
+}
+
+impl SparseModel {
+    /// Observations counted from the images' side (as COLMAP's `ComputeNumObservations`).
+    pub fn num_observations(&self) -> usize {
+        self.images.values().map(Image::num_observations).sum()
+    }
+
+    /// COLMAP's `ComputeMeanTrackLength`: observations / points (0 without points).
+    pub fn mean_track_length(&self) -> f64 {
+        if self.points.is_empty() {
+            0.0
+        } else {
+            self.num_observations() as f64 / self.points.len() as f64
+        }
+    }
+
+    /// COLMAP's `ComputeMeanObservationsPerRegImage` (0 without images).
+    pub fn mean_observations_per_image(&self) -> f64 {
+        if self.images.is_empty() {
+            0.0
+        } else {
+            self.num_observations() as f64 / self.images.len() as f64
+        }
+    }
+
+    pub fn stats(&self) -> ModelStats {
+        stats::compute(self)
+    }
+}

@@ -1,0 +1,112 @@
+//! Reading photos, and checking that a model's or database's images exist with their cameras'
+//! sizes.
+
+use std::path::{Path, PathBuf};
+
+use crate::camera::Camera;
+
+/// An image-file error, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {kind}", path.display())]
+pub struct ImageError {
+    pub path: PathBuf,
+    pub kind: ImageErrorKind,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ImageErrorKind {
+    #[error("no such file")]
+    NotFound,
+    #[error("cannot decode: {0}")]
+    Decode(#[from] image::ImageError),
+    #[error("image is {width}x{height} but camera {camera_id} is {camera_width}x{camera_height}")]
+    SizeMismatch {
+        width: u32,
+        height: u32,
+        camera_id: u32,
+        camera_width: u64,
+        camera_height: u64,
+    },
+}
+
+fn error(path: &Path, kind: ImageErrorKind) -> ImageError {
+    ImageError {
+        path: path.to_path_buf(),
+        kind,
+    }
+}
+
+fn exists(path: &Path) -> Result<(), ImageError> {
+    if path.is_file() {
+        Ok(())
+    } else {
+        Err(error(path, ImageErrorKind::NotFound))
+    }
+}
+
+/// Decodes `path` to 8-bit RGB (alpha dropped, grey expanded).
+pub fn read_rgb8(path: impl AsRef<Path>) -> Result<image::RgbImage, ImageError> {
+    let path = path.as_ref();
+    exists(path)?;
+    let decoded = image::open(path).map_err(|e| error(path, e.into()))?;
+    Ok(decoded.into_rgb8())
+}
+
+/// Decodes `path` to RGB f32 in [0, 1] (sRGB values as stored, no linearization).
+pub fn read_rgb_f32(path: impl AsRef<Path>) -> Result<image::Rgb32FImage, ImageError> {
+    let path = path.as_ref();
+    exists(path)?;
+    let decoded = image::open(path).map_err(|e| error(path, e.into()))?;
+    Ok(decoded.into_rgb32f())
+}
+
+/// Width and height from the file header, without decoding the pixels.
+pub fn image_size(path: impl AsRef<Path>) -> Result<(u32, u32), ImageError> {
+    let path = path.as_ref();
+    exists(path)?;
+    image::image_dimensions(path).map_err(|e| error(path, e.into()))
+}
+
+/// Checks that each `(name, camera)` has a file `dir/name` whose size is the camera's; returns
+/// how many were checked.
+pub fn check_image_sizes<'a>(
+    dir: &Path,
+    images: impl IntoIterator<Item = (&'a str, &'a Camera)>,
+) -> Result<usize, ImageError> {
+    let mut checked = 0;
+    for (name, camera) in images {
+        let path = dir.join(name);
+        let (width, height) = image_size(&path)?;
+        if u64::from(width) != camera.width || u64::from(height) != camera.height {
+            return Err(error(
+                &path,
+                ImageErrorKind::SizeMismatch {
+                    width,
+                    height,
+                    camera_id: camera.id.0,
+                    camera_width: camera.width,
+                    camera_height: camera.height,
+                },
+            ));
+        }
+        checked += 1;
+    }
+    Ok(checked)
+}
+
+/// Checks every registered image of `model` against `dir` (see [`check_image_sizes`]).
+pub fn check_model_images(
+    model: &super::colmap_model::SparseModel,
+    dir: &Path,
+) -> Result<usize, ImageError> {
+    // read_model validated that every image's camera exists; skip any that do not anyway.
+    check_image_sizes(
+        dir,
+        model.images.values().filter_map(|image| {
+            model
+                .cameras
+                .get(&image.camera_id)
+                .map(|camera| (image.name.as_str(), camera))
+        }),
+    )
+}
