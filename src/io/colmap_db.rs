@@ -68,6 +68,10 @@ pub enum DbErrorKind {
         id: i64,
         what: String,
     },
+    #[error("not an SQLite database ({0})")]
+    NotSqlite(&'static str),
+    #[error("truncated: the SQLite header says {expected} bytes, the file has {actual}")]
+    Truncated { expected: u64, actual: u64 },
     #[error("file exists already")]
     Exists,
     #[error("{0}")]
@@ -308,6 +312,42 @@ fn matrix_blob(m: &Option<Matrix3<f64>>) -> Option<Vec<u8>> {
     m.map(|m| f64_bytes(m.transpose().as_slice()))
 }
 
+/// Checks the SQLite magic and, where the header's page count is valid, that the file holds all
+/// its pages: SQLite itself reads missing pages as zeros and may only fail on some queries.
+fn check_sqlite_header(path: &Path) -> Result<(), DbErrorKind> {
+    use std::io::Read;
+    let mut file = std::fs::File::open(path)?;
+    let actual = file.metadata()?.len();
+    let mut header = [0u8; 100];
+    if actual < 100 {
+        return Err(DbErrorKind::NotSqlite(if actual == 0 {
+            "empty file"
+        } else {
+            "shorter than an SQLite header"
+        }));
+    }
+    file.read_exact(&mut header)?;
+    if &header[..16] != b"SQLite format 3\0" {
+        return Err(DbErrorKind::NotSqlite("no SQLite magic string"));
+    }
+    let be32 = |at: usize| {
+        u32::from_be_bytes([header[at], header[at + 1], header[at + 2], header[at + 3]])
+    };
+    let page_size = match u16::from_be_bytes([header[16], header[17]]) {
+        1 => 65_536,
+        n => u64::from(n),
+    };
+    let page_count = u64::from(be32(28));
+    // The in-header size is valid only when the change counter equals version-valid-for.
+    if page_count > 0 && be32(24) == be32(92) {
+        let expected = page_count * page_size;
+        if actual < expected {
+            return Err(DbErrorKind::Truncated { expected, actual });
+        }
+    }
+    Ok(())
+}
+
 impl ColmapDatabase {
     /// Opens `path` read-only and checks that it has COLMAP's tables.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, DbError> {
@@ -319,6 +359,7 @@ impl ColmapDatabase {
         if !path.is_file() {
             return Err(err(DbErrorKind::NotFound));
         }
+        check_sqlite_header(&path).map_err(err)?;
         let conn = Connection::open_with_flags(
             &path,
             OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,

@@ -65,10 +65,12 @@ pub fn summarize(path: &Path, images_dir: Option<&Path>) -> Result<Summary, Summ
     } else if path.is_file() {
         let db = ColmapDatabase::open(path)?;
         let counts = db.counts()?;
+        // Decoding cameras and images checks them (model ids, parameter counts) even without
+        // --images; they are small.
+        let cameras = db.cameras()?;
+        let images = db.images()?;
         let images_checked = match images_dir {
             Some(dir) => {
-                let cameras = db.cameras()?;
-                let images = db.images()?;
                 let mut pairs = Vec::new();
                 for image in images.values() {
                     let camera = cameras.get(&image.camera_id).ok_or_else(|| DbError {
