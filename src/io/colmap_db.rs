@@ -276,6 +276,14 @@ pub struct ColmapDatabase {
     path: PathBuf,
 }
 
+impl std::fmt::Debug for ColmapDatabase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ColmapDatabase")
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
 fn f64s(blob: &[u8]) -> Option<Vec<f64>> {
     (blob.len() % 8 == 0).then(|| {
         blob.chunks_exact(8)
@@ -761,6 +769,14 @@ pub struct DatabaseWriter {
     conn: Connection,
     tmp: PathBuf,
     path: PathBuf,
+}
+
+impl std::fmt::Debug for DatabaseWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DatabaseWriter")
+            .field("path", &self.path)
+            .finish()
+    }
 }
 
 impl DatabaseWriter {
