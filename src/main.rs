@@ -49,8 +49,15 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the library's errors already read "<file>: <what>".
-            eprintln!("error: {e}");
+            // One line: the library's errors already read "<file>: <what>"; fold any message
+            // from a dependency that spans lines.
+            let message = e.to_string();
+            let parts: Vec<&str> = message
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect();
+            eprintln!("error: {}", parts.join(" "));
             ExitCode::FAILURE
         }
     }

@@ -17,7 +17,7 @@ pub struct ImageError {
 pub enum ImageErrorKind {
     #[error("no such file")]
     NotFound,
-    #[error("cannot decode: {0}")]
+    #[error("cannot decode: {}", one_line(&.0.to_string()))]
     Decode(#[from] image::ImageError),
     #[error("image is {width}x{height} but camera {camera_id} is {camera_width}x{camera_height}")]
     SizeMismatch {
@@ -27,6 +27,16 @@ pub enum ImageErrorKind {
         camera_width: u64,
         camera_height: u64,
     },
+}
+
+/// Decoder messages may span lines; the CLI prints one line per error.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn error(path: &Path, kind: ImageErrorKind) -> ImageError {
@@ -109,4 +119,33 @@ pub fn check_model_images(
                 .map(|camera| (image.name.as_str(), camera))
         }),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fixture_image() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/lund-mini/images/01.jpg")
+    }
+
+    #[test]
+    fn reads_fixture_photo_as_u8_and_f32() {
+        let rgb8 = read_rgb8(fixture_image()).unwrap();
+        let rgbf = read_rgb_f32(fixture_image()).unwrap();
+        assert_eq!(rgb8.dimensions(), (512, 384));
+        assert_eq!(image_size(fixture_image()).unwrap(), (512, 384));
+        for (x, y) in [(0, 0), (100, 200), (511, 383)] {
+            for c in 0..3 {
+                let a = f32::from(rgb8.get_pixel(x, y)[c]) / 255.0;
+                assert!((rgbf.get_pixel(x, y)[c] - a).abs() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn missing_file_names_the_file() {
+        let err = read_rgb8("/nonexistent/x.png").unwrap_err().to_string();
+        assert_eq!(err, "/nonexistent/x.png: no such file");
+    }
 }
