@@ -270,6 +270,9 @@ pub struct DbCounts {
     pub inlier_matches: u64,
 }
 
+/// Two image ids, smaller first.
+type ImagePair = (ImageId, ImageId);
+
 /// A COLMAP database opened read-only.
 pub struct ColmapDatabase {
     conn: Connection,
@@ -613,7 +616,7 @@ impl ColmapDatabase {
         cols: i64,
         pair: i64,
         data: Option<Vec<u8>>,
-    ) -> Result<((ImageId, ImageId), Vec<[u32; 2]>), DbError> {
+    ) -> Result<(ImagePair, Vec<[u32; 2]>), DbError> {
         let bad = |what: String| self.bad(table, "pair_id", pair, what);
         let pair_u = u64::try_from(pair).map_err(|_| bad("negative pair_id".into()))?;
         let ids = image_ids_from_pair_id(pair_u);

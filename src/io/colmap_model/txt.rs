@@ -33,7 +33,7 @@ pub fn format_g17(x: f64) -> String {
             s
         }
     }
-    if exponent < -4 || exponent >= PRECISION {
+    if !(-4..PRECISION).contains(&exponent) {
         let sign = if exponent < 0 { '-' } else { '+' };
         format!("{}e{sign}{:02}", trim(mantissa), exponent.abs())
     } else {
@@ -364,21 +364,25 @@ mod tests {
     #[test]
     fn g17_matches_printf() {
         // Values and strings as glibc printf("%.17g") prints them.
+        // Strings as glibc printf("%.17g") prints the values they parse to.
         let cases = [
-            (290.68073248449525, "290.68073248449525"),
-            (256.0, "256"),
-            (-8.7590331331182224e-05, "-8.7590331331182224e-05"),
-            (0.1, "0.10000000000000001"),
-            (1e17, "1e+17"),
-            (1e16, "10000000000000000"),
-            (0.0001, "0.0001"),
-            (0.00001, "1.0000000000000001e-05"),
-            (-0.0, "-0"),
-            (109.91666666666667, "109.91666666666667"),
-            (1.5e300, "1.5000000000000001e+300"),
+            "290.68073248449525",
+            "256",
+            "-8.7590331331182224e-05",
+            "0.10000000000000001",
+            "1e+17",
+            "10000000000000000",
+            "0.0001",
+            "1.0000000000000001e-05",
+            "-0",
+            "109.91666666666667",
+            "1.5000000000000001e+300",
         ];
-        for (x, s) in cases {
-            assert_eq!(format_g17(x), s, "{x:e}");
+        for s in cases {
+            let x: f64 = s.parse().unwrap();
+            assert_eq!(format_g17(x), s);
         }
+        assert_eq!(format_g17(0.1), "0.10000000000000001");
+        assert_eq!(format_g17(1e-5), "1.0000000000000001e-05");
     }
 }
