@@ -340,3 +340,31 @@ impl SparseModel {
         stats::compute(self)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rigid_inverse_gives_the_camera_centre() {
+        let cam_from_world = Rigid3 {
+            rotation: UnitQuaternion::from_euler_angles(0.3, -0.1, 0.7),
+            translation: Vector3::new(1.0, -2.0, 0.5),
+        };
+        let world_from_cam = cam_from_world.inverse();
+        let centre = -(cam_from_world.rotation.inverse() * cam_from_world.translation);
+        assert!((world_from_cam.translation - centre).norm() < 1e-15);
+        let p = Vector3::new(0.2, 3.0, -1.0);
+        let back = world_from_cam.transform_point(&cam_from_world.transform_point(&p));
+        assert!((back - p).norm() < 1e-14);
+        assert!(cam_from_world.transform_point(&centre).norm() < 1e-15);
+        let q = [0.5, -0.5, 0.5, 0.5];
+        assert_eq!(Rigid3::from_qvec_tvec(q, [0.0; 3]).qvec(), q);
+    }
+
+    #[test]
+    fn ordered_puts_file_order_first_then_ascending() {
+        let map: BTreeMap<u32, ()> = [1, 2, 3, 4].into_iter().map(|k| (k, ())).collect();
+        assert_eq!(ordered(&map, &[3, 9, 1, 3]), vec![3, 1, 2, 4]);
+    }
+}

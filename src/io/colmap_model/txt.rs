@@ -43,7 +43,9 @@ pub fn format_g17(x: f64) -> String {
 }
 
 /// COLMAP's `NormalizeQuaternion` as its text writer applies it, summing squares in the order
-/// Eigen's SSE2 reduction of a `Vector4d` does: (w² + y²) + (x² + z²).
+/// Eigen's SSE2 reduction of a `Vector4d` does: (w² + y²) + (x² + z²). On lund-mini this
+/// changes no quaternion (the mapper's are unit to the last bit), so the fixture does not tell
+/// this order from the naive one.
 fn normalize_qvec(q: [f64; 4]) -> [f64; 4] {
     let norm = ((q[0] * q[0] + q[2] * q[2]) + (q[1] * q[1] + q[3] * q[3])).sqrt();
     if norm == 0.0 {
