@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Rebuilds fixtures/lund-mini from the shared lund photos with COLMAP 3.8 (CPU, headless).
-# Not run by CI: the fixture is committed. Needs colmap 3.8 and python3 with Pillow.
+# Not run by CI: the fixture is committed. COLMAP 3.8's CPU matching is not deterministic here
+# (two runs, even with --SiftMatching.num_threads 1, gave 3606 and 3587 matches), so a rerun
+# gives a similar fixture, not the committed bytes; the tests read only the committed files. Needs colmap 3.8 and python3 with Pillow.
 # Usage: scripts/make-fixture-lund-mini.sh /work/shared/data/lund [OUT_DIR]
 set -euo pipefail
 LUND=${1:?usage: $0 LUND_DATA_DIR [OUT_DIR]}
@@ -33,6 +35,12 @@ MAPPER_ARGS=${MAPPER_ARGS:---Mapper.init_min_tri_angle 1 --Mapper.init_min_num_i
 mkdir -p "$OUT/sparse"
 colmap mapper --database_path "$OUT/database.db" --image_path "$OUT/images" \
   --output_path "$OUT/sparse" $MAPPER_ARGS
+# The mapper may write several models (sparse/0, sparse/1, ...); keep the largest as sparse/0.
+best=$(ls -S "$OUT"/sparse/*/images.bin | head -1 | xargs dirname)
+if [ "$best" != "$OUT/sparse/0" ]; then
+  rm -rf "$OUT/sparse/0.small" && mv "$OUT/sparse/0" "$OUT/sparse/0.small" && mv "$best" "$OUT/sparse/0"
+fi
+find "$OUT/sparse" -mindepth 1 -maxdepth 1 ! -name 0 -exec rm -rf {} +
 mkdir -p "$OUT/sparse_txt"
 colmap model_converter --input_path "$OUT/sparse/0" --output_path "$OUT/sparse_txt" --output_type TXT
 colmap model_analyzer --path "$OUT/sparse/0"
