@@ -402,3 +402,46 @@ fn synthetic_database_round_trips_every_field() {
     );
     assert_eq!(counts.two_view_geometries["MULTIPLE"], 1);
 }
+
+#[test]
+fn match_indices_are_checked_against_keypoint_counts() {
+    let db = ColmapDatabase::open(fixture_db()).unwrap();
+    db.check_match_indices().unwrap();
+    let counts = db.keypoint_counts().unwrap();
+    assert_eq!(counts.values().sum::<usize>(), 18729);
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad-index.db");
+    let mut w = DatabaseWriter::create(&path).unwrap();
+    let camera = Camera::new(
+        CameraId(1),
+        CameraModel::SimplePinhole,
+        10,
+        10,
+        vec![10.0, 5.0, 5.0],
+    )
+    .unwrap();
+    w.add_camera(&DbCamera {
+        camera,
+        prior_focal_length: false,
+    })
+    .unwrap();
+    for id in [1, 2] {
+        w.add_image(&DbImage::new(ImageId(id), format!("{id}.jpg"), CameraId(1)))
+            .unwrap();
+        w.add_keypoints(ImageId(id), &Keypoints::from_xy(&[[1.0, 1.0], [2.0, 2.0]]))
+            .unwrap();
+    }
+    w.add_matches(ImageId(1), ImageId(2), &[[0, 1], [1, 2]])
+        .unwrap();
+    w.finish().unwrap();
+    let err = ColmapDatabase::open(&path)
+        .unwrap()
+        .check_match_indices()
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("bad-index.db") && err.contains("match (1, 2) is out of range"),
+        "{err}"
+    );
+}

@@ -726,6 +726,60 @@ impl ColmapDatabase {
         Ok(all)
     }
 
+    /// Keypoints per image (the `rows` column), without decoding blobs.
+    pub fn keypoint_counts(&self) -> Result<BTreeMap<ImageId, usize>, DbError> {
+        let mut stmt = self
+            .conn
+            .prepare("SELECT image_id, rows FROM keypoints")
+            .map_err(|e| self.sql(e))?;
+        let rows = stmt
+            .query_map([], |row| Ok((row.get::<_, i64>(0)?, row.get::<_, i64>(1)?)))
+            .map_err(|e| self.sql(e))?;
+        let mut counts = BTreeMap::new();
+        for row in rows {
+            let (id, n) = row.map_err(|e| self.sql(e))?;
+            let image_id = ImageId(self.id_u32("keypoints", "image_id", id)?);
+            let n = usize::try_from(n)
+                .map_err(|_| self.bad("keypoints", "image_id", id, format!("rows is {n}")))?;
+            counts.insert(image_id, n);
+        }
+        Ok(counts)
+    }
+
+    /// Checks that every match and inlier match indexes existing keypoints of both images, so
+    /// callers may index keypoints with them without bounds checks failing.
+    pub fn check_match_indices(&self) -> Result<(), DbError> {
+        let counts = self.keypoint_counts()?;
+        let check = |table: &'static str, a: ImageId, b: ImageId, matches: &[[u32; 2]]| {
+            let n = |id: ImageId| counts.get(&id).copied().unwrap_or(0);
+            let (na, nb) = (n(a), n(b));
+            match matches.iter().find(|m| m[0] as usize >= na || m[1] as usize >= nb) {
+                None => Ok(()),
+                Some(m) => Err(self.bad(
+                    table,
+                    "pair_id",
+                    pair_id(a, b) as i64,
+                    format!(
+                        "match ({}, {}) is out of range: image {a} has {na} keypoints, image {b} has {nb}",
+                        m[0], m[1]
+                    ),
+                )),
+            }
+        };
+        for m in self.matches()? {
+            check("matches", m.image_id1, m.image_id2, &m.matches)?;
+        }
+        for g in self.two_view_geometries()? {
+            check(
+                "two_view_geometries",
+                g.image_id1,
+                g.image_id2,
+                &g.inlier_matches,
+            )?;
+        }
+        Ok(())
+    }
+
     fn count(&self, sql: &str) -> Result<u64, DbError> {
         let n: Option<i64> = self
             .conn
