@@ -28,18 +28,31 @@ PYEOF
 rm -rf "$OUT/database.db" "$OUT/sparse" "$OUT/sparse_txt"
 colmap feature_extractor --database_path "$OUT/database.db" --image_path "$OUT/images" \
   --ImageReader.single_camera 1 --SiftExtraction.use_gpu 0 --SiftExtraction.max_num_features 1024
-colmap exhaustive_matcher --database_path "$OUT/database.db" --SiftMatching.use_gpu 0
 # Default mapper options find no initial pair on this forward-moving sequence (nor does
-# init_min_tri_angle 4 / init_min_num_inliers 50); these relaxed ones register all 12 images.
+# init_min_tri_angle 4 / init_min_num_inliers 50); these relaxed ones registered all 12 images
+# in the committed run.
 MAPPER_ARGS=${MAPPER_ARGS:---Mapper.init_min_tri_angle 1 --Mapper.init_min_num_inliers 30 --Mapper.min_model_size 3 --Mapper.abs_pose_min_num_inliers 15 --Mapper.tri_min_angle 0.5 --Mapper.filter_min_tri_angle 0.5}
-mkdir -p "$OUT/sparse"
-colmap mapper --database_path "$OUT/database.db" --image_path "$OUT/images" \
-  --output_path "$OUT/sparse" $MAPPER_ARGS
-# The mapper may write several models (sparse/0, sparse/1, ...); keep the largest as sparse/0.
-best=$(ls -S "$OUT"/sparse/*/images.bin | head -1 | xargs dirname)
-if [ "$best" != "$OUT/sparse/0" ]; then
-  rm -rf "$OUT/sparse/0.small" && mv "$OUT/sparse/0" "$OUT/sparse/0.small" && mv "$best" "$OUT/sparse/0"
-fi
+# Matching varies run to run and some runs only give a 3-image model: match and map again
+# (up to ATTEMPTS times) until the largest model registers at least MIN_IMAGES images.
+ATTEMPTS=${ATTEMPTS:-6}
+MIN_IMAGES=${MIN_IMAGES:-10}
+for attempt in $(seq 1 "$ATTEMPTS"); do
+  sqlite3 "$OUT/database.db" "DELETE FROM matches; DELETE FROM two_view_geometries;"
+  colmap exhaustive_matcher --database_path "$OUT/database.db" --SiftMatching.use_gpu 0
+  rm -rf "$OUT/sparse" && mkdir -p "$OUT/sparse"
+  colmap mapper --database_path "$OUT/database.db" --image_path "$OUT/images" \
+    --output_path "$OUT/sparse" $MAPPER_ARGS || true
+  # The mapper may write several models (sparse/0, sparse/1, ...); keep the largest as sparse/0.
+  best=$(ls -S "$OUT"/sparse/*/images.bin 2>/dev/null | head -1 | xargs -r dirname || true)
+  [ -n "$best" ] || continue
+  if [ "$best" != "$OUT/sparse/0" ]; then
+    rm -rf "$OUT/sparse/0.small" && mv "$OUT/sparse/0" "$OUT/sparse/0.small" && mv "$best" "$OUT/sparse/0"
+  fi
+  registered=$(colmap model_analyzer --path "$OUT/sparse/0" 2>&1 | sed -n 's/.*Registered images: *//p')
+  echo "attempt $attempt: largest model registers ${registered:-0} images"
+  [ "${registered:-0}" -ge "$MIN_IMAGES" ] && break
+done
+[ "${registered:-0}" -ge "$MIN_IMAGES" ] || { echo "no model with $MIN_IMAGES images" >&2; exit 1; }
 find "$OUT/sparse" -mindepth 1 -maxdepth 1 ! -name 0 -exec rm -rf {} +
 mkdir -p "$OUT/sparse_txt"
 colmap model_converter --input_path "$OUT/sparse/0" --output_path "$OUT/sparse_txt" --output_type TXT

@@ -18,6 +18,7 @@ use crate::camera::Camera;
 use crate::ids::{CameraId, ImageId, Point3DId};
 
 pub use stats::ModelStats;
+pub use txt::format_g17;
 
 /// A rigid transform `x_b = R·x_a + t`; as `cam_from_world` it maps world points into the camera.
 #[derive(Clone, Copy, Debug, PartialEq)]
