@@ -445,3 +445,44 @@ fn match_indices_are_checked_against_keypoint_counts() {
         "{err}"
     );
 }
+
+#[test]
+fn malformed_blobs_are_errors_naming_table_and_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("blobs.db");
+    std::fs::copy(fixture_db(), &path).unwrap();
+    let conn = rusqlite::Connection::open(&path).unwrap();
+    conn.execute_batch(
+        "UPDATE keypoints SET cols = 3 WHERE image_id = 2;
+         UPDATE keypoints SET rows = 0, cols = -1, data = NULL WHERE image_id = 3;
+         UPDATE descriptors SET data = x'00' WHERE image_id = 4;
+         UPDATE matches SET rows = rows + 1 WHERE rows > 0;
+         UPDATE two_view_geometries SET config = 12;",
+    )
+    .unwrap();
+    drop(conn);
+    let db = ColmapDatabase::open(&path).unwrap();
+    let err = db.keypoints(ImageId(2)).unwrap_err().to_string();
+    assert!(
+        err.contains("blobs.db: table keypoints, image_id 2: cols is 3"),
+        "{err}"
+    );
+    assert!(db.keypoints(ImageId(3)).unwrap().unwrap().is_empty());
+    let err = db.descriptors(ImageId(4)).unwrap_err().to_string();
+    assert!(
+        err.contains("table descriptors, image_id 4: data has 1 bytes"),
+        "{err}"
+    );
+    let err = db.matches().unwrap_err().to_string();
+    assert!(
+        err.contains("table matches, pair_id") && err.contains("x2 u32"),
+        "{err}"
+    );
+    let err = db.two_view_geometries().unwrap_err().to_string();
+    assert!(err.contains("unknown config 12"), "{err}");
+    let err = db.counts().unwrap_err().to_string();
+    assert!(
+        err.contains("unknown config 12 (known: 0..=8) in 66 rows"),
+        "{err}"
+    );
+}

@@ -512,13 +512,16 @@ impl ColmapDatabase {
         data: Option<Vec<u8>>,
     ) -> Result<Keypoints, DbError> {
         let bad = |what: String| self.bad("keypoints", "image_id", id, what);
-        if ![2, 4, 6].contains(&cols) && rows > 0 {
-            return Err(bad(format!("cols is {cols}, expected 2, 4 or 6")));
-        }
+        let cols = match cols {
+            2 | 4 | 6 => cols as usize,
+            // An empty row may carry any cols; COLMAP writes the feature type's width.
+            _ if rows == 0 => 2,
+            _ => return Err(bad(format!("cols is {cols}, expected 2, 4 or 6"))),
+        };
         let data = data.unwrap_or_default();
         let expected = usize::try_from(rows)
             .ok()
-            .and_then(|r| r.checked_mul(cols as usize * 4));
+            .and_then(|r| r.checked_mul(cols * 4));
         if expected != Some(data.len()) {
             return Err(bad(format!(
                 "data has {} bytes, expected {rows}x{cols} f32",
@@ -529,10 +532,7 @@ impl ColmapDatabase {
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
-        Ok(Keypoints {
-            cols: cols.max(2) as usize,
-            data,
-        })
+        Ok(Keypoints { cols, data })
     }
 
     /// Keypoints of one image, `None` if the image has no keypoints row.
@@ -804,9 +804,16 @@ impl ColmapDatabase {
         for row in rows {
             let (config, n) = row.map_err(|e| self.sql(e))?;
             let name = TwoViewConfig::from_id(config)
-                .map(|c| c.name().to_string())
-                .unwrap_or_else(|| format!("UNKNOWN_{config}"));
-            *two_view_geometries.entry(name).or_insert(0) += n.max(0) as u64;
+                .map(|c| c.name())
+                .ok_or_else(|| {
+                    self.err(DbErrorKind::BadRow {
+                        table: "two_view_geometries",
+                        key: "config",
+                        id: config,
+                        what: format!("unknown config {config} (known: 0..=8) in {n} rows"),
+                    })
+                })?;
+            *two_view_geometries.entry(name.to_string()).or_insert(0) += n.max(0) as u64;
         }
         Ok(DbCounts {
             cameras: self.count("SELECT COUNT(*) FROM cameras")?,
