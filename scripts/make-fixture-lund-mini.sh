@@ -61,5 +61,9 @@ colmap model_analyzer --path "$OUT/sparse/0"
 # files next to it, so the committed copy uses the rollback journal (content unchanged).
 sqlite3 "$OUT/database.db" "PRAGMA journal_mode=DELETE;"
 rm -f "$OUT/sparse/0/project.ini"
-cp "$LUND/LICENSE-OpenSfM" "$OUT/LICENSE"
-chmod u+w "$OUT/LICENSE"
+{
+  printf 'The photos in images/ (and everything COLMAP derived from them here) are Mapillary photos\n'
+  printf 'from the OpenSfM repository (github.com/mapillary/OpenSfM, data/lund), downscaled to 512x384.\n'
+  printf 'OpenSfM distributes them under its license, reproduced below.\n\n'
+  cat "$LUND/LICENSE-OpenSfM"
+} > "$OUT/LICENSE"
