@@ -1,5 +1,53 @@
 #pragma once
+// Thin C++ layer over CGAL 5.5 for src/bridge/cgal.rs. Only geometry kernels live here (Delaunay,
+// exact predicates, PMP face predicates); every decision about what to do with the answers is Rust's.
+// Inputs arrive as flat slices (x, y, z per point; 4 or 3 indices per cell or face); outputs go into
+// Rust-allocated slices, so a million-point call crosses the boundary a handful of times.
 #include "rust/cxx.h"
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+
 namespace glomesh {
+
 rust::String cgal_version();
-}
+
+// A finished 3D Delaunay triangulation (EPICK, vertex info = input index). Opaque to Rust.
+class CgalDelaunay3 {
+ public:
+  struct Impl;
+  explicit CgalDelaunay3(std::unique_ptr<Impl> impl);
+  ~CgalDelaunay3();
+  int32_t dimension() const;
+  std::size_t num_vertices() const;
+  std::size_t num_finite_tets() const;
+  std::size_t num_hull_facets() const;  // infinite cells in dimension 3
+  std::size_t num_duplicates() const;
+  bool validated() const;
+  bool is_valid() const;
+  // 4 input indices per finite cell, in CGAL's (positive) vertex order; out.size() == 4 * num_finite_tets().
+  void copy_tets(rust::Slice<uint32_t> out) const;
+  // (duplicate index, kept index) pairs; out.size() == 2 * num_duplicates().
+  void copy_duplicates(rust::Slice<uint32_t> out) const;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+std::unique_ptr<CgalDelaunay3> cgal_delaunay_3(rust::Slice<const double> points_xyz, bool validate);
+
+// Exact predicates over a tetrahedralization given from outside.
+// orientation_out[t] = sign of CGAL::orientation of tet t (-1, 0, 1).
+// face_pairs: 4 values per interior face (tet a, local index in a of the vertex opposite the face,
+// tet b, same in b). pair_flags_out[k]: bit 0 = one tet's opposite vertex lies strictly inside the
+// other's circumsphere; bit 1 = both opposite vertices lie strictly on the same side of the face.
+void cgal_check_tets(rust::Slice<const double> points_xyz, rust::Slice<const uint32_t> tets,
+                     rust::Slice<const uint32_t> face_pairs, rust::Slice<int8_t> orientation_out,
+                     rust::Slice<uint8_t> pair_flags_out);
+
+// PMP predicates per face of a triangle soup; flags_out[f]: bit 0 degenerate, bit 1 needle, bit 2 cap.
+void cgal_face_predicates(rust::Slice<const double> vertices_xyz, rust::Slice<const uint32_t> faces,
+                          double needle_threshold, double cap_threshold_cos,
+                          rust::Slice<uint8_t> flags_out);
+
+}  // namespace glomesh

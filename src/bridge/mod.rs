@@ -2,7 +2,7 @@
 //! [`BridgeError`] for anything the C++ side threw.
 
 mod ceres;
-mod cgal;
+pub mod cgal;
 
 /// An error raised on the C++ side (a thrown exception or a failed precondition), carried as text.
 #[derive(Debug, thiserror::Error)]
