@@ -12,6 +12,8 @@
 #include <CGAL/Spatial_sort_traits_adapter_3.h>
 #include <CGAL/version.h>
 
+#include <algorithm>
+#include <iterator>
 #include <numeric>
 #include <stdexcept>
 #include <string>
@@ -88,6 +90,41 @@ void CgalDelaunay3::copy_duplicates(rust::Slice<uint32_t> out) const {
     *o++ = d.first;
     *o++ = d.second->info();
   }
+}
+
+std::size_t CgalDelaunay3::count_off_hull_faces(rust::Slice<const uint32_t> faces) const {
+  if (faces.size() % 4 != 0) throw std::invalid_argument("hull faces are not a multiple of 4");
+  const Dt& dt = impl_->dt;
+  if (dt.dimension() != 3) throw std::logic_error("hull test needs a 3D triangulation");
+  uint32_t max_index = 0;
+  for (auto v : dt.finite_vertex_handles()) max_index = std::max(max_index, v->info());
+  std::vector<Dt::Vertex_handle> vertex_of(static_cast<std::size_t>(max_index) + 1);
+  for (auto v : dt.finite_vertex_handles()) vertex_of[v->info()] = v;
+  auto vertex = [&](uint32_t i) {
+    if (i >= vertex_of.size() || vertex_of[i] == Dt::Vertex_handle())
+      throw std::out_of_range("hull face index " + std::to_string(i) + " is not a triangulation vertex");
+    return vertex_of[i];
+  };
+  // The hull's tangent cone at a is spanned by a's hull edges, all of them Delaunay edges, so a
+  // plane through a supports the hull iff no Delaunay neighbour of a lies strictly beyond it.
+  std::size_t off_hull = 0;
+  std::vector<Dt::Vertex_handle> neighbours;
+  const uint32_t* f = faces.data();
+  for (std::size_t k = 0; k < faces.size() / 4; ++k) {
+    const Dt::Vertex_handle a = vertex(f[4 * k]), b = vertex(f[4 * k + 1]), c = vertex(f[4 * k + 2]),
+                            q = vertex(f[4 * k + 3]);
+    const CGAL::Orientation inner = CGAL::orientation(a->point(), b->point(), c->point(), q->point());
+    if (inner == CGAL::COPLANAR) continue;
+    neighbours.clear();
+    dt.finite_adjacent_vertices(a, std::back_inserter(neighbours));
+    for (const auto& w : neighbours) {
+      if (CGAL::orientation(a->point(), b->point(), c->point(), w->point()) == -inner) {
+        ++off_hull;
+        break;
+      }
+    }
+  }
+  return off_hull;
 }
 
 std::unique_ptr<CgalDelaunay3> cgal_delaunay_3(rust::Slice<const double> points_xyz, bool validate) {

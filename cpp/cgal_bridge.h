@@ -29,6 +29,10 @@ class CgalDelaunay3 {
   void copy_tets(rust::Slice<uint32_t> out) const;
   // (duplicate index, kept index) pairs; out.size() == 2 * num_duplicates().
   void copy_duplicates(rust::Slice<uint32_t> out) const;
+  // faces: 4 kept input indices per face (a, b, c, q), q the inner vertex of the tet that owns the
+  // face. Counts faces whose plane has a triangulation neighbour of a strictly on the side opposite
+  // q, i.e. faces that are not on the convex hull; faces with q in their plane are not counted.
+  std::size_t count_off_hull_faces(rust::Slice<const uint32_t> faces) const;
 
  private:
   std::unique_ptr<Impl> impl_;

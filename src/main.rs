@@ -2,7 +2,11 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(name = "glomesh", version, about = "Photos to lean, clean, measured meshes")]
+#[command(
+    name = "glomesh",
+    version,
+    about = "Photos to lean, clean, measured meshes"
+)]
 struct Cli {}
 
 fn main() {

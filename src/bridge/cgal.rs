@@ -27,6 +27,7 @@ mod ffi {
         fn is_valid(self: &CgalDelaunay3) -> bool;
         fn copy_tets(self: &CgalDelaunay3, out: &mut [u32]) -> Result<()>;
         fn copy_duplicates(self: &CgalDelaunay3, out: &mut [u32]) -> Result<()>;
+        fn count_off_hull_faces(self: &CgalDelaunay3, faces: &[u32]) -> Result<usize>;
 
         fn cgal_check_tets(
             points_xyz: &[f64],
@@ -72,7 +73,10 @@ fn check_points(context: &'static str, what: &str, points: &[[f64; 3]]) -> Resul
     if u32::try_from(points.len()).is_err() {
         return Err(error(
             context,
-            format!("{} {what}s: more than u32::MAX cannot be indexed", points.len()),
+            format!(
+                "{} {what}s: more than u32::MAX cannot be indexed",
+                points.len()
+            ),
         ));
     }
     if let Some((i, p)) = points
@@ -165,13 +169,22 @@ pub fn delaunay_3_with(
     points: &[[f64; 3]],
     options: &Delaunay3Options,
 ) -> Result<Delaunay3, BridgeError> {
+    let dt = triangulate(points, options.validate)?;
+    extract(points.len(), &dt)
+}
+
+/// Runs CGAL and rejects results of dimension below 3; the triangulation stays on the C++ side.
+fn triangulate(
+    points: &[[f64; 3]],
+    validate: bool,
+) -> Result<cxx::UniquePtr<ffi::CgalDelaunay3>, BridgeError> {
     check_points(CONTEXT_DELAUNAY, "point", points)?;
-    let dt = ffi::cgal_delaunay_3(points.as_flattened(), options.validate)
+    let dt = ffi::cgal_delaunay_3(points.as_flattened(), validate)
         .map_err(from_cxx(CONTEXT_DELAUNAY))?;
-    let dt = dt
+    let d = dt
         .as_ref()
         .ok_or_else(|| error(CONTEXT_DELAUNAY, "C++ returned no triangulation"))?;
-    let dimension = dt.dimension();
+    let dimension = d.dimension();
     if dimension < 3 {
         let shape = match dimension {
             -1 => "no points",
@@ -185,10 +198,20 @@ pub fn delaunay_3_with(
                 "{} input points ({} distinct) span only dimension {dimension} ({shape}); a 3D \
                  triangulation needs 4 points not in one plane",
                 points.len(),
-                dt.num_vertices()
+                d.num_vertices()
             ),
         ));
     }
+    Ok(dt)
+}
+
+fn extract(
+    num_points: usize,
+    dt: &cxx::UniquePtr<ffi::CgalDelaunay3>,
+) -> Result<Delaunay3, BridgeError> {
+    let dt = dt
+        .as_ref()
+        .ok_or_else(|| error(CONTEXT_DELAUNAY, "C++ returned no triangulation"))?;
     let mut finite_tets = vec![[0u32; 4]; dt.num_finite_tets()];
     dt.copy_tets(finite_tets.as_flattened_mut())
         .map_err(from_cxx(CONTEXT_DELAUNAY))?;
@@ -200,13 +223,14 @@ pub fn delaunay_3_with(
         .map(|[index, kept]| DuplicatePoint { index, kept })
         .collect();
     duplicates.sort_unstable();
+    debug_assert_eq!(dt.num_vertices() + duplicates.len(), num_points);
     Ok(Delaunay3 {
         finite_tets,
         num_vertices: dt.num_vertices(),
         num_hull_facets: dt.num_hull_facets(),
         duplicates,
         is_valid: dt.validated().then(|| dt.is_valid()),
-        dimension,
+        dimension: dt.dimension(),
     })
 }
 
@@ -243,6 +267,10 @@ pub struct TetCheck {
     pub same_tets_as_cgal: bool,
     /// Distinct points that no tet uses (a Delaunay triangulation uses them all); `None` as above.
     pub unreferenced_vertices: Option<usize>,
+    /// Boundary faces that do not lie on the convex hull (some point lies strictly beyond their
+    /// plane, exact test against CGAL's triangulation): a hole or a missing region. Boundary faces
+    /// of flat tets are not tested. `None` as above.
+    pub off_hull_boundary_faces: Option<usize>,
 }
 
 impl TetCheck {
@@ -253,17 +281,20 @@ impl TetCheck {
 
     /// Sum of the local problems: non-positive tets, non-manifold, non-Delaunay and folded faces.
     pub fn num_local_problems(&self) -> usize {
-        self.non_positive_tets + self.non_manifold_faces + self.non_delaunay_faces + self.folded_faces
+        self.non_positive_tets
+            + self.non_manifold_faces
+            + self.non_delaunay_faces
+            + self.folded_faces
     }
 
-    /// No local problem, every distinct point used, and as many boundary faces as CGAL has hull
-    /// facets. Together these say the tets form a locally Delaunay, hence Delaunay, triangulation
-    /// of the convex hull, also for degenerate (co-spherical) inputs where tet sets may differ from
-    /// CGAL's; [`Self::same_tets_as_cgal`] is the stricter check for general position.
+    /// No local problem, every distinct point used, every boundary face on the convex hull.
+    /// Together these say the tets form a locally Delaunay, hence Delaunay, triangulation of the
+    /// hull, also for degenerate (co-spherical) inputs where a valid tet set may differ from
+    /// CGAL's; [`Self::same_tets_as_cgal`] is the stricter check for points in general position.
     pub fn is_delaunay(&self) -> bool {
         self.num_local_problems() == 0
             && self.unreferenced_vertices == Some(0)
-            && self.cgal_num_hull_facets == Some(self.boundary_faces)
+            && self.off_hull_boundary_faces == Some(0)
     }
 }
 
@@ -309,9 +340,15 @@ pub fn check_tetrahedralization(
 
     let (mut interior_faces, mut boundary_faces, mut non_manifold_faces) = (0, 0, 0);
     let mut face_pairs: Vec<[u32; 4]> = Vec::with_capacity(2 * tets.len());
+    // Boundary faces as (a, b, c, inner vertex), in input indices.
+    let mut boundary: Vec<[u32; 4]> = Vec::new();
     for group in uses.chunk_by(|a, b| a.key == b.key) {
         match group {
-            [_] => boundary_faces += 1,
+            [u] => {
+                boundary_faces += 1;
+                let inner = tets[u.tet as usize][u.opposite as usize];
+                boundary.push([u.key[0], u.key[1], u.key[2], inner]);
+            }
             [a, b] => {
                 interior_faces += 1;
                 face_pairs.push([a.tet, a.opposite, b.tet, b.opposite]);
@@ -335,45 +372,54 @@ pub fn check_tetrahedralization(
     let non_delaunay_faces = pair_flags.iter().filter(|&&f| f & 1 != 0).count();
     let folded_faces = pair_flags.iter().filter(|&&f| f & 2 != 0).count();
 
-    let reference = delaunay_3_with(points, &Delaunay3Options { validate: false }).ok();
-    let (cgal_num_tets, cgal_num_hull_facets, same_tets_as_cgal, unreferenced_vertices) =
-        match reference {
-            None => (None, None, false, None),
-            Some(dt) => {
-                // Map every point to the index of its vertex, so a tet naming a duplicate compares
-                // equal to CGAL's tet naming the kept copy.
-                let mut vertex_of: Vec<u32> = (0..points.len() as u32).collect();
-                for d in &dt.duplicates {
-                    vertex_of[d.index as usize] = d.kept;
-                }
-                let canonical = |tets: &[[u32; 4]]| {
-                    let mut out: Vec<[u32; 4]> = tets
-                        .iter()
-                        .map(|t| {
-                            let mut c = t.map(|v| vertex_of[v as usize]);
-                            c.sort_unstable();
-                            c
-                        })
-                        .collect();
-                    out.sort_unstable();
-                    out
-                };
-                let same = canonical(tets) == canonical(&dt.finite_tets);
-                let mut used = vec![false; points.len()];
-                for t in tets {
-                    for &v in t {
-                        used[vertex_of[v as usize] as usize] = true;
-                    }
-                }
-                let used_vertices = used.iter().filter(|&&u| u).count();
-                (
-                    Some(dt.finite_tets.len()),
-                    Some(dt.num_hull_facets),
-                    same,
-                    Some(dt.num_vertices.saturating_sub(used_vertices)),
-                )
-            }
+    let reference = triangulate(points, false).ok();
+    let mut cgal_num_tets = None;
+    let mut cgal_num_hull_facets = None;
+    let mut same_tets_as_cgal = false;
+    let mut unreferenced_vertices = None;
+    let mut off_hull_boundary_faces = None;
+    if let Some(handle) = &reference {
+        let dt = extract(points.len(), handle)?;
+        // Map every point to the index of its vertex, so a tet naming a duplicate compares equal
+        // to CGAL's tet naming the kept copy.
+        let mut vertex_of: Vec<u32> = (0..points.len() as u32).collect();
+        for d in &dt.duplicates {
+            vertex_of[d.index as usize] = d.kept;
+        }
+        let canonical = |tets: &[[u32; 4]]| {
+            let mut out: Vec<[u32; 4]> = tets
+                .iter()
+                .map(|t| {
+                    let mut c = t.map(|v| vertex_of[v as usize]);
+                    c.sort_unstable();
+                    c
+                })
+                .collect();
+            out.sort_unstable();
+            out
         };
+        same_tets_as_cgal = canonical(tets) == canonical(&dt.finite_tets);
+        let mut used = vec![false; points.len()];
+        for t in tets {
+            for &v in t {
+                used[vertex_of[v as usize] as usize] = true;
+            }
+        }
+        let used_vertices = used.iter().filter(|&&u| u).count();
+        unreferenced_vertices = Some(dt.num_vertices.saturating_sub(used_vertices));
+        let boundary_kept: Vec<[u32; 4]> = boundary
+            .iter()
+            .map(|f| f.map(|v| vertex_of[v as usize]))
+            .collect();
+        if let Some(d) = handle.as_ref() {
+            off_hull_boundary_faces = Some(
+                d.count_off_hull_faces(boundary_kept.as_flattened())
+                    .map_err(from_cxx(CONTEXT_CHECK))?,
+            );
+        }
+        cgal_num_tets = Some(dt.finite_tets.len());
+        cgal_num_hull_facets = Some(dt.num_hull_facets);
+    }
 
     Ok(TetCheck {
         num_tets: tets.len(),
@@ -387,6 +433,7 @@ pub fn check_tetrahedralization(
         cgal_num_hull_facets,
         same_tets_as_cgal,
         unreferenced_vertices,
+        off_hull_boundary_faces,
     })
 }
 
@@ -439,7 +486,10 @@ pub fn face_predicates(
     }
     // Surface_mesh indexes with u32 and the soup has 3 vertices per face.
     if faces.len() > (u32::MAX / 3) as usize {
-        return Err(error(CONTEXT_FACES, format!("{} faces: too many for a soup", faces.len())));
+        return Err(error(
+            CONTEXT_FACES,
+            format!("{} faces: too many for a soup", faces.len()),
+        ));
     }
     let mut flags = vec![0u8; faces.len()];
     ffi::cgal_face_predicates(
