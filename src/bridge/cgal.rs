@@ -116,7 +116,8 @@ fn check_indices<const N: usize>(
 pub struct Delaunay3Options {
     /// Run CGAL's `Delaunay_triangulation_3::is_valid()` on the result (combinatorial validity and
     /// the local empty-sphere test of every cell, exact predicates). Default true: correctness
-    /// first; it adds a fraction of the triangulation time, so hot loops may turn it off.
+    /// first. It costs about twice the triangulation itself (benches/cgal_delaunay.rs: 100k random
+    /// points 0.51 s CPU to triangulate, +0.98 s to validate), so hot loops turn it off.
     pub validate: bool,
 }
 
