@@ -375,7 +375,8 @@ fn check_reports_corrupted_tetrahedralizations() {
         0,
         "{c:?}"
     );
-    assert!(c.non_delaunay_faces >= 1, "{c:?}");
+    // The three new faces around edge de share one 5-point in-sphere sign: all fail together.
+    assert!(c.non_delaunay_faces >= 3, "{c:?}");
     assert_eq!(c.num_tets, dt.finite_tets.len() + 1);
     assert!(!c.same_count_as_cgal() && !c.same_tets_as_cgal && !c.is_delaunay());
     assert_eq!(c.unreferenced_vertices, Some(0));
@@ -576,4 +577,26 @@ fn face_predicates_reject_bad_input() {
     )
     .is_err());
     assert_eq!(face_predicates(&v, &[], 10.0, -0.9).expect("empty"), vec![]);
+}
+
+#[test]
+fn check_of_coplanar_points_reports_flat_tets_without_a_reference() {
+    let points = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+    ];
+    let c = check_tetrahedralization(&points, &[[0, 1, 2, 3]]).expect("check");
+    assert_eq!(c.non_positive_tets, 1);
+    assert_eq!(c.boundary_faces, 4);
+    assert_eq!(
+        (
+            c.cgal_num_tets,
+            c.unreferenced_vertices,
+            c.off_hull_boundary_faces
+        ),
+        (None, None, None)
+    );
+    assert!(!c.is_delaunay() && !c.same_tets_as_cgal);
 }
