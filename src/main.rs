@@ -2,11 +2,7 @@
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(
-    name = "glomesh",
-    version,
-    about = "Photos to lean, clean, measured meshes"
-)]
+#[command(name = "glomesh", version, about = "Photos to lean, clean, measured meshes")]
 struct Cli {}
 
 fn main() {
