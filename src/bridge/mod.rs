@@ -3,7 +3,7 @@
 
 pub mod bundle_adjustment;
 mod ceres;
-mod cgal;
+pub mod cgal;
 pub mod global_positioning;
 pub mod solver;
 
