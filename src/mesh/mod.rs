@@ -1,1 +1,54 @@
-//! Meshes: marching tetrahedra, smoothers, quality, export.
+//! Meshes: pivots, marching tetrahedra, smoothers, quality reports, reading and export.
+//!
+//! One job per file:
+//! - [`trimesh`]: the triangle-mesh type and its adjacency (edges, boundary and non-manifold
+//!   edges, connected components).
+//! - [`pivots`]: the 9 pivots of a Gaussian (SPEC §5) and their vector–Jacobian product.
+//! - [`marching_tets`]: differentiable marching tetrahedra over pivots with an SDF.
+//! - [`grid`]: a jittered Freudenthal/Kuhn tetrahedralization of a grid, for tests and benchmarks
+//!   until the CGAL Delaunay is plugged in.
+//! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.
+//! - [`quality`]: the quality report of SPEC §6.
+//! - [`read`] / [`export`]: OBJ, PLY, OFF, glTF in; OBJ and glb out.
+
+pub mod export;
+pub mod grid;
+pub mod marching_tets;
+pub mod pivots;
+pub mod quality;
+pub mod read;
+pub mod smoothers;
+pub mod trimesh;
+
+use std::path::PathBuf;
+
+pub use export::{write_glb, write_obj};
+pub use marching_tets::{marching_tets, marching_tets_vjp, MarchingTetsOptions, MarchingTetsOutput};
+pub use pivots::{gaussian_pivots, gaussian_pivots_vjp, PivotGrads};
+pub use quality::{quality_report, tet_mean_ratio, tet_quality, QualityOptions, QualityReport};
+pub use read::read_mesh;
+pub use trimesh::TriMesh;
+
+/// Errors of the mesh module: reading, validating and writing meshes.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    /// The file could not be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not a valid mesh of its format (header, truncation, syntax).
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    /// The file parsed but its content is not a usable triangle mesh.
+    #[error("{path}: invalid mesh: {message}")]
+    Invalid { path: PathBuf, message: String },
+    /// The file extension names no format this module reads or writes.
+    #[error("{path}: unsupported mesh format (expected .obj, .ply, .off, .gltf or .glb)")]
+    UnsupportedFormat { path: PathBuf },
+    /// Inputs to a geometric routine disagree (lengths, indices).
+    #[error("invalid input: {0}")]
+    Input(String),
+}

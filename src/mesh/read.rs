@@ -1,0 +1,534 @@
+//! Reading triangle meshes: OBJ (tobj), PLY (ASCII, binary little/big endian), OFF, glTF/glb
+//! (gltf crate). Polygons are fan-triangulated. Every reader ends with the same validation
+//! (finite positions, indices in range, a non-empty mesh), so errors name the file.
+
+use std::path::{Path, PathBuf};
+
+use super::trimesh::TriMesh;
+use super::MeshError;
+
+/// Reads a triangle mesh, choosing the format by extension (.obj, .ply, .off, .gltf, .glb;
+/// case-insensitive).
+pub fn read_mesh(path: impl AsRef<Path>) -> Result<TriMesh, MeshError> {
+    let path = path.as_ref();
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let mesh = match ext.as_deref() {
+        Some("obj") => read_obj(path)?,
+        Some("ply") => read_ply(path)?,
+        Some("off") => read_off(path)?,
+        Some("gltf") | Some("glb") => read_gltf(path)?,
+        _ => return Err(MeshError::UnsupportedFormat { path: path.to_path_buf() }),
+    };
+    check(path, mesh)
+}
+
+fn check(path: &Path, mesh: TriMesh) -> Result<TriMesh, MeshError> {
+    if mesh.positions.is_empty() || mesh.faces.is_empty() {
+        return Err(invalid(
+            path,
+            format!("empty mesh ({} vertices, {} faces)", mesh.positions.len(), mesh.faces.len()),
+        ));
+    }
+    mesh.validate().map_err(|m| invalid(path, m))?;
+    Ok(mesh)
+}
+
+fn invalid(path: &Path, message: String) -> MeshError {
+    MeshError::Invalid { path: path.to_path_buf(), message }
+}
+
+fn parse_err(path: &Path, message: impl Into<String>) -> MeshError {
+    MeshError::Parse { path: path.to_path_buf(), message: message.into() }
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> MeshError + '_ {
+    move |source| MeshError::Io { path: path.to_path_buf(), source }
+}
+
+/// Fan-triangulates a polygon, checking indices against `n` vertices.
+fn push_polygon(
+    faces: &mut Vec<[u32; 3]>,
+    poly: &[i64],
+    n: usize,
+    path: &Path,
+    what: &str,
+) -> Result<(), MeshError> {
+    if poly.len() < 3 {
+        return Err(parse_err(path, format!("{what}: a face needs at least 3 vertices, got {}", poly.len())));
+    }
+    if let Some(&bad) = poly.iter().find(|&&i| i < 0 || i as usize >= n) {
+        return Err(invalid(path, format!("{what}: vertex index {bad} out of range (mesh has {n} vertices)")));
+    }
+    for k in 1..poly.len() - 1 {
+        faces.push([poly[0] as u32, poly[k] as u32, poly[k + 1] as u32]);
+    }
+    Ok(())
+}
+
+fn read_obj(path: &Path) -> Result<TriMesh, MeshError> {
+    if !path.is_file() {
+        return Err(MeshError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        });
+    }
+    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
+    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| parse_err(path, format!("OBJ: {e}")))?;
+    let mut mesh = TriMesh::default();
+    let (mut all_normals, mut all_colors) = (true, true);
+    let (mut normals, mut colors) = (Vec::new(), Vec::new());
+    for m in &models {
+        let m = &m.mesh;
+        let base = mesh.positions.len();
+        let nv = m.positions.len() / 3;
+        mesh.positions.extend(m.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        all_normals &= m.normals.len() == m.positions.len();
+        all_colors &= m.vertex_color.len() == m.positions.len();
+        normals.extend(m.normals.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        colors.extend(m.vertex_color.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        for t in m.indices.chunks(3) {
+            let poly: Vec<i64> = t.iter().map(|&i| i as i64).collect();
+            push_polygon(&mut mesh.faces, &poly, nv, path, "OBJ")?;
+            let last = mesh.faces.len() - 1;
+            mesh.faces[last] = mesh.faces[last].map(|i| i + base as u32);
+        }
+    }
+    if all_normals && !models.is_empty() {
+        mesh.normals = Some(normals);
+    }
+    if all_colors && !models.is_empty() {
+        mesh.colors = Some(colors);
+    }
+    Ok(mesh)
+}
+
+/// A whitespace tokenizer over text that counts lines, for error messages.
+struct Tokens<'a> {
+    lines: std::iter::Enumerate<std::str::Lines<'a>>,
+    current: std::str::SplitWhitespace<'a>,
+    line: usize,
+    comment: char,
+}
+
+impl<'a> Tokens<'a> {
+    fn new(text: &'a str, comment: char) -> Self {
+        Self { lines: text.lines().enumerate(), current: "".split_whitespace(), line: 0, comment }
+    }
+    fn next_token(&mut self) -> Option<&'a str> {
+        loop {
+            if let Some(t) = self.current.next() {
+                return Some(t);
+            }
+            let (i, l) = self.lines.next()?;
+            self.line = i + 1;
+            let l = l.split(self.comment).next().unwrap_or("");
+            self.current = l.split_whitespace();
+        }
+    }
+    /// The rest of the current line's tokens, then moves on.
+    fn rest_of_line(&mut self) -> Vec<&'a str> {
+        self.current.by_ref().collect()
+    }
+    /// Tokens of the next line that has any.
+    fn next_line(&mut self) -> Option<Vec<&'a str>> {
+        let first = self.next_token()?;
+        let mut v = vec![first];
+        v.extend(self.rest_of_line());
+        Some(v)
+    }
+}
+
+fn read_off(path: &Path) -> Result<TriMesh, MeshError> {
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let mut tok = Tokens::new(&text, '#');
+    let header = tok.next_token().ok_or_else(|| parse_err(path, "OFF: empty file"))?;
+    if !matches!(header, "OFF" | "COFF" | "NOFF" | "CNOFF") {
+        return Err(parse_err(path, format!("OFF: header is {header:?}, expected OFF")));
+    }
+    let num = |what: &str, tok: &mut Tokens| -> Result<i64, MeshError> {
+        let t = tok.next_token().ok_or_else(|| parse_err(path, format!("OFF: truncated, expected {what}")))?;
+        t.parse::<i64>()
+            .map_err(|_| parse_err(path, format!("OFF line {}: {what} is {t:?}, not an integer", tok.line)))
+    };
+    let nv = num("vertex count", &mut tok)?;
+    let nf = num("face count", &mut tok)?;
+    let _ne = num("edge count", &mut tok)?;
+    if nv < 0 || nf < 0 {
+        return Err(parse_err(path, format!("OFF: negative counts {nv} {nf}")));
+    }
+    let (nv, nf) = (nv as usize, nf as usize);
+    let mut mesh = TriMesh::default();
+    mesh.positions.reserve(nv.min(1 << 26));
+    for i in 0..nv {
+        let line = tok
+            .next_line()
+            .ok_or_else(|| parse_err(path, format!("OFF: truncated at vertex {i} of {nv}")))?;
+        if line.len() < 3 {
+            return Err(parse_err(path, format!("OFF line {}: vertex {i} has {} coordinates", tok.line, line.len())));
+        }
+        let mut p = [0.0; 3];
+        for (c, t) in p.iter_mut().zip(&line) {
+            *c = t
+                .parse::<f64>()
+                .map_err(|_| parse_err(path, format!("OFF line {}: coordinate {t:?} is not a number", tok.line)))?;
+        }
+        mesh.positions.push(p);
+    }
+    for f in 0..nf {
+        let line =
+            tok.next_line().ok_or_else(|| parse_err(path, format!("OFF: truncated at face {f} of {nf}")))?;
+        // A face line is "k i_1 … i_k" and may end with a colour, which is ignored.
+        let k = line[0].parse::<usize>().ok().filter(|&k| line.len() > k);
+        let Some(k) = k else {
+            return Err(parse_err(path, format!("OFF line {}: face {f} is not \"k i_1 … i_k\"", tok.line)));
+        };
+        let ints: Result<Vec<i64>, _> = line[1..=k].iter().map(|t| t.parse::<i64>()).collect();
+        let ints = ints
+            .map_err(|_| parse_err(path, format!("OFF line {}: face {f} has a non-integer index", tok.line)))?;
+        push_polygon(&mut mesh.faces, &ints, nv, path, &format!("OFF line {}", tok.line))?;
+    }
+    Ok(mesh)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(name: &str) -> Option<Self> {
+        Some(match name {
+            "char" | "int8" => Self::I8,
+            "uchar" | "uint8" => Self::U8,
+            "short" | "int16" => Self::I16,
+            "ushort" | "uint16" => Self::U16,
+            "int" | "int32" => Self::I32,
+            "uint" | "uint32" => Self::U32,
+            "float" | "float32" => Self::F32,
+            "double" | "float64" => Self::F64,
+            _ => return None,
+        })
+    }
+    fn size(self) -> usize {
+        match self {
+            Self::I8 | Self::U8 => 1,
+            Self::I16 | Self::U16 => 2,
+            Self::I32 | Self::U32 | Self::F32 => 4,
+            Self::F64 => 8,
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+enum PlyProperty {
+    Scalar { name: String, ty: Scalar },
+    List { name: String, count: Scalar, item: Scalar },
+}
+
+#[derive(Debug, Clone)]
+struct PlyElement {
+    name: String,
+    count: usize,
+    properties: Vec<PlyProperty>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum PlyFormat {
+    Ascii,
+    BinaryLe,
+    BinaryBe,
+}
+
+/// Reads PLY values one at a time from the body, ASCII or binary.
+struct PlyBody<'a> {
+    format: PlyFormat,
+    bytes: &'a [u8],
+    pos: usize,
+    ascii: Option<Tokens<'a>>,
+}
+
+impl PlyBody<'_> {
+    fn value(&mut self, ty: Scalar) -> Option<f64> {
+        if let Some(tok) = &mut self.ascii {
+            return tok.next_token()?.parse::<f64>().ok();
+        }
+        let n = ty.size();
+        let raw = self.bytes.get(self.pos..self.pos + n)?;
+        self.pos += n;
+        let mut b = [0u8; 8];
+        b[..n].copy_from_slice(raw);
+        if self.format == PlyFormat::BinaryBe {
+            b[..n].reverse();
+        }
+        Some(match ty {
+            Scalar::I8 => b[0] as i8 as f64,
+            Scalar::U8 => b[0] as f64,
+            Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::I32 => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+            Scalar::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+            Scalar::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+            Scalar::F64 => f64::from_le_bytes(b),
+        })
+    }
+}
+
+fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
+    let data = std::fs::read(path).map_err(io_err(path))?;
+    const END: &[u8] = b"end_header";
+    let end = data
+        .windows(END.len())
+        .position(|w| w == END)
+        .ok_or_else(|| parse_err(path, "PLY: no end_header"))?;
+    let header = std::str::from_utf8(&data[..end]).map_err(|_| parse_err(path, "PLY: header is not text"))?;
+    // The body starts after the newline that ends "end_header" (\n or \r\n).
+    let mut body_start = end + END.len();
+    if data.get(body_start) == Some(&b'\r') {
+        body_start += 1;
+    }
+    if data.get(body_start) == Some(&b'\n') {
+        body_start += 1;
+    }
+    let mut lines = header.lines();
+    if lines.next().map(str::trim) != Some("ply") {
+        return Err(parse_err(path, "PLY: first line is not \"ply\""));
+    }
+    let mut format = None;
+    let mut elements: Vec<PlyElement> = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        let bad = || parse_err(path, format!("PLY header line {}: {line:?}", i + 2));
+        match t.first().copied() {
+            Some("format") => {
+                format = Some(match t.get(1).copied() {
+                    Some("ascii") => PlyFormat::Ascii,
+                    Some("binary_little_endian") => PlyFormat::BinaryLe,
+                    Some("binary_big_endian") => PlyFormat::BinaryBe,
+                    _ => return Err(bad()),
+                })
+            }
+            Some("element") => {
+                let (Some(name), Some(count)) = (t.get(1), t.get(2).and_then(|c| c.parse::<usize>().ok())) else {
+                    return Err(bad());
+                };
+                elements.push(PlyElement { name: name.to_string(), count, properties: Vec::new() });
+            }
+            Some("property") => {
+                let el = elements.last_mut().ok_or_else(bad)?;
+                let prop = if t.get(1) == Some(&"list") {
+                    match (t.get(2).and_then(|s| Scalar::parse(s)), t.get(3).and_then(|s| Scalar::parse(s)), t.get(4)) {
+                        (Some(count), Some(item), Some(name)) => {
+                            PlyProperty::List { name: name.to_string(), count, item }
+                        }
+                        _ => return Err(bad()),
+                    }
+                } else {
+                    match (t.get(1).and_then(|s| Scalar::parse(s)), t.get(2)) {
+                        (Some(ty), Some(name)) => PlyProperty::Scalar { name: name.to_string(), ty },
+                        _ => return Err(bad()),
+                    }
+                };
+                el.properties.push(prop);
+            }
+            Some("comment") | Some("obj_info") | None => {}
+            Some(_) => return Err(bad()),
+        }
+    }
+    let format = format.ok_or_else(|| parse_err(path, "PLY: no format line"))?;
+    let body = &data[body_start..];
+    let ascii_text;
+    let mut reader = PlyBody { format, bytes: body, pos: 0, ascii: None };
+    if format == PlyFormat::Ascii {
+        ascii_text = std::str::from_utf8(body).map_err(|_| parse_err(path, "PLY: ASCII body is not text"))?;
+        reader.ascii = Some(Tokens::new(ascii_text, '\u{0}'));
+    }
+    let mut mesh = TriMesh::default();
+    let (mut normals, mut colors) = (Vec::new(), Vec::new());
+    let (mut has_normals, mut has_colors) = (false, false);
+    let mut nv = 0;
+    for el in &elements {
+        let names: Vec<&str> = el
+            .properties
+            .iter()
+            .map(|p| match p {
+                PlyProperty::Scalar { name, .. } | PlyProperty::List { name, .. } => name.as_str(),
+            })
+            .collect();
+        let find = |n: &str| names.iter().position(|&x| x == n);
+        let is_vertex = el.name == "vertex";
+        let is_face = el.name == "face";
+        let (ix, iy, iz) = (find("x"), find("y"), find("z"));
+        if is_vertex {
+            if ix.is_none() || iy.is_none() || iz.is_none() {
+                return Err(parse_err(path, "PLY: vertex element lacks x, y or z"));
+            }
+            nv = el.count;
+            mesh.positions.reserve(el.count.min(1 << 26));
+        }
+        let inormal = [find("nx"), find("ny"), find("nz")];
+        let icolor = [find("red"), find("green"), find("blue")];
+        has_normals |= is_vertex && inormal.iter().all(Option::is_some);
+        has_colors |= is_vertex && icolor.iter().all(Option::is_some);
+        let face_list = names.iter().position(|&x| x == "vertex_indices" || x == "vertex_index");
+        if is_face && face_list.is_none() {
+            return Err(parse_err(path, "PLY: face element lacks vertex_indices"));
+        }
+        let mut scalars = vec![0.0f64; el.properties.len()];
+        let mut list: Vec<i64> = Vec::new();
+        for r in 0..el.count {
+            let truncated = || parse_err(path, format!("PLY: truncated or malformed in {} {r} of {}", el.name, el.count));
+            for (k, p) in el.properties.iter().enumerate() {
+                match p {
+                    PlyProperty::Scalar { ty, .. } => scalars[k] = reader.value(*ty).ok_or_else(truncated)?,
+                    PlyProperty::List { count, item, .. } => {
+                        let c = reader.value(*count).ok_or_else(truncated)?;
+                        if !(0.0..=1e6).contains(&c) || c.fract() != 0.0 {
+                            return Err(parse_err(path, format!("PLY: {} {r} has list length {c}", el.name)));
+                        }
+                        let keep = Some(k) == face_list && is_face;
+                        if keep {
+                            list.clear();
+                        }
+                        for _ in 0..c as usize {
+                            let v = reader.value(*item).ok_or_else(truncated)?;
+                            if keep {
+                                list.push(v as i64);
+                            }
+                        }
+                    }
+                }
+            }
+            if is_vertex {
+                mesh.positions.push([ix, iy, iz].map(|i| i.map_or(0.0, |i| scalars[i])));
+                if has_normals {
+                    normals.push(inormal.map(|i| i.map_or(0.0, |i| scalars[i])));
+                }
+                if has_colors {
+                    let uchar = matches!(el.properties[icolor[0].unwrap_or(0)], PlyProperty::Scalar { ty: Scalar::U8, .. });
+                    let s = if uchar { 1.0 / 255.0 } else { 1.0 };
+                    colors.push(icolor.map(|i| i.map_or(0.0, |i| scalars[i] * s)));
+                }
+            }
+            if is_face {
+                push_polygon(&mut mesh.faces, &list, nv, path, &format!("PLY face {r}"))?;
+            }
+        }
+    }
+    if has_normals {
+        mesh.normals = Some(normals);
+    }
+    if has_colors {
+        mesh.colors = Some(colors);
+    }
+    Ok(mesh)
+}
+
+fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
+    let (doc, buffers, _images) = gltf::import(path).map_err(|e| match e {
+        gltf::Error::Io(source) => MeshError::Io { path: PathBuf::from(path), source },
+        e => parse_err(path, format!("glTF: {e}")),
+    })?;
+    let mut mesh = TriMesh::default();
+    let (mut normals, mut colors) = (Vec::new(), Vec::new());
+    let (mut all_normals, mut all_colors) = (true, true);
+    let mut add = |m: gltf::Mesh, world: [[f64; 4]; 4]| -> Result<(), MeshError> {
+        for prim in m.primitives() {
+            if prim.mode() != gltf::mesh::Mode::Triangles {
+                continue;
+            }
+            let r = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+            let pos: Vec<[f32; 3]> = r
+                .read_positions()
+                .ok_or_else(|| parse_err(path, "glTF: primitive without POSITION"))?
+                .collect();
+            let base = mesh.positions.len();
+            let n = pos.len();
+            mesh.positions.extend(pos.iter().map(|p| transform_point(&world, *p)));
+            match r.read_normals() {
+                Some(it) => normals.extend(it.map(|v| transform_dir(&world, v))),
+                None => all_normals = false,
+            }
+            match r.read_colors(0) {
+                Some(it) => colors.extend(it.into_rgb_f32().map(|c| c.map(f64::from))),
+                None => all_colors = false,
+            }
+            let idx: Vec<u32> = match r.read_indices() {
+                Some(i) => i.into_u32().collect(),
+                None => (0..n as u32).collect(),
+            };
+            if idx.len() % 3 != 0 {
+                return Err(parse_err(path, format!("glTF: {} indices is not a multiple of 3", idx.len())));
+            }
+            for t in idx.chunks_exact(3) {
+                let poly = [t[0] as i64, t[1] as i64, t[2] as i64];
+                push_polygon(&mut mesh.faces, &poly, n, path, "glTF")?;
+                let last = mesh.faces.len() - 1;
+                mesh.faces[last] = mesh.faces[last].map(|i| i + base as u32);
+            }
+        }
+        Ok(())
+    };
+    let scene = doc.default_scene().or_else(|| doc.scenes().next());
+    match scene {
+        Some(scene) => {
+            let mut stack: Vec<(gltf::Node, [[f64; 4]; 4])> = scene.nodes().map(|n| (n, IDENTITY)).collect();
+            while let Some((node, parent)) = stack.pop() {
+                let local = node.transform().matrix().map(|c| c.map(f64::from));
+                let world = mat_mul(&parent, &local);
+                if let Some(m) = node.mesh() {
+                    add(m, world)?;
+                }
+                stack.extend(node.children().map(|c| (c, world)));
+            }
+        }
+        None => {
+            for m in doc.meshes() {
+                add(m, IDENTITY)?;
+            }
+        }
+    }
+    if all_normals && normals.len() == mesh.positions.len() {
+        mesh.normals = Some(normals);
+    }
+    if all_colors && colors.len() == mesh.positions.len() {
+        mesh.colors = Some(colors);
+    }
+    Ok(mesh)
+}
+
+/// Column-major 4×4 (glTF's layout: m[column][row]).
+const IDENTITY: [[f64; 4]; 4] = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+
+fn mat_mul(a: &[[f64; 4]; 4], b: &[[f64; 4]; 4]) -> [[f64; 4]; 4] {
+    let mut out = [[0.0; 4]; 4];
+    for (c, col) in out.iter_mut().enumerate() {
+        for (r, v) in col.iter_mut().enumerate() {
+            *v = (0..4).map(|k| a[k][r] * b[c][k]).sum();
+        }
+    }
+    out
+}
+
+fn transform_point(m: &[[f64; 4]; 4], p: [f32; 3]) -> [f64; 3] {
+    let p = p.map(f64::from);
+    [0, 1, 2].map(|r| m[0][r] * p[0] + m[1][r] * p[1] + m[2][r] * p[2] + m[3][r])
+}
+
+/// Normals move with the linear part (exact for rotations and uniform scales, then renormalized).
+fn transform_dir(m: &[[f64; 4]; 4], v: [f32; 3]) -> [f64; 3] {
+    let v = v.map(f64::from);
+    let d = [0, 1, 2].map(|r| m[0][r] * v[0] + m[1][r] * v[1] + m[2][r] * v[2]);
+    let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if l > 0.0 {
+        d.map(|c| c / l)
+    } else {
+        d
+    }
+}

@@ -1,0 +1,218 @@
+//! The triangle-mesh type shared by readers, writers, marching tetrahedra and quality reports,
+//! and its combinatorial adjacency.
+
+use std::collections::HashMap;
+
+/// An indexed triangle mesh in f64 (SPEC §0: f64 on the CPU).
+///
+/// Invariants that [`TriMesh::validate`] checks (readers guarantee them; meshes built by hand
+/// should be validated before they reach code that indexes): all positions finite, all face
+/// indices `< positions.len()`, `normals`/`colors` (when present) one per vertex.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions.
+    pub positions: Vec<[f64; 3]>,
+    /// Triangles as vertex indices; counter-clockwise seen from outside (normals point out).
+    pub faces: Vec<[u32; 3]>,
+    /// Optional per-vertex normals (unit length when produced here).
+    pub normals: Option<Vec<[f64; 3]>>,
+    /// Optional per-vertex linear RGB colours in [0, 1].
+    pub colors: Option<Vec<[f64; 3]>>,
+}
+
+/// The faces around one undirected edge.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EdgeFaces {
+    /// The edge, smaller vertex index first.
+    pub edge: [u32; 2],
+    /// Indices of the faces that contain this edge (1: boundary, 2: manifold, ≥ 3: non-manifold).
+    pub faces: Vec<u32>,
+}
+
+impl TriMesh {
+    /// A mesh from positions and faces, without normals or colours.
+    pub fn new(positions: Vec<[f64; 3]>, faces: Vec<[u32; 3]>) -> Self {
+        Self { positions, faces, normals: None, colors: None }
+    }
+
+    /// Checks the invariants of the type; the message names the first offending element.
+    pub fn validate(&self) -> Result<(), String> {
+        if let Some(i) = self.positions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(format!("vertex {i} has a non-finite coordinate {:?}", self.positions[i]));
+        }
+        let n = self.positions.len();
+        if let Some(f) = self.faces.iter().position(|f| f.iter().any(|&v| v as usize >= n)) {
+            return Err(format!(
+                "face {f} has vertex index out of range {:?} (mesh has {n} vertices)",
+                self.faces[f]
+            ));
+        }
+        for (name, attr) in [("normals", &self.normals), ("colors", &self.colors)] {
+            if let Some(a) = attr {
+                if a.len() != n {
+                    return Err(format!("{} {name} for {n} vertices", a.len()));
+                }
+                if let Some(i) = a.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+                    return Err(format!("{name} of vertex {i} is not finite"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Unnormalized normal of face `f`: (v1 − v0) × (v2 − v0), length = twice the area.
+    pub fn face_normal_raw(&self, f: usize) -> [f64; 3] {
+        let [a, b, c] = self.faces[f].map(|v| self.positions[v as usize]);
+        cross(sub(b, a), sub(c, a))
+    }
+
+    /// Area-weighted vertex normals, unit length (zero for vertices without a non-degenerate face).
+    pub fn vertex_normals(&self) -> Vec<[f64; 3]> {
+        let mut normals = vec![[0.0; 3]; self.positions.len()];
+        for (f, face) in self.faces.iter().enumerate() {
+            let n = self.face_normal_raw(f);
+            for &v in face {
+                normals[v as usize] = add(normals[v as usize], n);
+            }
+        }
+        for n in &mut normals {
+            let l = norm(*n);
+            if l > 0.0 {
+                *n = scale(*n, 1.0 / l);
+            }
+        }
+        normals
+    }
+
+    /// Signed enclosed volume (divergence theorem); positive for a closed mesh with outward normals.
+    pub fn signed_volume(&self) -> f64 {
+        self.faces
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|v| self.positions[v as usize]);
+                dot(a, cross(b, c)) / 6.0
+            })
+            .sum()
+    }
+
+    /// Total surface area.
+    pub fn area(&self) -> f64 {
+        (0..self.faces.len()).map(|f| 0.5 * norm(self.face_normal_raw(f))).sum()
+    }
+}
+
+/// Every undirected edge with the faces around it, sorted by edge.
+pub fn edge_faces(faces: &[[u32; 3]]) -> Vec<EdgeFaces> {
+    let mut half: Vec<([u32; 2], u32)> = Vec::with_capacity(faces.len() * 3);
+    for (f, t) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            half.push(([a.min(b), a.max(b)], f as u32));
+        }
+    }
+    half.sort_unstable();
+    let mut out: Vec<EdgeFaces> = Vec::new();
+    for (edge, f) in half {
+        match out.last_mut() {
+            Some(last) if last.edge == edge => last.faces.push(f),
+            _ => out.push(EdgeFaces { edge, faces: vec![f] }),
+        }
+    }
+    out
+}
+
+/// The unique undirected edges, smaller index first, sorted.
+pub fn unique_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut edges: Vec<[u32; 2]> = faces
+        .iter()
+        .flat_map(|t| (0..3).map(move |k| [t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])]))
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    edges
+}
+
+/// Sorted unique neighbours of each vertex over the edges of `faces`.
+pub fn vertex_neighbors(vertex_count: usize, faces: &[[u32; 3]]) -> Vec<Vec<u32>> {
+    let mut nbrs = vec![Vec::new(); vertex_count];
+    for [a, b] in unique_edges(faces) {
+        nbrs[a as usize].push(b);
+        nbrs[b as usize].push(a);
+    }
+    for n in &mut nbrs {
+        n.sort_unstable();
+    }
+    nbrs
+}
+
+/// Counts of boundary edges (one face) and non-manifold edges (three or more faces).
+pub fn boundary_and_non_manifold_edges(faces: &[[u32; 3]]) -> (usize, usize) {
+    let ef = edge_faces(faces);
+    let boundary = ef.iter().filter(|e| e.faces.len() == 1).count();
+    let non_manifold = ef.iter().filter(|e| e.faces.len() >= 3).count();
+    (boundary, non_manifold)
+}
+
+/// Whether every edge is shared by exactly two faces with opposite directions (a closed,
+/// edge-manifold, consistently oriented surface).
+pub fn is_closed_and_oriented(faces: &[[u32; 3]]) -> bool {
+    let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(faces.len() * 3);
+    for t in faces {
+        for k in 0..3 {
+            *directed.entry((t[k], t[(k + 1) % 3])).or_insert(0) += 1;
+        }
+    }
+    directed.iter().all(|(&(a, b), &n)| n == 1 && directed.get(&(b, a)) == Some(&1))
+}
+
+/// Number of connected components of the faces, faces being connected through shared vertices.
+/// Vertices used by no face are not counted.
+pub fn connected_components(vertex_count: usize, faces: &[[u32; 3]]) -> usize {
+    let mut parent: Vec<u32> = (0..vertex_count as u32).collect();
+    fn find(parent: &mut [u32], mut x: u32) -> u32 {
+        while parent[x as usize] != x {
+            let p = parent[parent[x as usize] as usize];
+            parent[x as usize] = p;
+            x = p;
+        }
+        x
+    }
+    let mut used = vec![false; vertex_count];
+    for t in faces {
+        for &v in t {
+            used[v as usize] = true;
+        }
+        let r0 = find(&mut parent, t[0]);
+        for &v in &t[1..] {
+            let r = find(&mut parent, v);
+            if r != r0 {
+                parent[r as usize] = r0;
+            }
+        }
+    }
+    (0..vertex_count as u32).filter(|&v| used[v as usize] && find(&mut parent, v) == v).count()
+}
+
+pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+pub(crate) fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+pub(crate) fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+pub(crate) fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+pub(crate) fn add_assign(a: &mut [f64; 3], b: [f64; 3]) {
+    a[0] += b[0];
+    a[1] += b[1];
+    a[2] += b[2];
+}
