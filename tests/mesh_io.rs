@@ -85,6 +85,19 @@ fn reads_ply_ascii_and_binary() {
 }
 
 #[test]
+fn reads_ply_triangle_strips() {
+    // One strip 0 1 2 3 over the unit square, a restart, then the top triangle 3 2 4.
+    let d = tmp();
+    let text = "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n0.5 2 0.25\n8 0 1 2 3 -1 2 3 4\n";
+    let m = read_mesh(write(d.path(), "s.ply", text.as_bytes())).expect("strips read");
+    // Strip triangles alternate: (0,1,2), (2,1,3); then (2,3,4): all counter-clockwise in z.
+    assert_eq!(m.faces, vec![[0, 1, 2], [2, 1, 3], [2, 3, 4]]);
+    for f in 0..m.faces.len() {
+        assert!(m.face_normal_raw(f)[2] > 0.0, "face {f} keeps the strip orientation");
+    }
+}
+
+#[test]
 fn reads_fandisk_fixture() {
     let m = read_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/meshes/fandisk.off")).expect("fandisk");
     assert_eq!((m.positions.len(), m.faces.len()), (6475, 12946));

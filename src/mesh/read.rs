@@ -364,6 +364,8 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
         let find = |n: &str| names.iter().position(|&x| x == n);
         let is_vertex = el.name == "vertex";
         let is_face = el.name == "face";
+        // Triangle strips (e.g. Cyberware scans): −1 separates strips.
+        let is_strips = el.name == "tristrips";
         let (ix, iy, iz) = (find("x"), find("y"), find("z"));
         if is_vertex {
             if ix.is_none() || iy.is_none() || iz.is_none() {
@@ -377,8 +379,8 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
         has_normals |= is_vertex && inormal.iter().all(Option::is_some);
         has_colors |= is_vertex && icolor.iter().all(Option::is_some);
         let face_list = names.iter().position(|&x| x == "vertex_indices" || x == "vertex_index");
-        if is_face && face_list.is_none() {
-            return Err(parse_err(path, "PLY: face element lacks vertex_indices"));
+        if (is_face || is_strips) && face_list.is_none() {
+            return Err(parse_err(path, format!("PLY: {} element lacks vertex_indices", el.name)));
         }
         let mut scalars = vec![0.0f64; el.properties.len()];
         let mut list: Vec<i64> = Vec::new();
@@ -392,7 +394,7 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
                         if !(0.0..=1e6).contains(&c) || c.fract() != 0.0 {
                             return Err(parse_err(path, format!("PLY: {} {r} has list length {c}", el.name)));
                         }
-                        let keep = Some(k) == face_list && is_face;
+                        let keep = Some(k) == face_list && (is_face || is_strips);
                         if keep {
                             list.clear();
                         }
@@ -419,6 +421,9 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
             if is_face {
                 push_polygon(&mut mesh.faces, &list, nv, path, &format!("PLY face {r}"))?;
             }
+            if is_strips {
+                push_strips(&mut mesh.faces, &list, nv, path, r)?;
+            }
         }
     }
     if has_normals {
@@ -428,6 +433,25 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
         mesh.colors = Some(colors);
     }
     Ok(mesh)
+}
+
+/// Triangulates triangle strips separated by −1: triangle k of a strip is (s_k, s_k+1, s_k+2),
+/// every other one reversed to keep one orientation; triangles with a repeated vertex (strip
+/// joins) are skipped.
+fn push_strips(faces: &mut Vec<[u32; 3]>, list: &[i64], n: usize, path: &Path, r: usize) -> Result<(), MeshError> {
+    for strip in list.split(|&i| i == -1) {
+        if let Some(&bad) = strip.iter().find(|&&i| i < 0 || i as usize >= n) {
+            return Err(invalid(path, format!("PLY tristrips {r}: vertex index {bad} out of range (mesh has {n} vertices)")));
+        }
+        for k in 0..strip.len().saturating_sub(2) {
+            let t = [strip[k], strip[k + 1], strip[k + 2]].map(|i| i as u32);
+            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                continue;
+            }
+            faces.push(if k % 2 == 0 { t } else { [t[1], t[0], t[2]] });
+        }
+    }
+    Ok(())
 }
 
 fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {

@@ -1,0 +1,54 @@
+//! Measurements for reports (timings are never asserted in tests):
+//! `cargo run --example mesh_bench -- [MESH...]` prints marching-tets throughput on a jittered
+//! Kuhn grid (sphere SDF), then the quality report of each mesh given.
+
+use std::time::Instant;
+
+use glomesh::mesh::grid::kuhn_grid;
+use glomesh::mesh::{marching_tets, quality_report, read_mesh, MarchingTetsOptions, QualityOptions};
+
+fn main() {
+    for cells in [40usize, 80] {
+        let h = 2.0 / cells as f64;
+        let g = kuhn_grid(cells, h, [-1.0; 3], 0.15, 1);
+        let f: Vec<f64> =
+            g.positions.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.7).collect();
+        let opts = MarchingTetsOptions { edge_filter_scales: Some(vec![h; g.positions.len()]) };
+        for (name, o) in [("no filter", MarchingTetsOptions::default()), ("edge filter", opts)] {
+            let t = Instant::now();
+            let reps = 3;
+            let mut faces = 0;
+            for _ in 0..reps {
+                match marching_tets(&g.positions, &f, &g.tets, &o) {
+                    Ok(out) => faces = out.mesh.faces.len(),
+                    Err(e) => {
+                        eprintln!("marching tets: {e}");
+                        return;
+                    }
+                }
+            }
+            let s = t.elapsed().as_secs_f64() / reps as f64;
+            println!(
+                "marching tets ({name}): {} tets, {} pivots → {faces} faces in {:.3} s = {:.2} M tets/s",
+                g.tets.len(),
+                g.positions.len(),
+                s,
+                g.tets.len() as f64 / s / 1e6
+            );
+        }
+    }
+    for path in std::env::args().skip(1) {
+        let t = Instant::now();
+        match read_mesh(&path) {
+            Ok(mesh) => {
+                let read_s = t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                let r = quality_report(&mesh, &QualityOptions::default());
+                let q_s = t.elapsed().as_secs_f64();
+                println!("{path}: read {read_s:.3} s, report {q_s:.3} s");
+                println!("{}", serde_json::to_string(&r).unwrap_or_default());
+            }
+            Err(e) => eprintln!("{e}"),
+        }
+    }
+}
