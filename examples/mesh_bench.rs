@@ -5,16 +5,26 @@
 use std::time::Instant;
 
 use glomesh::mesh::grid::kuhn_grid;
-use glomesh::mesh::{marching_tets, quality_report, read_mesh, MarchingTetsOptions, QualityOptions};
+use glomesh::mesh::{
+    marching_tets, quality_report, read_mesh, MarchingTetsOptions, QualityOptions,
+};
 
 fn main() {
     for cells in [40usize, 80] {
         let h = 2.0 / cells as f64;
         let g = kuhn_grid(cells, h, [-1.0; 3], 0.15, 1);
-        let f: Vec<f64> =
-            g.positions.iter().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.7).collect();
-        let opts = MarchingTetsOptions { edge_filter_scales: Some(vec![h; g.positions.len()]) };
-        for (name, o) in [("no filter", MarchingTetsOptions::default()), ("edge filter", opts)] {
+        let f: Vec<f64> = g
+            .positions
+            .iter()
+            .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.7)
+            .collect();
+        let opts = MarchingTetsOptions {
+            edge_filter_scales: Some(vec![h; g.positions.len()]),
+        };
+        for (name, o) in [
+            ("no filter", MarchingTetsOptions::default()),
+            ("edge filter", opts),
+        ] {
             let t = Instant::now();
             let reps = 3;
             let mut faces = 0;

@@ -3,13 +3,15 @@
 
 use glomesh::mesh::grid::kuhn_grid;
 use glomesh::mesh::smoothers::{
-    cot_laplacian, edge_length_loss, normal_lowpass, uniform_laplacian, CotVariant, CotWeights, LossGrad,
-    SmoothingRecipe,
+    cot_laplacian, edge_length_loss, normal_lowpass, uniform_laplacian, CotVariant, CotWeights,
+    LossGrad, SmoothingRecipe,
 };
-use glomesh::mesh::trimesh::{boundary_and_non_manifold_edges, connected_components, is_closed_and_oriented, unique_edges};
+use glomesh::mesh::trimesh::{
+    boundary_and_non_manifold_edges, connected_components, is_closed_and_oriented, unique_edges,
+};
 use glomesh::mesh::{
-    gaussian_pivots, gaussian_pivots_vjp, marching_tets, marching_tets_vjp, quality_report, MarchingTetsOptions,
-    QualityOptions, TriMesh,
+    gaussian_pivots, gaussian_pivots_vjp, marching_tets, marching_tets_vjp, quality_report,
+    MarchingTetsOptions, QualityOptions, TriMesh,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -22,7 +24,10 @@ fn assert_close(analytic: f64, numeric: f64, what: &str) {
 
 fn assert_close_tol(analytic: f64, numeric: f64, rel: f64, what: &str) {
     let tol = rel * (1.0 + analytic.abs().max(numeric.abs()));
-    assert!((analytic - numeric).abs() <= tol, "{what}: analytic {analytic} vs finite difference {numeric}");
+    assert!(
+        (analytic - numeric).abs() <= tol,
+        "{what}: analytic {analytic} vs finite difference {numeric}"
+    );
 }
 
 #[test]
@@ -38,24 +43,38 @@ fn pivots_vjp_matches_finite_differences() {
         }
         let loss = |m: [f64; 3], s: [f64; 3], q: [f64; 4]| -> f64 {
             let p = gaussian_pivots(m, s, q);
-            (0..9).map(|k| (0..3).map(|c| p[k][c] * w[k][c]).sum::<f64>()).sum()
+            (0..9)
+                .map(|k| (0..3).map(|c| p[k][c] * w[k][c]).sum::<f64>())
+                .sum()
         };
         let g = gaussian_pivots_vjp(mean, log_scale, quat, &w);
         for c in 0..3 {
             let (mut a, mut b) = (mean, mean);
             a[c] += EPS;
             b[c] -= EPS;
-            assert_close(g.d_mean[c], (loss(a, log_scale, quat) - loss(b, log_scale, quat)) / (2.0 * EPS), "d_mean");
+            assert_close(
+                g.d_mean[c],
+                (loss(a, log_scale, quat) - loss(b, log_scale, quat)) / (2.0 * EPS),
+                "d_mean",
+            );
             let (mut a, mut b) = (log_scale, log_scale);
             a[c] += EPS;
             b[c] -= EPS;
-            assert_close(g.d_log_scale[c], (loss(mean, a, quat) - loss(mean, b, quat)) / (2.0 * EPS), "d_log_scale");
+            assert_close(
+                g.d_log_scale[c],
+                (loss(mean, a, quat) - loss(mean, b, quat)) / (2.0 * EPS),
+                "d_log_scale",
+            );
         }
         for c in 0..4 {
             let (mut a, mut b) = (quat, quat);
             a[c] += EPS;
             b[c] -= EPS;
-            assert_close(g.d_quat[c], (loss(mean, log_scale, a) - loss(mean, log_scale, b)) / (2.0 * EPS), "d_quat");
+            assert_close(
+                g.d_quat[c],
+                (loss(mean, log_scale, a) - loss(mean, log_scale, b)) / (2.0 * EPS),
+                "d_quat",
+            );
         }
         // The normalization makes the loss invariant to |q|: the gradient is orthogonal to q.
         let radial: f64 = (0..4).map(|c| g.d_quat[c] * quat[c]).sum();
@@ -82,7 +101,8 @@ fn grid_tets_are_positive() {
         let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
         let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
         let w = [d[0] - a[0], d[1] - a[1], d[2] - a[2]];
-        let det = u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0]) + u[2] * (v[0] * w[1] - v[1] * w[0]);
+        let det = u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0])
+            + u[2] * (v[0] * w[1] - v[1] * w[0]);
         assert!(det > 0.0);
         total += det / 6.0;
     }
@@ -96,7 +116,13 @@ fn euler_characteristic(mesh: &TriMesh) -> i64 {
 
 /// Marching tets of `sdf` on a jittered grid with spacing h; checks the topology and returns
 /// the mesh, the largest |sdf| at its vertices and the longest grid edge, both in units of h.
-fn extract(cells: usize, h: f64, origin: f64, sdf: impl Fn([f64; 3]) -> f64, flip_half: bool) -> (TriMesh, f64, f64) {
+fn extract(
+    cells: usize,
+    h: f64,
+    origin: f64,
+    sdf: impl Fn([f64; 3]) -> f64,
+    flip_half: bool,
+) -> (TriMesh, f64, f64) {
     let mut g = kuhn_grid(cells, h, [origin; 3], 0.15, 7);
     if flip_half {
         for (k, t) in g.tets.iter_mut().enumerate() {
@@ -106,12 +132,22 @@ fn extract(cells: usize, h: f64, origin: f64, sdf: impl Fn([f64; 3]) -> f64, fli
         }
     }
     let f: Vec<f64> = g.positions.iter().map(|&p| sdf(p)).collect();
-    let out = marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default()).expect("marching tets");
+    let out = marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default())
+        .expect("marching tets");
     let mesh = out.mesh;
-    assert_eq!(boundary_and_non_manifold_edges(&mesh.faces), (0, 0), "watertight and edge-manifold");
+    assert_eq!(
+        boundary_and_non_manifold_edges(&mesh.faces),
+        (0, 0),
+        "watertight and edge-manifold"
+    );
     assert!(is_closed_and_oriented(&mesh.faces), "consistently oriented");
     assert_eq!(connected_components(mesh.positions.len(), &mesh.faces), 1);
-    let err = mesh.positions.iter().map(|&p| sdf(p).abs()).fold(0.0, f64::max) / h;
+    let err = mesh
+        .positions
+        .iter()
+        .map(|&p| sdf(p).abs())
+        .fold(0.0, f64::max)
+        / h;
     let longest = g
         .tets
         .iter()
@@ -140,12 +176,22 @@ fn sphere_is_watertight_outward_and_close() {
         assert_eq!(euler_characteristic(&mesh), 2, "sphere topology");
         let vol = mesh.signed_volume();
         let exact = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-        assert!(vol > 0.0, "outward normals give a positive volume, got {vol}");
+        assert!(
+            vol > 0.0,
+            "outward normals give a positive volume, got {vol}"
+        );
         assert!((vol / exact - 1.0).abs() < 0.01, "volume {vol} vs {exact}");
         let bound = interpolation_bound(longest, r / h);
-        assert!(err < bound, "max |sdf| at vertices {err} h, bound {bound} h (edges ≤ {longest} h)");
-        eprintln!("sphere (flip {flip}): {} v, {} f, volume ratio {:.5}, max |sdf| {err:.4} h",
-            mesh.positions.len(), mesh.faces.len(), vol / exact);
+        assert!(
+            err < bound,
+            "max |sdf| at vertices {err} h, bound {bound} h (edges ≤ {longest} h)"
+        );
+        eprintln!(
+            "sphere (flip {flip}): {} v, {} f, volume ratio {:.5}, max |sdf| {err:.4} h",
+            mesh.positions.len(),
+            mesh.faces.len(),
+            vol / exact
+        );
     }
 }
 
@@ -158,17 +204,29 @@ fn torus_is_watertight_genus_one_and_close() {
     let exact = 2.0 * std::f64::consts::PI.powi(2) * big * small * small;
     assert!((vol / exact - 1.0).abs() < 0.01, "volume {vol} vs {exact}");
     let bound = interpolation_bound(longest, small / h);
-    assert!(err < bound, "max |sdf| at vertices {err} h, bound {bound} h (edges ≤ {longest} h)");
-    eprintln!("torus: {} v, {} f, volume ratio {:.5}, max |sdf| {err:.4} h", mesh.positions.len(), mesh.faces.len(), vol / exact);
+    assert!(
+        err < bound,
+        "max |sdf| at vertices {err} h, bound {bound} h (edges ≤ {longest} h)"
+    );
+    eprintln!(
+        "torus: {} v, {} f, volume ratio {:.5}, max |sdf| {err:.4} h",
+        mesh.positions.len(),
+        mesh.faces.len(),
+        vol / exact
+    );
 }
 
 #[test]
 fn inverted_sdf_flips_orientation() {
     let g = kuhn_grid(10, 0.2, [-1.0; 3], 0.1, 5);
     let f: Vec<f64> = g.positions.iter().map(|&p| -sphere_sdf(p, 0.6)).collect();
-    let out = marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default()).expect("marching tets");
+    let out = marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default())
+        .expect("marching tets");
     assert!(is_closed_and_oriented(&out.mesh.faces));
-    assert!(out.mesh.signed_volume() < 0.0, "normals point to sdf > 0, here the centre");
+    assert!(
+        out.mesh.signed_volume() < 0.0,
+        "normals point to sdf > 0, here the centre"
+    );
 }
 
 #[test]
@@ -179,29 +237,51 @@ fn marching_tets_vjp_matches_finite_differences() {
     let sdf: Vec<f64> = (0..g.positions.len())
         .map(|_| {
             let m: f64 = rng.gen_range(0.2..1.0);
-            if rng.gen_bool(0.5) { m } else { -m }
+            if rng.gen_bool(0.5) {
+                m
+            } else {
+                -m
+            }
         })
         .collect();
     let opts = MarchingTetsOptions::default();
     let out = marching_tets(&g.positions, &sdf, &g.tets, &opts).expect("marching tets");
     assert!(out.mesh.positions.len() > 20);
-    let w: Vec<[f64; 3]> = (0..out.mesh.positions.len()).map(|_| [0, 1, 2].map(|_| rng.gen_range(-1.0..1.0))).collect();
+    let w: Vec<[f64; 3]> = (0..out.mesh.positions.len())
+        .map(|_| [0, 1, 2].map(|_| rng.gen_range(-1.0..1.0)))
+        .collect();
     let loss = |pos: &[[f64; 3]], f: &[f64]| -> f64 {
         let o = marching_tets(pos, f, &g.tets, &opts).expect("marching tets");
-        assert_eq!(o.vertex_edges, out.vertex_edges, "topology must not change under a finite difference");
-        o.mesh.positions.iter().zip(&w).map(|(v, w)| v[0] * w[0] + v[1] * w[1] + v[2] * w[2]).sum()
+        assert_eq!(
+            o.vertex_edges, out.vertex_edges,
+            "topology must not change under a finite difference"
+        );
+        o.mesh
+            .positions
+            .iter()
+            .zip(&w)
+            .map(|(v, w)| v[0] * w[0] + v[1] * w[1] + v[2] * w[2])
+            .sum()
     };
     let (d_sdf, d_pos) = marching_tets_vjp(&g.positions, &sdf, &out, &w).expect("vjp");
     for i in 0..sdf.len() {
         let (mut a, mut b) = (sdf.clone(), sdf.clone());
         a[i] += EPS;
         b[i] -= EPS;
-        assert_close(d_sdf[i], (loss(&g.positions, &a) - loss(&g.positions, &b)) / (2.0 * EPS), "d_sdf");
+        assert_close(
+            d_sdf[i],
+            (loss(&g.positions, &a) - loss(&g.positions, &b)) / (2.0 * EPS),
+            "d_sdf",
+        );
         for c in 0..3 {
             let (mut a, mut b) = (g.positions.clone(), g.positions.clone());
             a[i][c] += EPS;
             b[i][c] -= EPS;
-            assert_close(d_pos[i][c], (loss(&a, &sdf) - loss(&b, &sdf)) / (2.0 * EPS), "d_position");
+            assert_close(
+                d_pos[i][c],
+                (loss(&a, &sdf) - loss(&b, &sdf)) / (2.0 * EPS),
+                "d_position",
+            );
         }
     }
 }
@@ -210,11 +290,17 @@ fn marching_tets_vjp_matches_finite_differences() {
 fn edge_filter_drops_long_crossings() {
     let g = kuhn_grid(12, 0.2, [-1.2; 3], 0.15, 9);
     let f: Vec<f64> = g.positions.iter().map(|&p| sphere_sdf(p, 0.7)).collect();
-    let all = marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default()).expect("mt");
+    let all =
+        marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default()).expect("mt");
     let scale = 0.15; // scale_i + scale_j = 0.3: between the axis edge (≈ 0.2) and the diagonals
-    let opts = MarchingTetsOptions { edge_filter_scales: Some(vec![scale; g.positions.len()]) };
+    let opts = MarchingTetsOptions {
+        edge_filter_scales: Some(vec![scale; g.positions.len()]),
+    };
     let kept = marching_tets(&g.positions, &f, &g.tets, &opts).expect("mt");
-    assert_eq!(kept.mesh.faces.len() + kept.filtered_faces, all.mesh.faces.len());
+    assert_eq!(
+        kept.mesh.faces.len() + kept.filtered_faces,
+        all.mesh.faces.len()
+    );
     assert!(kept.filtered_faces > 0 && !kept.mesh.faces.is_empty());
     for face in &kept.mesh.faces {
         for &v in face {
@@ -226,7 +312,11 @@ fn edge_filter_drops_long_crossings() {
     }
     // Every output vertex is used by a kept face.
     let mut used = vec![false; kept.mesh.positions.len()];
-    kept.mesh.faces.iter().flatten().for_each(|&v| used[v as usize] = true);
+    kept.mesh
+        .faces
+        .iter()
+        .flatten()
+        .for_each(|&v| used[v as usize] = true);
     assert!(used.iter().all(|&u| u));
 }
 
@@ -234,7 +324,13 @@ fn edge_filter_drops_long_crossings() {
 fn marching_tets_rejects_bad_input() {
     let g = kuhn_grid(1, 1.0, [0.0; 3], 0.0, 0);
     let f = vec![1.0; g.positions.len()];
-    assert!(marching_tets(&g.positions, &f[1..], &g.tets, &MarchingTetsOptions::default()).is_err());
+    assert!(marching_tets(
+        &g.positions,
+        &f[1..],
+        &g.tets,
+        &MarchingTetsOptions::default()
+    )
+    .is_err());
     let mut nan = f.clone();
     nan[0] = f64::NAN;
     assert!(marching_tets(&g.positions, &nan, &g.tets, &MarchingTetsOptions::default()).is_err());
@@ -245,8 +341,14 @@ fn marching_tets_rejects_bad_input() {
 /// A small irregular closed mesh: marching tets of a bumpy sphere on a jittered grid.
 fn irregular_mesh() -> TriMesh {
     let g = kuhn_grid(5, 0.4, [-1.0; 3], 0.2, 21);
-    let f: Vec<f64> = g.positions.iter().map(|&p| sphere_sdf(p, 0.62) + 0.05 * (5.0 * p[0]).sin() * p[1]).collect();
-    marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default()).expect("mt").mesh
+    let f: Vec<f64> = g
+        .positions
+        .iter()
+        .map(|&p| sphere_sdf(p, 0.62) + 0.05 * (5.0 * p[0]).sin() * p[1])
+        .collect();
+    marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default())
+        .expect("mt")
+        .mesh
 }
 
 /// An open mesh with boundary: a jittered height field of 5×5 quads.
@@ -256,7 +358,11 @@ fn open_patch() -> TriMesh {
     let mut positions = Vec::new();
     for j in 0..n {
         for i in 0..n {
-            positions.push([i as f64 + rng.gen_range(-0.2..0.2), j as f64 + rng.gen_range(-0.2..0.2), rng.gen_range(-0.3..0.3)]);
+            positions.push([
+                i as f64 + rng.gen_range(-0.2..0.2),
+                j as f64 + rng.gen_range(-0.2..0.2),
+                rng.gen_range(-0.3..0.3),
+            ]);
         }
     }
     let mut faces = Vec::new();
@@ -272,7 +378,11 @@ fn open_patch() -> TriMesh {
 
 fn check_gradient(mesh: &TriMesh, f: impl Fn(&[[f64; 3]]) -> LossGrad, what: &str) {
     let base = f(&mesh.positions);
-    assert!(base.value.is_finite() && base.value > 0.0, "{what}: value {}", base.value);
+    assert!(
+        base.value.is_finite() && base.value > 0.0,
+        "{what}: value {}",
+        base.value
+    );
     for i in 0..mesh.positions.len() {
         for c in 0..3 {
             let (mut a, mut b) = (mesh.positions.clone(), mesh.positions.clone());
@@ -280,7 +390,12 @@ fn check_gradient(mesh: &TriMesh, f: impl Fn(&[[f64; 3]]) -> LossGrad, what: &st
             b[i][c] -= EPS;
             let fd = (f(&a).value - f(&b).value) / (2.0 * EPS);
             // 1e-5: the norm's curvature near small ‖u_i‖ (tiny faces) limits central differences.
-            assert_close_tol(base.grad[i][c], fd, 1e-5, &format!("{what} vertex {i} coord {c}"));
+            assert_close_tol(
+                base.grad[i][c],
+                fd,
+                1e-5,
+                &format!("{what} vertex {i} coord {c}"),
+            );
         }
     }
 }
@@ -293,7 +408,11 @@ fn smoother_gradients_match_finite_differences() {
         check_gradient(&mesh, |p| uniform_laplacian(p, &faces), "uniform laplacian");
         check_gradient(&mesh, |p| edge_length_loss(p, &faces), "edge length");
         for k in [0.0, 1.0, 2.0] {
-            check_gradient(&mesh, |p| normal_lowpass(p, &faces, k), &format!("normal low-pass k={k}"));
+            check_gradient(
+                &mesh,
+                |p| normal_lowpass(p, &faces, k),
+                &format!("normal low-pass k={k}"),
+            );
         }
         // Cotangent weights are constants of the gradient (pytorch3d), so differentiate the
         // loss with weights frozen at the base positions.
@@ -311,19 +430,32 @@ fn smoother_gradients_match_finite_differences() {
 #[test]
 fn cot_laplacian_matches_hand_values() {
     // Square (0,0),(1,0),(1,1),(0,1) split on the diagonal 0–2; all angles 45° or 90°.
-    let positions = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
+    let positions = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ];
     let faces = vec![[0, 1, 2], [0, 2, 3]];
     // Diagonal 0–2: opposite angles 90° twice → w = 0; sides: opposite 45° → w = 1.
     // Vertex 0: neighbours 1 (w 1), 2 (w 0), 3 (w 1): L·v = v1 + v3 = (1,1,0), Σw = 2.
     // cot: ‖(1,1,0)/2 − 0‖ = √2/2. Vertex 1: neighbours 0 (1), 2 (1): (v0+v2)/2 − v1 = (−.5,.5,0).
     let cot = cot_laplacian(&positions, &faces, CotVariant::Cot);
     let expected = (4.0 * (0.5f64).sqrt()) / 4.0; // every vertex has ‖u‖ = √2/2 by symmetry
-    assert!((cot.value - expected).abs() < 1e-12, "cot {} vs {expected}", cot.value);
+    assert!(
+        (cot.value - expected).abs() < 1e-12,
+        "cot {} vs {expected}",
+        cot.value
+    );
     // cotcurv: u_i = (L·v − Σw·v_i)·0.25/A_i; A_0 = A_2 = 1, A_1 = A_3 = 0.5.
     // vertex 0: (1,1,0)·0.25 → √2/4; vertex 1: ((1,1,0) − 2(1,0,0))·0.5 = (−.5,.5,0) → √2/2.
     let curv = cot_laplacian(&positions, &faces, CotVariant::CotCurv);
     let expected = (2.0 * 2f64.sqrt() / 4.0 + 2.0 * 2f64.sqrt() / 2.0) / 4.0;
-    assert!((curv.value - expected).abs() < 1e-12, "cotcurv {} vs {expected}", curv.value);
+    assert!(
+        (curv.value - expected).abs() < 1e-12,
+        "cotcurv {} vs {expected}",
+        curv.value
+    );
     // Uniform: vertex 0 neighbours 1, 2, 3 → mean (2/3, 2/3, 0).
     let uni = uniform_laplacian(&positions, &faces);
     let v0 = (2.0f64 * (2.0 / 3.0f64).powi(2)).sqrt();
@@ -337,16 +469,30 @@ fn recipe_steps_reduce_needles_and_caps_and_stay_on_the_sphere() {
     let mut rng = ChaCha8Rng::seed_from_u64(17);
     let g = kuhn_grid(20, h, [-1.0; 3], 0.15, 13);
     // A noisy SDF, as a learned one is: ±0.2 h.
-    let f: Vec<f64> = g.positions.iter().map(|&p| sphere_sdf(p, r) + rng.gen_range(-0.02..0.02)).collect();
-    let mut mesh = marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default()).expect("mt").mesh;
+    let f: Vec<f64> = g
+        .positions
+        .iter()
+        .map(|&p| sphere_sdf(p, r) + rng.gen_range(-0.02..0.02))
+        .collect();
+    let mut mesh = marching_tets(&g.positions, &f, &g.tets, &MarchingTetsOptions::default())
+        .expect("mt")
+        .mesh;
     let opts = QualityOptions::default();
     let bad = |m: &TriMesh| {
         let q = quality_report(m, &opts);
-        (q.degenerate.needle + q.degenerate.cap + q.degenerate.collinear) as f64 / q.face_count as f64
+        (q.degenerate.needle + q.degenerate.cap + q.degenerate.collinear) as f64
+            / q.face_count as f64
     };
     let dist = |m: &TriMesh| -> (f64, f64) {
-        let d: Vec<f64> = m.positions.iter().map(|&p| sphere_sdf(p, r).abs()).collect();
-        (d.iter().sum::<f64>() / d.len() as f64, d.iter().cloned().fold(0.0, f64::max))
+        let d: Vec<f64> = m
+            .positions
+            .iter()
+            .map(|&p| sphere_sdf(p, r).abs())
+            .collect();
+        (
+            d.iter().sum::<f64>() / d.len() as f64,
+            d.iter().cloned().fold(0.0, f64::max),
+        )
     };
     let before = bad(&mesh);
     let (mean0, max0) = dist(&mesh);
@@ -354,7 +500,8 @@ fn recipe_steps_reduce_needles_and_caps_and_stay_on_the_sphere() {
     // Gradient descent; the losses are means, so the step is scaled by the vertex count. The
     // normal term's gradient grows like 1/edge on tiny faces, so each vertex's move is clipped
     // to 0.02 h (training uses Adam, which bounds per-parameter steps the same way).
-    let step = 0.02 * h * mesh.positions.len() as f64 / (recipe.uniform_laplacian + recipe.edge_length);
+    let step =
+        0.02 * h * mesh.positions.len() as f64 / (recipe.uniform_laplacian + recipe.edge_length);
     let max_move = 0.02 * h;
     for _ in 0..20 {
         let lg = recipe.loss(&mesh.positions, &mesh.faces);
@@ -371,7 +518,42 @@ fn recipe_steps_reduce_needles_and_caps_and_stay_on_the_sphere() {
     let (mean1, max1) = dist(&mesh);
     eprintln!("needle+cap+collinear fraction {before:.4} → {after:.4}; mean |sdf| {:.4} → {:.4} h, max {:.4} → {:.4} h",
         mean0 / h, mean1 / h, max0 / h, max1 / h);
-    assert!(before > 0.01, "the noisy mesh has degenerate faces to remove ({before})");
-    assert!(after < 0.5 * before, "degenerate fraction {before} → {after}");
-    assert!(mean1 < 0.15 * h && max1 < max0 + 0.2 * h, "vertices left the sphere: mean {mean1}, max {max1}");
+    assert!(
+        before > 0.01,
+        "the noisy mesh has degenerate faces to remove ({before})"
+    );
+    assert!(
+        after < 0.5 * before,
+        "degenerate fraction {before} → {after}"
+    );
+    assert!(
+        mean1 < 0.15 * h && max1 < max0 + 0.2 * h,
+        "vertices left the sphere: mean {mean1}, max {max1}"
+    );
+}
+
+#[test]
+fn uniform_laplacian_zero_norm_has_zero_subgradient() {
+    // A flat regular grid: interior vertices sit at their neighbours' mean (u_i = 0).
+    let n = 5;
+    let positions: Vec<[f64; 3]> = (0..n * n)
+        .map(|k| [(k % n) as f64, (k / n) as f64, 0.0])
+        .collect();
+    let mut faces = Vec::new();
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let a = (i + n * j) as u32;
+            let (b, c, d) = (a + 1, a + 1 + n as u32, a + n as u32);
+            faces.push([a, b, c]);
+            faces.push([a, c, d]);
+        }
+    }
+    let lg = uniform_laplacian(&positions, &faces);
+    assert!(
+        lg.value > 0.0,
+        "boundary vertices are off their neighbours' mean"
+    );
+    assert!(lg.grad.iter().flatten().all(|g| g.is_finite()));
+    // Only the boundary terms act, and they act in the plane.
+    assert!(lg.grad.iter().all(|g| g[2] == 0.0));
 }

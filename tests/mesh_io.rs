@@ -16,7 +16,13 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
 }
 
 /// A unit square as one quad plus a triangle on top: 5 vertices, 3 triangles after fan split.
-const SQUARE: [[f64; 3]; 5] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.5, 2.0, 0.25]];
+const SQUARE: [[f64; 3]; 5] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [1.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.5, 2.0, 0.25],
+];
 
 fn expect_square(m: &TriMesh) {
     assert_eq!(m.positions, SQUARE.to_vec());
@@ -66,7 +72,10 @@ fn reads_ply_ascii_and_binary() {
     let cut = &b[..b.len() - 20];
     let e = read_mesh(write(d.path(), "cut.ply", cut)).expect_err("truncated PLY fails");
     assert!(matches!(e, MeshError::Parse { .. }), "{e}");
-    assert!(e.to_string().contains("cut.ply") && e.to_string().contains("truncated"), "{e}");
+    assert!(
+        e.to_string().contains("cut.ply") && e.to_string().contains("truncated"),
+        "{e}"
+    );
 
     // Binary float vertices with uchar face lists.
     let mut f = b"ply\nformat binary_little_endian 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\nelement face 2\nproperty list uchar int vertex_index\nend_header\r\n".to_vec();
@@ -93,21 +102,40 @@ fn reads_ply_triangle_strips() {
     // Strip triangles alternate: (0,1,2), (2,1,3); then (2,3,4): all counter-clockwise in z.
     assert_eq!(m.faces, vec![[0, 1, 2], [2, 1, 3], [2, 3, 4]]);
     for f in 0..m.faces.len() {
-        assert!(m.face_normal_raw(f)[2] > 0.0, "face {f} keeps the strip orientation");
+        assert!(
+            m.face_normal_raw(f)[2] > 0.0,
+            "face {f} keeps the strip orientation"
+        );
     }
 }
 
 #[test]
 fn reads_fandisk_fixture() {
-    let m = read_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/meshes/fandisk.off")).expect("fandisk");
+    let m = read_mesh(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/meshes/fandisk.off"
+    ))
+    .expect("fandisk");
     assert_eq!((m.positions.len(), m.faces.len()), (6475, 12946));
     assert_eq!(m.positions[0], [0.1696, 0.04095, -0.0471]);
 }
 
 fn colored_mesh() -> TriMesh {
-    let m = read_mesh(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/meshes/fandisk.off")).expect("fandisk");
-    let colors = m.positions.iter().map(|p| [p[0].abs().min(1.0), 0.25, (p[2] * 3.0).abs().min(1.0)]).collect();
-    TriMesh { normals: Some(m.vertex_normals()), colors: Some(colors), ..m }
+    let m = read_mesh(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/meshes/fandisk.off"
+    ))
+    .expect("fandisk");
+    let colors = m
+        .positions
+        .iter()
+        .map(|p| [p[0].abs().min(1.0), 0.25, (p[2] * 3.0).abs().min(1.0)])
+        .collect();
+    TriMesh {
+        normals: Some(m.vertex_normals()),
+        colors: Some(colors),
+        ..m
+    }
 }
 
 #[test]
@@ -122,7 +150,10 @@ fn obj_round_trip_is_exact() {
     assert_eq!(back.colors, m.colors);
     assert_eq!(back.normals, m.normals);
     // Atomic write leaves only the target.
-    let names: Vec<_> = std::fs::read_dir(d.path()).expect("ls").map(|e| e.expect("entry").file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(d.path())
+        .expect("ls")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
     assert_eq!(names, vec![std::ffi::OsString::from("out.obj")]);
 }
 
@@ -134,7 +165,11 @@ fn glb_round_trip() {
     write_glb(&path, &m).expect("write glb");
     let back = read_mesh(&path).expect("read glb back");
     assert_eq!(back.faces, m.faces);
-    let f32_positions: Vec<[f64; 3]> = m.positions.iter().map(|p| p.map(|c| c as f32 as f64)).collect();
+    let f32_positions: Vec<[f64; 3]> = m
+        .positions
+        .iter()
+        .map(|p| p.map(|c| c as f32 as f64))
+        .collect();
     assert_eq!(back.positions, f32_positions);
     let colors = back.colors.expect("COLOR_0 read back");
     for (a, b) in colors.iter().zip(m.colors.as_ref().expect("colors")) {
@@ -150,11 +185,21 @@ fn glb_round_trip() {
     }
     // POSITION min/max as the spec requires.
     let (doc, _, _) = gltf::import(&path).expect("gltf import");
-    let prim = doc.meshes().next().and_then(|m| m.primitives().next()).expect("a primitive");
+    let prim = doc
+        .meshes()
+        .next()
+        .and_then(|m| m.primitives().next())
+        .expect("a primitive");
     let bb = prim.bounding_box();
     for c in 0..3 {
-        let lo = f32_positions.iter().map(|p| p[c]).fold(f64::INFINITY, f64::min);
-        let hi = f32_positions.iter().map(|p| p[c]).fold(f64::NEG_INFINITY, f64::max);
+        let lo = f32_positions
+            .iter()
+            .map(|p| p[c])
+            .fold(f64::INFINITY, f64::min);
+        let hi = f32_positions
+            .iter()
+            .map(|p| p[c])
+            .fold(f64::NEG_INFINITY, f64::max);
         assert_eq!((bb.min[c] as f64, bb.max[c] as f64), (lo, hi));
     }
 }
@@ -166,7 +211,10 @@ fn glb_without_colors_and_obj_without_normals_given() {
     write_glb(d.path().join("plain.glb"), &m).expect("write glb");
     let back = read_mesh(d.path().join("plain.glb")).expect("read glb");
     assert!(back.colors.is_none());
-    assert_eq!(back.normals.expect("normals computed on export")[0], [0.0, 0.0, 1.0]);
+    assert_eq!(
+        back.normals.expect("normals computed on export")[0],
+        [0.0, 0.0, 1.0]
+    );
     write_obj(d.path().join("plain.obj"), &m).expect("write obj");
     let back = read_mesh(d.path().join("plain.obj")).expect("read obj");
     expect_square(&back);
@@ -178,27 +226,62 @@ fn bad_input_gives_clear_errors() {
     let d = tmp();
     let missing = d.path().join("nope.off");
     let e = read_mesh(&missing).expect_err("missing file");
-    assert!(matches!(e, MeshError::Io { .. }) && e.to_string().contains("nope.off"), "{e}");
+    assert!(
+        matches!(e, MeshError::Io { .. }) && e.to_string().contains("nope.off"),
+        "{e}"
+    );
     let e = read_mesh(d.path().join("nope.obj")).expect_err("missing obj");
     assert!(matches!(e, MeshError::Io { .. }), "{e}");
 
-    let e = read_mesh(write(d.path(), "t.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n")).expect_err("truncated");
-    assert!(matches!(e, MeshError::Parse { .. }) && e.to_string().contains("truncated"), "{e}");
+    let e =
+        read_mesh(write(d.path(), "t.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n")).expect_err("truncated");
+    assert!(
+        matches!(e, MeshError::Parse { .. }) && e.to_string().contains("truncated"),
+        "{e}"
+    );
 
-    let e = read_mesh(write(d.path(), "n.off", b"OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n")).expect_err("NaN");
-    assert!(matches!(e, MeshError::Invalid { .. }) && e.to_string().contains("vertex 1"), "{e}");
+    let e = read_mesh(write(
+        d.path(),
+        "n.off",
+        b"OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n",
+    ))
+    .expect_err("NaN");
+    assert!(
+        matches!(e, MeshError::Invalid { .. }) && e.to_string().contains("vertex 1"),
+        "{e}"
+    );
 
-    let e = read_mesh(write(d.path(), "r.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n")).expect_err("range");
-    assert!(matches!(e, MeshError::Invalid { .. }) && e.to_string().contains("out of range"), "{e}");
+    let e = read_mesh(write(
+        d.path(),
+        "r.off",
+        b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n",
+    ))
+    .expect_err("range");
+    assert!(
+        matches!(e, MeshError::Invalid { .. }) && e.to_string().contains("out of range"),
+        "{e}"
+    );
 
     let e = read_mesh(write(d.path(), "e.off", b"OFF\n0 0 0\n")).expect_err("empty");
-    assert!(matches!(e, MeshError::Invalid { .. }) && e.to_string().contains("empty"), "{e}");
+    assert!(
+        matches!(e, MeshError::Invalid { .. }) && e.to_string().contains("empty"),
+        "{e}"
+    );
 
-    let e = read_mesh(write(d.path(), "r.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")).expect_err("obj range");
+    let e = read_mesh(write(
+        d.path(),
+        "r.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
+    ))
+    .expect_err("obj range");
     assert!(e.to_string().contains("r.obj"), "{e}");
 
-    let e = read_mesh(write(d.path(), "x.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n0\n"))
-        .expect_err("no y, z");
+    let e = read_mesh(write(
+        d.path(),
+        "x.ply",
+        b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n0\n",
+    ))
+    .expect_err("no y, z");
     assert!(matches!(e, MeshError::Parse { .. }), "{e}");
 
     let e = read_mesh(write(d.path(), "g.glb", b"glTF garbage")).expect_err("bad glb");

@@ -14,17 +14,30 @@ use super::trimesh::TriMesh;
 use super::MeshError;
 
 fn io_err(path: &Path, source: std::io::Error) -> MeshError {
-    MeshError::Io { path: path.to_path_buf(), source }
+    MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Writes `bytes` to `path` through a temporary sibling and a rename, so a reader never sees
 /// a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MeshError> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let name = path.file_name().ok_or_else(|| {
-        io_err(path, std::io::Error::new(std::io::ErrorKind::InvalidInput, "path has no file name"))
+        io_err(
+            path,
+            std::io::Error::new(std::io::ErrorKind::InvalidInput, "path has no file name"),
+        )
     })?;
-    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -39,7 +52,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MeshError> {
 }
 
 fn checked(mesh: &TriMesh, path: &Path) -> Result<(), MeshError> {
-    mesh.validate().map_err(|message| MeshError::Invalid { path: path.to_path_buf(), message })
+    mesh.validate().map_err(|message| MeshError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    })
 }
 
 /// Writes an OBJ: `v x y z [r g b]` (colours when present), `vn` per vertex (the mesh's normals,
@@ -48,7 +64,10 @@ fn checked(mesh: &TriMesh, path: &Path) -> Result<(), MeshError> {
 pub fn write_obj(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError> {
     let path = path.as_ref();
     checked(mesh, path)?;
-    let normals = mesh.normals.clone().unwrap_or_else(|| mesh.vertex_normals());
+    let normals = mesh
+        .normals
+        .clone()
+        .unwrap_or_else(|| mesh.vertex_normals());
     let mut s = String::with_capacity(mesh.positions.len() * 64 + mesh.faces.len() * 32);
     s.push_str("# glomesh\n");
     for (i, p) in mesh.positions.iter().enumerate() {
@@ -92,23 +111,24 @@ pub fn write_glb(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError
         extensions: None,
         extras: Default::default(),
     });
-    let push_view = |root: &mut json::Root, bin: &mut Vec<u8>, data: &[u8], target: json::buffer::Target| {
-        while bin.len() % 4 != 0 {
-            bin.push(0);
-        }
-        let offset = bin.len();
-        bin.extend_from_slice(data);
-        root.push(json::buffer::View {
-            buffer,
-            byte_length: USize64(data.len() as u64),
-            byte_offset: Some(USize64(offset as u64)),
-            byte_stride: None,
-            name: None,
-            target: Some(Checked::Valid(target)),
-            extensions: None,
-            extras: Default::default(),
-        })
-    };
+    let push_view =
+        |root: &mut json::Root, bin: &mut Vec<u8>, data: &[u8], target: json::buffer::Target| {
+            while bin.len() % 4 != 0 {
+                bin.push(0);
+            }
+            let offset = bin.len();
+            bin.extend_from_slice(data);
+            root.push(json::buffer::View {
+                buffer,
+                byte_length: USize64(data.len() as u64),
+                byte_offset: Some(USize64(offset as u64)),
+                byte_stride: None,
+                name: None,
+                target: Some(Checked::Valid(target)),
+                extensions: None,
+                extras: Default::default(),
+            })
+        };
     let vec3_accessor = |root: &mut json::Root,
                          view: json::Index<json::buffer::View>,
                          min_max: Option<([f32; 3], [f32; 3])>| {
@@ -116,7 +136,9 @@ pub fn write_glb(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError
             buffer_view: Some(view),
             byte_offset: Some(USize64(0)),
             count: USize64(n as u64),
-            component_type: Checked::Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
+            component_type: Checked::Valid(json::accessor::GenericComponentType(
+                json::accessor::ComponentType::F32,
+            )),
             extensions: None,
             extras: Default::default(),
             type_: Checked::Valid(json::accessor::Type::Vec3),
@@ -128,7 +150,9 @@ pub fn write_glb(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError
         })
     };
     let to_f32 = |v: &[[f64; 3]]| -> Vec<u8> {
-        v.iter().flat_map(|p| p.iter().flat_map(|&c| (c as f32).to_le_bytes())).collect()
+        v.iter()
+            .flat_map(|p| p.iter().flat_map(|&c| (c as f32).to_le_bytes()))
+            .collect()
     };
     let positions_f32: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.map(|c| c as f32)).collect();
     let mut min = [f32::INFINITY; 3];
@@ -143,24 +167,50 @@ pub fn write_glb(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError
         (min, max) = ([0.0; 3], [0.0; 3]);
     }
     let mut attributes = std::collections::BTreeMap::new();
-    let view = push_view(&mut root, &mut bin, &to_f32(&mesh.positions), json::buffer::Target::ArrayBuffer);
+    let view = push_view(
+        &mut root,
+        &mut bin,
+        &to_f32(&mesh.positions),
+        json::buffer::Target::ArrayBuffer,
+    );
     let acc = vec3_accessor(&mut root, view, Some((min, max)));
     attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), acc);
-    let view = push_view(&mut root, &mut bin, &to_f32(&normals), json::buffer::Target::ArrayBuffer);
+    let view = push_view(
+        &mut root,
+        &mut bin,
+        &to_f32(&normals),
+        json::buffer::Target::ArrayBuffer,
+    );
     let acc = vec3_accessor(&mut root, view, None);
     attributes.insert(Checked::Valid(json::mesh::Semantic::Normals), acc);
     if let Some(colors) = &mesh.colors {
-        let view = push_view(&mut root, &mut bin, &to_f32(colors), json::buffer::Target::ArrayBuffer);
+        let view = push_view(
+            &mut root,
+            &mut bin,
+            &to_f32(colors),
+            json::buffer::Target::ArrayBuffer,
+        );
         let acc = vec3_accessor(&mut root, view, None);
         attributes.insert(Checked::Valid(json::mesh::Semantic::Colors(0)), acc);
     }
-    let index_bytes: Vec<u8> = mesh.faces.iter().flat_map(|f| f.iter().flat_map(|i| i.to_le_bytes())).collect();
-    let view = push_view(&mut root, &mut bin, &index_bytes, json::buffer::Target::ElementArrayBuffer);
+    let index_bytes: Vec<u8> = mesh
+        .faces
+        .iter()
+        .flat_map(|f| f.iter().flat_map(|i| i.to_le_bytes()))
+        .collect();
+    let view = push_view(
+        &mut root,
+        &mut bin,
+        &index_bytes,
+        json::buffer::Target::ElementArrayBuffer,
+    );
     let indices = root.push(json::Accessor {
         buffer_view: Some(view),
         byte_offset: Some(USize64(0)),
         count: USize64(mesh.faces.len() as u64 * 3),
-        component_type: Checked::Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::U32)),
+        component_type: Checked::Valid(json::accessor::GenericComponentType(
+            json::accessor::ComponentType::U32,
+        )),
         extensions: None,
         extras: Default::default(),
         type_: Checked::Valid(json::accessor::Type::Scalar),
@@ -189,12 +239,22 @@ pub fn write_glb(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError
         }],
         weights: None,
     });
-    let node = root.push(json::Node { mesh: Some(mesh_index), ..Default::default() });
-    let scene = root.push(json::Scene { extensions: None, extras: Default::default(), name: None, nodes: vec![node] });
+    let node = root.push(json::Node {
+        mesh: Some(mesh_index),
+        ..Default::default()
+    });
+    let scene = root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        nodes: vec![node],
+    });
     root.scene = Some(scene);
 
-    let json_text = json::serialize::to_string(&root)
-        .map_err(|e| MeshError::Invalid { path: path.to_path_buf(), message: format!("glTF JSON: {e}") })?;
+    let json_text = json::serialize::to_string(&root).map_err(|e| MeshError::Invalid {
+        path: path.to_path_buf(),
+        message: format!("glTF JSON: {e}"),
+    })?;
     let mut json_bytes = json_text.into_bytes();
     while json_bytes.len() % 4 != 0 {
         json_bytes.push(b' ');
@@ -208,8 +268,9 @@ pub fn write_glb(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError
         json: Cow::Owned(json_bytes),
         bin: Some(Cow::Owned(bin)),
     };
-    let bytes = glb
-        .to_vec()
-        .map_err(|e| MeshError::Invalid { path: path.to_path_buf(), message: format!("glb: {e}") })?;
+    let bytes = glb.to_vec().map_err(|e| MeshError::Invalid {
+        path: path.to_path_buf(),
+        message: format!("glb: {e}"),
+    })?;
     write_atomic(path, &bytes)
 }

@@ -34,7 +34,14 @@ pub fn kuhn_grid(cells: usize, spacing: f64, origin: [f64; 3], jitter: f64, seed
     }
     let id = |i: usize, j: usize, k: usize| (i + n * (j + n * k)) as u32;
     // Paths 0 → 7 through the cube corners along the 6 axis orders; corner bit a = axis a.
-    const ORDERS: [[usize; 3]; 6] = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+    const ORDERS: [[usize; 3]; 6] = [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ];
     let mut tets = Vec::with_capacity(cells * cells * cells * 6);
     for k in 0..cells {
         for j in 0..cells {

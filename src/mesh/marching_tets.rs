@@ -53,7 +53,11 @@ fn is_even(p: [usize; 4]) -> bool {
 
 /// det[b − a, c − a, d − a] by Shewchuk's exact predicate (robust's orient3d is its negation).
 fn tet_is_positive(p: [[f64; 3]; 4]) -> bool {
-    let c = |v: [f64; 3]| robust::Coord3D { x: v[0], y: v[1], z: v[2] };
+    let c = |v: [f64; 3]| robust::Coord3D {
+        x: v[0],
+        y: v[1],
+        z: v[2],
+    };
     robust::orient3d(c(p[0]), c(p[1]), c(p[2]), c(p[3])) <= 0.0
 }
 
@@ -70,18 +74,27 @@ pub fn marching_tets(
 ) -> Result<MarchingTetsOutput, MeshError> {
     let n = positions.len();
     if sdf.len() != n {
-        return Err(MeshError::Input(format!("{} SDF values for {n} pivots", sdf.len())));
+        return Err(MeshError::Input(format!(
+            "{} SDF values for {n} pivots",
+            sdf.len()
+        )));
     }
     if let Some(i) = sdf.iter().position(|f| !f.is_finite()) {
         return Err(MeshError::Input(format!("SDF of pivot {i} is {}", sdf[i])));
     }
     if let Some(s) = &options.edge_filter_scales {
         if s.len() != n {
-            return Err(MeshError::Input(format!("{} filter scales for {n} pivots", s.len())));
+            return Err(MeshError::Input(format!(
+                "{} filter scales for {n} pivots",
+                s.len()
+            )));
         }
     }
     if let Some(t) = tets.iter().position(|t| t.iter().any(|&v| v as usize >= n)) {
-        return Err(MeshError::Input(format!("tet {t} {:?} indexes past {n} pivots", tets[t])));
+        return Err(MeshError::Input(format!(
+            "tet {t} {:?} indexes past {n} pivots",
+            tets[t]
+        )));
     }
 
     let mut out = MarchingTetsOutput::default();
@@ -136,8 +149,11 @@ pub fn marching_tets(
             let outs: Vec<usize> = (0..4).filter(|&k| outside[k]).collect();
             let ins: Vec<usize> = (0..4).filter(|&k| !outside[k]).collect();
             let (a, b) = (outs[0], outs[1]);
-            let (c, d) =
-                if is_even([a, b, ins[0], ins[1]]) { (ins[0], ins[1]) } else { (ins[1], ins[0]) };
+            let (c, d) = if is_even([a, b, ins[0], ins[1]]) {
+                (ins[0], ins[1])
+            } else {
+                (ins[1], ins[0])
+            };
             // Quad (ac, bc, bd, ad) has its normal towards {a, b} in a positive tet.
             tris[0] = [(a, c), (b, c), (b, d)];
             tris[1] = [(a, c), (b, d), (a, d)];
@@ -186,7 +202,9 @@ pub fn marching_tets_vjp(
     for (k, (&[i, j], g)) in output.vertex_edges.iter().zip(d_vertices).enumerate() {
         let (i, j) = (i as usize, j as usize);
         if i >= n || j >= n {
-            return Err(MeshError::Input(format!("vertex {k} comes from edge ({i}, {j}) past {n} pivots")));
+            return Err(MeshError::Input(format!(
+                "vertex {k} comes from edge ({i}, {j}) past {n} pivots"
+            )));
         }
         let (fi, fj) = (sdf[i], sdf[j]);
         let den = fi - fj;

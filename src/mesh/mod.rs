@@ -23,7 +23,9 @@ pub mod trimesh;
 use std::path::PathBuf;
 
 pub use export::{write_glb, write_obj};
-pub use marching_tets::{marching_tets, marching_tets_vjp, MarchingTetsOptions, MarchingTetsOutput};
+pub use marching_tets::{
+    marching_tets, marching_tets_vjp, MarchingTetsOptions, MarchingTetsOutput,
+};
 pub use pivots::{gaussian_pivots, gaussian_pivots_vjp, PivotGrads};
 pub use quality::{quality_report, tet_mean_ratio, tet_quality, QualityOptions, QualityReport};
 pub use read::read_mesh;

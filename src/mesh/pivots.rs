@@ -21,6 +21,16 @@ pub struct PivotGrads {
     pub d_quat: [f64; 4],
 }
 
+/// Offset to add to every log-scale when pivots come from `n_subset` of `n_total` Gaussians
+/// (SPEC §5: s̃ / (n_sub/N)^(1/3)), i.e. −ln(n_sub/N)/3; 0 when the subset is everything or
+/// the counts are unusable (zero).
+pub fn subset_log_scale_offset(n_subset: usize, n_total: usize) -> f64 {
+    if n_subset == 0 || n_total == 0 || n_subset >= n_total {
+        return 0.0;
+    }
+    -((n_subset as f64) / (n_total as f64)).ln() / 3.0
+}
+
 /// The sign pattern b of corner `k` (0..8): bit 0 → x, bit 1 → y, bit 2 → z; set bit = +1.
 pub fn corner_signs(k: usize) -> [f64; 3] {
     [0, 1, 2].map(|a| if (k >> a) & 1 == 1 { 1.0 } else { -1.0 })
@@ -30,9 +40,21 @@ pub fn corner_signs(k: usize) -> [f64; 3] {
 fn rotation(q: [f64; 4]) -> [[f64; 3]; 3] {
     let [w, x, y, z] = q;
     [
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
     ]
 }
 
@@ -86,8 +108,8 @@ pub fn gaussian_pivots_vjp(
     // dL/dR = Σ_k g_k d_kᵀ, with d_k = b_k ⊙ 3s.
     let mut d_r = [[0.0; 3]; 3];
     for (k, gp) in d_pivots.iter().enumerate() {
-        for i in 0..3 {
-            g.d_mean[i] += gp[i];
+        for (dm, gc) in g.d_mean.iter_mut().zip(gp) {
+            *dm += gc;
         }
         if k == 0 {
             continue;
@@ -127,7 +149,11 @@ mod tests {
 
     #[test]
     fn identity_rotation_gives_axis_aligned_box() {
-        let p = gaussian_pivots([1.0, 2.0, 3.0], [0.0, (2.0f64).ln(), (0.5f64).ln()], [2.0, 0.0, 0.0, 0.0]);
+        let p = gaussian_pivots(
+            [1.0, 2.0, 3.0],
+            [0.0, (2.0f64).ln(), (0.5f64).ln()],
+            [2.0, 0.0, 0.0, 0.0],
+        );
         assert_eq!(p[0], [1.0, 2.0, 3.0]);
         // corner 0: b = (−1, −1, −1); corner 7: b = (1, 1, 1)
         for (a, b) in p[1].iter().zip([1.0 - 3.0, 2.0 - 6.0, 3.0 - 1.5]) {
@@ -136,6 +162,14 @@ mod tests {
         for (a, b) in p[8].iter().zip([4.0, 8.0, 4.5]) {
             assert!((a - b).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn subset_offset_scales_by_cube_root() {
+        let off = subset_log_scale_offset(125, 1000);
+        assert!((off.exp() - 2.0).abs() < 1e-12, "(1/8)^(-1/3) = 2");
+        assert_eq!(subset_log_scale_offset(1000, 1000), 0.0);
+        assert_eq!(subset_log_scale_offset(0, 1000), 0.0);
     }
 
     #[test]

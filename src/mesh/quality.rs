@@ -3,7 +3,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::trimesh::{boundary_and_non_manifold_edges, connected_components, cross, dot, edge_faces, norm, sub, TriMesh};
+use super::trimesh::{
+    boundary_and_non_manifold_edges, connected_components, cross, dot, edge_faces, norm, sub,
+    TriMesh,
+};
 
 /// Thresholds and binning of [`quality_report`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,7 +25,12 @@ pub struct QualityOptions {
 
 impl Default for QualityOptions {
     fn default() -> Self {
-        Self { needle_ratio: 10.0, cap_angle_deg: 160.0, s3_bins: 10, gaussian_count: None }
+        Self {
+            needle_ratio: 10.0,
+            cap_angle_deg: 160.0,
+            s3_bins: 10,
+            gaussian_count: None,
+        }
     }
 }
 
@@ -97,7 +105,9 @@ pub struct QualityReport {
 /// Triangle mean ratio S3 = 4√3·A/(l₁² + l₂² + l₃²): 1 for equilateral, 0 for degenerate.
 pub fn triangle_mean_ratio(p: [[f64; 3]; 3]) -> f64 {
     let area = 0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
-    let l2: f64 = (0..3).map(|k| dot(sub(p[(k + 1) % 3], p[k]), sub(p[(k + 1) % 3], p[k]))).sum();
+    let l2: f64 = (0..3)
+        .map(|k| dot(sub(p[(k + 1) % 3], p[k]), sub(p[(k + 1) % 3], p[k])))
+        .sum();
     if l2 > 0.0 {
         4.0 * 3f64.sqrt() * area / l2
     } else {
@@ -122,7 +132,11 @@ const COLLINEAR_TEST: &str =
 /// vertices are counted and excluded.
 pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport {
     let nv = mesh.positions.len();
-    let finite: Vec<bool> = mesh.positions.iter().map(|p| p.iter().all(|c| c.is_finite())).collect();
+    let finite: Vec<bool> = mesh
+        .positions
+        .iter()
+        .map(|p| p.iter().all(|c| c.is_finite()))
+        .collect();
     let mut faces_out_of_range = 0;
     let mut faces_non_finite = 0;
     let mut valid: Vec<[u32; 3]> = Vec::with_capacity(mesh.faces.len());
@@ -154,7 +168,10 @@ pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport
         }
         let e = [0, 1, 2].map(|k| sub(p[(k + 1) % 3], p[k]));
         let l = e.map(norm);
-        let (lmin, lmax) = (l.iter().cloned().fold(f64::INFINITY, f64::min), l.iter().cloned().fold(0.0, f64::max));
+        let (lmin, lmax) = (
+            l.iter().cloned().fold(f64::INFINITY, f64::min),
+            l.iter().cloned().fold(0.0, f64::max),
+        );
         if lmax >= options.needle_ratio * lmin {
             needle += 1;
             continue;
@@ -188,7 +205,13 @@ pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport
     }
     ratios.sort_by(f64::total_cmp);
     let gradation = if ratios.is_empty() {
-        Gradation { pairs: 0, pairs_with_zero_area, mean: 1.0, p99: 1.0, max: 1.0 }
+        Gradation {
+            pairs: 0,
+            pairs_with_zero_area,
+            mean: 1.0,
+            p99: 1.0,
+            max: 1.0,
+        }
     } else {
         let rank = ((0.99 * ratios.len() as f64).ceil() as usize).clamp(1, ratios.len());
         Gradation {
@@ -203,7 +226,10 @@ pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport
     QualityReport {
         vertex_count: nv,
         face_count: mesh.faces.len(),
-        faces_per_gaussian: options.gaussian_count.filter(|&g| g > 0).map(|g| mesh.faces.len() as f64 / g as f64),
+        faces_per_gaussian: options
+            .gaussian_count
+            .filter(|&g| g > 0)
+            .map(|g| mesh.faces.len() as f64 / g as f64),
         faces_out_of_range,
         faces_non_finite,
         s3: S3Stats {
@@ -218,7 +244,11 @@ pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport
             needle_ratio: options.needle_ratio,
             cap,
             cap_angle_deg: options.cap_angle_deg,
-            fraction: if nf > 0 { (collinear + needle + cap) as f64 / nf as f64 } else { 0.0 },
+            fraction: if nf > 0 {
+                (collinear + needle + cap) as f64 / nf as f64
+            } else {
+                0.0
+            },
         },
         gradation,
         boundary_edges,

@@ -11,13 +11,20 @@ use super::MeshError;
 /// case-insensitive).
 pub fn read_mesh(path: impl AsRef<Path>) -> Result<TriMesh, MeshError> {
     let path = path.as_ref();
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     let mesh = match ext.as_deref() {
         Some("obj") => read_obj(path)?,
         Some("ply") => read_ply(path)?,
         Some("off") => read_off(path)?,
         Some("gltf") | Some("glb") => read_gltf(path)?,
-        _ => return Err(MeshError::UnsupportedFormat { path: path.to_path_buf() }),
+        _ => {
+            return Err(MeshError::UnsupportedFormat {
+                path: path.to_path_buf(),
+            })
+        }
     };
     check(path, mesh)
 }
@@ -26,7 +33,11 @@ fn check(path: &Path, mesh: TriMesh) -> Result<TriMesh, MeshError> {
     if mesh.positions.is_empty() || mesh.faces.is_empty() {
         return Err(invalid(
             path,
-            format!("empty mesh ({} vertices, {} faces)", mesh.positions.len(), mesh.faces.len()),
+            format!(
+                "empty mesh ({} vertices, {} faces)",
+                mesh.positions.len(),
+                mesh.faces.len()
+            ),
         ));
     }
     mesh.validate().map_err(|m| invalid(path, m))?;
@@ -34,15 +45,24 @@ fn check(path: &Path, mesh: TriMesh) -> Result<TriMesh, MeshError> {
 }
 
 fn invalid(path: &Path, message: String) -> MeshError {
-    MeshError::Invalid { path: path.to_path_buf(), message }
+    MeshError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    }
 }
 
 fn parse_err(path: &Path, message: impl Into<String>) -> MeshError {
-    MeshError::Parse { path: path.to_path_buf(), message: message.into() }
+    MeshError::Parse {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> MeshError + '_ {
-    move |source| MeshError::Io { path: path.to_path_buf(), source }
+    move |source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Fan-triangulates a polygon, checking indices against `n` vertices.
@@ -54,10 +74,19 @@ fn push_polygon(
     what: &str,
 ) -> Result<(), MeshError> {
     if poly.len() < 3 {
-        return Err(parse_err(path, format!("{what}: a face needs at least 3 vertices, got {}", poly.len())));
+        return Err(parse_err(
+            path,
+            format!(
+                "{what}: a face needs at least 3 vertices, got {}",
+                poly.len()
+            ),
+        ));
     }
     if let Some(&bad) = poly.iter().find(|&&i| i < 0 || i as usize >= n) {
-        return Err(invalid(path, format!("{what}: vertex index {bad} out of range (mesh has {n} vertices)")));
+        return Err(invalid(
+            path,
+            format!("{what}: vertex index {bad} out of range (mesh has {n} vertices)"),
+        ));
     }
     for k in 1..poly.len() - 1 {
         faces.push([poly[0] as u32, poly[k] as u32, poly[k + 1] as u32]);
@@ -72,8 +101,13 @@ fn read_obj(path: &Path) -> Result<TriMesh, MeshError> {
             source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
         });
     }
-    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| parse_err(path, format!("OBJ: {e}")))?;
+    let opts = tobj::LoadOptions {
+        triangulate: true,
+        single_index: true,
+        ..Default::default()
+    };
+    let (models, _materials) =
+        tobj::load_obj(path, &opts).map_err(|e| parse_err(path, format!("OBJ: {e}")))?;
     let mut mesh = TriMesh::default();
     let (mut all_normals, mut all_colors) = (true, true);
     let (mut normals, mut colors) = (Vec::new(), Vec::new());
@@ -81,7 +115,8 @@ fn read_obj(path: &Path) -> Result<TriMesh, MeshError> {
         let m = &m.mesh;
         let base = mesh.positions.len();
         let nv = m.positions.len() / 3;
-        mesh.positions.extend(m.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        mesh.positions
+            .extend(m.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
         all_normals &= m.normals.len() == m.positions.len();
         all_colors &= m.vertex_color.len() == m.positions.len();
         normals.extend(m.normals.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
@@ -112,7 +147,12 @@ struct Tokens<'a> {
 
 impl<'a> Tokens<'a> {
     fn new(text: &'a str, comment: char) -> Self {
-        Self { lines: text.lines().enumerate(), current: "".split_whitespace(), line: 0, comment }
+        Self {
+            lines: text.lines().enumerate(),
+            current: "".split_whitespace(),
+            line: 0,
+            comment,
+        }
     }
     fn next_token(&mut self) -> Option<&'a str> {
         loop {
@@ -141,14 +181,25 @@ impl<'a> Tokens<'a> {
 fn read_off(path: &Path) -> Result<TriMesh, MeshError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let mut tok = Tokens::new(&text, '#');
-    let header = tok.next_token().ok_or_else(|| parse_err(path, "OFF: empty file"))?;
+    let header = tok
+        .next_token()
+        .ok_or_else(|| parse_err(path, "OFF: empty file"))?;
     if !matches!(header, "OFF" | "COFF" | "NOFF" | "CNOFF") {
-        return Err(parse_err(path, format!("OFF: header is {header:?}, expected OFF")));
+        return Err(parse_err(
+            path,
+            format!("OFF: header is {header:?}, expected OFF"),
+        ));
     }
     let num = |what: &str, tok: &mut Tokens| -> Result<i64, MeshError> {
-        let t = tok.next_token().ok_or_else(|| parse_err(path, format!("OFF: truncated, expected {what}")))?;
-        t.parse::<i64>()
-            .map_err(|_| parse_err(path, format!("OFF line {}: {what} is {t:?}, not an integer", tok.line)))
+        let t = tok
+            .next_token()
+            .ok_or_else(|| parse_err(path, format!("OFF: truncated, expected {what}")))?;
+        t.parse::<i64>().map_err(|_| {
+            parse_err(
+                path,
+                format!("OFF line {}: {what} is {t:?}, not an integer", tok.line),
+            )
+        })
     };
     let nv = num("vertex count", &mut tok)?;
     let nf = num("face count", &mut tok)?;
@@ -164,28 +215,52 @@ fn read_off(path: &Path) -> Result<TriMesh, MeshError> {
             .next_line()
             .ok_or_else(|| parse_err(path, format!("OFF: truncated at vertex {i} of {nv}")))?;
         if line.len() < 3 {
-            return Err(parse_err(path, format!("OFF line {}: vertex {i} has {} coordinates", tok.line, line.len())));
+            return Err(parse_err(
+                path,
+                format!(
+                    "OFF line {}: vertex {i} has {} coordinates",
+                    tok.line,
+                    line.len()
+                ),
+            ));
         }
         let mut p = [0.0; 3];
         for (c, t) in p.iter_mut().zip(&line) {
-            *c = t
-                .parse::<f64>()
-                .map_err(|_| parse_err(path, format!("OFF line {}: coordinate {t:?} is not a number", tok.line)))?;
+            *c = t.parse::<f64>().map_err(|_| {
+                parse_err(
+                    path,
+                    format!("OFF line {}: coordinate {t:?} is not a number", tok.line),
+                )
+            })?;
         }
         mesh.positions.push(p);
     }
     for f in 0..nf {
-        let line =
-            tok.next_line().ok_or_else(|| parse_err(path, format!("OFF: truncated at face {f} of {nf}")))?;
+        let line = tok
+            .next_line()
+            .ok_or_else(|| parse_err(path, format!("OFF: truncated at face {f} of {nf}")))?;
         // A face line is "k i_1 … i_k" and may end with a colour, which is ignored.
         let k = line[0].parse::<usize>().ok().filter(|&k| line.len() > k);
         let Some(k) = k else {
-            return Err(parse_err(path, format!("OFF line {}: face {f} is not \"k i_1 … i_k\"", tok.line)));
+            return Err(parse_err(
+                path,
+                format!("OFF line {}: face {f} is not \"k i_1 … i_k\"", tok.line),
+            ));
         };
         let ints: Result<Vec<i64>, _> = line[1..=k].iter().map(|t| t.parse::<i64>()).collect();
-        let ints = ints
-            .map_err(|_| parse_err(path, format!("OFF line {}: face {f} has a non-integer index", tok.line)))?;
-        push_polygon(&mut mesh.faces, &ints, nv, path, &format!("OFF line {}", tok.line))?;
+        let ints = ints.map_err(|_| {
+            parse_err(
+                path,
+                format!("OFF line {}: face {f} has a non-integer index", tok.line),
+            )
+        })?;
+        push_polygon(
+            &mut mesh.faces,
+            &ints,
+            nv,
+            path,
+            &format!("OFF line {}", tok.line),
+        )?;
     }
     Ok(mesh)
 }
@@ -228,8 +303,15 @@ impl Scalar {
 
 #[derive(Debug, Clone)]
 enum PlyProperty {
-    Scalar { name: String, ty: Scalar },
-    List { name: String, count: Scalar, item: Scalar },
+    Scalar {
+        name: String,
+        ty: Scalar,
+    },
+    List {
+        name: String,
+        count: Scalar,
+        item: Scalar,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -287,7 +369,8 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
         .windows(END.len())
         .position(|w| w == END)
         .ok_or_else(|| parse_err(path, "PLY: no end_header"))?;
-    let header = std::str::from_utf8(&data[..end]).map_err(|_| parse_err(path, "PLY: header is not text"))?;
+    let header = std::str::from_utf8(&data[..end])
+        .map_err(|_| parse_err(path, "PLY: header is not text"))?;
     // The body starts after the newline that ends "end_header" (\n or \r\n).
     let mut body_start = end + END.len();
     if data.get(body_start) == Some(&b'\r') {
@@ -315,23 +398,38 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
                 })
             }
             Some("element") => {
-                let (Some(name), Some(count)) = (t.get(1), t.get(2).and_then(|c| c.parse::<usize>().ok())) else {
+                let (Some(name), Some(count)) =
+                    (t.get(1), t.get(2).and_then(|c| c.parse::<usize>().ok()))
+                else {
                     return Err(bad());
                 };
-                elements.push(PlyElement { name: name.to_string(), count, properties: Vec::new() });
+                elements.push(PlyElement {
+                    name: name.to_string(),
+                    count,
+                    properties: Vec::new(),
+                });
             }
             Some("property") => {
                 let el = elements.last_mut().ok_or_else(bad)?;
                 let prop = if t.get(1) == Some(&"list") {
-                    match (t.get(2).and_then(|s| Scalar::parse(s)), t.get(3).and_then(|s| Scalar::parse(s)), t.get(4)) {
-                        (Some(count), Some(item), Some(name)) => {
-                            PlyProperty::List { name: name.to_string(), count, item }
-                        }
+                    match (
+                        t.get(2).and_then(|s| Scalar::parse(s)),
+                        t.get(3).and_then(|s| Scalar::parse(s)),
+                        t.get(4),
+                    ) {
+                        (Some(count), Some(item), Some(name)) => PlyProperty::List {
+                            name: name.to_string(),
+                            count,
+                            item,
+                        },
                         _ => return Err(bad()),
                     }
                 } else {
                     match (t.get(1).and_then(|s| Scalar::parse(s)), t.get(2)) {
-                        (Some(ty), Some(name)) => PlyProperty::Scalar { name: name.to_string(), ty },
+                        (Some(ty), Some(name)) => PlyProperty::Scalar {
+                            name: name.to_string(),
+                            ty,
+                        },
                         _ => return Err(bad()),
                     }
                 };
@@ -344,9 +442,15 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
     let format = format.ok_or_else(|| parse_err(path, "PLY: no format line"))?;
     let body = &data[body_start..];
     let ascii_text;
-    let mut reader = PlyBody { format, bytes: body, pos: 0, ascii: None };
+    let mut reader = PlyBody {
+        format,
+        bytes: body,
+        pos: 0,
+        ascii: None,
+    };
     if format == PlyFormat::Ascii {
-        ascii_text = std::str::from_utf8(body).map_err(|_| parse_err(path, "PLY: ASCII body is not text"))?;
+        ascii_text = std::str::from_utf8(body)
+            .map_err(|_| parse_err(path, "PLY: ASCII body is not text"))?;
         reader.ascii = Some(Tokens::new(ascii_text, '\u{0}'));
     }
     let mut mesh = TriMesh::default();
@@ -378,21 +482,39 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
         let icolor = [find("red"), find("green"), find("blue")];
         has_normals |= is_vertex && inormal.iter().all(Option::is_some);
         has_colors |= is_vertex && icolor.iter().all(Option::is_some);
-        let face_list = names.iter().position(|&x| x == "vertex_indices" || x == "vertex_index");
+        let face_list = names
+            .iter()
+            .position(|&x| x == "vertex_indices" || x == "vertex_index");
         if (is_face || is_strips) && face_list.is_none() {
-            return Err(parse_err(path, format!("PLY: {} element lacks vertex_indices", el.name)));
+            return Err(parse_err(
+                path,
+                format!("PLY: {} element lacks vertex_indices", el.name),
+            ));
         }
         let mut scalars = vec![0.0f64; el.properties.len()];
         let mut list: Vec<i64> = Vec::new();
         for r in 0..el.count {
-            let truncated = || parse_err(path, format!("PLY: truncated or malformed in {} {r} of {}", el.name, el.count));
+            let truncated = || {
+                parse_err(
+                    path,
+                    format!(
+                        "PLY: truncated or malformed in {} {r} of {}",
+                        el.name, el.count
+                    ),
+                )
+            };
             for (k, p) in el.properties.iter().enumerate() {
                 match p {
-                    PlyProperty::Scalar { ty, .. } => scalars[k] = reader.value(*ty).ok_or_else(truncated)?,
+                    PlyProperty::Scalar { ty, .. } => {
+                        scalars[k] = reader.value(*ty).ok_or_else(truncated)?
+                    }
                     PlyProperty::List { count, item, .. } => {
                         let c = reader.value(*count).ok_or_else(truncated)?;
                         if !(0.0..=1e6).contains(&c) || c.fract() != 0.0 {
-                            return Err(parse_err(path, format!("PLY: {} {r} has list length {c}", el.name)));
+                            return Err(parse_err(
+                                path,
+                                format!("PLY: {} {r} has list length {c}", el.name),
+                            ));
                         }
                         let keep = Some(k) == face_list && (is_face || is_strips);
                         if keep {
@@ -408,12 +530,16 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
                 }
             }
             if is_vertex {
-                mesh.positions.push([ix, iy, iz].map(|i| i.map_or(0.0, |i| scalars[i])));
+                mesh.positions
+                    .push([ix, iy, iz].map(|i| i.map_or(0.0, |i| scalars[i])));
                 if has_normals {
                     normals.push(inormal.map(|i| i.map_or(0.0, |i| scalars[i])));
                 }
                 if has_colors {
-                    let uchar = matches!(el.properties[icolor[0].unwrap_or(0)], PlyProperty::Scalar { ty: Scalar::U8, .. });
+                    let uchar = matches!(
+                        el.properties[icolor[0].unwrap_or(0)],
+                        PlyProperty::Scalar { ty: Scalar::U8, .. }
+                    );
                     let s = if uchar { 1.0 / 255.0 } else { 1.0 };
                     colors.push(icolor.map(|i| i.map_or(0.0, |i| scalars[i] * s)));
                 }
@@ -438,10 +564,21 @@ fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
 /// Triangulates triangle strips separated by −1: triangle k of a strip is (s_k, s_k+1, s_k+2),
 /// every other one reversed to keep one orientation; triangles with a repeated vertex (strip
 /// joins) are skipped.
-fn push_strips(faces: &mut Vec<[u32; 3]>, list: &[i64], n: usize, path: &Path, r: usize) -> Result<(), MeshError> {
+fn push_strips(
+    faces: &mut Vec<[u32; 3]>,
+    list: &[i64],
+    n: usize,
+    path: &Path,
+    r: usize,
+) -> Result<(), MeshError> {
     for strip in list.split(|&i| i == -1) {
         if let Some(&bad) = strip.iter().find(|&&i| i < 0 || i as usize >= n) {
-            return Err(invalid(path, format!("PLY tristrips {r}: vertex index {bad} out of range (mesh has {n} vertices)")));
+            return Err(invalid(
+                path,
+                format!(
+                    "PLY tristrips {r}: vertex index {bad} out of range (mesh has {n} vertices)"
+                ),
+            ));
         }
         for k in 0..strip.len().saturating_sub(2) {
             let t = [strip[k], strip[k + 1], strip[k + 2]].map(|i| i as u32);
@@ -456,7 +593,10 @@ fn push_strips(faces: &mut Vec<[u32; 3]>, list: &[i64], n: usize, path: &Path, r
 
 fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
     let (doc, buffers, _images) = gltf::import(path).map_err(|e| match e {
-        gltf::Error::Io(source) => MeshError::Io { path: PathBuf::from(path), source },
+        gltf::Error::Io(source) => MeshError::Io {
+            path: PathBuf::from(path),
+            source,
+        },
         e => parse_err(path, format!("glTF: {e}")),
     })?;
     let mut mesh = TriMesh::default();
@@ -474,7 +614,8 @@ fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
                 .collect();
             let base = mesh.positions.len();
             let n = pos.len();
-            mesh.positions.extend(pos.iter().map(|p| transform_point(&world, *p)));
+            mesh.positions
+                .extend(pos.iter().map(|p| transform_point(&world, *p)));
             match r.read_normals() {
                 Some(it) => normals.extend(it.map(|v| transform_dir(&world, v))),
                 None => all_normals = false,
@@ -488,7 +629,10 @@ fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
                 None => (0..n as u32).collect(),
             };
             if idx.len() % 3 != 0 {
-                return Err(parse_err(path, format!("glTF: {} indices is not a multiple of 3", idx.len())));
+                return Err(parse_err(
+                    path,
+                    format!("glTF: {} indices is not a multiple of 3", idx.len()),
+                ));
             }
             for t in idx.chunks_exact(3) {
                 let poly = [t[0] as i64, t[1] as i64, t[2] as i64];
@@ -502,7 +646,8 @@ fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
     match scene {
         Some(scene) => {
-            let mut stack: Vec<(gltf::Node, [[f64; 4]; 4])> = scene.nodes().map(|n| (n, IDENTITY)).collect();
+            let mut stack: Vec<(gltf::Node, [[f64; 4]; 4])> =
+                scene.nodes().map(|n| (n, IDENTITY)).collect();
             while let Some((node, parent)) = stack.pop() {
                 let local = node.transform().matrix().map(|c| c.map(f64::from));
                 let world = mat_mul(&parent, &local);
@@ -528,7 +673,12 @@ fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
 }
 
 /// Column-major 4×4 (glTF's layout: m[column][row]).
-const IDENTITY: [[f64; 4]; 4] = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+const IDENTITY: [[f64; 4]; 4] = [
+    [1.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0],
+];
 
 fn mat_mul(a: &[[f64; 4]; 4], b: &[[f64; 4]; 4]) -> [[f64; 4]; 4] {
     let mut out = [[0.0; 4]; 4];

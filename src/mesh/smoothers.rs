@@ -4,7 +4,9 @@
 //! All losses are means (over vertices, edges or adjacent face pairs), so their scale does not
 //! grow with the mesh size. Faces must index `positions` (see [`super::TriMesh::validate`]).
 
-use super::trimesh::{add_assign, cross, dot, edge_faces, norm, scale, sub, unique_edges, vertex_neighbors};
+use super::trimesh::{
+    add_assign, cross, dot, edge_faces, norm, scale, sub, unique_edges, vertex_neighbors,
+};
 
 /// Value and gradient (one entry per vertex) of a loss.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,7 +19,10 @@ pub struct LossGrad {
 
 impl LossGrad {
     fn zero(n: usize) -> Self {
-        Self { value: 0.0, grad: vec![[0.0; 3]; n] }
+        Self {
+            value: 0.0,
+            grad: vec![[0.0; 3]; n],
+        }
     }
 }
 
@@ -29,7 +34,11 @@ fn mean_norm(u: &[[f64; 3]], grad_u: &mut [[f64; 3]]) -> f64 {
     for (ui, gi) in u.iter().zip(grad_u.iter_mut()) {
         let l = norm(*ui);
         value += l;
-        *gi = if l > 0.0 { scale(*ui, 1.0 / (l * n)) } else { [0.0; 3] };
+        *gi = if l > 0.0 {
+            scale(*ui, 1.0 / (l * n))
+        } else {
+            [0.0; 3]
+        };
     }
     value / n
 }
@@ -193,8 +202,10 @@ pub fn edge_length_loss(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> LossGrad 
         return out;
     }
     let m = edges.len() as f64;
-    let lengths: Vec<f64> =
-        edges.iter().map(|&[a, b]| norm(sub(positions[a as usize], positions[b as usize]))).collect();
+    let lengths: Vec<f64> = edges
+        .iter()
+        .map(|&[a, b]| norm(sub(positions[a as usize], positions[b as usize])))
+        .collect();
     let mean = lengths.iter().sum::<f64>() / m;
     out.value = lengths.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / m;
     for (&[a, b], &l) in edges.iter().zip(&lengths) {
@@ -222,8 +233,11 @@ pub fn normal_lowpass(positions: &[[f64; 3]], faces: &[[u32; 3]], k: f64) -> Los
         })
         .collect();
     let lens: Vec<f64> = raw.iter().map(|&m| norm(m)).collect();
-    let unit: Vec<[f64; 3]> =
-        raw.iter().zip(&lens).map(|(&m, &l)| if l > 0.0 { scale(m, 1.0 / l) } else { [0.0; 3] }).collect();
+    let unit: Vec<[f64; 3]> = raw
+        .iter()
+        .zip(&lens)
+        .map(|(&m, &l)| if l > 0.0 { scale(m, 1.0 / l) } else { [0.0; 3] })
+        .collect();
     let mut pairs: Vec<(usize, usize)> = Vec::new();
     for e in edge_faces(faces) {
         for x in 0..e.faces.len() {
@@ -248,7 +262,11 @@ pub fn normal_lowpass(positions: &[[f64; 3]], faces: &[[u32; 3]], k: f64) -> Los
         let ac = c.abs();
         let pow_k = if k == 0.0 { 1.0 } else { ac.powf(k) };
         value += (1.0 - c) * pow_k;
-        let d_pow = if k == 0.0 || ac == 0.0 { 0.0 } else { k * ac.powf(k - 1.0) * c.signum() };
+        let d_pow = if k == 0.0 || ac == 0.0 {
+            0.0
+        } else {
+            k * ac.powf(k - 1.0) * c.signum()
+        };
         let dc = (-pow_k + (1.0 - c) * d_pow) / np;
         add_assign(&mut d_unit[a], scale(unit[b], dc));
         add_assign(&mut d_unit[b], scale(unit[a], dc));
@@ -267,7 +285,10 @@ pub fn normal_lowpass(positions: &[[f64; 3]], faces: &[[u32; 3]], k: f64) -> Los
         let d_e2 = cross(d_m, e1);
         add_assign(&mut out.grad[face[1] as usize], d_e1);
         add_assign(&mut out.grad[face[2] as usize], d_e2);
-        add_assign(&mut out.grad[face[0] as usize], scale(add_sum(d_e1, d_e2), -1.0));
+        add_assign(
+            &mut out.grad[face[0] as usize],
+            scale(add_sum(d_e1, d_e2), -1.0),
+        );
     }
     out
 }
@@ -291,7 +312,12 @@ pub struct SmoothingRecipe {
 
 impl Default for SmoothingRecipe {
     fn default() -> Self {
-        Self { uniform_laplacian: 10.0, edge_length: 10.0, normal_lowpass: 1.0, normal_k: 2.0 }
+        Self {
+            uniform_laplacian: 10.0,
+            edge_length: 10.0,
+            normal_lowpass: 1.0,
+            normal_k: 2.0,
+        }
     }
 }
 
@@ -302,7 +328,10 @@ impl SmoothingRecipe {
         let terms = [
             (self.uniform_laplacian, uniform_laplacian(positions, faces)),
             (self.edge_length, edge_length_loss(positions, faces)),
-            (self.normal_lowpass, normal_lowpass(positions, faces, self.normal_k)),
+            (
+                self.normal_lowpass,
+                normal_lowpass(positions, faces, self.normal_k),
+            ),
         ];
         for (lambda, term) in terms {
             if lambda == 0.0 {

@@ -32,16 +32,32 @@ pub struct EdgeFaces {
 impl TriMesh {
     /// A mesh from positions and faces, without normals or colours.
     pub fn new(positions: Vec<[f64; 3]>, faces: Vec<[u32; 3]>) -> Self {
-        Self { positions, faces, normals: None, colors: None }
+        Self {
+            positions,
+            faces,
+            normals: None,
+            colors: None,
+        }
     }
 
     /// Checks the invariants of the type; the message names the first offending element.
     pub fn validate(&self) -> Result<(), String> {
-        if let Some(i) = self.positions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
-            return Err(format!("vertex {i} has a non-finite coordinate {:?}", self.positions[i]));
+        if let Some(i) = self
+            .positions
+            .iter()
+            .position(|p| p.iter().any(|c| !c.is_finite()))
+        {
+            return Err(format!(
+                "vertex {i} has a non-finite coordinate {:?}",
+                self.positions[i]
+            ));
         }
         let n = self.positions.len();
-        if let Some(f) = self.faces.iter().position(|f| f.iter().any(|&v| v as usize >= n)) {
+        if let Some(f) = self
+            .faces
+            .iter()
+            .position(|f| f.iter().any(|&v| v as usize >= n))
+        {
             return Err(format!(
                 "face {f} has vertex index out of range {:?} (mesh has {n} vertices)",
                 self.faces[f]
@@ -97,7 +113,9 @@ impl TriMesh {
 
     /// Total surface area.
     pub fn area(&self) -> f64 {
-        (0..self.faces.len()).map(|f| 0.5 * norm(self.face_normal_raw(f))).sum()
+        (0..self.faces.len())
+            .map(|f| 0.5 * norm(self.face_normal_raw(f)))
+            .sum()
     }
 }
 
@@ -115,7 +133,10 @@ pub fn edge_faces(faces: &[[u32; 3]]) -> Vec<EdgeFaces> {
     for (edge, f) in half {
         match out.last_mut() {
             Some(last) if last.edge == edge => last.faces.push(f),
-            _ => out.push(EdgeFaces { edge, faces: vec![f] }),
+            _ => out.push(EdgeFaces {
+                edge,
+                faces: vec![f],
+            }),
         }
     }
     out
@@ -162,7 +183,9 @@ pub fn is_closed_and_oriented(faces: &[[u32; 3]]) -> bool {
             *directed.entry((t[k], t[(k + 1) % 3])).or_insert(0) += 1;
         }
     }
-    directed.iter().all(|(&(a, b), &n)| n == 1 && directed.get(&(b, a)) == Some(&1))
+    directed
+        .iter()
+        .all(|(&(a, b), &n)| n == 1 && directed.get(&(b, a)) == Some(&1))
 }
 
 /// Number of connected components of the faces, faces being connected through shared vertices.
@@ -190,7 +213,9 @@ pub fn connected_components(vertex_count: usize, faces: &[[u32; 3]]) -> usize {
             }
         }
     }
-    (0..vertex_count as u32).filter(|&v| used[v as usize] && find(&mut parent, v) == v).count()
+    (0..vertex_count as u32)
+        .filter(|&v| used[v as usize] && find(&mut parent, v) == v)
+        .count()
 }
 
 pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -206,7 +231,11 @@ pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 pub(crate) fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
