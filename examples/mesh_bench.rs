@@ -18,6 +18,40 @@ fn main() {
             .iter()
             .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.7)
             .collect();
+        // A gyroid with a period of 6 cells: a large share of the tets are crossed.
+        let k = std::f64::consts::TAU / (6.0 * h);
+        let gyroid: Vec<f64> = g
+            .positions
+            .iter()
+            .map(|p| {
+                let [x, y, z] = p.map(|c| c * k);
+                x.sin() * y.cos() + y.sin() * z.cos() + z.sin() * x.cos()
+            })
+            .collect();
+        let crossed = g
+            .tets
+            .iter()
+            .filter(|t| {
+                let n = t.iter().filter(|&&v| gyroid[v as usize] > 0.0).count();
+                n > 0 && n < 4
+            })
+            .count();
+        let t = Instant::now();
+        if let Ok(out) = marching_tets(
+            &g.positions,
+            &gyroid,
+            &g.tets,
+            &MarchingTetsOptions::default(),
+        ) {
+            let s = t.elapsed().as_secs_f64();
+            println!(
+                "marching tets (gyroid, {:.0}% of tets crossed): {} tets → {} faces in {s:.3} s = {:.2} M tets/s",
+                100.0 * crossed as f64 / g.tets.len() as f64,
+                g.tets.len(),
+                out.mesh.faces.len(),
+                g.tets.len() as f64 / s / 1e6
+            );
+        }
         let opts = MarchingTetsOptions {
             edge_filter_scales: Some(vec![h; g.positions.len()]),
         };
