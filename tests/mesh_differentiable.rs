@@ -557,3 +557,102 @@ fn uniform_laplacian_zero_norm_has_zero_subgradient() {
     // Only the boundary terms act, and they act in the plane.
     assert!(lg.grad.iter().all(|g| g[2] == 0.0));
 }
+
+#[test]
+fn gaussians_to_mesh_chain_matches_finite_differences() {
+    // Gaussians → pivots → marching tets (fixed tets and SDF) → L = Σ w·v; the chained VJPs
+    // give dL/dμ, dL/dlog s, dL/dq.
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let n_g = 6;
+    let means: Vec<[f64; 3]> = (0..n_g)
+        .map(|_| [0, 1, 2].map(|_| rng.gen_range(-1.0..1.0)))
+        .collect();
+    let log_scales: Vec<[f64; 3]> = (0..n_g)
+        .map(|_| [0, 1, 2].map(|_| rng.gen_range(-2.0..-1.0)))
+        .collect();
+    let quats: Vec<[f64; 4]> = (0..n_g)
+        .map(|_| [0, 1, 2, 3].map(|_| rng.gen_range(-1.0..1.0)))
+        .collect();
+    let n_p = 9 * n_g;
+    let sdf: Vec<f64> = (0..n_p)
+        .map(|k| {
+            if k % 3 == 0 {
+                0.5
+            } else {
+                -0.3 - 0.1 * (k % 5) as f64
+            }
+        })
+        .collect();
+    let tets: Vec<[u32; 4]> = (0..40)
+        .map(|_| {
+            let mut t = [0u32; 4];
+            for k in 0..4 {
+                loop {
+                    let v = rng.gen_range(0..n_p as u32);
+                    if !t[..k].contains(&v) {
+                        t[k] = v;
+                        break;
+                    }
+                }
+            }
+            t
+        })
+        .collect();
+    let pivots_of = |m: &[[f64; 3]], s: &[[f64; 3]], q: &[[f64; 4]]| -> Vec<[f64; 3]> {
+        (0..n_g)
+            .flat_map(|g| gaussian_pivots(m[g], s[g], q[g]))
+            .collect()
+    };
+    let opts = MarchingTetsOptions::default();
+    let p0 = pivots_of(&means, &log_scales, &quats);
+    let out = marching_tets(&p0, &sdf, &tets, &opts).expect("mt");
+    assert!(out.mesh.positions.len() > 10);
+    let w: Vec<[f64; 3]> = (0..out.mesh.positions.len())
+        .map(|_| [0, 1, 2].map(|_| rng.gen_range(-1.0..1.0)))
+        .collect();
+    // Weights keyed by the crossed edge: a perturbation may flip a near-flat random tet, which
+    // reorders vertex creation but not the vertices themselves.
+    let w_of_edge: std::collections::HashMap<[u32; 2], [f64; 3]> = out
+        .vertex_edges
+        .iter()
+        .cloned()
+        .zip(w.iter().cloned())
+        .collect();
+    let loss = |m: &[[f64; 3]], s: &[[f64; 3]], q: &[[f64; 4]]| -> f64 {
+        let o = marching_tets(&pivots_of(m, s, q), &sdf, &tets, &opts).expect("mt");
+        assert_eq!(o.vertex_edges.len(), out.vertex_edges.len());
+        o.mesh
+            .positions
+            .iter()
+            .zip(&o.vertex_edges)
+            .map(|(v, e)| {
+                let w = w_of_edge[e];
+                v[0] * w[0] + v[1] * w[1] + v[2] * w[2]
+            })
+            .sum()
+    };
+    let (_, d_pivots) = marching_tets_vjp(&p0, &sdf, &out, &w).expect("vjp");
+    for g in 0..n_g {
+        let dp: [[f64; 3]; 9] = std::array::from_fn(|k| d_pivots[9 * g + k]);
+        let grads = gaussian_pivots_vjp(means[g], log_scales[g], quats[g], &dp);
+        for c in 0..3 {
+            let (mut a, mut b) = (means.clone(), means.clone());
+            a[g][c] += EPS;
+            b[g][c] -= EPS;
+            let fd = (loss(&a, &log_scales, &quats) - loss(&b, &log_scales, &quats)) / (2.0 * EPS);
+            assert_close(grads.d_mean[c], fd, "chain d_mean");
+            let (mut a, mut b) = (log_scales.clone(), log_scales.clone());
+            a[g][c] += EPS;
+            b[g][c] -= EPS;
+            let fd = (loss(&means, &a, &quats) - loss(&means, &b, &quats)) / (2.0 * EPS);
+            assert_close(grads.d_log_scale[c], fd, "chain d_log_scale");
+        }
+        for c in 0..4 {
+            let (mut a, mut b) = (quats.clone(), quats.clone());
+            a[g][c] += EPS;
+            b[g][c] -= EPS;
+            let fd = (loss(&means, &log_scales, &a) - loss(&means, &log_scales, &b)) / (2.0 * EPS);
+            assert_close(grads.d_quat[c], fd, "chain d_quat");
+        }
+    }
+}
