@@ -8,6 +8,7 @@
 //! the input tets.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use super::trimesh::TriMesh;
 use super::MeshError;
@@ -32,6 +33,27 @@ pub struct MarchingTetsOutput {
     pub vertex_t: Vec<f64>,
     /// Faces dropped by the edge filter.
     pub filtered_faces: usize,
+}
+
+/// Hasher for packed edge keys: the keys are trusted (our own indices), so a multiplicative
+/// mix replaces SipHash, which dominated the welding time (measured: `examples/mesh_bench.rs`).
+#[derive(Default)]
+struct EdgeHasher(u64);
+
+impl Hasher for EdgeHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ u64::from(b)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u64(&mut self, k: u64) {
+        // Fibonacci hashing; fold the high half down since hashbrown uses the top bits.
+        let h = k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.0 = h ^ (h >> 29);
+    }
 }
 
 /// Even permutations of (0, 1, 2, 3) starting with each vertex: keep the tet's orientation
@@ -98,10 +120,11 @@ pub fn marching_tets(
     }
 
     let mut out = MarchingTetsOutput::default();
-    let mut vertex_of_edge: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut vertex_of_edge: HashMap<u64, u32, BuildHasherDefault<EdgeHasher>> = HashMap::default();
     let mut vertex = |i: u32, j: u32, out: &mut MarchingTetsOutput| -> u32 {
         let key = (i.min(j), i.max(j));
-        *vertex_of_edge.entry(key).or_insert_with(|| {
+        let packed = (u64::from(key.0) << 32) | u64::from(key.1);
+        *vertex_of_edge.entry(packed).or_insert_with(|| {
             let (a, b) = (key.0 as usize, key.1 as usize);
             let (fa, fb) = (sdf[a], sdf[b]);
             let t = fa / (fa - fb);
