@@ -4,14 +4,17 @@
 use std::time::Instant;
 
 use glomesh::bridge::bundle_adjustment::{
-    bundle_adjust, BundleAdjustmentOptions, CamFromWorld, Gauge, Observation,
+    bundle_adjust, BundleAdjustmentOptions, Gauge, Observation,
 };
 use glomesh::bridge::solver::{
     BlockId, LinearSolver, Loss, Problem, SolverError, SolverOptions, Termination,
 };
 use glomesh::camera::{Camera, CameraModel};
+use glomesh::geometry::centre;
 use glomesh::ids::CameraId;
-use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector2, Vector3,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -32,16 +35,13 @@ fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
 }
 
 /// A camera at `centre` looking at `target`, world z up, camera y down (SPEC §0).
-fn look_at(centre: Vector3<f64>, target: Vector3<f64>) -> CamFromWorld {
+fn look_at(centre: Vector3<f64>, target: Vector3<f64>) -> Isometry3<f64> {
     let z = (target - centre).normalize();
     let x = z.cross(&Vector3::z()).normalize();
     let y = z.cross(&x);
     let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
     let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    CamFromWorld {
-        rotation,
-        translation: -(rotation * centre),
-    }
+    Isometry3::from_parts(Translation3::from(-(rotation * centre)), rotation)
 }
 
 fn test_cameras() -> Vec<Camera> {
@@ -64,18 +64,17 @@ fn test_cameras() -> Vec<Camera> {
 #[test]
 fn reprojection_residual_matches_camera_project() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let pose = CamFromWorld {
-        rotation: UnitQuaternion::from_axis_angle(
-            &Unit::new_normalize(Vector3::new(0.3, -1.0, 0.2)),
-            0.4,
-        ),
-        translation: Vector3::new(0.2, -0.1, 4.0),
-    };
+    let pose = Isometry3::from_parts(
+        Translation3::new(0.2, -0.1, 4.0),
+        UnitQuaternion::from_axis_angle(&Unit::new_normalize(Vector3::new(0.3, -1.0, 0.2)), 0.4),
+    );
     for camera in test_cameras() {
         let mut problem = Problem::new();
         let q = pose.rotation;
         let rotation = problem.add_block(&[q.w, q.i, q.j, q.k]).unwrap();
-        let translation = problem.add_block(pose.translation.as_slice()).unwrap();
+        let translation = problem
+            .add_block(pose.translation.vector.as_slice())
+            .unwrap();
         let intrinsics = problem.add_block(&camera.params).unwrap();
         problem.set_quaternion_manifold(rotation).unwrap();
         let mut expected = Vec::new();
@@ -99,7 +98,9 @@ fn reprojection_residual_matches_camera_project() {
                     )
                     .unwrap(),
             );
-            let pixel = camera.project(pose.transform(point)).unwrap();
+            let pixel = camera
+                .project(pose.transform_point(&Point3::from(point)).coords)
+                .unwrap();
             expected.push(pixel - observed);
         }
         let residuals = problem.residuals(false).unwrap();
@@ -122,7 +123,7 @@ fn reprojection_residual_matches_camera_project() {
 /// leverage: 1 px noise alone leaves a few hundredths of a degree.
 struct Scene {
     camera: Camera,
-    poses: Vec<CamFromWorld>,
+    poses: Vec<Isometry3<f64>>,
     points: Vec<Vector3<f64>>,
 }
 
@@ -163,7 +164,10 @@ fn observe(
     for (i, pose) in scene.poses.iter().enumerate() {
         let direction: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
         for (j, point) in scene.points.iter().enumerate() {
-            let pixel = scene.camera.project(pose.transform(*point)).unwrap();
+            let pixel = scene
+                .camera
+                .project(pose.transform_point(&Point3::from(*point)).coords)
+                .unwrap();
             assert!(pixel.x > 0.0 && pixel.x < 1000.0 && pixel.y > 0.0 && pixel.y < 1000.0);
             let mut noisy = pixel + sigma * Vector2::new(gaussian(rng), gaussian(rng));
             if rng.gen::<f64>() < outliers {
@@ -185,9 +189,9 @@ fn observe(
 /// radius), points by N(0, 0.05²) per axis; the first pose stays exact (it is the gauge).
 fn perturb(
     rng: &mut ChaCha8Rng,
-    poses: &[CamFromWorld],
+    poses: &[Isometry3<f64>],
     points: &[Vector3<f64>],
-) -> (Vec<CamFromWorld>, Vec<Vector3<f64>>) {
+) -> (Vec<Isometry3<f64>>, Vec<Vector3<f64>>) {
     let poses = poses
         .iter()
         .enumerate()
@@ -198,11 +202,8 @@ fn perturb(
             let axis = Unit::new_normalize(random_unit(rng));
             let rotation =
                 UnitQuaternion::from_axis_angle(&axis, 1.5_f64.to_radians()) * pose.rotation;
-            let centre = pose.centre() + 0.2 * random_unit(rng);
-            CamFromWorld {
-                rotation,
-                translation: -(rotation * centre),
-            }
+            let moved = centre(pose).coords + 0.2 * random_unit(rng);
+            Isometry3::from_parts(Translation3::from(-(rotation * moved)), rotation)
         })
         .collect();
     let points = points
@@ -212,7 +213,7 @@ fn perturb(
     (poses, points)
 }
 
-fn rotation_errors_deg(estimated: &[CamFromWorld], truth: &[CamFromWorld]) -> Vec<f64> {
+fn rotation_errors_deg(estimated: &[Isometry3<f64>], truth: &[Isometry3<f64>]) -> Vec<f64> {
     estimated
         .iter()
         .zip(truth)
@@ -222,7 +223,7 @@ fn rotation_errors_deg(estimated: &[CamFromWorld], truth: &[CamFromWorld]) -> Ve
 
 /// Rotation errors after removing the best common world rotation G (the rotational gauge: a
 /// reconstruction rotated by G has R'ᵢ = Rᵢ·Gᵀ). G is the chordal mean of R_gtᵢᵀ·R_estᵢ.
-fn aligned_rotation_errors_deg(estimated: &[CamFromWorld], truth: &[CamFromWorld]) -> Vec<f64> {
+fn aligned_rotation_errors_deg(estimated: &[Isometry3<f64>], truth: &[Isometry3<f64>]) -> Vec<f64> {
     let offsets: Vec<Matrix3<f64>> = estimated
         .iter()
         .zip(truth)
@@ -537,7 +538,7 @@ fn bounds_constants_and_linear_solvers() {
         );
         assert!(summary.usable);
         // FirstPoseAndScale holds one coordinate of the second translation.
-        let moved = (poses[1].translation - init_poses[1].translation).map(f64::abs);
+        let moved = (poses[1].translation.vector - init_poses[1].translation.vector).map(f64::abs);
         assert_eq!(moved.min(), 0.0, "{moved}");
         costs.push(summary.final_cost);
     }

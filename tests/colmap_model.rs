@@ -4,12 +4,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use glomesh::camera::{Camera, CameraModel};
+use glomesh::geometry::{pose_from_qvec_tvec, qvec};
 use glomesh::ids::{CameraId, ImageId, Point3DId};
 use glomesh::io::colmap_model::{
-    read_model, read_model_as, write_model, Image, ModelFormat, Point2D, Point3D, Rigid3,
-    SparseModel,
+    read_model, read_model_as, write_model, Image, ModelFormat, Point2D, Point3D, SparseModel,
 };
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Isometry3, Translation3, Vector2, Vector3};
 
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/lund-mini")
@@ -47,7 +47,7 @@ fn bin_and_txt_hold_the_same_model() {
         assert_eq!(b.points2d, t.points2d);
         assert_eq!(b.cam_from_world.translation, t.cam_from_world.translation);
         // The text writer renormalizes the quaternion: equal up to the last bits.
-        let (qb, qt) = (b.cam_from_world.qvec(), t.cam_from_world.qvec());
+        let (qb, qt) = (qvec(&b.cam_from_world), qvec(&t.cam_from_world));
         for k in 0..4 {
             assert!(
                 (qb[k] - qt[k]).abs() < 1e-15,
@@ -96,7 +96,7 @@ fn bin_reader_agrees_with_colmap_txt_by_plain_parsing() {
         let image = &model.images[&ImageId(f[0].parse().unwrap())];
         assert_eq!(image.name, f[9]);
         let t: Vec<f64> = f[5..8].iter().map(|v| v.parse().unwrap()).collect();
-        assert_eq!(image.cam_from_world.translation.as_slice(), &t[..]);
+        assert_eq!(image.cam_from_world.translation.vector.as_slice(), &t[..]);
         let p: Vec<&str> = pair[1].split(' ').collect();
         assert_eq!(p.len(), 3 * image.points2d.len());
         let observed = p.chunks(3).filter(|c| c[2] != "-1").count();
@@ -267,10 +267,7 @@ fn synthetic_model() -> SparseModel {
             id: ImageId(id),
             camera_id: CameraId(camera_id),
             name: name.into(),
-            cam_from_world: Rigid3 {
-                rotation: q,
-                translation: Vector3::new(0.1, 1e-7, -3.0),
-            },
+            cam_from_world: Isometry3::from_parts(Translation3::new(0.1, 1e-7, -3.0), q),
             points2d: vec![
                 Point2D {
                     xy: Vector2::new(10.5, 20.25),
@@ -300,7 +297,7 @@ fn synthetic_model() -> SparseModel {
             id: ImageId(9),
             camera_id: CameraId(1),
             name: "empty.jpg".into(),
-            cam_from_world: Rigid3::from_qvec_tvec([1.0, 0.0, 0.0, 0.0], [0.0; 3]),
+            cam_from_world: pose_from_qvec_tvec([1.0, 0.0, 0.0, 0.0], [0.0; 3]),
             points2d: vec![],
         },
     );

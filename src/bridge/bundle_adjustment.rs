@@ -2,28 +2,11 @@
 //! `cam_from_world` (x_cam = R·x_world + t, SPEC §0), one intrinsics block per entry of `cameras`
 //! (share a camera between images by pointing several images at it).
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector2, Vector3};
 
 use super::solver::{BlockId, Loss, Problem, SolverError, SolverOptions, SolverSummary};
 use crate::camera::Camera;
-
-/// A rigid transform from world to camera frame: x_cam = rotation·x_world + translation.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CamFromWorld {
-    pub rotation: UnitQuaternion<f64>,
-    pub translation: Vector3<f64>,
-}
-
-impl CamFromWorld {
-    /// The camera centre in world coordinates, c = −Rᵀt.
-    pub fn centre(&self) -> Vector3<f64> {
-        -(self.rotation.inverse() * self.translation)
-    }
-
-    pub fn transform(&self, point_world: Vector3<f64>) -> Vector3<f64> {
-        self.rotation * point_world + self.translation
-    }
-}
+use crate::geometry::centre;
 
 /// One 2D observation of a 3D point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -108,7 +91,7 @@ fn invalid(message: String) -> SolverError {
 pub fn bundle_adjust(
     cameras: &mut [Camera],
     image_camera: &[usize],
-    cams_from_world: &mut [CamFromWorld],
+    cams_from_world: &mut [Isometry3<f64>],
     points_world: &mut [Vector3<f64>],
     observations: &[Observation],
     options: &BundleAdjustmentOptions,
@@ -150,7 +133,7 @@ pub fn bundle_adjust(
     let mut pose_blocks = Vec::with_capacity(cams_from_world.len());
     for pose in cams_from_world.iter() {
         let rotation = problem.add_block(&quaternion_wxyz(&pose.rotation))?;
-        let translation = problem.add_block(pose.translation.as_slice())?;
+        let translation = problem.add_block(pose.translation.vector.as_slice())?;
         problem.set_quaternion_manifold(rotation)?;
         pose_blocks.push((rotation, translation));
     }
@@ -206,7 +189,7 @@ pub fn bundle_adjust(
     }
     if options.gauge == Gauge::FirstPoseAndScale && cams_from_world.len() >= 2 {
         let baseline_cam2 = cams_from_world[1].rotation
-            * (cams_from_world[0].centre() - cams_from_world[1].centre());
+            * (centre(&cams_from_world[0]) - centre(&cams_from_world[1]));
         let k = baseline_cam2.iamax();
         problem.set_constant_coordinates(pose_blocks[1].1, &[k])?;
     }
@@ -236,7 +219,7 @@ pub fn bundle_adjust(
         let q = problem.values(rotation)?;
         let t = problem.values(translation)?;
         pose.rotation = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
-        pose.translation = Vector3::new(t[0], t[1], t[2]);
+        pose.translation.vector = Vector3::new(t[0], t[1], t[2]);
     }
     for (point, &block) in points_world.iter_mut().zip(&point_blocks) {
         let p = problem.values(block)?;

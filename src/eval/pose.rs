@@ -1,10 +1,10 @@
 //! Pose metrics of an estimate against a reference: robust Sim(3) alignment of camera centres,
 //! rotation and centre errors, ATE, and relative-pose AUC (SPEC §7).
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
 
-use crate::geometry::{robust_umeyama, Sim3, Sim3Error};
+use crate::geometry::{centre, pose_from_rotation_centre, robust_umeyama, Sim3, Sim3Error};
 
 #[derive(Clone, Debug)]
 pub struct PoseMetricsOptions {
@@ -74,10 +74,6 @@ pub struct PoseComparison {
     pub auc: Vec<(f64, f64)>,
 }
 
-fn centre(cam_from_world: &Isometry3<f64>) -> Point3<f64> {
-    cam_from_world.inverse_transform_point(&Point3::origin())
-}
-
 fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let denominator = a.norm() * b.norm();
     if denominator <= f64::MIN_POSITIVE {
@@ -92,9 +88,7 @@ fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 /// Applies a world similarity to a camera pose: `world' = sim3(world)`.
 pub fn transform_pose(sim3: &Sim3, cam_from_world: &Isometry3<f64>) -> Isometry3<f64> {
     let rotation = cam_from_world.rotation * sim3.rotation.inverse();
-    let new_centre = sim3.transform_point(&centre(cam_from_world));
-    let translation = -(rotation * new_centre.coords);
-    Isometry3::from_parts(Translation3::from(translation), rotation)
+    pose_from_rotation_centre(rotation, &sim3.transform_point(&centre(cam_from_world)))
 }
 
 /// Area under the recall curve of `errors` up to `threshold`, divided by `threshold`. The recall
@@ -253,12 +247,8 @@ mod tests {
         estimate.pop();
         let tilt = UnitQuaternion::from_euler_angles(0.0, 2f64.to_radians(), 0.0);
         // Turn camera 0 about its own centre.
-        let camera_centre = centre(&estimate[0].1);
-        let rotation = tilt * estimate[0].1.rotation;
-        estimate[0].1 = Isometry3::from_parts(
-            Translation3::from(-(rotation * camera_centre.coords)),
-            rotation,
-        );
+        estimate[0].1 =
+            pose_from_rotation_centre(tilt * estimate[0].1.rotation, &centre(&estimate[0].1));
         let result = compare_poses(&reference, &estimate, &PoseMetricsOptions::default()).unwrap();
         assert_eq!(result.matched_images, 9);
         assert!((result.rotation_error_deg.max - 2.0).abs() < 1e-3);

@@ -5,10 +5,12 @@
 //! similarity transforms are [`Sim3`].
 
 pub mod essential;
+pub mod pose;
 pub mod ransac;
 pub mod sim3;
 pub mod triangulation;
 
 pub use essential::{Correspondence, EssentialEstimator};
+pub use pose::{centre, pose_from_qvec_tvec, pose_from_rotation_centre, qvec};
 pub use ransac::{ransac, Estimator, RansacOptions, RansacReport};
 pub use sim3::{robust_umeyama, umeyama, Sim3, Sim3Error};

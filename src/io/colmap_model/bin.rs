@@ -4,8 +4,9 @@ use std::path::Path;
 
 use nalgebra::{Vector2, Vector3};
 
-use super::{ordered, Image, ModelError, ModelErrorKind, Point2D, Point3D, Rigid3, SparseModel};
+use super::{ordered, Image, ModelError, ModelErrorKind, Point2D, Point3D, SparseModel};
 use crate::camera::{Camera, CameraModel};
+use crate::geometry::{pose_from_qvec_tvec, qvec};
 use crate::ids::{CameraId, ImageId, Point3DId};
 
 /// `kInvalidPoint3DId`: a keypoint that observes no 3D point.
@@ -172,7 +173,7 @@ pub(super) fn read_images(
             id,
             camera_id,
             name,
-            cam_from_world: Rigid3::from_qvec_tvec(qvec, tvec),
+            cam_from_world: pose_from_qvec_tvec(qvec, tvec),
             points2d,
         };
         if model.images.insert(id, image).is_some() {
@@ -240,8 +241,8 @@ pub(super) fn write_images(model: &SparseModel) -> Vec<u8> {
     for id in ordered(&model.images, &model.order.images) {
         let image = &model.images[&id];
         out.extend(id.0.to_le_bytes());
-        put_f64s(&mut out, &image.cam_from_world.qvec());
-        put_f64s(&mut out, image.cam_from_world.translation.as_slice());
+        put_f64s(&mut out, &qvec(&image.cam_from_world));
+        put_f64s(&mut out, image.cam_from_world.translation.vector.as_slice());
         out.extend(image.camera_id.0.to_le_bytes());
         out.extend(image.name.as_bytes());
         out.push(0);

@@ -11,7 +11,7 @@ mod txt;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
@@ -19,44 +19,6 @@ use crate::ids::{CameraId, ImageId, Point3DId};
 
 pub use stats::ModelStats;
 pub use txt::format_g17;
-
-/// A rigid transform `x_b = R·x_a + t`; as `cam_from_world` it maps world points into the camera.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Rigid3 {
-    /// Kept exactly as read (w, x, y, z) so files round-trip bit for bit.
-    pub rotation: UnitQuaternion<f64>,
-    pub translation: Vector3<f64>,
-}
-
-impl Rigid3 {
-    /// From COLMAP's qvec (w, x, y, z) and tvec, without renormalizing the quaternion.
-    pub fn from_qvec_tvec(qvec: [f64; 4], tvec: [f64; 3]) -> Self {
-        Rigid3 {
-            rotation: UnitQuaternion::new_unchecked(Quaternion::new(
-                qvec[0], qvec[1], qvec[2], qvec[3],
-            )),
-            translation: Vector3::from(tvec),
-        }
-    }
-
-    /// COLMAP's qvec (w, x, y, z).
-    pub fn qvec(&self) -> [f64; 4] {
-        let q = self.rotation.quaternion();
-        [q.w, q.i, q.j, q.k]
-    }
-
-    pub fn transform_point(&self, point: &Vector3<f64>) -> Vector3<f64> {
-        self.rotation * point + self.translation
-    }
-
-    pub fn inverse(&self) -> Rigid3 {
-        let rotation = self.rotation.inverse();
-        Rigid3 {
-            rotation,
-            translation: -(rotation * self.translation),
-        }
-    }
-}
 
 /// One keypoint of a registered image and the 3D point it observes, if any.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -71,7 +33,8 @@ pub struct Image {
     pub id: ImageId,
     pub camera_id: CameraId,
     pub name: String,
-    pub cam_from_world: Rigid3,
+    /// World to camera; the quaternion is kept exactly as read so files round-trip bit for bit.
+    pub cam_from_world: Isometry3<f64>,
     pub points2d: Vec<Point2D>,
 }
 
@@ -345,23 +308,6 @@ impl SparseModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn rigid_inverse_gives_the_camera_centre() {
-        let cam_from_world = Rigid3 {
-            rotation: UnitQuaternion::from_euler_angles(0.3, -0.1, 0.7),
-            translation: Vector3::new(1.0, -2.0, 0.5),
-        };
-        let world_from_cam = cam_from_world.inverse();
-        let centre = -(cam_from_world.rotation.inverse() * cam_from_world.translation);
-        assert!((world_from_cam.translation - centre).norm() < 1e-15);
-        let p = Vector3::new(0.2, 3.0, -1.0);
-        let back = world_from_cam.transform_point(&cam_from_world.transform_point(&p));
-        assert!((back - p).norm() < 1e-14);
-        assert!(cam_from_world.transform_point(&centre).norm() < 1e-15);
-        let q = [0.5, -0.5, 0.5, 0.5];
-        assert_eq!(Rigid3::from_qvec_tvec(q, [0.0; 3]).qvec(), q);
-    }
 
     #[test]
     fn ordered_puts_file_order_first_then_ascending() {

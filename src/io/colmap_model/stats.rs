@@ -53,7 +53,10 @@ pub(super) fn compute(model: &SparseModel) -> ModelStats {
             ) else {
                 continue;
             };
-            let point_cam = image.cam_from_world.transform_point(&point.xyz);
+            let point_cam = image
+                .cam_from_world
+                .transform_point(&point.xyz.into())
+                .coords;
             match camera.project(point_cam) {
                 Some(projected) => {
                     let error = (projected - observed.xy).norm();

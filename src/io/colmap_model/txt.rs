@@ -6,8 +6,9 @@ use std::path::Path;
 
 use nalgebra::{Vector2, Vector3};
 
-use super::{ordered, Image, ModelError, ModelErrorKind, Point2D, Point3D, Rigid3, SparseModel};
+use super::{ordered, Image, ModelError, ModelErrorKind, Point2D, Point3D, SparseModel};
 use crate::camera::{Camera, CameraModel};
+use crate::geometry::{pose_from_qvec_tvec, qvec};
 use crate::ids::{CameraId, ImageId, Point3DId};
 
 /// `x` as C's `printf("%.17g", x)` (and a C++ stream at precision 17) prints it: 17 significant
@@ -197,7 +198,7 @@ pub(super) fn read_images(
             id,
             camera_id,
             name,
-            cam_from_world: Rigid3::from_qvec_tvec([v[0], v[1], v[2], v[3]], [v[4], v[5], v[6]]),
+            cam_from_world: pose_from_qvec_tvec([v[0], v[1], v[2], v[3]], [v[4], v[5], v[6]]),
             points2d,
         };
         if model.images.insert(id, image).is_some() {
@@ -315,8 +316,11 @@ pub(super) fn write_images(model: &SparseModel) -> Vec<u8> {
     for id in ordered(&model.images, &model.order.images) {
         let image = &model.images[&id];
         let mut line = format!("{id} ");
-        push_numbers(&mut line, &normalize_qvec(image.cam_from_world.qvec()));
-        push_numbers(&mut line, image.cam_from_world.translation.as_slice());
+        push_numbers(&mut line, &normalize_qvec(qvec(&image.cam_from_world)));
+        push_numbers(
+            &mut line,
+            image.cam_from_world.translation.vector.as_slice(),
+        );
         let _ = write!(line, "{} {}", image.camera_id, image.name);
         out.push_str(&line);
         out.push('\n');

@@ -1,0 +1,48 @@
+//! Camera poses are `nalgebra::Isometry3<f64>` named by their frames: `cam_from_world` maps world
+//! points into the camera (`x_cam = R·x_world + t`, SPEC §0). These helpers convert to and from
+//! COLMAP's `qvec` (w, x, y, z) and `tvec`.
+
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+
+/// From COLMAP's qvec (w, x, y, z) and tvec, without renormalizing the quaternion, so that files
+/// round-trip bit for bit.
+pub fn pose_from_qvec_tvec(qvec: [f64; 4], tvec: [f64; 3]) -> Isometry3<f64> {
+    let rotation =
+        UnitQuaternion::new_unchecked(Quaternion::new(qvec[0], qvec[1], qvec[2], qvec[3]));
+    Isometry3::from_parts(Translation3::from(Vector3::from(tvec)), rotation)
+}
+
+/// COLMAP's qvec (w, x, y, z).
+pub fn qvec(pose: &Isometry3<f64>) -> [f64; 4] {
+    let q = pose.rotation.quaternion();
+    [q.w, q.i, q.j, q.k]
+}
+
+/// The camera centre in world coordinates, `c = −Rᵀt`.
+pub fn centre(cam_from_world: &Isometry3<f64>) -> Point3<f64> {
+    cam_from_world.inverse_transform_point(&Point3::origin())
+}
+
+/// The pose with rotation `cam_from_world_rotation` whose centre is `centre_world`.
+pub fn pose_from_rotation_centre(
+    cam_from_world_rotation: UnitQuaternion<f64>,
+    centre_world: &Point3<f64>,
+) -> Isometry3<f64> {
+    let translation = -(cam_from_world_rotation * centre_world.coords);
+    Isometry3::from_parts(Translation3::from(translation), cam_from_world_rotation)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn qvec_round_trips_and_centre_maps_to_the_origin() {
+        let q = [0.5, -0.5, 0.5, 0.5];
+        let pose = pose_from_qvec_tvec(q, [1.0, 2.0, 3.0]);
+        assert_eq!(qvec(&pose), q);
+        assert!((pose * centre(&pose)).coords.norm() < 1e-15);
+        let rebuilt = pose_from_rotation_centre(pose.rotation, &centre(&pose));
+        assert!((rebuilt.translation.vector - pose.translation.vector).norm() < 1e-14);
+    }
+}
