@@ -79,7 +79,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    env_logger::init();
+    // wgpu probes every backend; on machines without a GL driver its EGL probe logs an error that
+    // means nothing when Vulkan is present. RUST_LOG still overrides.
+    env_logger::Builder::from_env(
+        env_logger::Env::default().default_filter_or("warn,wgpu_hal::gles=off"),
+    )
+    .init();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
