@@ -28,6 +28,30 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         images: Option<PathBuf>,
     },
+    /// Quality report of a triangle mesh (OBJ, PLY, OFF, glTF): S3, degenerate faces by class,
+    /// gradation, topology; optionally cross-checked face by face against CGAL.
+    Quality {
+        /// The mesh file.
+        mesh: PathBuf,
+        /// Cross-check every face's collinear/needle/cap flags with CGAL's PMP predicates.
+        #[arg(long)]
+        cgal: bool,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Also write a self-contained HTML page (rendering, charts, table).
+        #[arg(long, value_name = "OUT.html")]
+        html: Option<PathBuf>,
+        /// A tet mesh in `.tet` text ("v x y z" / "t a b c d", 0-based): tet mean ratio stats.
+        #[arg(long, value_name = "FILE")]
+        tets: Option<PathBuf>,
+        /// Needle threshold: longest/shortest edge >= this.
+        #[arg(long, value_name = "R", default_value_t = 10.0)]
+        needle_ratio: f64,
+        /// Cap threshold: largest angle >= this, degrees in [90, 180].
+        #[arg(long, value_name = "DEG", default_value_t = 160.0)]
+        cap_angle: f64,
+    },
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {
@@ -45,6 +69,48 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
             } else {
                 print!("{summary}");
+            }
+        }
+        Command::Quality {
+            mesh,
+            cgal,
+            json,
+            html,
+            tets,
+            needle_ratio,
+            cap_angle,
+        } => {
+            use glomesh::mesh::{quality_cgal, report, report_html, tet_file};
+            let options = glomesh::mesh::QualityOptions {
+                needle_ratio,
+                cap_angle_deg: cap_angle,
+                ..Default::default()
+            };
+            report::check_options(&options)?;
+            let tri = glomesh::mesh::read_mesh(&mesh)?;
+            let mut doc =
+                report::QualityDocument::new(&mesh, glomesh::mesh::quality_report(&tri, &options));
+            if cgal {
+                doc.cgal = Some(quality_cgal::cgal_cross_check(
+                    &tri,
+                    &options,
+                    &Default::default(),
+                )?);
+            }
+            if let Some(path) = &tets {
+                let t = tet_file::read_tet_file(path)?;
+                doc.tets = Some(report::TetFileQuality::new(path, &t, options.s3_bins));
+            }
+            if let Some(out) = &html {
+                report_html::write_quality_html(out, &doc, &tri, &options)?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&doc)?);
+            } else {
+                print!("{}", doc.to_text());
+                if let Some(out) = &html {
+                    println!("html  {}", out.display());
+                }
             }
         }
         Command::GpuInfo { json } => {

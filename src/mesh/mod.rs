@@ -8,16 +8,24 @@
 //! - [`grid`]: a jittered Freudenthal/Kuhn tetrahedralization of a grid, for tests and benchmarks
 //!   until the CGAL Delaunay is plugged in.
 //! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.
-//! - [`quality`]: the quality report of SPEC §6.
+//! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes.
+//! - [`quality_cgal`]: the face-by-face cross-check of those classes against CGAL.
+//! - [`report`]: the document `glomesh quality` prints (text, JSON), [`report_html`] as
+//!   an HTML page with a software-rasterized picture; [`tet_file`]: `.tet` files.
 //! - [`read`] / [`export`]: OBJ, PLY, OFF, glTF in; OBJ and glb out.
 
 pub mod export;
+pub mod face_class;
 pub mod grid;
 pub mod marching_tets;
 pub mod pivots;
 pub mod quality;
+pub mod quality_cgal;
 pub mod read;
+pub mod report;
+pub mod report_html;
 pub mod smoothers;
+pub mod tet_file;
 pub mod trimesh;
 
 use std::path::PathBuf;

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::face_class::{classify_face, FaceThresholds};
 use super::trimesh::{
     boundary_and_non_manifold_edges, connected_components, cross, dot, edge_faces, norm, sub,
     TriMesh,
@@ -21,6 +22,25 @@ pub struct QualityOptions {
     pub s3_bins: usize,
     /// Number of Gaussians the mesh came from, for faces per Gaussian (SPEC §6); None: omitted.
     pub gaussian_count: Option<usize>,
+}
+
+impl QualityOptions {
+    /// The thresholds as the exact face predicates take them: ratio and [`Self::cap_cos`], the
+    /// same values the CGAL cross-check hands to CGAL.
+    pub fn face_thresholds(&self) -> FaceThresholds {
+        FaceThresholds::new(self.needle_ratio, self.cap_cos())
+    }
+
+    /// cos(cap angle); for angles ≥ 90° clamped to ≤ 0, since cos(π/2) rounds to +6e-17 and
+    /// CGAL takes a cosine in [−1, 0].
+    pub fn cap_cos(&self) -> f64 {
+        let c = self.cap_angle_deg.to_radians().cos();
+        if self.cap_angle_deg >= 90.0 {
+            c.min(0.0)
+        } else {
+            c
+        }
+    }
 }
 
 impl Default for QualityOptions {
@@ -46,7 +66,8 @@ pub struct S3Stats {
 }
 
 /// Degenerate faces by class. Classes are exclusive, tested in this order: collinear, needle,
-/// cap (a collinear face is not also counted as needle or cap; a needle not also as cap).
+/// cap (a collinear face is not also counted as needle or cap; a needle not also as cap). Every
+/// test is exact ([`super::face_class`]: CGAL's definitions, decided without rounding error).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DegenerateFaces {
     /// Faces whose three vertices are exactly collinear (including repeated vertices).
@@ -153,57 +174,24 @@ pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport
     let mut histogram = vec![0u64; bins];
     let (mut s3_min, mut s3_sum) = (f64::INFINITY, 0.0);
     let (mut collinear, mut needle, mut cap) = (0, 0, 0);
-    let cos_cap = options.cap_angle_deg.to_radians().cos();
-    let mut h = Vec::with_capacity(valid.len());
+    let thresholds = options.face_thresholds();
     for f in &valid {
         let p = f.map(|v| mesh.positions[v as usize]);
         let s3 = triangle_mean_ratio(p);
         s3_min = s3_min.min(s3);
         s3_sum += s3;
         histogram[((s3 * bins as f64) as usize).min(bins - 1)] += 1;
-        h.push((0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])))).sqrt());
-        if is_collinear_exact(p) {
+        let flags = classify_face(p, &thresholds);
+        if flags.collinear {
             collinear += 1;
-            continue;
-        }
-        let e = [0, 1, 2].map(|k| sub(p[(k + 1) % 3], p[k]));
-        let l = e.map(norm);
-        let (lmin, lmax) = (
-            l.iter().cloned().fold(f64::INFINITY, f64::min),
-            l.iter().cloned().fold(0.0, f64::max),
-        );
-        if lmax >= options.needle_ratio * lmin {
+        } else if flags.needle {
             needle += 1;
-            continue;
-        }
-        // Angle at corner k between edges to its neighbours; largest angle = smallest cosine.
-        let min_cos = (0..3)
-            .map(|k| {
-                let a = e[k];
-                let b = e[(k + 2) % 3];
-                -dot(a, b) / (l[k] * l[(k + 2) % 3])
-            })
-            .fold(f64::INFINITY, f64::min);
-        if min_cos <= cos_cap {
+        } else if flags.cap {
             cap += 1;
         }
     }
     let nf = valid.len();
-    let mut ratios = Vec::new();
-    let mut pairs_with_zero_area = 0;
-    for e in edge_faces(&valid) {
-        for x in 0..e.faces.len() {
-            for y in x + 1..e.faces.len() {
-                let (a, b) = (h[e.faces[x] as usize], h[e.faces[y] as usize]);
-                if a > 0.0 && b > 0.0 {
-                    ratios.push(a.max(b) / a.min(b));
-                } else {
-                    pairs_with_zero_area += 1;
-                }
-            }
-        }
-    }
-    ratios.sort_by(f64::total_cmp);
+    let (ratios, pairs_with_zero_area) = size_ratios(&mesh.positions, &valid);
     let gradation = if ratios.is_empty() {
         Gradation {
             pairs: 0,
@@ -255,6 +243,35 @@ pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport
         non_manifold_edges,
         components: connected_components(nv, &valid),
     }
+}
+
+/// Size ratios max(h_a, h_b)/min(h_a, h_b), h = √area, over every pair of faces sharing an
+/// edge, sorted ascending; and the number of pairs left out because a face has zero area.
+/// `faces` must index `positions`.
+pub fn size_ratios(positions: &[[f64; 3]], faces: &[[u32; 3]]) -> (Vec<f64>, usize) {
+    let h: Vec<f64> = faces
+        .iter()
+        .map(|f| {
+            let p = f.map(|v| positions[v as usize]);
+            (0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])))).sqrt()
+        })
+        .collect();
+    let mut ratios = Vec::new();
+    let mut pairs_with_zero_area = 0;
+    for e in edge_faces(faces) {
+        for x in 0..e.faces.len() {
+            for y in x + 1..e.faces.len() {
+                let (a, b) = (h[e.faces[x] as usize], h[e.faces[y] as usize]);
+                if a > 0.0 && b > 0.0 {
+                    ratios.push(a.max(b) / a.min(b));
+                } else {
+                    pairs_with_zero_area += 1;
+                }
+            }
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    (ratios, pairs_with_zero_area)
 }
 
 /// Tet mean ratio 12·(3|V|)^{2/3}/Σ₆ l² (1 for the regular tet, 0 for a flat one).
