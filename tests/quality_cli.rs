@@ -89,10 +89,6 @@ fn cube(dir: &Path) -> PathBuf {
     write_off(dir, "cube.off", &p, &faces)
 }
 
-fn class<'a>(doc: &'a Value, k: usize) -> &'a Value {
-    &doc["cgal"]["classes"][k]
-}
-
 /// Every class agrees face by face; returns (ours, CGAL) counts per class.
 fn assert_cgal_agrees(doc: &Value) -> Vec<(u64, u64)> {
     let classes = doc["cgal"]["classes"].as_array().expect("cgal classes");

@@ -106,9 +106,10 @@ fn edges(p: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
 fn classify_filtered(p: [[f64; 3]; 3], th: &FaceThresholds) -> Option<(bool, bool)> {
     let e = edges(p);
     let in_range = |x: f64| x == 0.0 || (1e-60..=1e60).contains(&x.abs());
-    if !e.iter().flatten().all(|&x| in_range(x))
-        || !(th.needle_sq.is_finite() && th.needle_sq <= 1e100)
-    {
+    let safe = e.iter().flatten().all(|&x| in_range(x))
+        && th.needle_sq.is_finite()
+        && th.needle_sq <= 1e100;
+    if !safe {
         return None;
     }
     let s = e.map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
