@@ -57,12 +57,32 @@ pub fn render_rgb(mesh: &TriMesh, highlight: &[bool], width: u32, height: u32) -
         let right = unit(cross([0.0, 1.0, 0.0], eye));
         let up = cross(eye, right);
         let light = unit([eye[0] - 0.3, eye[1] + 0.4, eye[2]]);
-        let s = 0.47 * w.min(h) as f64 / radius;
+        // Fit the projected extent of the used vertices into 90% of the frame.
+        let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for f in mesh.faces.iter().filter(|f| ok(f)) {
+            for &v in f {
+                let d = sub(mesh.positions[v as usize], center);
+                let (x, y) = (dot(d, right), dot(d, up));
+                x_lo = x_lo.min(x);
+                x_hi = x_hi.max(x);
+                y_lo = y_lo.min(y);
+                y_hi = y_hi.max(y);
+            }
+        }
+        let extent_x = (x_hi - x_lo).max(1e-12 * radius);
+        let extent_y = (y_hi - y_lo).max(1e-12 * radius);
+        let s = 0.9 * (w as f64 / extent_x).min(h as f64 / extent_y);
+        let (mx, my) = (0.5 * (x_lo + x_hi), 0.5 * (y_lo + y_hi));
         let project = |p: [f64; 3]| {
             let d = sub(p, center);
             [
-                0.5 * w as f64 + s * dot(d, right),
-                0.5 * h as f64 - s * dot(d, up),
+                0.5 * w as f64 + s * (dot(d, right) - mx),
+                0.5 * h as f64 - s * (dot(d, up) - my),
                 dot(d, eye),
             ]
         };
@@ -274,6 +294,14 @@ pub fn svg_bar_chart(title: &str, labels: &[String], counts: &[u64], color: &str
             bh,
             escape(labels.get(i).map(String::as_str).unwrap_or(""))
         );
+        if c > 0 {
+            let _ = write!(
+                s,
+                r#"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="9">{c}</text>"#,
+                x + bw / 2.0,
+                h - bottom - bh - 3.0
+            );
+        }
         let _ = write!(
             s,
             r#"<text x="{:.1}" y="{:.1}" text-anchor="end" transform="rotate(-40 {:.1} {:.1})">{}</text>"#,
