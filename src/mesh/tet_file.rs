@@ -130,3 +130,41 @@ pub fn write_tet_file(path: impl AsRef<Path>, mesh: &TetMesh) -> Result<(), Mesh
     }
     write_atomic(path.as_ref(), s.as_bytes())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn write_then_read_round_trips_exactly() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("m.tet");
+        let mesh = TetMesh {
+            positions: vec![
+                [0.1, -2.5e-7, 3.0],
+                [1.0 / 3.0, 0.0, 1e300],
+                [-0.0, 2.0, 5.0],
+                [1.0, 1.0, 1.0],
+            ],
+            tets: vec![[0, 1, 2, 3], [3, 2, 1, 0]],
+        };
+        write_tet_file(&path, &mesh).expect("write");
+        assert_eq!(read_tet_file(&path).expect("read"), mesh);
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("bad.tet");
+        for (text, what) in [
+            ("v 0 0\n", "line 1: a vertex needs 3"),
+            ("v 0 0 0\nx 1\n", "line 2: unknown record"),
+            ("v 0 0 0\n\nt 0 0 0 -1\n", "line 3: index \"-1\""),
+            ("# only vertices\nv 0 0 0\n", "no tets"),
+        ] {
+            std::fs::write(&path, text).expect("write");
+            let e = read_tet_file(&path).expect_err(text).to_string();
+            assert!(e.contains("bad.tet") && e.contains(what), "{e}");
+        }
+    }
+}
