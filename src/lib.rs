@@ -21,3 +21,4 @@ pub mod ids;
 pub mod io;
 pub mod mesh;
 pub mod sfm;
+pub mod splat;
