@@ -28,7 +28,11 @@ pub struct Gaussians {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum GaussiansError {
     #[error("Gaussian arrays disagree in length: {field} has {got}, means has {expected}")]
-    LengthMismatch { field: &'static str, got: usize, expected: usize },
+    LengthMismatch {
+        field: &'static str,
+        got: usize,
+        expected: usize,
+    },
     #[error("SH degree {0} is out of range (0..=3)")]
     ShDegree(usize),
 }
@@ -91,7 +95,11 @@ impl Gaussians {
         ];
         for (field, got) in lengths {
             if got != expected {
-                return Err(GaussiansError::LengthMismatch { field, got, expected });
+                return Err(GaussiansError::LengthMismatch {
+                    field,
+                    got,
+                    expected,
+                });
             }
         }
         Ok(())
@@ -151,8 +159,9 @@ pub fn quat_to_rotation(q: &[f64; 4]) -> Matrix3<f64> {
 /// Pulls a gradient on the entries of `quat_to_rotation(q)` back to the unit quaternion `q`.
 pub fn quat_to_rotation_vjp(q: &[f64; 4], g: &Matrix3<f64>) -> [f64; 4] {
     let [w, x, y, z] = *q;
-    let gw = 2.0 * (-z * g[(0, 1)] + y * g[(0, 2)] + z * g[(1, 0)] - x * g[(1, 2)] - y * g[(2, 0)]
-        + x * g[(2, 1)]);
+    let gw = 2.0
+        * (-z * g[(0, 1)] + y * g[(0, 2)] + z * g[(1, 0)] - x * g[(1, 2)] - y * g[(2, 0)]
+            + x * g[(2, 1)]);
     let gx = 2.0
         * (y * g[(0, 1)] + z * g[(0, 2)] + y * g[(1, 0)] - 2.0 * x * g[(1, 1)] - w * g[(1, 2)]
             + z * g[(2, 0)]
@@ -206,19 +215,33 @@ mod tests {
             qp[k] += 1e-6;
             qm[k] -= 1e-6;
             let fd = (f(qp) - f(qm)) / 2e-6;
-            assert!((fd - analytic[k]).abs() < 1e-8, "{k}: {fd} vs {}", analytic[k]);
+            assert!(
+                (fd - analytic[k]).abs() < 1e-8,
+                "{k}: {fd} vs {}",
+                analytic[k]
+            );
         }
     }
 
     #[test]
     fn check_reports_the_short_array() {
         let mut g = Gaussians::empty(0);
-        g.push(Vector3::zeros(), Vector3::zeros(), [1.0, 0.0, 0.0, 0.0], 0.0, [[0.0; 3]; 16]);
+        g.push(
+            Vector3::zeros(),
+            Vector3::zeros(),
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            [[0.0; 3]; 16],
+        );
         assert_eq!(g.check(), Ok(()));
         g.opacity_logits.clear();
         assert_eq!(
             g.check(),
-            Err(GaussiansError::LengthMismatch { field: "opacity_logits", got: 0, expected: 1 })
+            Err(GaussiansError::LengthMismatch {
+                field: "opacity_logits",
+                got: 0,
+                expected: 1
+            })
         );
         assert!((sigmoid(logit(0.3)) - 0.3).abs() < 1e-15);
     }

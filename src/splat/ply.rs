@@ -1,0 +1,376 @@
+//! The 3DGS PLY layout, as written by INRIA 3DGS, gsplat and brush: ASCII header, then one
+//! binary little-endian f32 record per Gaussian with the properties
+//! `x y z [nx ny nz] f_dc_0..2 f_rest_0..(3m−1) opacity scale_0..2 rot_0..3`, where
+//! `m = (degree+1)² − 1` (so 0, 9, 24 or 45 `f_rest` values) and `f_rest` is channel-major: all
+//! red coefficients, then green, then blue. `opacity` is the logit, `scale_*` are logs, `rot_*` is
+//! `w x y z` (unnormalized).
+//!
+//! The reader finds properties by name and orders each family by its numeric suffix, so any
+//! property order is accepted; unknown properties (of any PLY scalar type) are skipped; normals
+//! are optional and ignored (3DGS writes zeros). The writer always emits the INRIA order with
+//! zero normals, the form every viewer accepts.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+
+use super::gaussians::{Gaussians, GaussiansError};
+use super::sh::{num_coeffs, SH_COEFFS_MAX};
+
+/// What is wrong with PLY content (without the file name; see [`PlyError`]).
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PlyFormatError {
+    #[error("header: {0}")]
+    Header(String),
+    #[error("missing property `{0}`")]
+    MissingProperty(String),
+    #[error("property `{name}` has type {ty}, expected float")]
+    PropertyType { name: String, ty: String },
+    #[error("property family `{family}`: {reason}")]
+    PropertyFamily { family: String, reason: String },
+    #[error("{count} `f_rest_*` properties; expected 0, 9, 24 or 45 (SH degree 0..=3)")]
+    ShRestCount { count: usize },
+    #[error(
+        "data truncated: {vertices} vertices of {stride} bytes need {needed} bytes, found {found}"
+    )]
+    Truncated {
+        vertices: usize,
+        stride: usize,
+        needed: usize,
+        found: usize,
+    },
+    #[error("Gaussian {gaussian}: property `{property}` is {value} (not finite)")]
+    NonFinite {
+        gaussian: usize,
+        property: String,
+        value: f32,
+    },
+}
+
+/// Error reading or writing a 3DGS PLY file.
+#[derive(Debug, thiserror::Error)]
+pub enum PlyError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Format {
+        path: PathBuf,
+        source: PlyFormatError,
+    },
+    #[error("{path}: cannot write an invalid scene: {source}")]
+    Scene {
+        path: PathBuf,
+        source: GaussiansError,
+    },
+}
+
+/// Reads a 3DGS PLY file.
+pub fn read_ply(path: &Path) -> Result<Gaussians, PlyError> {
+    let bytes = std::fs::read(path).map_err(|source| PlyError::Io {
+        path: path.into(),
+        source,
+    })?;
+    parse_ply(&bytes).map_err(|source| PlyError::Format {
+        path: path.into(),
+        source,
+    })
+}
+
+/// Writes `gaussians` as a 3DGS PLY file, atomically (temp file in the same folder, then rename).
+/// Values are rounded to f32; non-finite values are refused so that the file reads back.
+pub fn write_ply(path: &Path, gaussians: &Gaussians) -> Result<(), PlyError> {
+    gaussians.check().map_err(|source| PlyError::Scene {
+        path: path.into(),
+        source,
+    })?;
+    let bytes = encode_ply(gaussians).map_err(|source| PlyError::Format {
+        path: path.into(),
+        source,
+    })?;
+    let io = |source| PlyError::Io {
+        path: path.into(),
+        source,
+    };
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
+    let mut file = std::fs::File::create(&tmp).map_err(io)?;
+    file.write_all(&bytes)
+        .and_then(|_| file.sync_all())
+        .map_err(io)?;
+    drop(file);
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
+    })
+}
+
+/// Property names in the order the writer emits them, for `degree`.
+pub fn property_names(degree: usize) -> Vec<String> {
+    let mut names: Vec<String> = ["x", "y", "z", "nx", "ny", "nz"].map(String::from).to_vec();
+    names.extend((0..3).map(|i| format!("f_dc_{i}")));
+    names.extend((0..3 * (num_coeffs(degree) - 1)).map(|i| format!("f_rest_{i}")));
+    names.push("opacity".into());
+    names.extend((0..3).map(|i| format!("scale_{i}")));
+    names.extend((0..4).map(|i| format!("rot_{i}")));
+    names
+}
+
+/// Encodes the scene as PLY bytes (INRIA order, zero normals).
+pub fn encode_ply(g: &Gaussians) -> Result<Vec<u8>, PlyFormatError> {
+    let names = property_names(g.sh_degree);
+    let rest = num_coeffs(g.sh_degree) - 1;
+    let mut out = Vec::with_capacity(256 + g.len() * names.len() * 4);
+    out.extend_from_slice(b"ply\nformat binary_little_endian 1.0\n");
+    out.extend_from_slice(format!("element vertex {}\n", g.len()).as_bytes());
+    for name in &names {
+        out.extend_from_slice(format!("property float {name}\n").as_bytes());
+    }
+    out.extend_from_slice(b"end_header\n");
+    let mut record = Vec::with_capacity(names.len());
+    for i in 0..g.len() {
+        record.clear();
+        record.extend(g.means[i].iter().copied());
+        record.extend([0.0; 3]);
+        record.extend(g.sh[i][0]);
+        for c in 0..3 {
+            record.extend((1..=rest).map(|k| g.sh[i][k][c]));
+        }
+        record.push(g.opacity_logits[i]);
+        record.extend(g.log_scales[i].iter().copied());
+        record.extend(g.quats[i]);
+        for (value, name) in record.iter().zip(&names) {
+            let v = *value as f32;
+            if !v.is_finite() {
+                return Err(PlyFormatError::NonFinite {
+                    gaussian: i,
+                    property: name.clone(),
+                    value: v,
+                });
+            }
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    Ok(out)
+}
+
+struct Property {
+    name: String,
+    ty: String,
+    offset: usize,
+}
+
+/// Byte size of a PLY scalar type name.
+fn type_size(ty: &str) -> Option<usize> {
+    match ty {
+        "char" | "uchar" | "int8" | "uint8" => Some(1),
+        "short" | "ushort" | "int16" | "uint16" => Some(2),
+        "int" | "uint" | "float" | "int32" | "uint32" | "float32" => Some(4),
+        "double" | "float64" => Some(8),
+        _ => None,
+    }
+}
+
+/// Parses PLY bytes in the 3DGS layout.
+pub fn parse_ply(bytes: &[u8]) -> Result<Gaussians, PlyFormatError> {
+    let header_err = |m: &str| PlyFormatError::Header(m.to_string());
+    let end_marker = b"end_header\n";
+    let header_end = bytes
+        .windows(end_marker.len())
+        .position(|w| w == end_marker)
+        .ok_or_else(|| header_err("no `end_header` line"))?;
+    let header =
+        std::str::from_utf8(&bytes[..header_end]).map_err(|_| header_err("header is not UTF-8"))?;
+    let data = &bytes[header_end + end_marker.len()..];
+
+    let mut lines = header.lines().map(str::trim);
+    if lines.next() != Some("ply") {
+        return Err(header_err("first line is not `ply`"));
+    }
+    let mut vertices: Option<usize> = None;
+    let mut in_vertex = false;
+    let mut props: Vec<Property> = Vec::new();
+    let mut stride = 0usize;
+    let mut format_ok = false;
+    for line in lines {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            [] => {}
+            ["comment", ..] | ["obj_info", ..] => {}
+            ["format", fmt, _version] => {
+                if *fmt != "binary_little_endian" {
+                    return Err(header_err(&format!(
+                        "format `{fmt}`, expected binary_little_endian"
+                    )));
+                }
+                format_ok = true;
+            }
+            ["element", name, count] => {
+                if vertices.is_some() {
+                    return Err(header_err(&format!("unexpected second element `{name}`")));
+                }
+                if *name != "vertex" {
+                    return Err(header_err(&format!(
+                        "first element is `{name}`, expected vertex"
+                    )));
+                }
+                let n = count
+                    .parse::<usize>()
+                    .map_err(|_| header_err(&format!("bad vertex count `{count}`")))?;
+                vertices = Some(n);
+                in_vertex = true;
+            }
+            ["property", "list", ..] => {
+                return Err(header_err(
+                    "list properties are not part of the 3DGS layout",
+                ));
+            }
+            ["property", ty, name] => {
+                if !in_vertex {
+                    return Err(header_err("property before `element vertex`"));
+                }
+                let size = type_size(ty)
+                    .ok_or_else(|| header_err(&format!("unknown property type `{ty}`")))?;
+                if props.iter().any(|p| p.name == *name) {
+                    return Err(header_err(&format!("duplicate property `{name}`")));
+                }
+                props.push(Property {
+                    name: name.to_string(),
+                    ty: ty.to_string(),
+                    offset: stride,
+                });
+                stride += size;
+            }
+            _ => return Err(header_err(&format!("unrecognized line `{line}`"))),
+        }
+    }
+    if !format_ok {
+        return Err(header_err("no `format` line"));
+    }
+    let n = vertices.ok_or_else(|| header_err("no `element vertex`"))?;
+
+    let by_name: HashMap<&str, &Property> = props.iter().map(|p| (p.name.as_str(), p)).collect();
+    let float_offset = |name: &str| -> Result<usize, PlyFormatError> {
+        let p = by_name
+            .get(name)
+            .ok_or_else(|| PlyFormatError::MissingProperty(name.into()))?;
+        if p.ty != "float" && p.ty != "float32" {
+            return Err(PlyFormatError::PropertyType {
+                name: name.into(),
+                ty: p.ty.clone(),
+            });
+        }
+        Ok(p.offset)
+    };
+    // A family `prefix_<k>` must hold exactly the suffixes 0..count, in any header order.
+    let family = |prefix: &str,
+                  expected: Option<usize>|
+     -> Result<Vec<(String, usize)>, PlyFormatError> {
+        let mut members: Vec<(usize, &str)> = Vec::new();
+        for p in &props {
+            if let Some(suffix) = p.name.strip_prefix(prefix) {
+                let k = suffix
+                    .parse::<usize>()
+                    .map_err(|_| PlyFormatError::PropertyFamily {
+                        family: prefix.into(),
+                        reason: format!("`{}` has no numeric suffix", p.name),
+                    })?;
+                members.push((k, p.name.as_str()));
+            }
+        }
+        members.sort_unstable();
+        if let Some(e) = expected {
+            if members.len() != e {
+                return Err(PlyFormatError::PropertyFamily {
+                    family: prefix.into(),
+                    reason: format!("{} properties, expected {e}", members.len()),
+                });
+            }
+        }
+        for (i, (k, _)) in members.iter().enumerate() {
+            if *k != i {
+                return Err(PlyFormatError::PropertyFamily {
+                    family: prefix.into(),
+                    reason: format!("suffixes are not 0..{}", members.len()),
+                });
+            }
+        }
+        members
+            .iter()
+            .map(|(_, name)| Ok((name.to_string(), float_offset(name)?)))
+            .collect()
+    };
+
+    let xyz: Vec<(String, usize)> = ["x", "y", "z"]
+        .iter()
+        .map(|n| Ok((n.to_string(), float_offset(n)?)))
+        .collect::<Result<_, _>>()?;
+    let dc = family("f_dc_", Some(3))?;
+    let rest = family("f_rest_", None)?;
+    let opacity = ("opacity".to_string(), float_offset("opacity")?);
+    let scale = family("scale_", Some(3))?;
+    let rot = family("rot_", Some(4))?;
+    let degree = match rest.len() {
+        0 => 0,
+        9 => 1,
+        24 => 2,
+        45 => 3,
+        count => return Err(PlyFormatError::ShRestCount { count }),
+    };
+    let rest_per_channel = rest.len() / 3;
+
+    let needed = n
+        .checked_mul(stride)
+        .ok_or_else(|| header_err("vertex count overflows"))?;
+    if data.len() < needed {
+        return Err(PlyFormatError::Truncated {
+            vertices: n,
+            stride,
+            needed,
+            found: data.len(),
+        });
+    }
+
+    let mut g = Gaussians::empty(degree);
+    for i in 0..n {
+        let record = &data[i * stride..(i + 1) * stride];
+        let read = |(name, offset): &(String, usize)| -> Result<f64, PlyFormatError> {
+            let mut b = [0u8; 4];
+            b.copy_from_slice(&record[*offset..*offset + 4]);
+            let v = f32::from_le_bytes(b);
+            if !v.is_finite() {
+                return Err(PlyFormatError::NonFinite {
+                    gaussian: i,
+                    property: name.clone(),
+                    value: v,
+                });
+            }
+            Ok(f64::from(v))
+        };
+        let mean = Vector3::new(read(&xyz[0])?, read(&xyz[1])?, read(&xyz[2])?);
+        let log_scale = Vector3::new(read(&scale[0])?, read(&scale[1])?, read(&scale[2])?);
+        let quat = [
+            read(&rot[0])?,
+            read(&rot[1])?,
+            read(&rot[2])?,
+            read(&rot[3])?,
+        ];
+        let logit = read(&opacity)?;
+        let mut sh = [[0.0; 3]; SH_COEFFS_MAX];
+        for c in 0..3 {
+            sh[0][c] = read(&dc[c])?;
+            for j in 0..rest_per_channel {
+                sh[j + 1][c] = read(&rest[c * rest_per_channel + j])?;
+            }
+        }
+        g.push(mean, log_scale, quat, logit, sh);
+    }
+    Ok(g)
+}

@@ -87,7 +87,8 @@ pub fn basis_gradient(degree: usize, d: &Vector3<f64>) -> [Vector3<f64>; SH_COEF
             g[9] = SH_C3[0] * Vector3::new(6.0 * x * y, 3.0 * xx - 3.0 * yy, 0.0);
             g[10] = SH_C3[1] * Vector3::new(y * z, x * z, x * y);
             g[11] = SH_C3[2] * Vector3::new(-2.0 * x * y, 4.0 * zz - xx - 3.0 * yy, 8.0 * y * z);
-            g[12] = SH_C3[3] * Vector3::new(-6.0 * x * z, -6.0 * y * z, 6.0 * zz - 3.0 * xx - 3.0 * yy);
+            g[12] =
+                SH_C3[3] * Vector3::new(-6.0 * x * z, -6.0 * y * z, 6.0 * zz - 3.0 * xx - 3.0 * yy);
             g[13] = SH_C3[4] * Vector3::new(4.0 * zz - 3.0 * xx - yy, -2.0 * x * y, 8.0 * x * z);
             g[14] = SH_C3[5] * Vector3::new(2.0 * x * z, -2.0 * y * z, xx - yy);
             g[15] = SH_C3[6] * Vector3::new(3.0 * xx - 3.0 * yy, -6.0 * x * y, 0.0);
@@ -119,7 +120,11 @@ mod tests {
             let (bp, bm) = (basis(3, &dp), basis(3, &dm));
             for k in 0..SH_COEFFS_MAX {
                 let fd = (bp[k] - bm[k]) / (2.0 * h);
-                assert!((fd - g[k][axis]).abs() < 1e-8, "k {k} axis {axis}: {fd} vs {}", g[k][axis]);
+                assert!(
+                    (fd - g[k][axis]).abs() < 1e-8,
+                    "k {k} axis {axis}: {fd} vs {}",
+                    g[k][axis]
+                );
             }
         }
     }
