@@ -1,1 +1,229 @@
+//! `splat::reference`: an f64 CPU renderer for Gaussian scenes with analytic gradients — the
+//! ground truth the GPU kernels are tested against. Plain loops, every Gaussian at every pixel;
+//! clarity over speed.
+//!
+//! # Conventions
+//! - Pose `cam_from_world` (`x_cam = R x_world + t`), OpenCV camera axes (x right, y down,
+//!   z forward).
+//! - Pinhole intrinsics in COLMAP's pixel convention: `u = fx·x/z + cx`, and pixel `(i, j)`
+//!   (column `i`, row `j`) is sampled at its centre `(i + 0.5, j + 0.5)`. (INRIA 3DGS samples at
+//!   integer coordinates; a 3DGS `cx` is COLMAP's `cx − 0.5`.)
+//! - Images are row-major, index `j·width + i`.
+//!
+//! # Forward model (one pixel)
+//! 1. [`project`]: each Gaussian is culled or projected to a 2D mean, a 2D covariance
+//!    `Σ2D = J W Σ Wᵀ Jᵀ + eps2d·I` (EWA, no FOV clamping of `x/z`), an opacity (optionally times
+//!    the anti-aliasing compensation), a colour from SH and a camera-frame normal.
+//! 2. [`rasterize`]: the survivors are sorted by camera-frame depth `z` (ties by index) and
+//!    composited front to back; the exact rules are in [`rasterize::pixel_contributions`].
+//!
+//! # Gradients
+//! [`render_backward`] takes cotangents of every output image and returns gradients for every
+//! scene parameter and for the pose, as the se(3) tangent of a left perturbation
+//! `cam_from_world ← exp(ξ)·cam_from_world`, `ξ = [ρ (translation, 3), φ (rotation, 3)]`; to first
+//! order a camera-frame point moves by `δx_cam = ρ + φ × x_cam`.
+//! Median depth is the depth of one selected Gaussian: the selection is piecewise constant and
+//! gets no gradient, the selected Gaussian's depth gets the full median-depth cotangent (the
+//! straight-through treatment of RaDe-GS / MILo).
 
+pub mod backward;
+pub mod project;
+pub mod rasterize;
+
+use nalgebra::Isometry3;
+
+use super::gaussians::{Gaussians, GaussiansError};
+use super::sh::SH_COEFFS_MAX;
+
+pub use backward::render_backward;
+
+/// Pinhole intrinsics (pixels) and image size, COLMAP pixel convention.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pinhole {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub width: usize,
+    pub height: usize,
+}
+
+/// Rasterization options; the defaults are those of 3DGS / gsplat.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Near plane in camera-frame depth units: Gaussians with mean `z < near` are culled
+    /// (gsplat `near_plane` default 0.01).
+    pub near: f64,
+    /// Isotropic 2D variance added to the projected covariance, px² (3DGS/gsplat `eps2d` 0.3).
+    pub eps2d: f64,
+    /// gsplat `rasterize_mode="antialiased"`: opacity times
+    /// `sqrt(det Σ2D_raw / det(Σ2D_raw + eps2d·I))` (Mip-Splatting compensation). Default off.
+    pub antialiased: bool,
+    /// Contributions with `α < alpha_min` are skipped (3DGS 1/255).
+    pub alpha_min: f64,
+    /// `α` is clamped to this value (3DGS 0.99; gsplat uses 0.999).
+    pub alpha_max: f64,
+    /// Compositing stops before a Gaussian that would bring the transmittance below this
+    /// (3DGS 1e-4).
+    pub transmittance_min: f64,
+    /// A Gaussian contributes only where the squared Mahalanobis distance `dᵀΣ2D⁻¹d` is at most
+    /// this (9 = the 3σ ellipse that 3DGS/gsplat tile bounds are built from). It makes the
+    /// per-pixel rule exact, so a tiled GPU rasterizer whose tiles cover the 3σ ellipse matches
+    /// this reference pixel for pixel.
+    pub max_mahalanobis_sq: f64,
+    /// Colour behind all Gaussians, linear RGB (default black).
+    pub background: [f64; 3],
+    /// SH degree used is `min(scene degree, max_sh_degree)` (degree schedules during training).
+    pub max_sh_degree: usize,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            near: 0.01,
+            eps2d: 0.3,
+            antialiased: false,
+            alpha_min: 1.0 / 255.0,
+            alpha_max: 0.99,
+            transmittance_min: 1e-4,
+            max_mahalanobis_sq: 9.0,
+            background: [0.0; 3],
+            max_sh_degree: 3,
+        }
+    }
+}
+
+/// Rendered images, each `width·height` entries, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderOutput {
+    pub width: usize,
+    pub height: usize,
+    /// `Σ wᵢ cᵢ + T_final·background`, `wᵢ = αᵢ Tᵢ`.
+    pub rgb: Vec<[f64; 3]>,
+    /// `Σ wᵢ = 1 − T_final`.
+    pub alpha: Vec<f64>,
+    /// `Σ wᵢ zᵢ / Σ wᵢ` (camera-frame z of the means); 0 where nothing contributes.
+    pub expected_depth: Vec<f64>,
+    /// `z` of the first contributing Gaussian after which `T ≤ 0.5`; if `T` never gets there,
+    /// that of the last contributing Gaussian (RaDe-GS/MILo rule); 0 where nothing contributes.
+    pub median_depth: Vec<f64>,
+    /// `Σ wᵢ nᵢ` (not normalized), `nᵢ` the Gaussian's shortest axis in the camera frame,
+    /// flipped so that `nᵢ · x_cam ≤ 0` (facing the camera).
+    pub normal: Vec<[f64; 3]>,
+}
+
+/// Cotangents (upstream gradients) of each output image; same shapes as [`RenderOutput`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputGrads {
+    pub rgb: Vec<[f64; 3]>,
+    pub alpha: Vec<f64>,
+    pub expected_depth: Vec<f64>,
+    pub median_depth: Vec<f64>,
+    pub normal: Vec<[f64; 3]>,
+}
+
+impl OutputGrads {
+    /// All-zero cotangents for a `width × height` image.
+    pub fn zeros(width: usize, height: usize) -> Self {
+        let n = width * height;
+        Self {
+            rgb: vec![[0.0; 3]; n],
+            alpha: vec![0.0; n],
+            expected_depth: vec![0.0; n],
+            median_depth: vec![0.0; n],
+            normal: vec![[0.0; 3]; n],
+        }
+    }
+}
+
+/// Gradients of the loss with respect to each scene parameter (same layout as [`Gaussians`]) and
+/// the pose. Culled Gaussians get zeros.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneGrads {
+    pub means: Vec<nalgebra::Vector3<f64>>,
+    pub log_scales: Vec<nalgebra::Vector3<f64>>,
+    /// With respect to the stored (unnormalized) quaternion `[w, x, y, z]`.
+    pub quats: Vec<[f64; 4]>,
+    pub opacity_logits: Vec<f64>,
+    /// `sh[i][k][channel]`; zero for coefficients above the degree in use.
+    pub sh: Vec<[[f64; 3]; SH_COEFFS_MAX]>,
+    /// With respect to the projected 2D mean in pixels (what 3DGS densification accumulates).
+    pub means2d: Vec<[f64; 2]>,
+    /// se(3) tangent `[ρx, ρy, ρz, φx, φy, φz]` of the left perturbation `exp(ξ)·cam_from_world`.
+    pub cam_from_world: [f64; 6],
+}
+
+impl SceneGrads {
+    /// Zero gradients for `n` Gaussians.
+    pub fn zeros(n: usize) -> Self {
+        Self {
+            means: vec![nalgebra::Vector3::zeros(); n],
+            log_scales: vec![nalgebra::Vector3::zeros(); n],
+            quats: vec![[0.0; 4]; n],
+            opacity_logits: vec![0.0; n],
+            sh: vec![[[0.0; 3]; SH_COEFFS_MAX]; n],
+            means2d: vec![[0.0; 2]; n],
+            cam_from_world: [0.0; 6],
+        }
+    }
+}
+
+/// Bad input to the reference renderer.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RenderError {
+    #[error("invalid scene: {0}")]
+    Scene(#[from] GaussiansError),
+    #[error("intrinsics must be finite with fx, fy > 0 (got fx {fx}, fy {fy}, cx {cx}, cy {cy})")]
+    Intrinsics { fx: f64, fy: f64, cx: f64, cy: f64 },
+    #[error("output gradient `{image}` has {got} entries, the image has {expected}")]
+    GradShape {
+        image: &'static str,
+        got: usize,
+        expected: usize,
+    },
+}
+
+fn check_inputs(gaussians: &Gaussians, camera: &Pinhole) -> Result<(), RenderError> {
+    gaussians.check()?;
+    let Pinhole { fx, fy, cx, cy, .. } = *camera;
+    let finite = [fx, fy, cx, cy].iter().all(|v| v.is_finite());
+    if !finite || fx <= 0.0 || fy <= 0.0 {
+        return Err(RenderError::Intrinsics { fx, fy, cx, cy });
+    }
+    Ok(())
+}
+
+/// Renders the scene from `cam_from_world` (see the module docs for the model).
+pub fn render(
+    gaussians: &Gaussians,
+    cam_from_world: &Isometry3<f64>,
+    camera: &Pinhole,
+    options: &RenderOptions,
+) -> Result<RenderOutput, RenderError> {
+    check_inputs(gaussians, camera)?;
+    let projected = project::project_all(gaussians, cam_from_world, camera, options);
+    let n = camera.width * camera.height;
+    let mut out = RenderOutput {
+        width: camera.width,
+        height: camera.height,
+        rgb: vec![[0.0; 3]; n],
+        alpha: vec![0.0; n],
+        expected_depth: vec![0.0; n],
+        median_depth: vec![0.0; n],
+        normal: vec![[0.0; 3]; n],
+    };
+    for j in 0..camera.height {
+        for i in 0..camera.width {
+            let pixel = rasterize::pixel_centre(i, j);
+            let contributions = rasterize::pixel_contributions(&projected, pixel, options);
+            let p = rasterize::composite(&projected, &contributions, options);
+            let idx = j * camera.width + i;
+            out.rgb[idx] = p.rgb;
+            out.alpha[idx] = p.alpha;
+            out.expected_depth[idx] = p.expected_depth;
+            out.median_depth[idx] = p.median_depth;
+            out.normal[idx] = p.normal;
+        }
+    }
+    Ok(out)
+}
