@@ -109,8 +109,8 @@ pub fn project_gaussian(
     let w = cam_from_world.rotation.to_rotation_matrix().into_inner();
     let t = cam_from_world.translation.vector;
     let mean_cam = w * g.means[i] + t;
-    // `!(z >= near)` also drops a NaN depth.
-    if !(mean_cam.z >= options.near) {
+    let in_front = mean_cam.z >= options.near; // false for a NaN depth too
+    if !in_front {
         return None;
     }
     let m = quat_to_rotation(&normalize_quat(q));
@@ -357,11 +357,10 @@ pub fn project_backward(
     let b = basis(degree, &dir);
     let bg = basis_gradient(degree, &dir);
     let mut g_dir = Vector3::zeros();
-    for c in 0..3 {
-        if !color_raw_positive[c] {
+    for (c, (&positive, &gc)) in color_raw_positive.iter().zip(&grads.color).enumerate() {
+        if !positive {
             continue;
         }
-        let gc = grads.color[c];
         for kk in 0..num_coeffs(degree) {
             out.sh[kk][c] = gc * b[kk];
             g_dir += bg[kk] * (gc * g.sh[i][kk][c]);

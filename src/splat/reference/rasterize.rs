@@ -43,7 +43,8 @@ pub fn pixel_contributions(
     for (slot, p) in projected.iter().enumerate() {
         let d = pixel - p.mean2d;
         let m2 = d.dot(&(p.conic * d));
-        if !(m2 <= options.max_mahalanobis_sq) {
+        let inside = m2 <= options.max_mahalanobis_sq; // false for NaN too
+        if !inside {
             continue;
         }
         let gauss = (-0.5 * m2).exp();
