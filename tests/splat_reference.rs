@@ -486,6 +486,7 @@ fn random_scene(
     rng: &mut ChaCha8Rng,
     n: usize,
     degree: usize,
+    logits: std::ops::Range<f64>,
 ) -> (Gaussians, Isometry3<f64>, Pinhole) {
     let cam = Pinhole {
         fx: 11.0,
@@ -537,7 +538,7 @@ fn random_scene(
                 rng.gen_range(-amp..amp),
             ];
         }
-        g.push(mean.coords, log_scale, q, rng.gen_range(-1.0..2.0), sh);
+        g.push(mean.coords, log_scale, q, rng.gen_range(logits.clone()), sh);
     }
     (g, cam_from_world, cam)
 }
@@ -605,10 +606,54 @@ fn rel_err(analytic: &[f64], numeric: &[f64]) -> f64 {
 }
 
 /// Central differences of the loss for every parameter group, compared with `render_backward`.
-fn check_gradients(seed: u64, n: usize, degree: usize, opts: &RenderOptions) {
+/// How much of the compositing logic a scene exercises.
+#[derive(Debug, Default)]
+struct SceneStats {
+    contributions: usize,
+    clamped: usize,
+    stopped_pixels: usize,
+}
+
+fn scene_stats(
+    g: &Gaussians,
+    pose: &Isometry3<f64>,
+    cam: &Pinhole,
+    opts: &RenderOptions,
+) -> SceneStats {
+    let projected = project_all(g, pose, cam, opts);
+    let mut stats = SceneStats::default();
+    for j in 0..cam.height {
+        for i in 0..cam.width {
+            let pixel = pixel_centre(i, j);
+            let (list, _) = pixel_contributions(&projected, pixel, opts);
+            stats.contributions += list.len();
+            stats.clamped += list.iter().filter(|c| c.clamped).count();
+            // A Gaussian behind the last contributor that passes the 3σ and α tests was the stop.
+            let after = list.last().map_or(projected.len(), |c| c.slot + 1);
+            let passes = |p: &glomesh::splat::reference::project::Projected| {
+                let d = pixel - p.mean2d;
+                let m2 = d.dot(&(p.conic * d));
+                m2 <= opts.max_mahalanobis_sq
+                    && (p.opacity * (-0.5 * m2).exp()).min(opts.alpha_max) >= opts.alpha_min
+            };
+            if !list.is_empty() && projected[after..].iter().any(passes) {
+                stats.stopped_pixels += 1;
+            }
+        }
+    }
+    stats
+}
+
+fn check_gradients(
+    seed: u64,
+    n: usize,
+    degree: usize,
+    logits: std::ops::Range<f64>,
+    opts: &RenderOptions,
+) -> SceneStats {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (g, pose, cam) = loop {
-        let s = random_scene(&mut rng, n, degree);
+        let s = random_scene(&mut rng, n, degree, logits.clone());
         if away_from_discontinuities(&s.0, &s.1, &s.2, opts) {
             break s;
         }
@@ -696,16 +741,18 @@ fn check_gradients(seed: u64, n: usize, degree: usize, opts: &RenderOptions) {
         }));
     }
     check("cam_from_world", a, f);
+    let stats = scene_stats(&g, &pose, &cam, opts);
     eprintln!(
-        "seed {seed}, {n} Gaussians, degree {degree}, antialiased {}:\n  {}",
+        "seed {seed}, {n} Gaussians, degree {degree}, antialiased {}, {stats:?}:\n  {}",
         opts.antialiased,
         report.join("\n  ")
     );
+    stats
 }
 
 #[test]
 fn gradients_match_finite_differences_degree3() {
-    check_gradients(1, 8, 3, &RenderOptions::default());
+    check_gradients(1, 8, 3, -1.0..2.0, &RenderOptions::default());
 }
 
 #[test]
@@ -714,7 +761,7 @@ fn gradients_match_finite_differences_many_gaussians_background() {
         background: [0.3, 0.6, 0.2],
         ..Default::default()
     };
-    check_gradients(2, 20, 2, &opts);
+    check_gradients(2, 20, 2, -1.0..2.0, &opts);
 }
 
 #[test]
@@ -724,8 +771,22 @@ fn gradients_match_finite_differences_antialiased() {
         background: [0.5, 0.1, 0.9],
         ..Default::default()
     };
-    check_gradients(3, 12, 1, &opts);
-    check_gradients(4, 5, 0, &opts);
+    check_gradients(3, 12, 1, -1.0..2.0, &opts);
+    check_gradients(4, 5, 0, -1.0..2.0, &opts);
+}
+
+/// Opaque Gaussians: clamped α (no gradient through α) and the transmittance stop, both away
+/// from their thresholds, keep the analytic gradients exact.
+#[test]
+fn gradients_match_finite_differences_with_clamp_and_stop() {
+    // A lower clamp (0.9) makes clamped pixels common; the stop keeps the 3DGS 1e-4.
+    let opts = RenderOptions {
+        background: [0.2, 0.2, 0.2],
+        alpha_max: 0.9,
+        ..Default::default()
+    };
+    let stats = check_gradients(5, 30, 3, 2.0..6.0, &opts);
+    assert!(stats.clamped > 10 && stats.stopped_pixels > 10, "{stats:?}");
 }
 
 /// `means2d` is the gradient with respect to the projected mean: shifting `cx` moves the 2D
