@@ -1,12 +1,14 @@
 //! Gaussian splatting on the CPU: the scene, 3DGS PLY files, and an f64 reference renderer.
 //!
 //! - [`gaussians`]: the scene ([`Gaussians`]): means, log-scales, quaternions, opacity logits, SH.
+//! - [`init`]: the initial scene from SfM points (3DGS nearest-neighbour scales).
 //! - [`sh`]: real spherical harmonics up to degree 3 (the 3DGS/gsplat basis and sign convention).
 //! - [`ply`]: the INRIA 3DGS PLY layout (also written by gsplat and brush).
 //! - [`reference`]: a plain-loop f64 renderer with analytic gradients, the ground truth that the
 //!   GPU kernels are tested against.
 
 pub mod gaussians;
+pub mod init;
 pub mod ply;
 pub mod reference;
 pub mod sh;
