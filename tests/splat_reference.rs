@@ -442,6 +442,11 @@ fn bad_inputs_are_errors() {
         &RenderOptions::default()
     )
     .is_err());
+    let nan_pose = Isometry3::translation(f64::NAN, 0.0, 0.0);
+    assert_eq!(
+        render(&g, &nan_pose, &cam, &RenderOptions::default()),
+        Err(glomesh::splat::reference::RenderError::Pose)
+    );
     let grads = OutputGrads::zeros(3, 4);
     assert!(render_backward(
         &g,

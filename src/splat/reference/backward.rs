@@ -23,7 +23,7 @@ pub fn render_backward(
     options: &RenderOptions,
     grads: &OutputGrads,
 ) -> Result<SceneGrads, RenderError> {
-    check_inputs(gaussians, camera)?;
+    check_inputs(gaussians, cam_from_world, camera)?;
     let n_px = camera.width * camera.height;
     let shapes = [
         ("rgb", grads.rgb.len()),

@@ -6,8 +6,9 @@
 //! - Pose `cam_from_world` (`x_cam = R x_world + t`), OpenCV camera axes (x right, y down,
 //!   z forward).
 //! - Pinhole intrinsics in COLMAP's pixel convention: `u = fx·x/z + cx`, and pixel `(i, j)`
-//!   (column `i`, row `j`) is sampled at its centre `(i + 0.5, j + 0.5)`. (INRIA 3DGS samples at
-//!   integer coordinates; a 3DGS `cx` is COLMAP's `cx − 0.5`.)
+//!   (column `i`, row `j`) is sampled at its centre `(i + 0.5, j + 0.5)`, as gsplat's rasterizer
+//!   does. INRIA 3DGS samples at integer coordinates, so to reproduce one of its images here
+//!   shift its principal point by +0.5 px (its centred `(W−1)/2` is COLMAP's `W/2`).
 //! - Images are row-major, index `j·width + i`.
 //!
 //! # Forward model (one pixel)
@@ -175,6 +176,8 @@ pub enum RenderError {
     Scene(#[from] GaussiansError),
     #[error("intrinsics must be finite with fx, fy > 0 (got fx {fx}, fy {fy}, cx {cx}, cy {cy})")]
     Intrinsics { fx: f64, fy: f64, cx: f64, cy: f64 },
+    #[error("cam_from_world is not finite")]
+    Pose,
     #[error("output gradient `{image}` has {got} entries, the image has {expected}")]
     GradShape {
         image: &'static str,
@@ -183,8 +186,16 @@ pub enum RenderError {
     },
 }
 
-fn check_inputs(gaussians: &Gaussians, camera: &Pinhole) -> Result<(), RenderError> {
+fn check_inputs(
+    gaussians: &Gaussians,
+    cam_from_world: &Isometry3<f64>,
+    camera: &Pinhole,
+) -> Result<(), RenderError> {
     gaussians.check()?;
+    let pose = cam_from_world.to_homogeneous();
+    if !pose.iter().all(|v| v.is_finite()) {
+        return Err(RenderError::Pose);
+    }
     let Pinhole { fx, fy, cx, cy, .. } = *camera;
     let finite = [fx, fy, cx, cy].iter().all(|v| v.is_finite());
     if !finite || fx <= 0.0 || fy <= 0.0 {
@@ -200,7 +211,7 @@ pub fn render(
     camera: &Pinhole,
     options: &RenderOptions,
 ) -> Result<RenderOutput, RenderError> {
-    check_inputs(gaussians, camera)?;
+    check_inputs(gaussians, cam_from_world, camera)?;
     let projected = project::project_all(gaussians, cam_from_world, camera, options);
     let n = camera.width * camera.height;
     let mut out = RenderOutput {
