@@ -3,9 +3,10 @@
 
 use glomesh::splat::gaussians::logit;
 use glomesh::splat::reference::project::project_all;
-use glomesh::splat::reference::rasterize::{pixel_centre, pixel_contributions};
+use glomesh::splat::reference::rasterize::{pixel_centre, pixel_contributions, rasterize};
 use glomesh::splat::reference::{
-    render, render_backward, OutputGrads, Pinhole, RenderOptions, RenderOutput, SceneGrads,
+    rasterize_backward, render, render_backward, OutputGrads, Pinhole, RenderOptions, RenderOutput,
+    SceneGrads,
 };
 use glomesh::splat::sh::{num_coeffs, rgb_to_dc, SH_C0};
 use glomesh::splat::Gaussians;
@@ -835,4 +836,60 @@ fn means2d_gradient_matches_finite_differences() {
         "{fd} vs {}",
         grads.means2d[0][0]
     );
+}
+
+/// The rasterization stage alone: gradients with respect to each projected field (what a GPU
+/// rasterizer kernel's backward produces) against central differences.
+#[test]
+fn rasterize_backward_matches_finite_differences_per_field() {
+    let opts = RenderOptions {
+        background: [0.4, 0.3, 0.2],
+        ..Default::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (g, pose, cam) = loop {
+        let s = random_scene(&mut rng, 10, 2, -1.0..2.0);
+        if away_from_discontinuities(&s.0, &s.1, &s.2, &opts) {
+            break s;
+        }
+    };
+    let projected = project_all(&g, &pose, &cam, &opts);
+    let cot = random_cotangents(&mut rng, cam.width, cam.height);
+    let pg = rasterize_backward(&projected, cam.width, cam.height, &opts, &cot).unwrap();
+    let h = 1e-6;
+    type Field = fn(&mut glomesh::splat::reference::project::Projected, usize, f64);
+    let fields: [(&str, usize, Field); 6] = [
+        ("mean2d", 2, |p, k, e| p.mean2d[k] += e),
+        ("conic", 4, |p, k, e| p.conic[(k / 2, k % 2)] += e),
+        ("opacity", 1, |p, _, e| p.opacity += e),
+        ("color", 3, |p, k, e| p.color[k] += e),
+        ("normal", 3, |p, k, e| p.normal[k] += e),
+        ("depth", 1, |p, _, e| p.mean_cam.z += e),
+    ];
+    for (name, dims, perturb) in fields {
+        let (mut analytic, mut numeric) = (Vec::new(), Vec::new());
+        for s in 0..projected.len() {
+            for k in 0..dims {
+                let eval = |e: f64| {
+                    let mut p2 = projected.clone();
+                    perturb(&mut p2[s], k, e);
+                    loss(&rasterize(&p2, cam.width, cam.height, &opts), &cot)
+                };
+                numeric.push((eval(h) - eval(-h)) / (2.0 * h));
+                analytic.push(match name {
+                    "mean2d" => pg[s].mean2d[k],
+                    "conic" => pg[s].conic[(k / 2, k % 2)],
+                    "opacity" => pg[s].opacity,
+                    "color" => pg[s].color[k],
+                    "normal" => pg[s].normal[k],
+                    _ => pg[s].depth,
+                });
+            }
+        }
+        let e = rel_err(&analytic, &numeric);
+        assert!(e < 1e-5, "{name}: rel err {e:e}\n{analytic:?}\n{numeric:?}");
+    }
+    // Wrong cotangent shapes are an error, not a panic.
+    let short = OutputGrads::zeros(cam.width, cam.height - 1);
+    assert!(rasterize_backward(&projected, cam.width, cam.height, &opts, &short).is_err());
 }

@@ -3,7 +3,7 @@
 
 use nalgebra::{Isometry3, Matrix2, Vector3};
 
-use super::project::{project_all, project_backward, PoseGradAccum, ProjectedGrads};
+use super::project::{project_all, project_backward, PoseGradAccum, Projected, ProjectedGrads};
 use super::rasterize::{composite, pixel_centre, pixel_contributions};
 use super::{check_inputs, OutputGrads, Pinhole, RenderError, RenderOptions, SceneGrads};
 use crate::splat::gaussians::Gaussians;
@@ -24,32 +24,43 @@ pub fn render_backward(
     grads: &OutputGrads,
 ) -> Result<SceneGrads, RenderError> {
     check_inputs(gaussians, cam_from_world, camera)?;
-    let n_px = camera.width * camera.height;
-    let shapes = [
-        ("rgb", grads.rgb.len()),
-        ("alpha", grads.alpha.len()),
-        ("expected_depth", grads.expected_depth.len()),
-        ("median_depth", grads.median_depth.len()),
-        ("normal", grads.normal.len()),
-    ];
-    for (image, got) in shapes {
-        if got != n_px {
-            return Err(RenderError::GradShape {
-                image,
-                got,
-                expected: n_px,
-            });
-        }
-    }
-
     let projected = project_all(gaussians, cam_from_world, camera, options);
+    let pgrads = rasterize_backward(&projected, camera.width, camera.height, options, grads)?;
+    let mut scene = SceneGrads::zeros(gaussians.len());
+    let mut pose = PoseGradAccum::default();
+    for (p, pg) in projected.iter().zip(&pgrads) {
+        let g = project_backward(gaussians, p, pg, cam_from_world, camera, options, &mut pose);
+        let i = p.index;
+        scene.means[i] = g.mean;
+        scene.log_scales[i] = g.log_scale;
+        scene.quats[i] = g.quat;
+        scene.opacity_logits[i] = g.opacity_logit;
+        scene.sh[i] = g.sh;
+        scene.means2d[i] = [pg.mean2d.x, pg.mean2d.y];
+    }
+    scene.cam_from_world = pose.to_tangent(cam_from_world);
+    Ok(scene)
+}
+
+/// Gradients with respect to each projected Gaussian's fields (in `projected`'s order): the
+/// rasterization stage of [`render_backward`] on its own. `grads` must have `width·height`
+/// entries per image (else an error). The conic gradient is full-matrix: a kernel that stores the symmetric
+/// conic as `(a, b, c)` gets `∂L/∂b = G₀₁ + G₁₀`.
+pub fn rasterize_backward(
+    projected: &[Projected],
+    width: usize,
+    height: usize,
+    options: &RenderOptions,
+    grads: &OutputGrads,
+) -> Result<Vec<ProjectedGrads>, RenderError> {
+    check_grad_shapes(grads, width * height)?;
     let mut pgrads = vec![ProjectedGrads::default(); projected.len()];
-    for j in 0..camera.height {
-        for i in 0..camera.width {
-            let idx = j * camera.width + i;
+    for j in 0..height {
+        for i in 0..width {
+            let idx = j * width + i;
             let pixel = pixel_centre(i, j);
-            let contributions = pixel_contributions(&projected, pixel, options);
-            let out = composite(&projected, &contributions, options);
+            let contributions = pixel_contributions(projected, pixel, options);
+            let out = composite(projected, &contributions, options);
             let (list, t_final) = &contributions;
             if list.is_empty() {
                 continue;
@@ -98,18 +109,26 @@ pub fn render_backward(
         }
     }
 
-    let mut scene = SceneGrads::zeros(gaussians.len());
-    let mut pose = PoseGradAccum::default();
-    for (p, pg) in projected.iter().zip(&pgrads) {
-        let g = project_backward(gaussians, p, pg, cam_from_world, camera, options, &mut pose);
-        let i = p.index;
-        scene.means[i] = g.mean;
-        scene.log_scales[i] = g.log_scale;
-        scene.quats[i] = g.quat;
-        scene.opacity_logits[i] = g.opacity_logit;
-        scene.sh[i] = g.sh;
-        scene.means2d[i] = [pg.mean2d.x, pg.mean2d.y];
+    Ok(pgrads)
+}
+
+fn check_grad_shapes(grads: &OutputGrads, n_px: usize) -> Result<(), RenderError> {
+    let shapes = [
+        ("rgb", grads.rgb.len()),
+        ("alpha", grads.alpha.len()),
+        ("expected_depth", grads.expected_depth.len()),
+        ("median_depth", grads.median_depth.len()),
+        ("normal", grads.normal.len()),
+    ];
+    for (image, got) in shapes {
+        if got != n_px {
+            return Err(RenderError::GradShape {
+                image,
+                got,
+                expected: n_px,
+            });
+        }
     }
-    scene.cam_from_world = pose.to_tangent(cam_from_world);
-    Ok(scene)
+
+    Ok(())
 }

@@ -36,7 +36,7 @@ use nalgebra::Isometry3;
 use super::gaussians::{Gaussians, GaussiansError};
 use super::sh::SH_COEFFS_MAX;
 
-pub use backward::render_backward;
+pub use backward::{rasterize_backward, render_backward};
 
 /// Pinhole intrinsics (pixels) and image size, COLMAP pixel convention.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -213,28 +213,10 @@ pub fn render(
 ) -> Result<RenderOutput, RenderError> {
     check_inputs(gaussians, cam_from_world, camera)?;
     let projected = project::project_all(gaussians, cam_from_world, camera, options);
-    let n = camera.width * camera.height;
-    let mut out = RenderOutput {
-        width: camera.width,
-        height: camera.height,
-        rgb: vec![[0.0; 3]; n],
-        alpha: vec![0.0; n],
-        expected_depth: vec![0.0; n],
-        median_depth: vec![0.0; n],
-        normal: vec![[0.0; 3]; n],
-    };
-    for j in 0..camera.height {
-        for i in 0..camera.width {
-            let pixel = rasterize::pixel_centre(i, j);
-            let contributions = rasterize::pixel_contributions(&projected, pixel, options);
-            let p = rasterize::composite(&projected, &contributions, options);
-            let idx = j * camera.width + i;
-            out.rgb[idx] = p.rgb;
-            out.alpha[idx] = p.alpha;
-            out.expected_depth[idx] = p.expected_depth;
-            out.median_depth[idx] = p.median_depth;
-            out.normal[idx] = p.normal;
-        }
-    }
-    Ok(out)
+    Ok(rasterize::rasterize(
+        &projected,
+        camera.width,
+        camera.height,
+        options,
+    ))
 }

@@ -3,7 +3,7 @@
 use nalgebra::Vector2;
 
 use super::project::Projected;
-use super::RenderOptions;
+use super::{RenderOptions, RenderOutput};
 
 /// Centre of pixel (column `i`, row `j`) in COLMAP's convention.
 pub fn pixel_centre(i: usize, j: usize) -> Vector2<f64> {
@@ -124,4 +124,37 @@ pub fn composite(
         normal,
         median_contribution,
     }
+}
+
+/// Rasterizes depth-sorted projected Gaussians (from [`super::project::project_all`]) into a
+/// `width × height` image: the rasterization stage of [`super::render`] on its own.
+pub fn rasterize(
+    projected: &[Projected],
+    width: usize,
+    height: usize,
+    options: &RenderOptions,
+) -> RenderOutput {
+    let n = width * height;
+    let mut out = RenderOutput {
+        width,
+        height,
+        rgb: vec![[0.0; 3]; n],
+        alpha: vec![0.0; n],
+        expected_depth: vec![0.0; n],
+        median_depth: vec![0.0; n],
+        normal: vec![[0.0; 3]; n],
+    };
+    for j in 0..height {
+        for i in 0..width {
+            let contributions = pixel_contributions(projected, pixel_centre(i, j), options);
+            let p = composite(projected, &contributions, options);
+            let idx = j * width + i;
+            out.rgb[idx] = p.rgb;
+            out.alpha[idx] = p.alpha;
+            out.expected_depth[idx] = p.expected_depth;
+            out.median_depth[idx] = p.median_depth;
+            out.normal[idx] = p.normal;
+        }
+    }
+    out
 }
