@@ -103,7 +103,8 @@ pub fn mean_knn_dist_sq(points: &[Vector3<f64>], k: usize) -> Vec<f64> {
     }
     let extent = hi - lo;
     let max_extent = extent.max();
-    // Cell edge: the side of a cube holding one point on average, over the occupied dimensions.
+    // Cell edge: twice the side of a cube holding one point on average (over the occupied
+    // dimensions), so that the k ≤ 3 nearest neighbours are usually found in the first shell.
     let dims: Vec<f64> = extent
         .iter()
         .copied()
@@ -113,7 +114,7 @@ pub fn mean_knn_dist_sq(points: &[Vector3<f64>], k: usize) -> Vec<f64> {
         1.0
     } else {
         let volume: f64 = dims.iter().product();
-        (volume / n as f64)
+        2.0 * (volume / n as f64)
             .powf(1.0 / dims.len() as f64)
             .max(max_extent * 1e-6)
     };
