@@ -893,3 +893,44 @@ fn rasterize_backward_matches_finite_differences_per_field() {
     let short = OutputGrads::zeros(cam.width, cam.height - 1);
     assert!(rasterize_backward(&projected, cam.width, cam.height, &opts, &short).is_err());
 }
+
+/// Every contribution lies inside `bounding_half_extents`, and the box is tight: the extreme
+/// contributing pixel reaches at least half of it on scenes with many Gaussians.
+#[test]
+fn bounding_box_contains_every_contribution() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let opts = RenderOptions::default();
+    let (g, pose, cam) = random_scene(&mut rng, 40, 0, -4.0..3.0);
+    let projected = project_all(&g, &pose, &cam, &opts);
+    let mut reach = vec![0.0f64; projected.len()];
+    let mut checked = 0;
+    for j in 0..cam.height {
+        for i in 0..cam.width {
+            let pixel = pixel_centre(i, j);
+            // Look at every Gaussian that passes the per-pixel tests, not only those composited.
+            for (s, p) in projected.iter().enumerate() {
+                let d = pixel - p.mean2d;
+                let m2 = d.dot(&(p.conic * d));
+                let alpha = (p.opacity * (-0.5 * m2).exp()).min(opts.alpha_max);
+                if m2 > opts.max_mahalanobis_sq || alpha < opts.alpha_min {
+                    continue;
+                }
+                let ext = p
+                    .bounding_half_extents(&opts)
+                    .expect("a contributing Gaussian has a box");
+                assert!(
+                    d.x.abs() <= ext.x && d.y.abs() <= ext.y,
+                    "slot {s}: d {d:?} outside {ext:?}"
+                );
+                reach[s] = reach[s].max(d.x.abs() / ext.x);
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 100);
+    assert!(reach.iter().cloned().fold(0.0, f64::max) > 0.5);
+    // Faint Gaussians reach nowhere.
+    let mut faint = projected[0].clone();
+    faint.opacity = opts.alpha_min * 0.9;
+    assert!(faint.bounding_half_extents(&opts).is_none());
+}

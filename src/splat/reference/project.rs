@@ -37,6 +37,27 @@ pub struct Projected {
     pub normal: Vector3<f64>,
 }
 
+impl Projected {
+    /// Half-widths (px) of the axis-aligned box around `mean2d` outside which this Gaussian
+    /// contributes to no pixel, or `None` when it contributes nowhere. A pixel contributes only
+    /// if `m² = dᵀΣ2D⁻¹d ≤ m²_max` with `m²_max = min(max_mahalanobis_sq, 2 ln(opacity /
+    /// alpha_min))` (the 3σ rule and the α skip together); that ellipse's bounding box has
+    /// half-widths `sqrt(m²_max Σ2D₀₀)`, `sqrt(m²_max Σ2D₁₁)`. Tile lists built from this box
+    /// (gsplat's opacity-aware radius, made exact per axis) lose no contribution.
+    pub fn bounding_half_extents(&self, options: &RenderOptions) -> Option<Vector2<f64>> {
+        let m2_alpha = 2.0 * (self.opacity / options.alpha_min).ln();
+        let m2_max = options.max_mahalanobis_sq.min(m2_alpha);
+        let reaches_a_pixel = m2_max >= 0.0;
+        if !reaches_a_pixel {
+            return None;
+        }
+        Some(Vector2::new(
+            (m2_max * self.cov2d[(0, 0)]).sqrt(),
+            (m2_max * self.cov2d[(1, 1)]).sqrt(),
+        ))
+    }
+}
+
 /// Gradients of the loss with respect to the fields of one [`Projected`].
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ProjectedGrads {
