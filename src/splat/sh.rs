@@ -129,6 +129,32 @@ mod tests {
         }
     }
 
+    /// The 16 basis functions are orthonormal over the sphere (checks every constant
+    /// independently of how the polynomials were written): a Fibonacci-sphere quadrature.
+    #[test]
+    fn basis_is_orthonormal() {
+        let n = 40_000;
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        let mut gram = [[0.0; SH_COEFFS_MAX]; SH_COEFFS_MAX];
+        for s in 0..n {
+            let z = 1.0 - (2.0 * s as f64 + 1.0) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let phi = golden * s as f64;
+            let b = basis(3, &Vector3::new(r * phi.cos(), r * phi.sin(), z));
+            for i in 0..SH_COEFFS_MAX {
+                for j in 0..SH_COEFFS_MAX {
+                    gram[i][j] += b[i] * b[j] * 4.0 * std::f64::consts::PI / n as f64;
+                }
+            }
+        }
+        for (i, row) in gram.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                let expected = if i == j { 1.0 } else { 0.0 };
+                assert!((v - expected).abs() < 1e-3, "<Y{i}, Y{j}> = {v}");
+            }
+        }
+    }
+
     /// Degree 1 at +z: only the z-term is non-zero; higher entries stay zero below degree 3.
     #[test]
     fn basis_values_and_degree_masking() {

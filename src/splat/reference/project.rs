@@ -141,7 +141,8 @@ pub fn project_gaussian(
     let cov2d_raw = jac * w * cov_world * w.transpose() * jac.transpose();
     let cov2d = cov2d_raw + Matrix2::identity() * options.eps2d;
     let det = cov2d.determinant();
-    if !(det > 0.0 && cov2d[(0, 0)] > 0.0) {
+    let positive_definite = det > 0.0 && cov2d[(0, 0)] > 0.0; // false for NaN too
+    if !positive_definite {
         return None;
     }
     let conic = Matrix2::new(cov2d[(1, 1)], -cov2d[(0, 1)], -cov2d[(1, 0)], cov2d[(0, 0)]) / det;
