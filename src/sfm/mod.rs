@@ -1,6 +1,12 @@
 //! Global structure from motion (SPEC §2): view graph, relative poses, rotation averaging, global
-//! positioning, tracks, bundle adjustment.
+//! positioning, tracks, bundle adjustment; [`mapper::run_global_sfm`] runs them all.
 
+pub mod filtering;
+pub mod mapper;
+pub mod output;
 pub mod relative_pose;
 pub mod rotation_averaging;
 pub mod tracks;
+pub mod view_graph;
+
+pub use mapper::{run_global_sfm, Progress, SfmError, SfmOptions, SfmResult, SfmStats};

@@ -1,0 +1,624 @@
+//! The global mapper (SPEC §2, GLOMAP's pipeline): view graph from the database → relative poses
+//! → rotation averaging → tracks → global positioning → bundle adjustment with filtering and
+//! retriangulation → a COLMAP sparse model.
+//!
+//! Stages keep their own modules; this one only orchestrates them and owns the reconstruction
+//! state ([`Reconstruction`] in [`super::filtering`]) between bundle adjustments.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::{Point3, Vector2, Vector3};
+use serde::Serialize;
+
+use crate::bridge::bundle_adjustment::BundleAdjustmentOptions;
+use crate::bridge::global_positioning::{
+    global_positioning, random_positions, BearingObservation, GlobalPositioningOptions,
+};
+use crate::bridge::solver::SolverError;
+use crate::geometry::pose_from_rotation_centre;
+use crate::ids::Point3DId;
+use crate::io::colmap_db::ColmapDatabase;
+use crate::io::colmap_model::{Image, Point2D, Point3D, SparseModel};
+
+use super::filtering::{FilterCounts, Reconstruction, TrackPoint};
+use super::relative_pose::{estimate_relative_poses, PairRejection, RelativePoseOptions};
+use super::rotation_averaging::{
+    average_rotations, RelativeRotation, RotationAveragingError, RotationAveragingOptions,
+};
+use super::tracks::{build_tracks, TrackOptions, TrackStats};
+use super::view_graph::{load_view_graph, PairSource, ViewGraphError, ViewGraphInput};
+
+/// Every stage's options. Defaults are GLOMAP's unless a field says otherwise.
+#[derive(Clone, Debug)]
+pub struct SfmOptions {
+    /// Five-point MSAC and the view-graph filter (GLOMAP: 1 px, 30 inliers, ratio 0.25).
+    pub relative_pose: RelativePoseOptions,
+    /// MST + L1 + IRLS (GLOMAP: 5 L1 iterations, σ 5°, 10° edge cut).
+    pub rotation_averaging: RotationAveragingOptions,
+    /// Union-find tracks (GLOMAP: 10 px same-image conflict, 3..100 views).
+    pub tracks: TrackOptions,
+    /// Bearing-based positioning (GLOMAP: Huber 0.1, scales ≥ 1e-5, LM ≤ 100 iterations).
+    pub positioning: GlobalPositioningOptions,
+    /// Half edge of the cube in which centres and points start, world units (GLOMAP: 100).
+    pub positioning_init_half_extent: f64,
+    /// Observations whose bearing is farther than this from the positioned ray are dropped after
+    /// positioning, degrees (GLOMAP `max_angle_error`: 1°).
+    pub max_angular_error_deg: f64,
+    /// Bundle adjustment: Huber 1 px, first pose fixed, focal and distortion refined, principal
+    /// point fixed, ≤ 200 iterations (GLOMAP).
+    pub bundle_adjustment: BundleAdjustmentOptions,
+    /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
+    pub bundle_adjustment_rounds: usize,
+    /// Observations with a larger reprojection error are dropped after each BA, pixels. GLOMAP
+    /// states its threshold in normalized units (1e-2); we use COLMAP's mapper value in pixels,
+    /// 4 px (`Mapper.filter_max_reproj_error`), which does not depend on the focal length.
+    pub max_reprojection_error_px: f64,
+    /// Points whose largest ray angle is smaller are dropped after each BA, degrees (COLMAP
+    /// `Mapper.filter_min_tri_angle`: 1.5°).
+    pub min_triangulation_angle_deg: f64,
+    /// Images observing fewer points are left out of BA and of the model. *Chosen*: 6, twice what
+    /// a pose needs, so a nearly unconstrained image cannot drag the solve (COLMAP registers an
+    /// image only with ≥ 30 PnP inliers; global SfM has no such gate, so this one is lax).
+    pub min_observations_per_image: usize,
+    /// Retriangulate tracks that lost their point, then BA again (GLOMAP: true).
+    pub retriangulate: bool,
+    /// Seed of the random positioning start (relative-pose MSAC has its own in `relative_pose`).
+    pub seed: u64,
+}
+
+impl Default for SfmOptions {
+    fn default() -> Self {
+        SfmOptions {
+            relative_pose: RelativePoseOptions::default(),
+            rotation_averaging: RotationAveragingOptions::default(),
+            tracks: TrackOptions::default(),
+            positioning: GlobalPositioningOptions::default(),
+            positioning_init_half_extent: 100.0,
+            max_angular_error_deg: 1.0,
+            bundle_adjustment: BundleAdjustmentOptions::default(),
+            bundle_adjustment_rounds: 3,
+            max_reprojection_error_px: 4.0,
+            min_triangulation_angle_deg: 1.5,
+            min_observations_per_image: 6,
+            retriangulate: true,
+            seed: 0,
+        }
+    }
+}
+
+/// Whether to draw a spinner per stage on stderr (hidden anyway when stderr is not a terminal).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Progress {
+    Hidden,
+    Stderr,
+}
+
+/// Why the mapper stopped without a model.
+#[derive(Debug, thiserror::Error)]
+pub enum SfmError {
+    #[error(transparent)]
+    Input(#[from] ViewGraphError),
+    #[error(
+        "{database}: the view graph is empty: {loaded} image pairs loaded, none kept ({reasons})"
+    )]
+    EmptyViewGraph {
+        database: String,
+        loaded: usize,
+        reasons: String,
+    },
+    #[error("{database}: rotation averaging: {source}")]
+    RotationAveraging {
+        database: String,
+        source: RotationAveragingError,
+    },
+    #[error("{database}: no track spans {min_views} or more registered images ({stats:?})")]
+    NoTracks {
+        database: String,
+        min_views: usize,
+        stats: TrackStats,
+    },
+    #[error("{database}: {stage}: {source}")]
+    Solver {
+        database: String,
+        stage: &'static str,
+        source: SolverError,
+    },
+    #[error("{database}: {stage}: {what}")]
+    Degenerate {
+        database: String,
+        stage: &'static str,
+        what: String,
+    },
+}
+
+/// Wall time of one stage.
+#[derive(Clone, Debug, Serialize)]
+pub struct StageTime {
+    pub stage: &'static str,
+    pub seconds: f64,
+}
+
+/// What `sfm.json` holds.
+#[derive(Clone, Debug, Serialize)]
+pub struct SfmStats {
+    pub database: String,
+    pub input_images: usize,
+    pub registered_images: usize,
+    pub points: usize,
+    pub observations: usize,
+    pub mean_track_length: f64,
+    pub mean_reprojection_error_px: f64,
+    pub pair_source: PairSource,
+    /// Pairs read from the database (with at least one match).
+    pub input_pairs: usize,
+    /// Pairs in the final view graph (kept by rotation averaging).
+    pub view_graph_pairs: usize,
+    /// Pairs left out, by reason: while loading (two-view configuration), by relative-pose
+    /// estimation, and by rotation averaging.
+    pub rejected_pairs: BTreeMap<String, usize>,
+    pub tracks: TrackStats,
+    pub positioning_observations: usize,
+    /// Observations dropped after positioning for an angular error above the threshold.
+    pub positioning_dropped_observations: usize,
+    /// What each BA round's filter removed, in order (the last entry follows retriangulation).
+    pub bundle_adjustment_filters: Vec<FilterCounts>,
+    pub retriangulated_points: usize,
+    pub stage_seconds: Vec<StageTime>,
+    pub wall_seconds: f64,
+    pub warnings: Vec<String>,
+}
+
+/// The model (registered images only, grey points; see [`super::colour::colour_points`]) and its
+/// statistics.
+#[derive(Clone, Debug)]
+pub struct SfmResult {
+    pub model: SparseModel,
+    pub stats: SfmStats,
+}
+
+struct Stages {
+    bar: ProgressBar,
+    started: Instant,
+    stage_started: Instant,
+    current: &'static str,
+    times: Vec<StageTime>,
+}
+
+impl Stages {
+    fn new(progress: Progress) -> Self {
+        let bar = match progress {
+            Progress::Hidden => ProgressBar::hidden(),
+            Progress::Stderr => {
+                let bar = ProgressBar::new_spinner();
+                if let Ok(style) = ProgressStyle::with_template("{spinner} sfm: {msg} ({elapsed})")
+                {
+                    bar.set_style(style);
+                }
+                bar.enable_steady_tick(std::time::Duration::from_millis(200));
+                bar
+            }
+        };
+        let now = Instant::now();
+        Stages {
+            bar,
+            started: now,
+            stage_started: now,
+            current: "",
+            times: Vec::new(),
+        }
+    }
+
+    fn start(&mut self, stage: &'static str) {
+        self.finish_stage();
+        self.current = stage;
+        self.stage_started = Instant::now();
+        self.bar.set_message(stage);
+    }
+
+    fn finish_stage(&mut self) {
+        if !self.current.is_empty() {
+            self.times.push(StageTime {
+                stage: self.current,
+                seconds: self.stage_started.elapsed().as_secs_f64(),
+            });
+            self.current = "";
+        }
+    }
+}
+
+impl Drop for Stages {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+fn rejection_name(r: PairRejection) -> &'static str {
+    match r {
+        PairRejection::NoModel => "relative pose: no model",
+        PairRejection::TooFewInliers => "relative pose: too few inliers",
+        PairRejection::LowInlierRatio => "relative pose: low inlier ratio",
+        PairRejection::BadKeypointIndex => "relative pose: bad keypoint index",
+    }
+}
+
+/// Runs the whole global mapper on `database`.
+pub fn run_global_sfm(
+    database: &ColmapDatabase,
+    options: &SfmOptions,
+    progress: Progress,
+) -> Result<SfmResult, SfmError> {
+    let db_name = database.path().display().to_string();
+    let mut stages = Stages::new(progress);
+
+    stages.start("load");
+    let input = load_view_graph(database)?;
+    let mut warnings = input.warnings.clone();
+    let mut rejected_pairs: BTreeMap<String, usize> = input.skipped_pairs.clone();
+
+    stages.start("relative poses");
+    let cameras: Vec<_> = input
+        .image_camera
+        .iter()
+        .map(|&c| &input.cameras[c])
+        .collect();
+    let estimates = estimate_relative_poses(
+        &cameras,
+        &input.keypoints,
+        &input.pairs,
+        &options.relative_pose,
+    );
+    let mut relative_poses = Vec::new();
+    for estimate in estimates {
+        match estimate {
+            Ok(pose) => relative_poses.push(pose),
+            Err(reason) => {
+                *rejected_pairs
+                    .entry(rejection_name(reason).into())
+                    .or_default() += 1
+            }
+        }
+    }
+    if relative_poses.is_empty() {
+        let reasons = if rejected_pairs.is_empty() {
+            "the database has no matched image pairs".to_string()
+        } else {
+            rejected_pairs
+                .iter()
+                .map(|(k, v)| format!("{k}: {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        return Err(SfmError::EmptyViewGraph {
+            database: db_name,
+            loaded: input.pairs.len(),
+            reasons,
+        });
+    }
+
+    stages.start("rotation averaging");
+    let edges: Vec<RelativeRotation> = relative_poses
+        .iter()
+        .map(|p| RelativeRotation {
+            i: p.i,
+            j: p.j,
+            cam_j_from_cam_i: p.cam_j_from_cam_i.rotation,
+            weight: p.inlier_matches.len() as f64,
+        })
+        .collect();
+    let rotations = average_rotations(input.images.len(), &edges, &options.rotation_averaging)
+        .map_err(|source| SfmError::RotationAveraging {
+            database: db_name.clone(),
+            source,
+        })?;
+    for (kept, error) in rotations.edge_kept.iter().zip(&rotations.edge_error_deg) {
+        if !kept {
+            let reason = if error.is_finite() {
+                "rotation averaging: residual above threshold"
+            } else {
+                "rotation averaging: outside the largest component"
+            };
+            *rejected_pairs.entry(reason.into()).or_default() += 1;
+        }
+    }
+    let view_graph_pairs = rotations.edge_kept.iter().filter(|&&k| k).count();
+    let with_matches: Vec<bool> = {
+        let mut seen = vec![false; input.images.len()];
+        for p in &input.pairs {
+            seen[p.i] = true;
+            seen[p.j] = true;
+        }
+        seen
+    };
+    let left_out = (0..input.images.len())
+        .filter(|&i| with_matches[i] && rotations.cams_from_world[i].is_none())
+        .count();
+    if left_out > 0 {
+        warnings.push(format!(
+            "{left_out} matched images lie outside the largest connected component of the view \
+             graph and are not registered"
+        ));
+    }
+
+    stages.start("tracks");
+    // Registered images get compact indices; tracks are built in those.
+    let registered: Vec<usize> = (0..input.images.len())
+        .filter(|&i| rotations.cams_from_world[i].is_some())
+        .collect();
+    let mut compact = vec![usize::MAX; input.images.len()];
+    for (k, &i) in registered.iter().enumerate() {
+        compact[i] = k;
+    }
+    let matches = relative_poses
+        .iter()
+        .zip(&rotations.edge_kept)
+        .filter(|(_, &kept)| kept)
+        .flat_map(|(p, _)| {
+            let (a, b) = (compact[p.i], compact[p.j]);
+            p.inlier_matches.iter().map(move |&(x, y)| ((a, x), (b, y)))
+        });
+    let keypoint = |(image, k): (usize, u32)| {
+        registered
+            .get(image)
+            .and_then(|&i| input.keypoints[i].get(k as usize))
+            .copied()
+    };
+    let (tracks, track_stats) = build_tracks(matches, keypoint, &options.tracks);
+    if tracks.is_empty() {
+        return Err(SfmError::NoTracks {
+            database: db_name,
+            min_views: options.tracks.min_views,
+            stats: track_stats,
+        });
+    }
+
+    stages.start("global positioning");
+    let rotations_reg: Vec<_> = registered
+        .iter()
+        .filter_map(|&i| rotations.cams_from_world[i])
+        .collect();
+    let mut observations = Vec::new();
+    for (t, track) in tracks.iter().enumerate() {
+        for &(image, k) in track {
+            let Some(pixel) = keypoint((image, k)) else {
+                continue;
+            };
+            let camera = cameras[registered[image]];
+            observations.push(BearingObservation {
+                image,
+                point: t,
+                bearing_world: rotations_reg[image].inverse() * camera.unproject(pixel),
+            });
+        }
+    }
+    let mut centres = random_positions(
+        registered.len(),
+        options.positioning_init_half_extent,
+        options.seed,
+    );
+    let mut points = random_positions(
+        tracks.len(),
+        options.positioning_init_half_extent,
+        options.seed.wrapping_add(1),
+    );
+    let positioning = global_positioning(
+        &mut centres,
+        &mut points,
+        &observations,
+        &options.positioning,
+    )
+    .map_err(|source| SfmError::Solver {
+        database: db_name.clone(),
+        stage: "global positioning",
+        source,
+    })?;
+    if !positioning.summary.usable {
+        return Err(SfmError::Degenerate {
+            database: db_name,
+            stage: "global positioning",
+            what: format!("no usable solution ({})", positioning.summary.message),
+        });
+    }
+    let max_angle = options.max_angular_error_deg.to_radians();
+    let mut kept_observations: Vec<Vec<(usize, u32)>> = vec![Vec::new(); tracks.len()];
+    let mut dropped = 0;
+    for obs in &observations {
+        let ray = points[obs.point] - centres[obs.image];
+        let angle = if ray.norm() > 0.0 {
+            ray.angle(&obs.bearing_world)
+        } else {
+            f64::INFINITY
+        };
+        if angle <= max_angle {
+            let feature = tracks[obs.point].iter().find(|f| f.0 == obs.image).copied();
+            if let Some(f) = feature {
+                kept_observations[obs.point].push(f);
+            }
+        } else {
+            dropped += 1;
+        }
+    }
+
+    let cams_from_world = rotations_reg
+        .iter()
+        .zip(&centres)
+        .map(|(r, c)| pose_from_rotation_centre(*r, &Point3::from(*c)))
+        .collect();
+    let track_points: Vec<Option<TrackPoint>> = points
+        .iter()
+        .zip(kept_observations)
+        .map(|(xyz, observations)| {
+            (observations.len() >= 2).then_some(TrackPoint {
+                xyz: *xyz,
+                observations,
+            })
+        })
+        .collect();
+    let mut reconstruction = Reconstruction {
+        images: registered.clone(),
+        registered: vec![true; registered.len()],
+        cams_from_world,
+        cameras: input.cameras.clone(),
+        image_camera: registered.iter().map(|&i| input.image_camera[i]).collect(),
+        keypoints: registered
+            .iter()
+            .map(|&i| input.keypoints[i].clone())
+            .collect(),
+        tracks,
+        points: track_points,
+    };
+
+    stages.start("bundle adjustment");
+    let mut filters = Vec::new();
+    let ba_error = |source| SfmError::Solver {
+        database: db_name.clone(),
+        stage: "bundle adjustment",
+        source,
+    };
+    for _ in 0..options.bundle_adjustment_rounds {
+        reconstruction
+            .bundle_adjust(
+                &options.bundle_adjustment,
+                options.min_observations_per_image,
+            )
+            .map_err(ba_error)?;
+        filters.push(reconstruction.filter(options));
+    }
+    let mut retriangulated = 0;
+    if options.retriangulate {
+        stages.start("retriangulation");
+        retriangulated = reconstruction.retriangulate(options);
+        stages.start("bundle adjustment (final)");
+        reconstruction
+            .bundle_adjust(
+                &options.bundle_adjustment,
+                options.min_observations_per_image,
+            )
+            .map_err(ba_error)?;
+        filters.push(reconstruction.filter(options));
+    }
+    reconstruction.drop_weak_images(options.min_observations_per_image);
+
+    stages.start("model");
+    let model = to_model(&input, &reconstruction);
+    if model.points.is_empty() || model.images.len() < 2 {
+        return Err(SfmError::Degenerate {
+            database: db_name,
+            stage: "bundle adjustment",
+            what: format!(
+                "{} images and {} points survive filtering (too little parallax: a pure \
+                 rotation, or a too-short baseline)",
+                model.images.len(),
+                model.points.len()
+            ),
+        });
+    }
+    let observations_total = model.num_observations();
+    let mean_error = if model.points.is_empty() {
+        0.0
+    } else {
+        let (sum, n) = model.points.values().fold((0.0, 0usize), |(s, n), p| {
+            (s + p.error * p.track.len() as f64, n + p.track.len())
+        });
+        sum / n.max(1) as f64
+    };
+    stages.finish_stage();
+    let stats = SfmStats {
+        database: db_name,
+        input_images: input.images.len(),
+        registered_images: model.images.len(),
+        points: model.points.len(),
+        observations: observations_total,
+        mean_track_length: model.mean_track_length(),
+        mean_reprojection_error_px: mean_error,
+        pair_source: input.pair_source,
+        input_pairs: input.pairs.len(),
+        view_graph_pairs,
+        rejected_pairs,
+        tracks: track_stats,
+        positioning_observations: observations.len(),
+        positioning_dropped_observations: dropped,
+        bundle_adjustment_filters: filters,
+        retriangulated_points: retriangulated,
+        stage_seconds: std::mem::take(&mut stages.times),
+        wall_seconds: stages.started.elapsed().as_secs_f64(),
+        warnings,
+    };
+    Ok(SfmResult { model, stats })
+}
+
+/// Grey, as COLMAP leaves points it has no colour for.
+const GREY: [u8; 3] = [128, 128, 128];
+
+/// The sparse model of the registered images: every keypoint as a `Point2D`, points numbered from
+/// 1 in track order, each point's error its mean reprojection error.
+fn to_model(input: &ViewGraphInput, reconstruction: &Reconstruction) -> SparseModel {
+    let mut model = SparseModel::default();
+    let mut points2d: Vec<Vec<Point2D>> = reconstruction
+        .keypoints
+        .iter()
+        .map(|kps| {
+            kps.iter()
+                .map(|xy: &Vector2<f64>| Point2D {
+                    xy: *xy,
+                    point3d_id: None,
+                })
+                .collect()
+        })
+        .collect();
+    let mut next_id = 1u64;
+    for point in reconstruction.points.iter().flatten() {
+        let observations: Vec<_> = point
+            .observations
+            .iter()
+            .filter(|(image, _)| reconstruction.registered[*image])
+            .copied()
+            .collect();
+        if observations.len() < 2 {
+            continue;
+        }
+        let id = Point3DId(next_id);
+        next_id += 1;
+        let error = observations
+            .iter()
+            .map(|&(image, k)| reconstruction.reprojection_error(image, k, &point.xyz))
+            .sum::<f64>()
+            / observations.len() as f64;
+        let mut track = Vec::with_capacity(observations.len());
+        for &(image, k) in &observations {
+            if let Some(p) = points2d[image].get_mut(k as usize) {
+                p.point3d_id = Some(id);
+            }
+            track.push((input.images[reconstruction.images[image]].id, k));
+        }
+        model.points.insert(
+            id,
+            Point3D {
+                xyz: Vector3::from(point.xyz),
+                rgb: GREY,
+                error,
+                track,
+            },
+        );
+    }
+    for (k, &i) in reconstruction.images.iter().enumerate() {
+        if !reconstruction.registered[k] {
+            continue;
+        }
+        let db_image = &input.images[i];
+        let camera = &reconstruction.cameras[reconstruction.image_camera[k]];
+        model.cameras.insert(camera.id, camera.clone());
+        model.images.insert(
+            db_image.id,
+            Image {
+                id: db_image.id,
+                camera_id: db_image.camera_id,
+                name: db_image.name.clone(),
+                cam_from_world: reconstruction.cams_from_world[k],
+                points2d: std::mem::take(&mut points2d[k]),
+            },
+        );
+    }
+    model
+}

@@ -1,0 +1,207 @@
+//! The mapper's input, loaded from a COLMAP database: cameras, images, keypoints, and the image
+//! pairs whose matches seed relative-pose estimation (SPEC §1, §2.1).
+//!
+//! The pairs come from `two_view_geometries`: COLMAP's verified inliers of every pair whose
+//! configuration describes a usable two-view geometry. A database that was only matched (no
+//! geometric verification) falls back to the raw `matches`, with a warning: our own MSAC then
+//! does all of the outlier rejection.
+
+use std::collections::{BTreeMap, HashMap};
+
+use nalgebra::Vector2;
+
+use crate::camera::Camera;
+use crate::ids::{CameraId, ImageId};
+use crate::io::colmap_db::{ColmapDatabase, DbError, DbImage, TwoViewConfig};
+
+use super::relative_pose::ImagePair;
+
+/// Two-view configurations whose inliers seed the view graph (GLOMAP reads the same set: every
+/// configuration with a geometry, i.e. not UNDEFINED, DEGENERATE, WATERMARK or MULTIPLE).
+pub const USABLE_CONFIGS: [TwoViewConfig; 5] = [
+    TwoViewConfig::Calibrated,
+    TwoViewConfig::Uncalibrated,
+    TwoViewConfig::Planar,
+    TwoViewConfig::Panoramic,
+    TwoViewConfig::PlanarOrPanoramic,
+];
+
+/// Where the pairs' matches came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum PairSource {
+    /// `two_view_geometries` inliers (COLMAP's geometric verification).
+    TwoViewGeometries,
+    /// Raw `matches`: the database has no two-view geometries.
+    RawMatches,
+}
+
+/// Everything the mapper reads from a database, images indexed `0..images.len()` in id order.
+#[derive(Clone, Debug)]
+pub struct ViewGraphInput {
+    /// The database's cameras, in id order.
+    pub cameras: Vec<Camera>,
+    /// Per camera: whether its focal length is a prior (EXIF) or COLMAP's 1.2·max(w, h) guess.
+    pub prior_focal_length: Vec<bool>,
+    pub images: Vec<DbImage>,
+    /// Per image: index into `cameras`.
+    pub image_camera: Vec<usize>,
+    /// Per image: keypoint positions in pixels (empty if the image has none).
+    pub keypoints: Vec<Vec<Vector2<f64>>>,
+    /// Pairs with at least one match, images `i < j` by index.
+    pub pairs: Vec<ImagePair>,
+    pub pair_source: PairSource,
+    /// Pairs left out while loading, by reason (e.g. "config UNDEFINED", "no matches").
+    pub skipped_pairs: BTreeMap<String, usize>,
+    /// Things the user should know (fallbacks, guessed focal lengths).
+    pub warnings: Vec<String>,
+}
+
+/// Why a database cannot be mapped.
+#[derive(Debug, thiserror::Error)]
+pub enum ViewGraphError {
+    #[error(transparent)]
+    Database(#[from] DbError),
+    #[error("{}: image {image_id} uses camera {camera_id}, which the cameras table lacks", path.display())]
+    UnknownCamera {
+        path: std::path::PathBuf,
+        image_id: u32,
+        camera_id: u32,
+    },
+    #[error("{}: a {table} row names image {image_id}, which the images table lacks", path.display())]
+    UnknownImage {
+        path: std::path::PathBuf,
+        table: &'static str,
+        image_id: u32,
+    },
+}
+
+/// Reads cameras, images, keypoints and pairs (see the module doc for which pairs).
+pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, ViewGraphError> {
+    let path = database.path().to_path_buf();
+    let db_cameras = database.cameras()?;
+    let mut warnings = Vec::new();
+    let mut camera_index: HashMap<CameraId, usize> = HashMap::new();
+    let mut cameras = Vec::with_capacity(db_cameras.len());
+    let mut prior_focal_length = Vec::with_capacity(db_cameras.len());
+    for (id, db_camera) in db_cameras {
+        if !db_camera.prior_focal_length {
+            warnings.push(format!(
+                "camera {} has no focal-length prior; starting from the database's focal {:.1} px \
+                 (COLMAP's guess 1.2·max(width, height)), refined by bundle adjustment",
+                id.0,
+                db_camera.camera.mean_focal()
+            ));
+        }
+        camera_index.insert(id, cameras.len());
+        cameras.push(db_camera.camera);
+        prior_focal_length.push(db_camera.prior_focal_length);
+    }
+
+    let db_images = database.images()?;
+    let mut image_index: HashMap<ImageId, usize> = HashMap::new();
+    let mut images = Vec::with_capacity(db_images.len());
+    let mut image_camera = Vec::with_capacity(db_images.len());
+    for (id, image) in db_images {
+        let camera = *camera_index
+            .get(&image.camera_id)
+            .ok_or(ViewGraphError::UnknownCamera {
+                path: path.clone(),
+                image_id: id.0,
+                camera_id: image.camera_id.0,
+            })?;
+        image_index.insert(id, images.len());
+        images.push(image);
+        image_camera.push(camera);
+    }
+
+    let mut keypoints = vec![Vec::new(); images.len()];
+    for (id, rows) in database.all_keypoints()? {
+        let index = *image_index.get(&id).ok_or(ViewGraphError::UnknownImage {
+            path: path.clone(),
+            table: "keypoints",
+            image_id: id.0,
+        })?;
+        keypoints[index] = (0..rows.len())
+            .map(|k| {
+                let [x, y] = rows.xy(k);
+                Vector2::new(f64::from(x), f64::from(y))
+            })
+            .collect();
+    }
+
+    let mut skipped_pairs: BTreeMap<String, usize> = BTreeMap::new();
+    let mut raw: Vec<(ImageId, ImageId, Vec<[u32; 2]>)> = Vec::new();
+    let geometries = database.two_view_geometries()?;
+    let pair_source = if geometries.is_empty() {
+        warnings.push(
+            "the database has no two-view geometries (was `colmap exhaustive_matcher` or \
+             `matches_importer` run with geometric verification?); using the raw matches"
+                .to_string(),
+        );
+        for m in database.matches()? {
+            raw.push((m.image_id1, m.image_id2, m.matches));
+        }
+        PairSource::RawMatches
+    } else {
+        for g in geometries {
+            if USABLE_CONFIGS.contains(&g.config) {
+                raw.push((g.image_id1, g.image_id2, g.inlier_matches));
+            } else {
+                *skipped_pairs
+                    .entry(format!("config {}", g.config.name()))
+                    .or_default() += 1;
+            }
+        }
+        PairSource::TwoViewGeometries
+    };
+    let table = match pair_source {
+        PairSource::TwoViewGeometries => "two_view_geometries",
+        PairSource::RawMatches => "matches",
+    };
+
+    let mut pairs = Vec::with_capacity(raw.len());
+    for (id1, id2, matches) in raw {
+        if matches.is_empty() {
+            *skipped_pairs.entry("no matches".to_string()).or_default() += 1;
+            continue;
+        }
+        let lookup = |id: ImageId| {
+            image_index
+                .get(&id)
+                .copied()
+                .ok_or(ViewGraphError::UnknownImage {
+                    path: path.clone(),
+                    table,
+                    image_id: id.0,
+                })
+        };
+        let (a, b) = (lookup(id1)?, lookup(id2)?);
+        if a == b {
+            *skipped_pairs.entry("same image".to_string()).or_default() += 1;
+            continue;
+        }
+        let matches: Vec<(u32, u32)> = if a < b {
+            matches.iter().map(|m| (m[0], m[1])).collect()
+        } else {
+            matches.iter().map(|m| (m[1], m[0])).collect()
+        };
+        pairs.push(ImagePair {
+            i: a.min(b),
+            j: a.max(b),
+            matches,
+        });
+    }
+    pairs.sort_by_key(|p| (p.i, p.j));
+
+    Ok(ViewGraphInput {
+        cameras,
+        prior_focal_length,
+        images,
+        image_camera,
+        keypoints,
+        pairs,
+        pair_source,
+        skipped_pairs,
+        warnings,
+    })
+}
