@@ -149,6 +149,7 @@ pub struct SfmStats {
     pub points: usize,
     pub observations: usize,
     pub mean_track_length: f64,
+    /// Mean over points of each point's mean reprojection error, pixels (as COLMAP reports it).
     pub mean_reprojection_error_px: f64,
     pub pair_source: PairSource,
     /// Pairs read from the database (with at least one match).
@@ -168,6 +169,47 @@ pub struct SfmStats {
     pub stage_seconds: Vec<StageTime>,
     pub wall_seconds: f64,
     pub warnings: Vec<String>,
+}
+
+impl std::fmt::Display for SfmStats {
+    /// The summary `glomesh sfm` prints: one fact per line.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "database     {}", self.database)?;
+        writeln!(
+            f,
+            "images       {} registered of {}",
+            self.registered_images, self.input_images
+        )?;
+        writeln!(
+            f,
+            "pairs        {} in the view graph of {} loaded ({:?})",
+            self.view_graph_pairs, self.input_pairs, self.pair_source
+        )?;
+        for (reason, count) in &self.rejected_pairs {
+            writeln!(f, "  rejected   {count} {reason}")?;
+        }
+        writeln!(
+            f,
+            "points       {} ({} observations, mean track length {:.3})",
+            self.points, self.observations, self.mean_track_length
+        )?;
+        writeln!(
+            f,
+            "reprojection {:.3} px mean",
+            self.mean_reprojection_error_px
+        )?;
+        let stages: Vec<String> = self
+            .stage_seconds
+            .iter()
+            .map(|s| format!("{} {:.2}", s.stage, s.seconds))
+            .collect();
+        writeln!(
+            f,
+            "time         {:.2} s ({})",
+            self.wall_seconds,
+            stages.join(", ")
+        )
+    }
 }
 
 /// The model (registered images only, grey points; see [`super::colour::colour_points`]) and its
@@ -515,14 +557,9 @@ pub fn run_global_sfm(
         });
     }
     let observations_total = model.num_observations();
-    let mean_error = if model.points.is_empty() {
-        0.0
-    } else {
-        let (sum, n) = model.points.values().fold((0.0, 0usize), |(s, n), p| {
-            (s + p.error * p.track.len() as f64, n + p.track.len())
-        });
-        sum / n.max(1) as f64
-    };
+    // COLMAP's `ComputeMeanReprojectionError`: the mean over points of each point's error.
+    let mean_error =
+        model.points.values().map(|p| p.error).sum::<f64>() / model.points.len().max(1) as f64;
     stages.finish_stage();
     let stats = SfmStats {
         database: db_name,
