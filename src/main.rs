@@ -28,6 +28,25 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         images: Option<PathBuf>,
     },
+    /// Global SfM (GLOMAP's pipeline) from a COLMAP database: writes the model to OUTPUT/0
+    /// (binary, like `colmap mapper`), OUTPUT/0-txt with --text, and OUTPUT/sfm.json.
+    Sfm {
+        /// COLMAP `database.db` with keypoints and (verified) matches.
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        /// Photos, to colour the points (grey without).
+        #[arg(long, value_name = "DIR")]
+        images: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        output: PathBuf,
+        /// Also write the model as text into OUTPUT/0-txt.
+        #[arg(long)]
+        text: bool,
+        /// Print sfm.json's statistics instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {
@@ -45,6 +64,31 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&summary)?);
             } else {
                 print!("{summary}");
+            }
+        }
+        Command::Sfm {
+            database,
+            images,
+            output,
+            text,
+            json,
+        } => {
+            let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
+            let options = glomesh::sfm::SfmOptions::default();
+            let mut result =
+                glomesh::sfm::run_global_sfm(&database, &options, glomesh::sfm::Progress::Stderr)?;
+            if let Some(dir) = images {
+                glomesh::sfm::output::colour_points(&mut result.model, &dir)?;
+            }
+            let paths = glomesh::sfm::output::write_sfm_output(&output, &result, text)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&result.stats)?);
+            } else {
+                for warning in &result.stats.warnings {
+                    eprintln!("warning: {warning}");
+                }
+                print!("{}", result.stats);
+                println!("model        {}", paths.model.display());
             }
         }
         Command::GpuInfo { json } => {
