@@ -47,6 +47,23 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Map a database with `glomesh sfm` and with COLMAP 3.8's `mapper` (same run, a copy of the
+    /// database), and print one table: models, wall times, pose agreement.
+    CompareColmap {
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        #[arg(long, value_name = "DIR")]
+        images: PathBuf,
+        /// A ground-truth sparse model to compare both against.
+        #[arg(long, value_name = "MODEL")]
+        gt: Option<PathBuf>,
+        /// One extra `colmap mapper` argument (repeat), e.g. `--colmap-arg=--Mapper.tri_min_angle=0.5`.
+        #[arg(long = "colmap-arg", value_name = "ARG", allow_hyphen_values = true)]
+        colmap_args: Vec<String>,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {
@@ -89,6 +106,29 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
                 print!("{}", result.stats);
                 println!("model        {}", paths.model.display());
+            }
+        }
+        Command::CompareColmap {
+            database,
+            images,
+            gt,
+            colmap_args,
+            json,
+        } => {
+            let options = glomesh::sfm::compare_colmap::CompareOptions {
+                mapper_args: colmap_args,
+                ..Default::default()
+            };
+            let comparison = glomesh::sfm::compare_colmap::compare_with_colmap(
+                &database,
+                &images,
+                gt.as_deref(),
+                &options,
+            )?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&comparison)?);
+            } else {
+                print!("{comparison}");
             }
         }
         Command::GpuInfo { json } => {

@@ -1,6 +1,7 @@
 //! Global structure from motion (SPEC §2): view graph, relative poses, rotation averaging, global
 //! positioning, tracks, bundle adjustment; [`mapper::run_global_sfm`] runs them all.
 
+pub mod compare_colmap;
 pub mod filtering;
 pub mod mapper;
 pub mod output;
