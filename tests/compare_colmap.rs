@@ -53,6 +53,8 @@ fn lund_mini_against_colmap_mapper() {
     let table = comparison.to_string();
     assert!(table.contains("glomesh sfm") && table.contains("colmap mapper"));
     assert!(comparison.ours_vs_ground_truth.is_some());
+    // The fixture's images carry GPS priors: both models are also measured against them.
+    assert!(comparison.ours_vs_gps.is_some() && comparison.colmap_vs_gps.is_some());
     // The database copy went to the work dir; the fixture stays untouched.
     assert!(work.path().join("database.db").is_file());
 }

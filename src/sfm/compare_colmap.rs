@@ -93,7 +93,50 @@ pub struct ColmapComparison {
     /// Against the ground truth, when one was given: (ours, COLMAP's).
     pub ours_vs_ground_truth: Option<PoseComparison>,
     pub colmap_vs_ground_truth: Option<PoseComparison>,
+    /// Centres against the images' GPS priors (`prior_t*` as latitude, longitude, altitude, in
+    /// local metres), when every image has one: (ours, COLMAP's). Rotation errors are
+    /// meaningless here (GPS has no orientation); read the centre errors (metres) and ATE.
+    pub ours_vs_gps: Option<PoseComparison>,
+    pub colmap_vs_gps: Option<PoseComparison>,
     pub colmap_models: usize,
+}
+
+/// Mean Earth radius in metres (WGS-84 mean radius), for the local equirectangular projection.
+const EARTH_RADIUS_M: f64 = 6_371_008.8;
+
+/// GPS priors as camera centres in local metres (east, north, up) about the first image, with an
+/// identity rotation; `None` unless every image has a plausible (lat, lon, alt) prior. The
+/// equirectangular projection is exact to well under a centimetre over a few hundred metres.
+pub fn gps_centres(
+    images: &[crate::io::colmap_db::DbImage],
+) -> Option<Vec<(String, nalgebra::Isometry3<f64>)>> {
+    let mut lla = Vec::with_capacity(images.len());
+    for image in images {
+        let [Some(lat), Some(lon), Some(alt)] = image.prior_t else {
+            return None;
+        };
+        if !(lat.abs() <= 90.0 && lon.abs() <= 180.0 && alt.is_finite()) {
+            return None;
+        }
+        lla.push((image.name.clone(), lat, lon, alt));
+    }
+    let (_, lat0, lon0, alt0) = lla.first()?.clone();
+    Some(
+        lla.into_iter()
+            .map(|(name, lat, lon, alt)| {
+                let east = (lon - lon0).to_radians() * lat0.to_radians().cos() * EARTH_RADIUS_M;
+                let north = (lat - lat0).to_radians() * EARTH_RADIUS_M;
+                let centre = nalgebra::Point3::new(east, north, alt - alt0);
+                (
+                    name,
+                    crate::geometry::pose_from_rotation_centre(
+                        nalgebra::UnitQuaternion::identity(),
+                        &centre,
+                    ),
+                )
+            })
+            .collect(),
+    )
 }
 
 fn poses(model: &SparseModel) -> Vec<(String, nalgebra::Isometry3<f64>)> {
@@ -194,7 +237,9 @@ pub fn compare_with_colmap(
     std::fs::create_dir_all(&work).map_err(io_error(&work))?;
     let result = (|| {
         let db = ColmapDatabase::open(database)?;
-        let input_images = db.images()?.len();
+        let db_images: Vec<_> = db.images()?.into_values().collect();
+        let input_images = db_images.len();
+        let gps = gps_centres(&db_images).filter(|g| g.len() >= 3);
         let started = Instant::now();
         let ours = run_global_sfm(&db, &options.sfm, Progress::Stderr)?;
         let ours_seconds = started.elapsed().as_secs_f64();
@@ -222,6 +267,13 @@ pub fn compare_with_colmap(
                 )
             }
         };
+        let (ours_vs_gps, colmap_vs_gps) = match &gps {
+            None => (None, None),
+            Some(reference) => (
+                compare_poses(reference, &poses(&ours.model), &options.pose_metrics).ok(),
+                compare_poses(reference, &poses(&colmap), &options.pose_metrics).ok(),
+            ),
+        };
         Ok(ColmapComparison {
             database: database.display().to_string(),
             input_images,
@@ -237,6 +289,8 @@ pub fn compare_with_colmap(
             ours_vs_colmap,
             ours_vs_ground_truth,
             colmap_vs_ground_truth,
+            ours_vs_gps,
+            colmap_vs_gps,
             colmap_models,
         })
     })();
@@ -314,6 +368,49 @@ impl std::fmt::Display for ColmapComparison {
         if let Some(p) = &self.colmap_vs_ground_truth {
             pose_line("colmap vs ground truth", p)?;
         }
+        for (what, p) in [("ours", &self.ours_vs_gps), ("colmap", &self.colmap_vs_gps)] {
+            if let Some(p) = p {
+                writeln!(
+                    f,
+                    "{what} vs GPS priors: {} images, centre error mean {:.2} m median {:.2} m \
+                     max {:.2} m, ATE {:.2} m ({} alignment inliers)",
+                    p.matched_images,
+                    p.centre_error.mean,
+                    p.centre_error.median,
+                    p.centre_error.max,
+                    p.ate,
+                    p.alignment_inliers
+                )?;
+            }
+        }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ids::{CameraId, ImageId};
+    use crate::io::colmap_db::DbImage;
+
+    #[test]
+    fn gps_priors_become_local_metres() {
+        let mut a = DbImage::new(ImageId(1), "a.jpg", CameraId(1));
+        a.prior_t = [Some(55.0), Some(13.0), Some(30.0)];
+        let mut b = a.clone();
+        b.name = "b.jpg".into();
+        // 0.001° north (111.195 m on the mean sphere), 0.001° east (× cos 55°), 2 m up.
+        b.prior_t = [Some(55.001), Some(13.001), Some(32.0)];
+        let centres = gps_centres(&[a.clone(), b]).unwrap();
+        let c = crate::geometry::centre(&centres[1].1);
+        assert!((c.y - 111.195).abs() < 1e-3, "{c}");
+        assert!(
+            (c.x - 111.195 * 55f64.to_radians().cos()).abs() < 1e-3,
+            "{c}"
+        );
+        assert!((c.z - 2.0).abs() < 1e-12);
+        let mut no_prior = a;
+        no_prior.prior_t[2] = None;
+        assert!(gps_centres(&[no_prior]).is_none());
     }
 }
