@@ -52,6 +52,42 @@ enum Command {
         #[arg(long, value_name = "DEG", default_value_t = 160.0)]
         cap_angle: f64,
     },
+    /// Global SfM (GLOMAP's pipeline) from a COLMAP database: writes the model to OUTPUT/0
+    /// (binary, like `colmap mapper`), OUTPUT/0-txt with --text, and OUTPUT/sfm.json.
+    Sfm {
+        /// COLMAP `database.db` with keypoints and (verified) matches.
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        /// Photos, to colour the points (grey without).
+        #[arg(long, value_name = "DIR")]
+        images: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        output: PathBuf,
+        /// Also write the model as text into OUTPUT/0-txt.
+        #[arg(long)]
+        text: bool,
+        /// Print sfm.json's statistics instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Map a database with `glomesh sfm` and with COLMAP 3.8's `mapper` (same run, a copy of the
+    /// database), and print one table: models, wall times, pose agreement.
+    CompareColmap {
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        #[arg(long, value_name = "DIR")]
+        images: PathBuf,
+        /// A ground-truth sparse model to compare both against.
+        #[arg(long, value_name = "MODEL")]
+        gt: Option<PathBuf>,
+        /// One extra `colmap mapper` argument (repeat), e.g. `--colmap-arg=--Mapper.tri_min_angle=0.5`.
+        #[arg(long = "colmap-arg", value_name = "ARG", allow_hyphen_values = true)]
+        colmap_args: Vec<String>,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {
@@ -111,6 +147,54 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 if let Some(out) = &html {
                     println!("html  {}", out.display());
                 }
+            }
+        }
+        Command::Sfm {
+            database,
+            images,
+            output,
+            text,
+            json,
+        } => {
+            let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
+            let options = glomesh::sfm::SfmOptions::default();
+            let mut result =
+                glomesh::sfm::run_global_sfm(&database, &options, glomesh::sfm::Progress::Stderr)?;
+            if let Some(dir) = images {
+                glomesh::sfm::output::colour_points(&mut result.model, &dir)?;
+            }
+            let paths = glomesh::sfm::output::write_sfm_output(&output, &result, text)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&result.stats)?);
+            } else {
+                for warning in &result.stats.warnings {
+                    eprintln!("warning: {warning}");
+                }
+                print!("{}", result.stats);
+                println!("model        {}", paths.model.display());
+            }
+        }
+        Command::CompareColmap {
+            database,
+            images,
+            gt,
+            colmap_args,
+            json,
+        } => {
+            let options = glomesh::sfm::compare_colmap::CompareOptions {
+                mapper_args: colmap_args,
+                ..Default::default()
+            };
+            let comparison = glomesh::sfm::compare_colmap::compare_with_colmap(
+                &database,
+                &images,
+                gt.as_deref(),
+                &options,
+            )?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&comparison)?);
+            } else {
+                print!("{comparison}");
             }
         }
         Command::GpuInfo { json } => {
