@@ -76,8 +76,10 @@ pub struct SolverOptions {
     pub gradient_tolerance: f64,
     /// Default 1e-8 (Ceres' default).
     pub parameter_tolerance: f64,
-    /// Threads for Jacobian evaluation and linear algebra; default: all available cores
-    /// (COLMAP/GLOMAP use all cores).
+    /// Threads for Jacobian evaluation and linear algebra. Default 1, not all cores as COLMAP and
+    /// GLOMAP use: with several threads Ceres sums in a varying order, runs stop being
+    /// reproducible bit for bit, and a fragile case (tests/sfm_synthetic.rs, no focal prior) was
+    /// seen to flip between success and failure from run to run. Raise it for speed.
     pub num_threads: usize,
 }
 
@@ -89,7 +91,7 @@ impl Default for SolverOptions {
             function_tolerance: 1e-6,
             gradient_tolerance: 1e-10,
             parameter_tolerance: 1e-8,
-            num_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            num_threads: 1,
         }
     }
 }
