@@ -11,6 +11,7 @@
 //! - [`quality`]: the quality report of SPEC §6.
 //! - [`read`] / [`export`]: OBJ, PLY, OFF, glTF in; OBJ and glb out.
 
+pub mod delaunay;
 pub mod export;
 pub mod grid;
 pub mod marching_tets;

@@ -1,0 +1,783 @@
+//! Our own 3D Delaunay tetrahedralization: incremental Bowyer–Watson insertion.
+//!
+//! - Insertion order: BRIO rounds (random halving), each round sorted along a 3D Hilbert curve, so
+//!   consecutive points are close and the walk from the last new tet is short.
+//! - Point location: visibility walk (exact `orient3d`) from the last created tet.
+//! - Cavity: the connected set of tets whose circumsphere contains the point (exact `insphere`),
+//!   re-filled by joining the point to the cavity's boundary faces; new tets reuse the cavity's slots.
+//! - An infinite vertex closes the triangulation over the convex hull, so hull growth is ordinary
+//!   insertion; only finite tets are returned.
+//! - Degeneracies (co-spherical, co-circular hull facets) are broken by the symbolic perturbation
+//!   of Devillers & Teillaud ("Perturbations for Delaunay and weighted Delaunay 3D
+//!   triangulations", 2011), which is also what CGAL's `Delaunay_triangulation_3` uses: points are
+//!   ranked lexicographically (x, then y, then z) and a larger point is perturbed more. The
+//!   perturbed triangulation is unique, so ours equals CGAL's even on grids.
+//!
+//! Storage is struct-of-arrays with `u32` indices: per tet its 4 vertices (input indices,
+//! [`INFINITE`] for the infinite vertex) and its 4 neighbours packed as `tet * 4 + face`, where face
+//! `i` is the one opposite vertex `i`. Every tet is positively oriented (CGAL's sense); an infinite
+//! tet is positive when a point beyond its hull facet, put in place of the infinite vertex, makes
+//! it so.
+
+use super::Tetrahedralization;
+use crate::bridge::cgal::DuplicatePoint;
+use crate::mesh::MeshError;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The infinite vertex, joined to every convex-hull facet.
+const INFINITE: u32 = u32::MAX;
+
+/// Vertices of a deleted tet slot (it also counts as infinite, so it is never output).
+const DEAD: [u32; 4] = [INFINITE; 4];
+
+/// Bits per axis of the Hilbert key (3 × 21 = 63 bits).
+const HILBERT_BITS: u32 = 21;
+
+/// Options of [`delaunay_rust`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RustDelaunayOptions {
+    /// Seed of the BRIO shuffle. The triangulation does not depend on it (the perturbed Delaunay
+    /// triangulation is unique), only the running time does. Default 0.
+    pub seed: u64,
+    /// Size at or below which the first BRIO round is not split further (points). Default 1000, in
+    /// line with Amenta–Choi–Rote's BRIO where small first rounds only cost walking.
+    pub brio_min_round: usize,
+}
+
+impl Default for RustDelaunayOptions {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            brio_min_round: 1000,
+        }
+    }
+}
+
+fn coord(p: &[f64; 3]) -> robust::Coord3D<f64> {
+    robust::Coord3D {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+/// Sign of (b−a)·((c−a)×(d−a)), exact: positive for CGAL's positive orientation. (Shewchuk's
+/// `orient3d` has the opposite sign convention.)
+#[inline]
+fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
+    -robust::orient3d(coord(a), coord(b), coord(c), coord(d))
+}
+
+/// Positive when `e` is strictly inside the circumsphere of the positively oriented (CGAL sense)
+/// tet `a b c d`, exact. Shewchuk's `insphere` wants his positive orientation, so two are swapped.
+#[inline]
+fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
+    robust::insphere(coord(b), coord(a), coord(c), coord(d), coord(e))
+}
+
+/// Exact collinearity: the cross product's components are the three projected 2D orientations.
+fn collinear(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> bool {
+    let proj = |p: &[f64; 3], i: usize, j: usize| robust::Coord { x: p[i], y: p[j] };
+    [(0, 1), (1, 2), (0, 2)]
+        .iter()
+        .all(|&(i, j)| robust::orient2d(proj(a, i, j), proj(b, i, j), proj(c, i, j)) == 0.0)
+}
+
+/// Skilling's transform ("Programming the Hilbert curve", 2004) of quantized coordinates to the
+/// position along a 3D Hilbert curve.
+fn hilbert_key(mut x: [u32; 3]) -> u64 {
+    let top = 1u32 << (HILBERT_BITS - 1);
+    let mut q = top;
+    while q > 1 {
+        let low = q - 1;
+        for i in 0..3 {
+            if x[i] & q != 0 {
+                x[0] ^= low;
+            } else {
+                let t = (x[0] ^ x[i]) & low;
+                x[0] ^= t;
+                x[i] ^= t;
+            }
+        }
+        q >>= 1;
+    }
+    x[1] ^= x[0];
+    x[2] ^= x[1];
+    let mut t = 0;
+    q = top;
+    while q > 1 {
+        if x[2] & q != 0 {
+            t ^= q - 1;
+        }
+        q >>= 1;
+    }
+    for c in &mut x {
+        *c ^= t;
+    }
+    let mut key = 0u64;
+    for b in (0..HILBERT_BITS).rev() {
+        for c in &x {
+            key = (key << 1) | u64::from((c >> b) & 1);
+        }
+    }
+    key
+}
+
+/// BRIO insertion order: a seeded shuffle cut into rounds of halving size from the end, each round
+/// sorted along the Hilbert curve of the bounding cube.
+fn insertion_order(points: &[[f64; 3]], options: &RustDelaunayOptions) -> Vec<u32> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);
+    let max_cell = f64::from((1u32 << HILBERT_BITS) - 1);
+    let scale = if extent > 0.0 { max_cell / extent } else { 0.0 };
+    let mut keyed: Vec<(u64, u32)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let q = std::array::from_fn(|k| ((p[k] - lo[k]) * scale).clamp(0.0, max_cell) as u32);
+            (hilbert_key(q), i as u32)
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    keyed.shuffle(&mut rng);
+    let mut end = keyed.len();
+    while end > options.brio_min_round.max(1) {
+        let start = end / 2;
+        keyed[start..end].sort_unstable();
+        end = start;
+    }
+    keyed[..end].sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+/// One face of the cavity's boundary: the new tet built on it and the outside neighbour it faces.
+#[derive(Clone, Copy)]
+struct BoundaryFace {
+    /// The cavity tet's vertices with the one opposite the face replaced by the new point.
+    verts: [u32; 4],
+    /// Slot of the new point in `verts` (= the face index towards `outside`).
+    face: u32,
+    /// The outside tet and its face index, packed `tet * 4 + face`.
+    outside: u32,
+}
+
+/// Where a point landed.
+enum Located {
+    /// A tet whose circumsphere (or, for an infinite tet, half-space) strictly contains the point.
+    Conflict(u32),
+    /// The point equals this vertex's point exactly.
+    Duplicate(u32),
+}
+
+/// The triangulation under construction and the scratch buffers its insertions reuse.
+struct Triangulation<'a> {
+    points: &'a [[f64; 3]],
+    verts: Vec<[u32; 4]>,
+    adj: Vec<[u32; 4]>,
+    /// `stamp << 1 | in_conflict` for tets tested during the insertion numbered `stamp`.
+    mark: Vec<u32>,
+    stamp: u32,
+    stack: Vec<u32>,
+    cavity: Vec<u32>,
+    /// Slots of deleted tets (vertices [`DEAD`]), reused first.
+    free: Vec<u32>,
+    boundary: Vec<BoundaryFace>,
+    edge_keys: Vec<u64>,
+    edge_vals: Vec<u32>,
+    edge_stamp: Vec<u32>,
+    /// Cheap xorshift state choosing the first face a walk step tests (randomized walks cannot
+    /// cycle).
+    walk_rng: u32,
+}
+
+impl<'a> Triangulation<'a> {
+    #[inline]
+    fn p(&self, v: u32) -> &'a [f64; 3] {
+        &self.points[v as usize]
+    }
+
+    fn new(points: &'a [[f64; 3]], simplex: [u32; 4], capacity: usize) -> Self {
+        let mut t = Self {
+            points,
+            verts: Vec::with_capacity(capacity),
+            adj: Vec::with_capacity(capacity),
+            mark: Vec::with_capacity(capacity),
+            stamp: 0,
+            stack: Vec::new(),
+            cavity: Vec::new(),
+            free: Vec::new(),
+            boundary: Vec::new(),
+            edge_keys: vec![0; 256],
+            edge_vals: vec![0; 256],
+            edge_stamp: vec![0; 256],
+            walk_rng: 0x9e37_79b9,
+        };
+        let [a, mut b, mut c, d] = simplex;
+        if orient(t.p(a), t.p(b), t.p(c), t.p(d)) < 0.0 {
+            std::mem::swap(&mut b, &mut c);
+        }
+        let finite = [a, b, c, d];
+        t.verts.push(finite);
+        for i in 0..4 {
+            // Putting a point beyond face i in slot i flips the sign, so swap two other slots back.
+            let mut v = finite;
+            v[i] = INFINITE;
+            v.swap((i + 1) % 4, (i + 2) % 4);
+            t.verts.push(v);
+        }
+        t.adj = vec![[u32::MAX; 4]; 5];
+        t.mark = vec![0; 5];
+        let face_key = |v: &[u32; 4], i: usize| {
+            let mut f = [0u32; 3];
+            let mut k = 0;
+            for (j, &x) in v.iter().enumerate() {
+                if j != i {
+                    f[k] = x;
+                    k += 1;
+                }
+            }
+            f.sort_unstable();
+            f
+        };
+        for s in 0..5 {
+            for i in 0..4 {
+                for u in 0..5 {
+                    if u == s {
+                        continue;
+                    }
+                    for j in 0..4 {
+                        if face_key(&t.verts[s], i) == face_key(&t.verts[u], j) {
+                            t.adj[s][i] = (u * 4 + j) as u32;
+                        }
+                    }
+                }
+            }
+        }
+        t
+    }
+
+    fn next_rand(&mut self) -> u32 {
+        let mut x = self.walk_rng;
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        self.walk_rng = x;
+        x
+    }
+
+    /// Visibility walk from `start` towards `p`: cross a face while `p` is strictly beyond it.
+    fn locate(&mut self, p: &[f64; 3], start: u32) -> Located {
+        let mut t = start;
+        if let Some(k) = self.verts[t as usize].iter().position(|&v| v == INFINITE) {
+            t = self.adj[t as usize][k] >> 2;
+        }
+        let mut came_from = 4usize;
+        let mut steps = 0usize;
+        'walk: loop {
+            let v = self.verts[t as usize];
+            if v.contains(&INFINITE) {
+                // Entered through its hull facet with p strictly beyond it.
+                return Located::Conflict(t);
+            }
+            steps += 1;
+            if steps > self.verts.len() + 4 {
+                return self.locate_brute_force(p);
+            }
+            let q = v.map(|x| *self.p(x));
+            let offset = self.next_rand() as usize;
+            for k in 0..4 {
+                let i = (k + offset) & 3;
+                if i == came_from {
+                    continue;
+                }
+                let mut r = q;
+                r[i] = *p;
+                if orient(&r[0], &r[1], &r[2], &r[3]) < 0.0 {
+                    let a = self.adj[t as usize][i];
+                    t = a >> 2;
+                    came_from = (a & 3) as usize;
+                    continue 'walk;
+                }
+            }
+            // p lies in the closed tet: at one of its vertices, or strictly inside its sphere.
+            if let Some(k) = q.iter().position(|x| x == p) {
+                return Located::Duplicate(v[k]);
+            }
+            return Located::Conflict(t);
+        }
+    }
+
+    /// Fallback if a walk ever runs longer than there are tets (it should not: walks in a
+    /// Delaunay triangulation are acyclic).
+    fn locate_brute_force(&self, p: &[f64; 3]) -> Located {
+        for v in &self.verts {
+            for &x in v {
+                if x != INFINITE && self.p(x) == p {
+                    return Located::Duplicate(x);
+                }
+            }
+        }
+        let t = (0..self.verts.len() as u32)
+            .find(|&t| self.verts[t as usize] != DEAD && self.in_conflict(t, p))
+            .unwrap_or(0);
+        Located::Conflict(t)
+    }
+
+    /// Whether `p` is in conflict with tet `t` under the symbolic perturbation: strictly inside
+    /// its circumsphere (finite tet), or strictly beyond / on the perturbed circle of its hull
+    /// facet (infinite tet).
+    fn in_conflict(&self, t: u32, p: &[f64; 3]) -> bool {
+        let v = self.verts[t as usize];
+        if let Some(k) = v.iter().position(|&x| x == INFINITE) {
+            let mut q = [p; 4];
+            for (j, &x) in v.iter().enumerate() {
+                if j != k {
+                    q[j] = self.p(x);
+                }
+            }
+            let o = orient(q[0], q[1], q[2], q[3]);
+            if o != 0.0 {
+                return o > 0.0;
+            }
+            // p is in the facet's plane: inside its circumcircle iff inside the sphere of the
+            // finite tet behind the facet (any sphere through the facet cuts the plane in it).
+            let behind = self.adj[t as usize][k];
+            let n = self.verts[(behind >> 2) as usize];
+            let s = insphere(self.p(n[0]), self.p(n[1]), self.p(n[2]), self.p(n[3]), p);
+            if s != 0.0 {
+                return s > 0.0;
+            }
+            let apex = self.p(n[(behind & 3) as usize]);
+            let mut facet = [0u32; 3];
+            let mut m = 0;
+            for &x in &v {
+                if x != INFINITE {
+                    facet[m] = x;
+                    m += 1;
+                }
+            }
+            self.coplanar_perturbed(facet, p, apex)
+        } else {
+            let q = v.map(|x| self.p(x));
+            let s = insphere(q[0], q[1], q[2], q[3], p);
+            if s != 0.0 {
+                return s > 0.0;
+            }
+            self.spherical_perturbed(v, p)
+        }
+    }
+
+    /// Perturbed in-sphere for `p` exactly on the sphere of the finite tet `v`: the largest point
+    /// (lexicographically) decides; if it is `p`, p is outside; if it is a vertex, p is inside iff
+    /// p replacing it keeps the tet's orientation (a zero passes to the next largest).
+    fn spherical_perturbed(&self, v: [u32; 4], p: &[f64; 3]) -> bool {
+        let mut ranked: [(&[f64; 3], usize); 5] = [
+            (self.p(v[0]), 0),
+            (self.p(v[1]), 1),
+            (self.p(v[2]), 2),
+            (self.p(v[3]), 3),
+            (p, 4),
+        ];
+        ranked.sort_unstable_by(|a, b| b.0.partial_cmp(a.0).unwrap_or(std::cmp::Ordering::Equal));
+        let q = v.map(|x| self.p(x));
+        for &(_, slot) in &ranked {
+            if slot == 4 {
+                return false;
+            }
+            let mut r = q;
+            r[slot] = p;
+            let o = orient(r[0], r[1], r[2], r[3]);
+            if o != 0.0 {
+                return o > 0.0;
+            }
+        }
+        false
+    }
+
+    /// Perturbed in-circle for `p` exactly on the circumcircle of hull facet `facet` (coplanar):
+    /// as above in the plane, with "keeps the orientation" read as "lies on the same side of the
+    /// opposite edge", tested against an `apex` off the plane.
+    fn coplanar_perturbed(&self, facet: [u32; 3], p: &[f64; 3], apex: &[f64; 3]) -> bool {
+        let q = facet.map(|x| self.p(x));
+        let mut ranked: [(&[f64; 3], usize); 4] = [(q[0], 0), (q[1], 1), (q[2], 2), (p, 3)];
+        ranked.sort_unstable_by(|a, b| b.0.partial_cmp(a.0).unwrap_or(std::cmp::Ordering::Equal));
+        for &(_, slot) in &ranked {
+            if slot == 3 {
+                return false;
+            }
+            let (y, z) = (q[(slot + 1) % 3], q[(slot + 2) % 3]);
+            let side_p = orient(y, z, p, apex);
+            if side_p != 0.0 {
+                let side_v = orient(y, z, q[slot], apex);
+                return (side_p > 0.0) == (side_v > 0.0);
+            }
+        }
+        false
+    }
+
+    /// Inserts point `pi` starting the walk at `hint`; returns a new tet (the next hint) or the
+    /// vertex `pi` duplicates.
+    fn insert(&mut self, pi: u32, hint: u32) -> Result<u32, u32> {
+        let p = self.p(pi);
+        let t0 = match self.locate(p, hint) {
+            Located::Duplicate(v) => return Err(v),
+            Located::Conflict(t) => t,
+        };
+        self.stamp += 1;
+        let s = self.stamp << 1;
+        self.stack.clear();
+        self.cavity.clear();
+        self.boundary.clear();
+        self.mark[t0 as usize] = s | 1;
+        self.stack.push(t0);
+        self.cavity.push(t0);
+        while let Some(c) = self.stack.pop() {
+            for i in 0..4 {
+                let a = self.adj[c as usize][i];
+                let n = a >> 2;
+                let m = self.mark[n as usize];
+                let inside = if m >> 1 == self.stamp {
+                    m & 1 == 1
+                } else {
+                    let r = self.in_conflict(n, p);
+                    self.mark[n as usize] = s | u32::from(r);
+                    if r {
+                        self.stack.push(n);
+                        self.cavity.push(n);
+                    }
+                    r
+                };
+                if !inside {
+                    let mut verts = self.verts[c as usize];
+                    verts[i] = pi;
+                    self.boundary.push(BoundaryFace {
+                        verts,
+                        face: i as u32,
+                        outside: a,
+                    });
+                }
+            }
+        }
+
+        let num_new = self.boundary.len();
+        let table_len = (4 * num_new).next_power_of_two().max(256);
+        if self.edge_keys.len() < table_len {
+            self.edge_keys = vec![0; table_len];
+            self.edge_vals = vec![0; table_len];
+            self.edge_stamp = vec![0; table_len];
+        }
+        let mask = self.edge_keys.len() - 1;
+        let shift = 64 - self.edge_keys.len().trailing_zeros();
+        let mut first_new = 0;
+        for k in 0..num_new {
+            let b = self.boundary[k];
+            let t = if k < self.cavity.len() {
+                self.cavity[k]
+            } else if let Some(f) = self.free.pop() {
+                f
+            } else {
+                self.verts.push([0; 4]);
+                self.adj.push([0; 4]);
+                self.mark.push(0);
+                (self.verts.len() - 1) as u32
+            };
+            if k == 0 {
+                first_new = t;
+            }
+            let (tu, i) = (t as usize, b.face as usize);
+            self.verts[tu] = b.verts;
+            self.adj[tu][i] = b.outside;
+            self.adj[(b.outside >> 2) as usize][(b.outside & 3) as usize] = t * 4 + b.face;
+            for j in 0..4 {
+                if j == i {
+                    continue;
+                }
+                // Face j holds p and the edge of the two slots other than i and j; the new tet on
+                // the other boundary face through that edge is its neighbour.
+                let (mut e0, mut e1) = (u32::MAX, u32::MAX);
+                for (slot, &x) in b.verts.iter().enumerate() {
+                    if slot != i && slot != j {
+                        if e0 == u32::MAX {
+                            e0 = x;
+                        } else {
+                            e1 = x;
+                        }
+                    }
+                }
+                let key = (u64::from(e0.min(e1)) << 32) | u64::from(e0.max(e1));
+                let mut h = (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> shift) as usize;
+                loop {
+                    if self.edge_stamp[h] != self.stamp {
+                        self.edge_stamp[h] = self.stamp;
+                        self.edge_keys[h] = key;
+                        self.edge_vals[h] = t * 4 + j as u32;
+                        break;
+                    }
+                    if self.edge_keys[h] == key {
+                        let other = self.edge_vals[h];
+                        self.adj[tu][j] = other;
+                        self.adj[(other >> 2) as usize][(other & 3) as usize] = t * 4 + j as u32;
+                        // Each edge is on exactly two boundary faces: free the slot's key.
+                        self.edge_keys[h] = u64::MAX;
+                        break;
+                    }
+                    h = (h + 1) & mask;
+                }
+            }
+        }
+        // A cavity can hold more tets than its boundary has faces: park the spare slots.
+        for k in num_new..self.cavity.len() {
+            let t = self.cavity[k];
+            self.verts[t as usize] = DEAD;
+            self.free.push(t);
+        }
+        Ok(first_new)
+    }
+}
+
+/// Checks that the points can be indexed with `u32` (one value is the infinite vertex) and are
+/// finite.
+pub(crate) fn check_points(points: &[[f64; 3]]) -> Result<(), MeshError> {
+    if points.len() >= INFINITE as usize {
+        return Err(MeshError::Input(format!(
+            "Delaunay: {} points, more than u32 indices allow",
+            points.len()
+        )));
+    }
+    if let Some((i, p)) = points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
+    {
+        return Err(MeshError::Input(format!(
+            "Delaunay: point {i} has a non-finite coordinate {p:?}"
+        )));
+    }
+    Ok(())
+}
+
+/// The first 4 affinely independent points in `order` (positions in `order`), or the dimension
+/// the points span.
+fn initial_simplex(points: &[[f64; 3]], order: &[u32]) -> Result<[usize; 4], i32> {
+    let p = |k: usize| &points[order[k] as usize];
+    if order.is_empty() {
+        return Err(-1);
+    }
+    let b = (1..order.len()).find(|&k| p(k) != p(0)).ok_or(0)?;
+    let c = (b + 1..order.len())
+        .find(|&k| !collinear(p(0), p(b), p(k)))
+        .ok_or(1)?;
+    let d = (c + 1..order.len())
+        .find(|&k| orient(p(0), p(b), p(c), p(k)) != 0.0)
+        .ok_or(2)?;
+    Ok([0, b, c, d])
+}
+
+/// Delaunay tetrahedralization of `points` (finite tets, positively oriented, input indices; exact
+/// copies reported as duplicates of the smallest equal index). Errors: non-finite coordinates, too
+/// many points, fewer than 4 distinct points or all coplanar.
+pub fn delaunay_rust(
+    points: &[[f64; 3]],
+    options: &RustDelaunayOptions,
+) -> Result<Tetrahedralization, MeshError> {
+    check_points(points)?;
+    let mut order = insertion_order(points, options);
+    let simplex = initial_simplex(points, &order).map_err(|dimension| {
+        let shape = match dimension {
+            -1 => "no points",
+            0 => "a single distinct point",
+            1 => "collinear points",
+            _ => "coplanar points",
+        };
+        MeshError::Input(format!(
+            "Delaunay: {} input points span only dimension {dimension} ({shape}); a 3D \
+             triangulation needs 4 points not in one plane",
+            points.len()
+        ))
+    })?;
+    // Move the simplex to the front, keeping the others in sorted order.
+    let first: Vec<u32> = simplex.iter().map(|&k| order[k]).collect();
+    for &k in simplex.iter().rev() {
+        order.remove(k);
+    }
+    // Random points have about 6.7 tets per point; the packed neighbour index needs tet < 2^30.
+    let mut tri = Triangulation::new(
+        points,
+        [first[0], first[1], first[2], first[3]],
+        7 * points.len() + 16,
+    );
+    let mut duplicate_of: Vec<(u32, u32)> = Vec::new();
+    let mut hint = 0u32;
+    for &pi in &order {
+        match tri.insert(pi, hint) {
+            Ok(t) => hint = t,
+            Err(v) => duplicate_of.push((pi, v)),
+        }
+        if tri.verts.len() >= 1 << 30 {
+            return Err(MeshError::Input(format!(
+                "Delaunay: {} points need more than 2^30 tets",
+                points.len()
+            )));
+        }
+    }
+
+    // Kept = smallest index among equal points: relabel the vertex if a later copy is smaller.
+    let mut duplicates = Vec::with_capacity(duplicate_of.len());
+    let mut relabel: Vec<(u32, u32)> = Vec::new();
+    duplicate_of.sort_unstable_by_key(|&(pi, v)| (v, pi));
+    for group in duplicate_of.chunk_by(|a, b| a.1 == b.1) {
+        let vertex = group[0].1;
+        let kept = vertex.min(group[0].0);
+        if kept != vertex {
+            relabel.push((vertex, kept));
+            duplicates.push(DuplicatePoint {
+                index: vertex,
+                kept,
+            });
+        }
+        for &(index, _) in group {
+            if index != kept {
+                duplicates.push(DuplicatePoint { index, kept });
+            }
+        }
+    }
+    duplicates.sort_unstable();
+    let mut tets: Vec<[u32; 4]> = tri
+        .verts
+        .iter()
+        .filter(|v| !v.contains(&INFINITE))
+        .copied()
+        .collect();
+    if !relabel.is_empty() {
+        let mut map: Vec<u32> = (0..points.len() as u32).collect();
+        for &(from, to) in &relabel {
+            map[from as usize] = to;
+        }
+        for t in &mut tets {
+            *t = t.map(|v| map[v as usize]);
+        }
+    }
+    Ok(Tetrahedralization { tets, duplicates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orientation_and_insphere_signs_follow_cgal() {
+        let a = [0.0, 0.0, 0.0];
+        let b = [1.0, 0.0, 0.0];
+        let c = [0.0, 1.0, 0.0];
+        let d = [0.0, 0.0, 1.0];
+        assert!(orient(&a, &b, &c, &d) > 0.0);
+        assert!(orient(&b, &a, &c, &d) < 0.0);
+        assert!(insphere(&a, &b, &c, &d, &[0.2, 0.2, 0.2]) > 0.0);
+        assert!(insphere(&a, &b, &c, &d, &[2.0, 2.0, 2.0]) < 0.0);
+        assert_eq!(insphere(&a, &b, &c, &d, &[1.0, 1.0, 0.0]), 0.0);
+    }
+
+    #[test]
+    fn hilbert_neighbours_differ_by_one() {
+        // A Hilbert curve visits adjacent cells consecutively: sorted keys of a full 4³ block
+        // (the low corner of the 2^21 grid) step to a face neighbour each time.
+        let mut cells: Vec<(u64, [u32; 3])> = Vec::new();
+        for x in 0..4 {
+            for y in 0..4 {
+                for z in 0..4 {
+                    cells.push((hilbert_key([x, y, z]), [x, y, z]));
+                }
+            }
+        }
+        cells.sort_unstable();
+        for w in cells.windows(2) {
+            let dist: u32 = (0..3).map(|k| w[0].1[k].abs_diff(w[1].1[k])).sum();
+            assert_eq!(dist, 1, "{:?} -> {:?}", w[0], w[1]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod structure_tests {
+    use super::*;
+
+    fn check(tri: &Triangulation, inserted: &[u32]) -> Result<(), String> {
+        for t in 0..tri.verts.len() {
+            let v = tri.verts[t];
+            if v == DEAD {
+                continue;
+            }
+            if let Some(k) = v.iter().position(|&x| x == INFINITE) {
+                for &x in inserted {
+                    let mut q = v.map(|y| if y == INFINITE { tri.p(x) } else { tri.p(y) });
+                    q[k] = tri.p(x);
+                    if orient(q[0], q[1], q[2], q[3]) > 0.0 {
+                        return Err(format!("point {x} beyond hull facet of t{t} {v:?}"));
+                    }
+                }
+            }
+            for i in 0..4 {
+                let a = tri.adj[t][i];
+                let (n, j) = ((a >> 2) as usize, (a & 3) as usize);
+                if tri.adj[n][j] != (t * 4 + i) as u32 {
+                    return Err(format!(
+                        "adj asym t{t} f{i} {v:?} -> n{n} f{j} {:?} whose back {} ; ntets {}",
+                        tri.verts[n],
+                        tri.adj[n][j],
+                        tri.verts.len()
+                    ));
+                }
+                let mut f1: Vec<u32> = (0..4).filter(|&k| k != i).map(|k| v[k]).collect();
+                let mut f2: Vec<u32> = (0..4)
+                    .filter(|&k| k != j)
+                    .map(|k| tri.verts[n][k])
+                    .collect();
+                f1.sort();
+                f2.sort();
+                if f1 != f2 {
+                    return Err(format!(
+                        "face mismatch t{t} f{i} {v:?} n{n} {:?}",
+                        tri.verts[n]
+                    ));
+                }
+            }
+            if !v.contains(&INFINITE) {
+                let q = v.map(|x| tri.p(x));
+                if orient(q[0], q[1], q[2], q[3]) <= 0.0 {
+                    return Err(format!("bad orientation t{t}"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn adjacency_orientation_and_hull_stay_valid_after_every_insertion() {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let points: Vec<[f64; 3]> = (0..1000)
+            .map(|_| [rng.gen(), rng.gen(), rng.gen()])
+            .collect();
+        // Hilbert order: cavities then hold more tets than they have boundary faces at times,
+        // which exercises the free list.
+        let order: Vec<u32> = insertion_order(&points, &RustDelaunayOptions::default());
+        let mut tri = Triangulation::new(&points, [order[0], order[1], order[2], order[3]], 100);
+        check(&tri, &order[..4]).unwrap();
+        let mut hint = 0;
+        for (k, &pi) in order.iter().enumerate().skip(4) {
+            hint = tri.insert(pi, hint).unwrap();
+            if let Err(e) = check(&tri, &order[..=k]) {
+                panic!("after inserting {pi}: {e}");
+            }
+        }
+    }
+}
