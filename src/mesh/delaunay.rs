@@ -10,7 +10,7 @@ pub mod rust;
 use super::MeshError;
 pub use crate::bridge::cgal::DuplicatePoint;
 use crate::bridge::cgal::{delaunay_3_with, Delaunay3Options};
-pub use rust::{delaunay_rust, RustDelaunayOptions};
+pub use rust::{delaunay_rust, delaunay_rust_with_stats, RustDelaunayOptions, RustDelaunayStats};
 
 /// The finite tets of the Delaunay tetrahedralization of a point set.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]

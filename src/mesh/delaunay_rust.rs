@@ -25,6 +25,7 @@ use crate::mesh::MeshError;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::time::Instant;
 
 /// The infinite vertex, joined to every convex-hull facet.
 const INFINITE: u32 = u32::MAX;
@@ -53,6 +54,23 @@ impl Default for RustDelaunayOptions {
             brio_min_round: 1000,
         }
     }
+}
+
+/// Where [`delaunay_rust_with_stats`] spent its time and how much work it did (for benchmarks).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RustDelaunayStats {
+    /// Input checks and BRIO/Hilbert ordering (seconds).
+    pub order_seconds: f64,
+    /// Point location and cavity re-filling of all points (seconds).
+    pub insert_seconds: f64,
+    /// Collecting finite tets and duplicates (seconds).
+    pub extract_seconds: f64,
+    /// Tets visited by all walks.
+    pub walk_steps: u64,
+    /// Conflict (in-sphere / hull-side) tests run while growing cavities.
+    pub conflict_tests: u64,
+    /// Tets created (all cavities' boundary faces).
+    pub tets_created: u64,
 }
 
 fn coord(p: &[f64; 3]) -> robust::Coord3D<f64> {
@@ -197,6 +215,9 @@ struct Triangulation<'a> {
     /// Cheap xorshift state choosing the first face a walk step tests (randomized walks cannot
     /// cycle).
     walk_rng: u32,
+    walk_steps: u64,
+    conflict_tests: u64,
+    tets_created: u64,
 }
 
 impl<'a> Triangulation<'a> {
@@ -220,6 +241,9 @@ impl<'a> Triangulation<'a> {
             edge_vals: vec![0; 256],
             edge_stamp: vec![0; 256],
             walk_rng: 0x9e37_79b9,
+            walk_steps: 0,
+            conflict_tests: 0,
+            tets_created: 0,
         };
         let [a, mut b, mut c, d] = simplex;
         if orient(t.p(a), t.p(b), t.p(c), t.p(d)) < 0.0 {
@@ -289,6 +313,7 @@ impl<'a> Triangulation<'a> {
                 return Located::Conflict(t);
             }
             steps += 1;
+            self.walk_steps += 1;
             if steps > self.verts.len() + 4 {
                 return self.locate_brute_force(p);
             }
@@ -449,6 +474,7 @@ impl<'a> Triangulation<'a> {
                     m & 1 == 1
                 } else {
                     let r = self.in_conflict(n, p);
+                    self.conflict_tests += 1;
                     self.mark[n as usize] = s | u32::from(r);
                     if r {
                         self.stack.push(n);
@@ -469,6 +495,7 @@ impl<'a> Triangulation<'a> {
         }
 
         let num_new = self.boundary.len();
+        self.tets_created += num_new as u64;
         let table_len = (4 * num_new).next_power_of_two().max(256);
         if self.edge_keys.len() < table_len {
             self.edge_keys = vec![0; table_len];
@@ -589,6 +616,15 @@ pub fn delaunay_rust(
     points: &[[f64; 3]],
     options: &RustDelaunayOptions,
 ) -> Result<Tetrahedralization, MeshError> {
+    delaunay_rust_with_stats(points, options).map(|(t, _)| t)
+}
+
+/// [`delaunay_rust`] with timings and work counts.
+pub fn delaunay_rust_with_stats(
+    points: &[[f64; 3]],
+    options: &RustDelaunayOptions,
+) -> Result<(Tetrahedralization, RustDelaunayStats), MeshError> {
+    let clock = Instant::now();
     check_points(points)?;
     let mut order = insertion_order(points, options);
     let simplex = initial_simplex(points, &order).map_err(|dimension| {
@@ -615,6 +651,8 @@ pub fn delaunay_rust(
         [first[0], first[1], first[2], first[3]],
         7 * points.len() + 16,
     );
+    let order_seconds = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let mut duplicate_of: Vec<(u32, u32)> = Vec::new();
     let mut hint = 0u32;
     for &pi in &order {
@@ -630,6 +668,8 @@ pub fn delaunay_rust(
         }
     }
 
+    let insert_seconds = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     // Kept = smallest index among equal points: relabel the vertex if a later copy is smaller.
     let mut duplicates = Vec::with_capacity(duplicate_of.len());
     let mut relabel: Vec<(u32, u32)> = Vec::new();
@@ -666,7 +706,15 @@ pub fn delaunay_rust(
             *t = t.map(|v| map[v as usize]);
         }
     }
-    Ok(Tetrahedralization { tets, duplicates })
+    let stats = RustDelaunayStats {
+        order_seconds,
+        insert_seconds,
+        extract_seconds: clock.elapsed().as_secs_f64(),
+        walk_steps: tri.walk_steps,
+        conflict_tests: tri.conflict_tests,
+        tets_created: tri.tets_created,
+    };
+    Ok((Tetrahedralization { tets, duplicates }, stats))
 }
 
 #[cfg(test)]
