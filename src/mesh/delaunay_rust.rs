@@ -81,18 +81,70 @@ fn coord(p: &[f64; 3]) -> robust::Coord3D<f64> {
     }
 }
 
-/// Sign of (b−a)·((c−a)×(d−a)), exact: positive for CGAL's positive orientation. (Shewchuk's
-/// `orient3d` has the opposite sign convention.)
-#[inline]
+/// Shewchuk's static error bound of the 3×3 orientation determinant, (7 + 56ε)ε with ε = 2⁻⁵³,
+/// rounded up.
+const ORIENT_BOUND: f64 = 7.771_561_172_376_1e-16;
+/// Shewchuk's bound of the 4×4 lifted in-sphere determinant, (16 + 224ε)ε, rounded up by 1%
+/// (the bound below is itself computed in floating point).
+const INSPHERE_BOUND: f64 = 1.8e-15;
+
+/// Sign of (b−a)·((c−a)×(d−a)), exact: positive for CGAL's positive orientation. A floating-point
+/// evaluation with Shewchuk's forward error bound answers almost always; `robust` (adaptive
+/// exact, whose `orient3d` has the opposite sign convention) decides the rest.
+#[inline(always)]
 fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
+    let (bx, by, bz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+    let (cx, cy, cz) = (c[0] - a[0], c[1] - a[1], c[2] - a[2]);
+    let (dx, dy, dz) = (d[0] - a[0], d[1] - a[1], d[2] - a[2]);
+    let (cydz, czdy) = (cy * dz, cz * dy);
+    let (czdx, cxdz) = (cz * dx, cx * dz);
+    let (cxdy, cydx) = (cx * dy, cy * dx);
+    let det = bx * (cydz - czdy) + by * (czdx - cxdz) + bz * (cxdy - cydx);
+    let permanent = (cydz.abs() + czdy.abs()) * bx.abs()
+        + (czdx.abs() + cxdz.abs()) * by.abs()
+        + (cxdy.abs() + cydx.abs()) * bz.abs();
+    if det.abs() > ORIENT_BOUND * permanent {
+        return det;
+    }
     -robust::orient3d(coord(a), coord(b), coord(c), coord(d))
 }
 
 /// Positive when `e` is strictly inside the circumsphere of the positively oriented (CGAL sense)
-/// tet `a b c d`, exact. Shewchuk's `insphere` wants his positive orientation, so two are swapped.
-#[inline]
+/// tet `a b c d`, exact. Filtered as [`orient`]; the permanent is bounded through the largest
+/// coordinate differences. Shewchuk's `insphere` wants his positive orientation, so `a` and `b`
+/// are swapped.
+#[inline(always)]
 fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
-    robust::insphere(coord(b), coord(a), coord(c), coord(d), coord(e))
+    let (pa, pb) = (b, a);
+    let (aex, aey, aez) = (pa[0] - e[0], pa[1] - e[1], pa[2] - e[2]);
+    let (bex, bey, bez) = (pb[0] - e[0], pb[1] - e[1], pb[2] - e[2]);
+    let (cex, cey, cez) = (c[0] - e[0], c[1] - e[1], c[2] - e[2]);
+    let (dex, dey, dez) = (d[0] - e[0], d[1] - e[1], d[2] - e[2]);
+    let ab = aex * bey - bex * aey;
+    let bc = bex * cey - cex * bey;
+    let cd = cex * dey - dex * cey;
+    let da = dex * aey - aex * dey;
+    let ac = aex * cey - cex * aey;
+    let bd = bex * dey - dex * bey;
+    let abc = aez * bc - bez * ac + cez * ab;
+    let bcd = bez * cd - cez * bd + dez * bc;
+    let cda = cez * da + dez * ac + aez * cd;
+    let dab = dez * ab + aez * bd + bez * da;
+    let alift = aex * aex + aey * aey + aez * aez;
+    let blift = bex * bex + bey * bey + bez * bez;
+    let clift = cex * cex + cey * cey + cez * cez;
+    let dlift = dex * dex + dey * dey + dez * dez;
+    let det = (dlift * abc - clift * dab) + (blift * cda - alift * bcd);
+    // Each lift ≤ mx² + my² + mz² and each cofactor's permanent ≤ 6·mx·my·mz, so Shewchuk's
+    // permanent is at most 24·(mx² + my² + mz²)·mx·my·mz.
+    let mx = aex.abs().max(bex.abs()).max(cex.abs()).max(dex.abs());
+    let my = aey.abs().max(bey.abs()).max(cey.abs()).max(dey.abs());
+    let mz = aez.abs().max(bez.abs()).max(cez.abs()).max(dez.abs());
+    let permanent = 24.0 * (mx * mx + my * my + mz * mz) * (mx * my * mz);
+    if det.abs() > INSPHERE_BOUND * permanent {
+        return det;
+    }
+    robust::insphere(coord(pa), coord(pb), coord(c), coord(d), coord(e))
 }
 
 /// Exact collinearity: the cross product's components are the three projected 2D orientations.
@@ -645,20 +697,21 @@ pub fn delaunay_rust_with_stats(
     for &k in simplex.iter().rev() {
         order.remove(k);
     }
+    order.splice(0..0, first);
+    // Vertices are numbered in insertion order (and their points copied so), so that tets made
+    // close in time touch points close in memory; `order` maps them back to input indices.
+    let sorted: Vec<[f64; 3]> = order.iter().map(|&i| points[i as usize]).collect();
     // Random points have about 6.7 tets per point; the packed neighbour index needs tet < 2^30.
-    let mut tri = Triangulation::new(
-        points,
-        [first[0], first[1], first[2], first[3]],
-        7 * points.len() + 16,
-    );
+    let mut tri = Triangulation::new(&sorted, [0, 1, 2, 3], 7 * points.len() + 16);
     let order_seconds = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
+    // (input index of the copy, vertex it equals)
     let mut duplicate_of: Vec<(u32, u32)> = Vec::new();
     let mut hint = 0u32;
-    for &pi in &order {
-        match tri.insert(pi, hint) {
+    for v in 4..sorted.len() as u32 {
+        match tri.insert(v, hint) {
             Ok(t) => hint = t,
-            Err(v) => duplicate_of.push((pi, v)),
+            Err(kept) => duplicate_of.push((order[v as usize], kept)),
         }
         if tri.verts.len() >= 1 << 30 {
             return Err(MeshError::Input(format!(
@@ -670,19 +723,19 @@ pub fn delaunay_rust_with_stats(
 
     let insert_seconds = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
-    // Kept = smallest index among equal points: relabel the vertex if a later copy is smaller.
+    // Kept = smallest input index among equal points: a vertex takes a smaller copy's index.
+    let mut input_of = order;
     let mut duplicates = Vec::with_capacity(duplicate_of.len());
-    let mut relabel: Vec<(u32, u32)> = Vec::new();
-    duplicate_of.sort_unstable_by_key(|&(pi, v)| (v, pi));
+    duplicate_of.sort_unstable_by_key(|&(index, v)| (v, index));
     for group in duplicate_of.chunk_by(|a, b| a.1 == b.1) {
-        let vertex = group[0].1;
-        let kept = vertex.min(group[0].0);
-        if kept != vertex {
-            relabel.push((vertex, kept));
+        let vertex = group[0].1 as usize;
+        let kept = input_of[vertex].min(group[0].0);
+        if kept != input_of[vertex] {
             duplicates.push(DuplicatePoint {
-                index: vertex,
+                index: input_of[vertex],
                 kept,
             });
+            input_of[vertex] = kept;
         }
         for &(index, _) in group {
             if index != kept {
@@ -691,21 +744,12 @@ pub fn delaunay_rust_with_stats(
         }
     }
     duplicates.sort_unstable();
-    let mut tets: Vec<[u32; 4]> = tri
+    let tets: Vec<[u32; 4]> = tri
         .verts
         .iter()
         .filter(|v| !v.contains(&INFINITE))
-        .copied()
+        .map(|v| v.map(|x| input_of[x as usize]))
         .collect();
-    if !relabel.is_empty() {
-        let mut map: Vec<u32> = (0..points.len() as u32).collect();
-        for &(from, to) in &relabel {
-            map[from as usize] = to;
-        }
-        for t in &mut tets {
-            *t = t.map(|v| map[v as usize]);
-        }
-    }
     let stats = RustDelaunayStats {
         order_seconds,
         insert_seconds,
