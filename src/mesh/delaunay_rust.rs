@@ -369,7 +369,7 @@ impl<'a> Triangulation<'a> {
             if steps > self.verts.len() + 4 {
                 return self.locate_brute_force(p);
             }
-            let q = v.map(|x| *self.p(x));
+            let q = [self.p(v[0]), self.p(v[1]), self.p(v[2]), self.p(v[3])];
             let offset = self.next_rand() as usize;
             for k in 0..4 {
                 let i = (k + offset) & 3;
@@ -377,8 +377,8 @@ impl<'a> Triangulation<'a> {
                     continue;
                 }
                 let mut r = q;
-                r[i] = *p;
-                if orient(&r[0], &r[1], &r[2], &r[3]) < 0.0 {
+                r[i] = p;
+                if orient(r[0], r[1], r[2], r[3]) < 0.0 {
                     let a = self.adj[t as usize][i];
                     t = a >> 2;
                     came_from = (a & 3) as usize;
@@ -386,7 +386,7 @@ impl<'a> Triangulation<'a> {
                 }
             }
             // p lies in the closed tet: at one of its vertices, or strictly inside its sphere.
-            if let Some(k) = q.iter().position(|x| x == p) {
+            if let Some(k) = q.iter().position(|&x| x == p) {
                 return Located::Duplicate(v[k]);
             }
             return Located::Conflict(t);
@@ -444,7 +444,7 @@ impl<'a> Triangulation<'a> {
             }
             self.coplanar_perturbed(facet, p, apex)
         } else {
-            let q = v.map(|x| self.p(x));
+            let q = [self.p(v[0]), self.p(v[1]), self.p(v[2]), self.p(v[3])];
             let s = insphere(q[0], q[1], q[2], q[3], p);
             if s != 0.0 {
                 return s > 0.0;
