@@ -278,3 +278,38 @@ fn smallest_valid_input_is_one_tet() {
     assert!(det > 0.0, "orientation {det}");
     assert_eq!(t.duplicates, vec![DuplicatePoint { index: 4, kept: 3 }]);
 }
+
+#[test]
+fn random_lattice_points_with_many_copies_match_cgal() {
+    // 600 draws from a 6×6×6 lattice: most points are copies, the rest are maximally degenerate
+    // (co-spherical, coplanar hull facets), in random input order.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let points: Vec<[f64; 3]> = (0..600)
+        .map(|_| {
+            [
+                f64::from(rng.gen_range(0..6)),
+                f64::from(rng.gen_range(0..6)),
+                f64::from(rng.gen_range(0..6)),
+            ]
+        })
+        .collect();
+    let t = assert_matches_cgal("lattice draws", &points, true);
+    assert!(t.duplicates.len() > 300);
+}
+
+#[test]
+fn nearly_cospherical_points_match_cgal() {
+    // A Fibonacci sphere: all points within rounding of one sphere, so in-sphere determinants are
+    // tiny and the exact fallback decides many of them.
+    let n = 3_000;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let points: Vec<[f64; 3]> = (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let phi = golden * i as f64;
+            [r * phi.cos(), r * phi.sin(), z]
+        })
+        .collect();
+    assert_matches_cgal("Fibonacci sphere", &points, true);
+}

@@ -60,12 +60,18 @@ impl Tetrahedralizer for RustBackend {
 }
 
 /// Which backend [`tetrahedralize`] and [`DelaunayBackend::tetrahedralize`] use.
+///
+/// Default [`DelaunayBackend::Rust`]: it returns CGAL's tets (tests/delaunay.rs: random, grid,
+/// co-spherical, duplicate and kitten inputs) and is the faster of the two as measured by
+/// `cargo test --bench delaunay` (dev profile: this crate at opt-level 1, dependencies at 2, CGAL's
+/// C++ at -O2; shared 2-core machine, fastest CPU time of 3 alternating runs): 100k random points
+/// 0.44 s vs CGAL 0.50 s, 1M points 4.9 s vs 6.2 s (ratio ours/CGAL 0.79–0.89 over runs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DelaunayBackend {
     /// [`CgalBackend`].
-    #[default]
     Cgal,
     /// [`RustBackend`] with default options.
+    #[default]
     Rust,
 }
 
