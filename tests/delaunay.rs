@@ -202,6 +202,23 @@ fn kitten_equals_cgal() {
 }
 
 #[test]
+fn huge_and_tiny_coordinates_give_the_same_tets() {
+    // Scaling by a power of two is exact, so the triangulation must not change; at 2^±400 the
+    // in-sphere determinant (degree 5) would overflow / underflow without our internal rescaling.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/cgal/kitten.xyz");
+    let points = read_xyz(&std::fs::read_to_string(path).expect("kitten fixture"));
+    let reference = sorted_tets(&ours(&points).tets);
+    for factor in [2f64.powi(400), 2f64.powi(-400)] {
+        let scaled: Vec<[f64; 3]> = points.iter().map(|p| p.map(|c| c * factor)).collect();
+        let t = assert_matches_cgal(&format!("kitten x {factor:e}"), &scaled, true);
+        assert!(
+            sorted_tets(&t.tets) == reference,
+            "scale {factor:e} changed the tets"
+        );
+    }
+}
+
+#[test]
 fn backends_agree_through_the_enum() {
     let points = random_points(2_000, 9);
     let a = DelaunayBackend::Rust.tetrahedralize(&points).expect("rust");

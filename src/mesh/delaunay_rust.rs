@@ -246,6 +246,8 @@ enum Located {
     Conflict(u32),
     /// The point equals this vertex's point exactly.
     Duplicate(u32),
+    /// No tet is in conflict: the structure is broken (a bug, reported as an error).
+    Lost,
 }
 
 /// The triangulation under construction and the scratch buffers its insertions reuse.
@@ -403,10 +405,12 @@ impl<'a> Triangulation<'a> {
                 }
             }
         }
-        let t = (0..self.verts.len() as u32)
+        match (0..self.verts.len() as u32)
             .find(|&t| self.verts[t as usize] != DEAD && self.in_conflict(t, p))
-            .unwrap_or(0);
-        Located::Conflict(t)
+        {
+            Some(t) => Located::Conflict(t),
+            None => Located::Lost,
+        }
     }
 
     /// Whether `p` is in conflict with tet `t` under the symbolic perturbation: strictly inside
@@ -502,11 +506,12 @@ impl<'a> Triangulation<'a> {
     }
 
     /// Inserts point `pi` starting the walk at `hint`; returns a new tet (the next hint) or the
-    /// vertex `pi` duplicates.
-    fn insert(&mut self, pi: u32, hint: u32) -> Result<u32, u32> {
+    /// vertex `pi` duplicates (`Err(Some(v))`), `Err(None)` if no tet could be found.
+    fn insert(&mut self, pi: u32, hint: u32) -> Result<u32, Option<u32>> {
         let p = self.p(pi);
         let t0 = match self.locate(p, hint) {
-            Located::Duplicate(v) => return Err(v),
+            Located::Duplicate(v) => return Err(Some(v)),
+            Located::Lost => return Err(None),
             Located::Conflict(t) => t,
         };
         self.stamp += 1;
@@ -644,6 +649,23 @@ pub(crate) fn check_points(points: &[[f64; 3]]) -> Result<(), MeshError> {
     Ok(())
 }
 
+/// 2^-e with 2^(e-1) ≤ max |coordinate| < 2^e (1 for all-zero input).
+fn power_of_two_scale(points: &[[f64; 3]]) -> f64 {
+    let max = points
+        .iter()
+        .flat_map(|p| p.iter())
+        .fold(0.0f64, |m, c| m.max(c.abs()));
+    if max == 0.0 {
+        return 1.0;
+    }
+    // Exponent from the bits (exact; subnormal maxima just get the smallest normal exponent).
+    let biased = ((max.to_bits() >> 52) & 0x7ff) as i32;
+    let e = biased.max(1) - 1022; // max in [2^(e-1), 2^e)
+                                  // Two factors keep each intermediate power in range at both ends of the exponent range.
+    let half = -e / 2;
+    f64::powi(2.0, half) * f64::powi(2.0, -e - half)
+}
+
 /// The first 4 affinely independent points in `order` (positions in `order`), or the dimension
 /// the points span.
 fn initial_simplex(points: &[[f64; 3]], order: &[u32]) -> Result<[usize; 4], i32> {
@@ -678,8 +700,17 @@ pub fn delaunay_rust_with_stats(
 ) -> Result<(Tetrahedralization, RustDelaunayStats), MeshError> {
     let clock = Instant::now();
     check_points(points)?;
-    let mut order = insertion_order(points, options);
-    let simplex = initial_simplex(points, &order).map_err(|dimension| {
+    // Points are scaled by a power of two (exact, so every predicate keeps its sign) to a largest
+    // magnitude in [0.5, 1): the in-sphere determinant is of degree 5 and would overflow or
+    // underflow for coordinates beyond about 1e±60.
+    let scale = power_of_two_scale(points);
+    let scaled: std::borrow::Cow<[[f64; 3]]> = if scale == 1.0 {
+        std::borrow::Cow::Borrowed(points)
+    } else {
+        std::borrow::Cow::Owned(points.iter().map(|p| p.map(|c| c * scale)).collect())
+    };
+    let mut order = insertion_order(&scaled, options);
+    let simplex = initial_simplex(&scaled, &order).map_err(|dimension| {
         let shape = match dimension {
             -1 => "no points",
             0 => "a single distinct point",
@@ -700,7 +731,8 @@ pub fn delaunay_rust_with_stats(
     order.splice(0..0, first);
     // Vertices are numbered in insertion order (and their points copied so), so that tets made
     // close in time touch points close in memory; `order` maps them back to input indices.
-    let sorted: Vec<[f64; 3]> = order.iter().map(|&i| points[i as usize]).collect();
+    let sorted: Vec<[f64; 3]> = order.iter().map(|&i| scaled[i as usize]).collect();
+    drop(scaled);
     // Random points have about 6.7 tets per point; the packed neighbour index needs tet < 2^30.
     let mut tri = Triangulation::new(&sorted, [0, 1, 2, 3], 7 * points.len() + 16);
     let order_seconds = clock.elapsed().as_secs_f64();
@@ -711,7 +743,13 @@ pub fn delaunay_rust_with_stats(
     for v in 4..sorted.len() as u32 {
         match tri.insert(v, hint) {
             Ok(t) => hint = t,
-            Err(kept) => duplicate_of.push((order[v as usize], kept)),
+            Err(Some(kept)) => duplicate_of.push((order[v as usize], kept)),
+            Err(None) => {
+                return Err(MeshError::Input(format!(
+                    "Delaunay: internal error, no tet found for point {}",
+                    order[v as usize]
+                )))
+            }
         }
         if tri.verts.len() >= 1 << 30 {
             return Err(MeshError::Input(format!(
