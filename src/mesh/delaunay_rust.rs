@@ -250,11 +250,19 @@ enum Located {
     Lost,
 }
 
+/// One tet: its vertices and, per face `i` (opposite `v[i]`), the neighbour packed
+/// `tet * 4 + face`. Both in one 32-byte record, so a visit touches one cache line.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Tet {
+    v: [u32; 4],
+    n: [u32; 4],
+}
+
 /// The triangulation under construction and the scratch buffers its insertions reuse.
 struct Triangulation<'a> {
     points: &'a [[f64; 3]],
-    verts: Vec<[u32; 4]>,
-    adj: Vec<[u32; 4]>,
+    tets: Vec<Tet>,
     /// `stamp << 1 | in_conflict` for tets tested during the insertion numbered `stamp`.
     mark: Vec<u32>,
     stamp: u32,
@@ -283,8 +291,7 @@ impl<'a> Triangulation<'a> {
     fn new(points: &'a [[f64; 3]], simplex: [u32; 4], capacity: usize) -> Self {
         let mut t = Self {
             points,
-            verts: Vec::with_capacity(capacity),
-            adj: Vec::with_capacity(capacity),
+            tets: Vec::with_capacity(capacity),
             mark: Vec::with_capacity(capacity),
             stamp: 0,
             stack: Vec::new(),
@@ -304,15 +311,20 @@ impl<'a> Triangulation<'a> {
             std::mem::swap(&mut b, &mut c);
         }
         let finite = [a, b, c, d];
-        t.verts.push(finite);
+        t.tets.push(Tet {
+            v: finite,
+            n: [u32::MAX; 4],
+        });
         for i in 0..4 {
             // Putting a point beyond face i in slot i flips the sign, so swap two other slots back.
             let mut v = finite;
             v[i] = INFINITE;
             v.swap((i + 1) % 4, (i + 2) % 4);
-            t.verts.push(v);
+            t.tets.push(Tet {
+                v,
+                n: [u32::MAX; 4],
+            });
         }
-        t.adj = vec![[u32::MAX; 4]; 5];
         t.mark = vec![0; 5];
         let face_key = |v: &[u32; 4], i: usize| {
             let mut f = [0u32; 3];
@@ -333,8 +345,8 @@ impl<'a> Triangulation<'a> {
                         continue;
                     }
                     for j in 0..4 {
-                        if face_key(&t.verts[s], i) == face_key(&t.verts[u], j) {
-                            t.adj[s][i] = (u * 4 + j) as u32;
+                        if face_key(&t.tets[s].v, i) == face_key(&t.tets[u].v, j) {
+                            t.tets[s].n[i] = (u * 4 + j) as u32;
                         }
                     }
                 }
@@ -355,20 +367,20 @@ impl<'a> Triangulation<'a> {
     /// Visibility walk from `start` towards `p`: cross a face while `p` is strictly beyond it.
     fn locate(&mut self, p: &[f64; 3], start: u32) -> Located {
         let mut t = start;
-        if let Some(k) = self.verts[t as usize].iter().position(|&v| v == INFINITE) {
-            t = self.adj[t as usize][k] >> 2;
+        if let Some(k) = self.tets[t as usize].v.iter().position(|&v| v == INFINITE) {
+            t = self.tets[t as usize].n[k] >> 2;
         }
         let mut came_from = 4usize;
         let mut steps = 0usize;
         'walk: loop {
-            let v = self.verts[t as usize];
+            let v = self.tets[t as usize].v;
             if v.contains(&INFINITE) {
                 // Entered through its hull facet with p strictly beyond it.
                 return Located::Conflict(t);
             }
             steps += 1;
             self.walk_steps += 1;
-            if steps > self.verts.len() + 4 {
+            if steps > self.tets.len() + 4 {
                 return self.locate_brute_force(p);
             }
             let q = [self.p(v[0]), self.p(v[1]), self.p(v[2]), self.p(v[3])];
@@ -381,7 +393,7 @@ impl<'a> Triangulation<'a> {
                 let mut r = q;
                 r[i] = p;
                 if orient(r[0], r[1], r[2], r[3]) < 0.0 {
-                    let a = self.adj[t as usize][i];
+                    let a = self.tets[t as usize].n[i];
                     t = a >> 2;
                     came_from = (a & 3) as usize;
                     continue 'walk;
@@ -398,15 +410,15 @@ impl<'a> Triangulation<'a> {
     /// Fallback if a walk ever runs longer than there are tets (it should not: walks in a
     /// Delaunay triangulation are acyclic).
     fn locate_brute_force(&self, p: &[f64; 3]) -> Located {
-        for v in &self.verts {
+        for v in self.tets.iter().map(|t| &t.v) {
             for &x in v {
                 if x != INFINITE && self.p(x) == p {
                     return Located::Duplicate(x);
                 }
             }
         }
-        match (0..self.verts.len() as u32)
-            .find(|&t| self.verts[t as usize] != DEAD && self.in_conflict(t, p))
+        match (0..self.tets.len() as u32)
+            .find(|&t| self.tets[t as usize].v != DEAD && self.in_conflict(t, p))
         {
             Some(t) => Located::Conflict(t),
             None => Located::Lost,
@@ -417,7 +429,7 @@ impl<'a> Triangulation<'a> {
     /// its circumsphere (finite tet), or strictly beyond / on the perturbed circle of its hull
     /// facet (infinite tet).
     fn in_conflict(&self, t: u32, p: &[f64; 3]) -> bool {
-        let v = self.verts[t as usize];
+        let v = self.tets[t as usize].v;
         if let Some(k) = v.iter().position(|&x| x == INFINITE) {
             let mut q = [p; 4];
             for (j, &x) in v.iter().enumerate() {
@@ -431,8 +443,8 @@ impl<'a> Triangulation<'a> {
             }
             // p is in the facet's plane: inside its circumcircle iff inside the sphere of the
             // finite tet behind the facet (any sphere through the facet cuts the plane in it).
-            let behind = self.adj[t as usize][k];
-            let n = self.verts[(behind >> 2) as usize];
+            let behind = self.tets[t as usize].n[k];
+            let n = self.tets[(behind >> 2) as usize].v;
             let s = insphere(self.p(n[0]), self.p(n[1]), self.p(n[2]), self.p(n[3]), p);
             if s != 0.0 {
                 return s > 0.0;
@@ -524,7 +536,7 @@ impl<'a> Triangulation<'a> {
         self.cavity.push(t0);
         while let Some(c) = self.stack.pop() {
             for i in 0..4 {
-                let a = self.adj[c as usize][i];
+                let a = self.tets[c as usize].n[i];
                 let n = a >> 2;
                 let m = self.mark[n as usize];
                 let inside = if m >> 1 == self.stamp {
@@ -540,7 +552,7 @@ impl<'a> Triangulation<'a> {
                     r
                 };
                 if !inside {
-                    let mut verts = self.verts[c as usize];
+                    let mut verts = self.tets[c as usize].v;
                     verts[i] = pi;
                     self.boundary.push(BoundaryFace {
                         verts,
@@ -569,18 +581,20 @@ impl<'a> Triangulation<'a> {
             } else if let Some(f) = self.free.pop() {
                 f
             } else {
-                self.verts.push([0; 4]);
-                self.adj.push([0; 4]);
+                self.tets.push(Tet {
+                    v: [0; 4],
+                    n: [0; 4],
+                });
                 self.mark.push(0);
-                (self.verts.len() - 1) as u32
+                (self.tets.len() - 1) as u32
             };
             if k == 0 {
                 first_new = t;
             }
             let (tu, i) = (t as usize, b.face as usize);
-            self.verts[tu] = b.verts;
-            self.adj[tu][i] = b.outside;
-            self.adj[(b.outside >> 2) as usize][(b.outside & 3) as usize] = t * 4 + b.face;
+            self.tets[tu].v = b.verts;
+            self.tets[tu].n[i] = b.outside;
+            self.tets[(b.outside >> 2) as usize].n[(b.outside & 3) as usize] = t * 4 + b.face;
             for j in 0..4 {
                 if j == i {
                     continue;
@@ -608,8 +622,8 @@ impl<'a> Triangulation<'a> {
                     }
                     if self.edge_keys[h] == key {
                         let other = self.edge_vals[h];
-                        self.adj[tu][j] = other;
-                        self.adj[(other >> 2) as usize][(other & 3) as usize] = t * 4 + j as u32;
+                        self.tets[tu].n[j] = other;
+                        self.tets[(other >> 2) as usize].n[(other & 3) as usize] = t * 4 + j as u32;
                         // Each edge is on exactly two boundary faces: free the slot's key.
                         self.edge_keys[h] = u64::MAX;
                         break;
@@ -621,7 +635,7 @@ impl<'a> Triangulation<'a> {
         // A cavity can hold more tets than its boundary has faces: park the spare slots.
         for k in num_new..self.cavity.len() {
             let t = self.cavity[k];
-            self.verts[t as usize] = DEAD;
+            self.tets[t as usize].v = DEAD;
             self.free.push(t);
         }
         Ok(first_new)
@@ -751,7 +765,7 @@ pub fn delaunay_rust_with_stats(
                 )))
             }
         }
-        if tri.verts.len() >= 1 << 30 {
+        if tri.tets.len() >= 1 << 30 {
             return Err(MeshError::Input(format!(
                 "Delaunay: {} points need more than 2^30 tets",
                 points.len()
@@ -783,8 +797,9 @@ pub fn delaunay_rust_with_stats(
     }
     duplicates.sort_unstable();
     let tets: Vec<[u32; 4]> = tri
-        .verts
+        .tets
         .iter()
+        .map(|t| &t.v)
         .filter(|v| !v.contains(&INFINITE))
         .map(|v| v.map(|x| input_of[x as usize]))
         .collect();
@@ -841,8 +856,8 @@ mod structure_tests {
     use super::*;
 
     fn check(tri: &Triangulation, inserted: &[u32]) -> Result<(), String> {
-        for t in 0..tri.verts.len() {
-            let v = tri.verts[t];
+        for t in 0..tri.tets.len() {
+            let v = tri.tets[t].v;
             if v == DEAD {
                 continue;
             }
@@ -856,27 +871,27 @@ mod structure_tests {
                 }
             }
             for i in 0..4 {
-                let a = tri.adj[t][i];
+                let a = tri.tets[t].n[i];
                 let (n, j) = ((a >> 2) as usize, (a & 3) as usize);
-                if tri.adj[n][j] != (t * 4 + i) as u32 {
+                if tri.tets[n].n[j] != (t * 4 + i) as u32 {
                     return Err(format!(
                         "adj asym t{t} f{i} {v:?} -> n{n} f{j} {:?} whose back {} ; ntets {}",
-                        tri.verts[n],
-                        tri.adj[n][j],
-                        tri.verts.len()
+                        tri.tets[n].v,
+                        tri.tets[n].n[j],
+                        tri.tets.len()
                     ));
                 }
                 let mut f1: Vec<u32> = (0..4).filter(|&k| k != i).map(|k| v[k]).collect();
                 let mut f2: Vec<u32> = (0..4)
                     .filter(|&k| k != j)
-                    .map(|k| tri.verts[n][k])
+                    .map(|k| tri.tets[n].v[k])
                     .collect();
                 f1.sort();
                 f2.sort();
                 if f1 != f2 {
                     return Err(format!(
                         "face mismatch t{t} f{i} {v:?} n{n} {:?}",
-                        tri.verts[n]
+                        tri.tets[n].v
                     ));
                 }
             }
