@@ -62,10 +62,14 @@ impl Tetrahedralizer for RustBackend {
 /// Which backend [`tetrahedralize`] and [`DelaunayBackend::tetrahedralize`] use.
 ///
 /// Default [`DelaunayBackend::Rust`]: it returns CGAL's tets (tests/delaunay.rs: random, grid,
-/// co-spherical, duplicate and kitten inputs) and is the faster of the two as measured by
-/// `cargo test --bench delaunay` (dev profile: this crate at opt-level 1, dependencies at 2, CGAL's
-/// C++ at -O2; shared 2-core machine, fastest CPU time of 3 alternating runs): 100k random points
-/// 0.44 s vs CGAL 0.50 s, 1M points 4.9 s vs 6.2 s (ratio ours/CGAL 0.79–0.89 over runs).
+/// co-spherical, lattice-with-copies, duplicate and kitten inputs) and is the faster of the two as
+/// measured by `cargo test --bench delaunay` (uniform random points, fastest CPU time of 3
+/// alternating runs, shared 2-core machine; CGAL's C++ at -O2 throughout):
+///
+/// | build of this crate | 100k ours / CGAL (s) | 1M ours / CGAL (s) |
+/// |---------------------|----------------------|--------------------|
+/// | dev, opt-level 1    | 0.41 / 0.47 (0.87×)  | 4.47 / 4.92 (0.91×) |
+/// | opt-level 3 (`--config 'profile.dev.package.glomesh.opt-level=3'`) | 0.30 / 0.45 (0.67×) | 3.88 / 5.46 (0.71×) |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DelaunayBackend {
     /// [`CgalBackend`].
