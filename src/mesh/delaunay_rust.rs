@@ -2,9 +2,14 @@
 //!
 //! - Insertion order: BRIO rounds (random halving), each round sorted along a 3D Hilbert curve, so
 //!   consecutive points are close and the walk from the last new tet is short.
-//! - Point location: visibility walk (exact `orient3d`) from the last created tet.
+//! - Point location: visibility walk (exact `orient3d`) from the last created tet; a point equal to
+//!   a vertex ends the walk at that vertex and is reported as a duplicate.
 //! - Cavity: the connected set of tets whose circumsphere contains the point (exact `insphere`),
-//!   re-filled by joining the point to the cavity's boundary faces; new tets reuse the cavity's slots.
+//!   re-filled by joining the point to the cavity's boundary faces (new tets are linked to each
+//!   other through a small hash table of boundary edges); new tets reuse the cavity's slots.
+//! - Predicates: floating-point determinants with Shewchuk's static error bounds, falling back to
+//!   the `robust` crate's adaptive exact `orient3d`/`insphere`; coordinates are first scaled by a
+//!   power of two (exact) so the degree-5 in-sphere determinant cannot overflow.
 //! - An infinite vertex closes the triangulation over the convex hull, so hull growth is ordinary
 //!   insertion; only finite tets are returned.
 //! - Degeneracies (co-spherical, co-circular hull facets) are broken by the symbolic perturbation
@@ -18,9 +23,11 @@
 //! latency (neighbour and mark loads of tets far apart in memory) more than by the predicates,
 //! whose floating-point filters decide nearly every call.
 //!
-//! Storage is struct-of-arrays with `u32` indices: per tet its 4 vertices (input indices,
-//! [`INFINITE`] for the infinite vertex) and its 4 neighbours packed as `tet * 4 + face`, where face
-//! `i` is the one opposite vertex `i`. Every tet is positively oriented (CGAL's sense); an infinite
+//! Storage is flat arrays with `u32` indices, no allocation per tet: per tet one 32-byte record of
+//! its 4 vertices (numbered in insertion order, [`INFINITE`] for the infinite vertex) and its 4
+//! neighbours packed as `tet * 4 + face`, where face `i` is the one opposite vertex `i`; a separate
+//! array of per-insertion conflict marks; deleted slots go to a free list. The points are copied in
+//! insertion order, so tets made close in time read points close in memory. Every tet is positively oriented (CGAL's sense); an infinite
 //! tet is positive when a point beyond its hull facet, put in place of the infinite vertex, makes
 //! it so.
 
