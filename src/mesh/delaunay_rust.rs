@@ -24,7 +24,7 @@
 //! whose floating-point filters decide nearly every call.
 //!
 //! Storage is flat arrays with `u32` indices, no allocation per tet: per tet one 32-byte record of
-//! its 4 vertices (numbered in insertion order, [`INFINITE`] for the infinite vertex) and its 4
+//! its 4 vertices (numbered in insertion order, `INFINITE` for the infinite vertex) and its 4
 //! neighbours packed as `tet * 4 + face`, where face `i` is the one opposite vertex `i`; a separate
 //! array of per-insertion conflict marks; deleted slots go to a free list. The points are copied in
 //! insertion order, so tets made close in time read points close in memory. Every tet is positively oriented (CGAL's sense); an infinite
