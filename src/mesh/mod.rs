@@ -14,6 +14,7 @@
 //!   an HTML page with a software-rasterized picture; [`tet_file`]: `.tet` files.
 //! - [`read`] / [`export`]: OBJ, PLY, OFF, glTF in; OBJ and glb out.
 
+pub mod delaunay;
 pub mod export;
 pub mod face_class;
 pub mod grid;
