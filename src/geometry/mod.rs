@@ -6,6 +6,7 @@
 
 pub mod essential;
 pub mod pose;
+pub mod quaternion;
 pub mod ransac;
 pub mod sim3;
 pub mod triangulation;

@@ -4,6 +4,12 @@
 //! The scale passed here is the one the pivots use: callers apply the 3D filter and the subset
 //! correction s̃ / (n_sub/N)^(1/3) (SPEC §5) to the log-scales before calling.
 
+use nalgebra::Matrix3;
+
+use crate::geometry::quaternion::{
+    normalize_quat, normalize_quat_vjp, quat_to_rotation, quat_to_rotation_vjp,
+};
+
 /// Number of pivots per Gaussian.
 pub const PIVOTS_PER_GAUSSIAN: usize = 9;
 
@@ -36,57 +42,18 @@ pub fn corner_signs(k: usize) -> [f64; 3] {
     [0, 1, 2].map(|a| if (k >> a) & 1 == 1 { 1.0 } else { -1.0 })
 }
 
-/// Rotation matrix (row-major) of a unit quaternion (w, x, y, z).
-fn rotation(q: [f64; 4]) -> [[f64; 3]; 3] {
-    let [w, x, y, z] = q;
-    [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ]
-}
-
-/// Derivatives dR/dq_c (c = w, x, y, z) of [`rotation`] at the unit quaternion q.
-fn rotation_derivatives(q: [f64; 4]) -> [[[f64; 3]; 3]; 4] {
-    let [w, x, y, z] = q.map(|c| 2.0 * c);
-    [
-        [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]],
-        [[0.0, y, z], [y, -2.0 * x, -w], [z, w, -2.0 * x]],
-        [[-2.0 * y, x, w], [x, 0.0, z], [-w, z, -2.0 * y]],
-        [[-2.0 * z, -w, x], [w, -2.0 * z, y], [x, y, 0.0]],
-    ]
-}
-
-fn normalized(quat: [f64; 4]) -> ([f64; 4], f64) {
-    let n = quat.iter().map(|c| c * c).sum::<f64>().sqrt();
-    (quat.map(|c| c / n), n)
-}
-
 /// The 9 pivots of a Gaussian: index 0 is the centre μ, index 1 + k the corner with
 /// [`corner_signs`]`(k)`. The quaternion (w, x, y, z) is normalized here; a zero quaternion
 /// gives non-finite pivots (callers keep quaternions away from zero, as 3DGS does).
 pub fn gaussian_pivots(mean: [f64; 3], log_scale: [f64; 3], quat: [f64; 4]) -> [[f64; 3]; 9] {
-    let (q, _) = normalized(quat);
-    let r = rotation(q);
+    let r = quat_to_rotation(&normalize_quat(quat));
     let s = log_scale.map(f64::exp);
     let mut out = [mean; 9];
     for k in 0..8 {
         let b = corner_signs(k);
         let d = [0, 1, 2].map(|a| b[a] * SIGMA_EXTENT * s[a]);
         for i in 0..3 {
-            out[1 + k][i] += r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2];
+            out[1 + k][i] += r[(i, 0)] * d[0] + r[(i, 1)] * d[1] + r[(i, 2)] * d[2];
         }
     }
     out
@@ -101,12 +68,12 @@ pub fn gaussian_pivots_vjp(
     d_pivots: &[[f64; 3]; 9],
 ) -> PivotGrads {
     let _ = mean; // pivots are affine in μ with unit Jacobian
-    let (q, qn) = normalized(quat);
-    let r = rotation(q);
+    let q_unit = normalize_quat(quat);
+    let r = quat_to_rotation(&q_unit);
     let s = log_scale.map(f64::exp);
     let mut g = PivotGrads::default();
     // dL/dR = Σ_k g_k d_kᵀ, with d_k = b_k ⊙ 3s.
-    let mut d_r = [[0.0; 3]; 3];
+    let mut d_r = Matrix3::zeros();
     for (k, gp) in d_pivots.iter().enumerate() {
         for (dm, gc) in g.d_mean.iter_mut().zip(gp) {
             *dm += gc;
@@ -118,28 +85,16 @@ pub fn gaussian_pivots_vjp(
         let d = [0, 1, 2].map(|a| b[a] * SIGMA_EXTENT * s[a]);
         for i in 0..3 {
             for j in 0..3 {
-                d_r[i][j] += gp[i] * d[j];
+                d_r[(i, j)] += gp[i] * d[j];
             }
         }
         // dp/ds_a = R[:, a] · 3 b_a, and ds_a/dlog s_a = s_a.
         for a in 0..3 {
-            let col_dot = (0..3).map(|i| gp[i] * r[i][a]).sum::<f64>();
+            let col_dot = (0..3).map(|i| gp[i] * r[(i, a)]).sum::<f64>();
             g.d_log_scale[a] += col_dot * SIGMA_EXTENT * b[a] * s[a];
         }
     }
-    let dr_dq = rotation_derivatives(q);
-    let mut d_qhat = [0.0; 4];
-    for c in 0..4 {
-        d_qhat[c] = (0..3)
-            .flat_map(|i| (0..3).map(move |j| (i, j)))
-            .map(|(i, j)| d_r[i][j] * dr_dq[c][i][j])
-            .sum();
-    }
-    // q̂ = q/|q|: dL/dq = (I − q̂ q̂ᵀ) dL/dq̂ / |q|.
-    let proj = (0..4).map(|c| q[c] * d_qhat[c]).sum::<f64>();
-    for c in 0..4 {
-        g.d_quat[c] = (d_qhat[c] - q[c] * proj) / qn;
-    }
+    g.d_quat = normalize_quat_vjp(quat, quat_to_rotation_vjp(&q_unit, &d_r));
     g
 }
 
@@ -170,17 +125,5 @@ mod tests {
         assert!((off.exp() - 2.0).abs() < 1e-12, "(1/8)^(-1/3) = 2");
         assert_eq!(subset_log_scale_offset(1000, 1000), 0.0);
         assert_eq!(subset_log_scale_offset(0, 1000), 0.0);
-    }
-
-    #[test]
-    fn rotation_is_orthonormal() {
-        let (q, _) = normalized([0.3, -0.5, 0.7, 0.2]);
-        let r = rotation(q);
-        for i in 0..3 {
-            for j in 0..3 {
-                let d: f64 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
-                assert!((d - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
-            }
-        }
     }
 }
