@@ -78,8 +78,9 @@ enum Command {
         database: PathBuf,
         #[arg(long, value_name = "DIR")]
         images: PathBuf,
-        /// A ground-truth sparse model to compare both against.
-        #[arg(long, value_name = "MODEL")]
+        /// Ground truth to compare both against: a COLMAP sparse model directory or a NeRF
+        /// `transforms*.json` (camera-to-world in OpenGL axes).
+        #[arg(long, value_name = "MODEL|JSON")]
         gt: Option<PathBuf>,
         /// One extra `colmap mapper` argument (repeat), e.g. `--colmap-arg=--Mapper.tri_min_angle=0.5`.
         #[arg(long = "colmap-arg", value_name = "ARG", allow_hyphen_values = true)]

@@ -40,16 +40,17 @@ fn lund_mini_against_colmap_mapper() {
     };
     eprintln!("{comparison}");
     assert!(comparison.ours.stats.registered_images >= 10);
-    assert!(comparison.colmap.stats.registered_images >= 3);
+    let colmap = comparison.colmap.as_ref().expect("COLMAP mapped the scene");
+    assert!(colmap.stats.registered_images >= 3);
+    assert!(comparison.colmap_failure.is_none());
     assert_eq!(
-        comparison.ours_vs_colmap.matched_images,
-        comparison
-            .colmap
+        comparison.ours_vs_colmap.as_ref().unwrap().matched_images,
+        colmap
             .stats
             .registered_images
             .min(comparison.ours.stats.registered_images)
     );
-    assert!(comparison.ours.wall_seconds > 0.0 && comparison.colmap.wall_seconds > 0.0);
+    assert!(comparison.ours.wall_seconds > 0.0 && colmap.wall_seconds > 0.0);
     let table = comparison.to_string();
     assert!(table.contains("glomesh sfm") && table.contains("colmap mapper"));
     assert!(comparison.ours_vs_ground_truth.is_some());
@@ -57,4 +58,49 @@ fn lund_mini_against_colmap_mapper() {
     assert!(comparison.ours_vs_gps.is_some() && comparison.colmap_vs_gps.is_some());
     // The database copy went to the work dir; the fixture stays untouched.
     assert!(work.path().join("database.db").is_file());
+}
+
+/// A COLMAP that gives up (as 3.8 does on hard scenes) is recorded, and ours is still measured.
+#[cfg(unix)]
+#[test]
+fn a_failing_colmap_still_reports_ours() {
+    use std::os::unix::fs::PermissionsExt;
+    let work = tempfile::tempdir().unwrap();
+    let fake = work.path().join("fake-colmap");
+    std::fs::write(
+        &fake,
+        "#!/bin/sh\necho 'Loading database'\necho 'No good initial image pair found.' >&2\nexit 1\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let options = CompareOptions {
+        colmap: fake,
+        work_dir: Some(work.path().join("scratch")),
+        ..Default::default()
+    };
+    let comparison = compare_with_colmap(
+        &fixture().join("database.db"),
+        &fixture().join("images"),
+        Some(&fixture().join("sparse/0")),
+        &options,
+    )
+    .unwrap();
+    assert!(comparison.colmap.is_none() && comparison.ours_vs_colmap.is_none());
+    let failure = comparison.colmap_failure.as_ref().unwrap();
+    assert!(
+        failure.reason.contains("No good initial image pair found"),
+        "{}",
+        failure.reason
+    );
+    assert!(comparison.ours.stats.registered_images >= 10);
+    assert!(comparison.ours.stats.points > 0);
+    let ours_vs_gt = comparison.ours_vs_ground_truth.as_ref().unwrap();
+    assert_eq!(
+        ours_vs_gt.matched_images,
+        comparison.ours.stats.registered_images
+    );
+    assert!(comparison.colmap_vs_ground_truth.is_none());
+    let table = comparison.to_string();
+    assert!(table.contains("failed — "), "{table}");
+    assert!(table.contains("ours vs ground truth") && !table.contains("ours vs colmap"));
 }

@@ -1,6 +1,8 @@
 //! Our global mapper against COLMAP 3.8's incremental `mapper` on the same database, timed in the
 //! same run: model statistics, wall times, and pose agreement (Sim(3)-aligned, SPEC §7) with
-//! each other and optionally with a ground-truth model.
+//! each other and optionally with a ground truth (a COLMAP model or a NeRF `transforms*.json`).
+//! COLMAP failing (non-zero exit, or no model: "No good initial image pair found" on hard scenes)
+//! is a result, not an error: ours is still reported, and COLMAP's column says why it failed.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -9,9 +11,9 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::eval::{compare_poses, PoseComparison, PoseMetricsOptions};
-use crate::geometry::Sim3Error;
 use crate::io::colmap_db::{ColmapDatabase, DbError};
 use crate::io::colmap_model::{read_model, ModelError, ModelStats, SparseModel};
+use crate::io::nerf_transforms::{read_nerf_transforms, NerfError};
 
 use super::mapper::{run_global_sfm, Progress, SfmError, SfmOptions};
 
@@ -51,6 +53,8 @@ pub enum CompareError {
     Sfm(#[from] SfmError),
     #[error(transparent)]
     Model(#[from] ModelError),
+    #[error(transparent)]
+    NerfTransforms(#[from] NerfError),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -61,15 +65,6 @@ pub enum CompareError {
         program: PathBuf,
         source: std::io::Error,
     },
-    #[error("colmap mapper failed ({status}): {log}")]
-    ColmapFailed { status: String, log: String },
-    #[error("{}: colmap mapper wrote no model (last log line: {log})", dir.display())]
-    NoColmapModel { dir: PathBuf, log: String },
-    #[error("pose alignment ({what}): {source}")]
-    Alignment {
-        what: &'static str,
-        source: Sim3Error,
-    },
 }
 
 /// One mapper's row of the table.
@@ -79,17 +74,27 @@ pub struct MapperRow {
     pub wall_seconds: f64,
 }
 
+/// Why `colmap mapper` gave no model, and how long it took to give up.
+#[derive(Clone, Debug, Serialize)]
+pub struct ColmapFailure {
+    /// The exit status when non-zero, then COLMAP's last log line.
+    pub reason: String,
+    pub wall_seconds: f64,
+}
+
 /// What [`compare_with_colmap`] measured.
 #[derive(Clone, Debug, Serialize)]
 pub struct ColmapComparison {
     pub database: String,
     pub input_images: usize,
     pub ours: MapperRow,
-    pub colmap: MapperRow,
-    /// COLMAP's wall time over ours.
+    /// COLMAP's largest model; `None` when it failed (then `colmap_failure` says why).
+    pub colmap: Option<MapperRow>,
+    pub colmap_failure: Option<ColmapFailure>,
+    /// COLMAP's wall time over ours (also when it failed: the time it took to give up).
     pub speedup: f64,
-    /// Our poses against COLMAP's (reference: COLMAP's model).
-    pub ours_vs_colmap: PoseComparison,
+    /// Our poses against COLMAP's (reference: COLMAP's model), when COLMAP made one.
+    pub ours_vs_colmap: Option<PoseComparison>,
     /// Against the ground truth, when one was given: (ours, COLMAP's).
     pub ours_vs_ground_truth: Option<PoseComparison>,
     pub colmap_vs_ground_truth: Option<PoseComparison>,
@@ -99,6 +104,8 @@ pub struct ColmapComparison {
     pub ours_vs_gps: Option<PoseComparison>,
     pub colmap_vs_gps: Option<PoseComparison>,
     pub colmap_models: usize,
+    /// Comparisons that could not be aligned (e.g. fewer than 3 common images), with why.
+    pub alignment_failures: Vec<String>,
 }
 
 /// Mean Earth radius in metres (WGS-84 mean radius), for the local equirectangular projection.
@@ -163,13 +170,24 @@ fn last_line(text: &str) -> String {
         .to_string()
 }
 
-/// Runs COLMAP on a copy of the database; returns its largest model and the number of models.
+/// What one `colmap mapper` run gave: its largest model and the number of models, or why none.
+enum ColmapRun {
+    Mapped {
+        model: SparseModel,
+        models: usize,
+        seconds: f64,
+    },
+    Failed(ColmapFailure),
+}
+
+/// Runs COLMAP on a copy of the database. Only a COLMAP that cannot be started (or a model we
+/// cannot read) is an error; a mapper that finds nothing is a [`ColmapRun::Failed`].
 fn run_colmap(
     database: &Path,
     images: &Path,
     work: &Path,
     options: &CompareOptions,
-) -> Result<(SparseModel, usize, f64), CompareError> {
+) -> Result<ColmapRun, CompareError> {
     let copy = work.join("database.db");
     std::fs::copy(database, &copy).map_err(io_error(&copy))?;
     let sparse = work.join("colmap");
@@ -197,10 +215,10 @@ fn run_colmap(
         String::from_utf8_lossy(&output.stderr)
     );
     if !output.status.success() {
-        return Err(CompareError::ColmapFailed {
-            status: output.status.to_string(),
-            log: last_line(&log),
-        });
+        return Ok(ColmapRun::Failed(ColmapFailure {
+            reason: format!("{}: {}", output.status, last_line(&log)),
+            wall_seconds: seconds,
+        }));
     }
     let mut models = Vec::new();
     for entry in std::fs::read_dir(&sparse).map_err(io_error(&sparse))? {
@@ -210,14 +228,36 @@ fn run_colmap(
         }
     }
     let count = models.len();
-    let best = models
-        .into_iter()
-        .max_by_key(|m| (m.images.len(), m.points.len()))
-        .ok_or(CompareError::NoColmapModel {
-            dir: sparse,
-            log: last_line(&log),
-        })?;
-    Ok((best, count, seconds))
+    Ok(
+        match models
+            .into_iter()
+            .max_by_key(|m| (m.images.len(), m.points.len()))
+        {
+            Some(model) => ColmapRun::Mapped {
+                model,
+                models: count,
+                seconds,
+            },
+            None => ColmapRun::Failed(ColmapFailure {
+                reason: format!("no model written ({})", last_line(&log)),
+                wall_seconds: seconds,
+            }),
+        },
+    )
+}
+
+/// Ground-truth poses from a COLMAP model directory or a NeRF `transforms*.json`.
+pub fn read_ground_truth(
+    path: &Path,
+) -> Result<Vec<(String, nalgebra::Isometry3<f64>)>, CompareError> {
+    let is_json = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    Ok(if is_json {
+        read_nerf_transforms(path)?
+    } else {
+        poses(&read_model(path)?)
+    })
 }
 
 /// Maps `database` with ours and with `colmap mapper`, and compares (see the module doc).
@@ -244,34 +284,53 @@ pub fn compare_with_colmap(
         let ours = run_global_sfm(&db, &options.sfm, Progress::Stderr)?;
         let ours_seconds = started.elapsed().as_secs_f64();
         drop(db);
-        let (colmap, colmap_models, colmap_seconds) = run_colmap(database, images, &work, options)?;
+        // Read before COLMAP runs, so a bad ground truth fails fast.
+        let reference = ground_truth.map(read_ground_truth).transpose()?;
+        let (colmap, colmap_failure, colmap_models, colmap_seconds) =
+            match run_colmap(database, images, &work, options)? {
+                ColmapRun::Mapped {
+                    model,
+                    models,
+                    seconds,
+                } => (Some(model), None, models, seconds),
+                ColmapRun::Failed(failure) => {
+                    let seconds = failure.wall_seconds;
+                    (None, Some(failure), 0, seconds)
+                }
+            };
 
-        let ours_vs_colmap =
-            compare_poses(&poses(&colmap), &poses(&ours.model), &options.pose_metrics).map_err(
-                |source| CompareError::Alignment {
-                    what: "ours vs COLMAP",
-                    source,
-                },
-            )?;
-        let (ours_vs_ground_truth, colmap_vs_ground_truth) = match ground_truth {
+        // A model too small to align (fewer than 3 common images) is a finding, not an error:
+        // the table says so and the other comparisons still run.
+        let mut alignment_failures = Vec::new();
+        let mut align =
+            |reference: &[(String, nalgebra::Isometry3<f64>)], model: &SparseModel, what: &str| {
+                match compare_poses(reference, &poses(model), &options.pose_metrics) {
+                    Ok(p) => Some(p),
+                    Err(e) => {
+                        alignment_failures.push(format!("{what}: {e}"));
+                        None
+                    }
+                }
+            };
+        let ours_vs_colmap = colmap
+            .as_ref()
+            .and_then(|c| align(&poses(c), &ours.model, "ours vs colmap"));
+        let (ours_vs_ground_truth, colmap_vs_ground_truth) = match &reference {
             None => (None, None),
-            Some(path) => {
-                let reference = poses(&read_model(path)?);
-                let against = |model: &SparseModel, what| {
-                    compare_poses(&reference, &poses(model), &options.pose_metrics)
-                        .map_err(|source| CompareError::Alignment { what, source })
-                };
-                (
-                    Some(against(&ours.model, "ours vs ground truth")?),
-                    Some(against(&colmap, "COLMAP vs ground truth")?),
-                )
-            }
+            Some(reference) => (
+                align(reference, &ours.model, "ours vs ground truth"),
+                colmap
+                    .as_ref()
+                    .and_then(|c| align(reference, c, "colmap vs ground truth")),
+            ),
         };
         let (ours_vs_gps, colmap_vs_gps) = match &gps {
             None => (None, None),
             Some(reference) => (
                 compare_poses(reference, &poses(&ours.model), &options.pose_metrics).ok(),
-                compare_poses(reference, &poses(&colmap), &options.pose_metrics).ok(),
+                colmap
+                    .as_ref()
+                    .and_then(|c| compare_poses(reference, &poses(c), &options.pose_metrics).ok()),
             ),
         };
         Ok(ColmapComparison {
@@ -281,10 +340,11 @@ pub fn compare_with_colmap(
                 stats: ours.model.stats(),
                 wall_seconds: ours_seconds,
             },
-            colmap: MapperRow {
-                stats: colmap.stats(),
+            colmap: colmap.as_ref().map(|c| MapperRow {
+                stats: c.stats(),
                 wall_seconds: colmap_seconds,
-            },
+            }),
+            colmap_failure,
             speedup: colmap_seconds / ours_seconds.max(f64::MIN_POSITIVE),
             ours_vs_colmap,
             ours_vs_ground_truth,
@@ -292,6 +352,7 @@ pub fn compare_with_colmap(
             ours_vs_gps,
             colmap_vs_gps,
             colmap_models,
+            alignment_failures,
         })
     })();
     if remove_work {
@@ -303,7 +364,17 @@ pub fn compare_with_colmap(
 impl std::fmt::Display for ColmapComparison {
     /// One table: a row per quantity, a column per mapper.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let (o, c) = (&self.ours.stats, &self.colmap.stats);
+        let o = &self.ours.stats;
+        // COLMAP's column: its values, or "failed — why" in the first row and "—" below.
+        let c = self.colmap.as_ref().map(|c| &c.stats);
+        let colmap_cell = |value: &dyn Fn(&ModelStats) -> String, first: bool| match c {
+            Some(c) => value(c),
+            None if first => match &self.colmap_failure {
+                Some(failure) => format!("failed — {}", failure.reason),
+                None => "failed".to_string(),
+            },
+            None => "—".to_string(),
+        };
         writeln!(
             f,
             "database: {} ({} images)",
@@ -318,28 +389,39 @@ impl std::fmt::Display for ColmapComparison {
             (
                 "registered images",
                 o.registered_images.to_string(),
-                c.registered_images.to_string(),
+                colmap_cell(&|c| c.registered_images.to_string(), true),
             ),
-            ("points", o.points.to_string(), c.points.to_string()),
+            (
+                "points",
+                o.points.to_string(),
+                colmap_cell(&|c| c.points.to_string(), false),
+            ),
             (
                 "observations",
                 o.observations.to_string(),
-                c.observations.to_string(),
+                colmap_cell(&|c| c.observations.to_string(), false),
             ),
             (
                 "mean track length",
                 format!("{:.3}", o.mean_track_length),
-                format!("{:.3}", c.mean_track_length),
+                colmap_cell(&|c| format!("{:.3}", c.mean_track_length), false),
             ),
             (
                 "mean reprojection error px",
                 format!("{:.3}", o.mean_reprojection_error_px),
-                format!("{:.3}", c.mean_reprojection_error_px),
+                colmap_cell(&|c| format!("{:.3}", c.mean_reprojection_error_px), false),
             ),
             (
                 "wall time s",
                 format!("{:.2}", self.ours.wall_seconds),
-                format!("{:.2}", self.colmap.wall_seconds),
+                format!(
+                    "{:.2}",
+                    self.colmap
+                        .as_ref()
+                        .map(|c| c.wall_seconds)
+                        .or(self.colmap_failure.as_ref().map(|f| f.wall_seconds))
+                        .unwrap_or(f64::NAN)
+                ),
             ),
         ];
         for (name, ours, colmap) in rows {
@@ -350,7 +432,8 @@ impl std::fmt::Display for ColmapComparison {
             writeln!(
                 f,
                 "{what}: {} common images, rotation error mean {:.3}° median {:.3}° max {:.3}°, \
-                 centre error mean {:.4} median {:.4} max {:.4} (reference units), ATE {:.4}",
+                 centre error mean {:.4} median {:.4} max {:.4} (reference units), ATE {:.4}, \
+                 AUC {}",
                 p.matched_images,
                 p.rotation_error_deg.mean,
                 p.rotation_error_deg.median,
@@ -358,15 +441,25 @@ impl std::fmt::Display for ColmapComparison {
                 p.centre_error.mean,
                 p.centre_error.median,
                 p.centre_error.max,
-                p.ate
+                p.ate,
+                p.auc
+                    .iter()
+                    .map(|(t, a)| format!("@{t}° {a:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
             )
         };
-        pose_line("ours vs colmap", &self.ours_vs_colmap)?;
+        if let Some(p) = &self.ours_vs_colmap {
+            pose_line("ours vs colmap", p)?;
+        }
         if let Some(p) = &self.ours_vs_ground_truth {
             pose_line("ours vs ground truth", p)?;
         }
         if let Some(p) = &self.colmap_vs_ground_truth {
             pose_line("colmap vs ground truth", p)?;
+        }
+        for failure in &self.alignment_failures {
+            writeln!(f, "not aligned: {failure}")?;
         }
         for (what, p) in [("ours", &self.ours_vs_gps), ("colmap", &self.colmap_vs_gps)] {
             if let Some(p) = p {
