@@ -170,6 +170,23 @@ fn last_line(text: &str) -> String {
         .to_string()
 }
 
+/// Why COLMAP stopped: its last log line, after its last "=> …" verdict line when there is one
+/// (3.8 ends a failed run with "ERROR: failed to create sparse model" after the line that says
+/// why, "=> No good initial image pair found.").
+fn failure_reason(log: &str) -> String {
+    let last = last_line(log);
+    let verdict = log
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find_map(|l| l.strip_prefix("=>"))
+        .map(str::trim);
+    match verdict {
+        Some(v) if !v.is_empty() && v != last => format!("{v} ({last})"),
+        _ => last,
+    }
+}
+
 /// What one `colmap mapper` run gave: its largest model and the number of models, or why none.
 enum ColmapRun {
     Mapped {
@@ -216,7 +233,7 @@ fn run_colmap(
     );
     if !output.status.success() {
         return Ok(ColmapRun::Failed(ColmapFailure {
-            reason: format!("{}: {}", output.status, last_line(&log)),
+            reason: format!("{}: {}", output.status, failure_reason(&log)),
             wall_seconds: seconds,
         }));
     }
@@ -239,7 +256,7 @@ fn run_colmap(
                 seconds,
             },
             None => ColmapRun::Failed(ColmapFailure {
-                reason: format!("no model written ({})", last_line(&log)),
+                reason: format!("no model written: {}", failure_reason(&log)),
                 wall_seconds: seconds,
             }),
         },
@@ -485,6 +502,18 @@ mod tests {
     use super::*;
     use crate::ids::{CameraId, ImageId};
     use crate::io::colmap_db::DbImage;
+
+    #[test]
+    fn the_failure_reason_keeps_colmaps_verdict() {
+        let log = "Finding good initial image pair\n  => No good initial image pair found.\n\
+                   Elapsed time: 0.011 [minutes]\nERROR: failed to create sparse model\n\n";
+        assert_eq!(
+            failure_reason(log),
+            "No good initial image pair found. (ERROR: failed to create sparse model)"
+        );
+        assert_eq!(failure_reason("a\nb\n"), "b");
+        assert_eq!(failure_reason(""), "");
+    }
 
     #[test]
     fn gps_priors_become_local_metres() {
