@@ -13,7 +13,7 @@ use std::path::Path;
 
 /// Writes `bytes` to `path` atomically: a temp file in the same directory, then a rename, so a
 /// reader never sees a half-written file.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = temp_sibling(path);
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;
@@ -28,7 +28,7 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// A temp name next to `path` (same directory, so the rename stays on one file system).
-pub(crate) fn temp_sibling(path: &Path) -> std::path::PathBuf {
+pub fn temp_sibling(path: &Path) -> std::path::PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

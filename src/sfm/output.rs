@@ -97,11 +97,7 @@ fn write_model_dir(
     model: &SparseModel,
     format: ModelFormat,
 ) -> Result<(), OutputError> {
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let tmp = crate::io::temp_sibling(dir);
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(io_error(&tmp))?;
     }

@@ -11,7 +11,6 @@
 //! zero normals, the form every viewer accepts.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
@@ -92,23 +91,9 @@ pub fn write_ply(path: &Path, gaussians: &Gaussians) -> Result<(), PlyError> {
         path: path.into(),
         source,
     })?;
-    let io = |source| PlyError::Io {
+    crate::io::write_atomic(path, &bytes).map_err(|source| PlyError::Io {
         path: path.into(),
         source,
-    };
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
-    let mut file = std::fs::File::create(&tmp).map_err(io)?;
-    file.write_all(&bytes)
-        .and_then(|_| file.sync_all())
-        .map_err(io)?;
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
     })
 }
 
