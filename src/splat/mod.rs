@@ -8,6 +8,7 @@
 //!   GPU kernels are tested against.
 
 pub mod gaussians;
+pub mod gpu;
 pub mod init;
 pub mod ply;
 pub mod reference;
