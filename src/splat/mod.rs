@@ -9,6 +9,7 @@
 
 pub mod gaussians;
 pub mod gpu;
+pub mod images;
 pub mod init;
 pub mod ply;
 pub mod reference;
