@@ -53,7 +53,11 @@ const DEPTH_ANCHORS: [[f64; 3]; 7] = [
 
 /// The depth colour map at `t ∈ [0, 1]` (clamped).
 pub fn depth_color(t: f64) -> [f64; 3] {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let x = t * (DEPTH_ANCHORS.len() - 1) as f64;
     let k = (x.floor() as usize).min(DEPTH_ANCHORS.len() - 2);
     let f = x - k as f64;

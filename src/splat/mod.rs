@@ -13,6 +13,7 @@ pub mod images;
 pub mod init;
 pub mod ply;
 pub mod reference;
+pub mod render_views;
 pub mod sh;
 
 pub use gaussians::Gaussians;

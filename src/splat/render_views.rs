@@ -1,0 +1,199 @@
+//! Rendering a splat scene from every registered camera of a COLMAP model to PNG files: the body
+//! of `glomesh render`, with the renderer (GPU or the CPU reference) behind [`FrameRenderer`].
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+use serde::Serialize;
+
+use super::gaussians::Gaussians;
+use super::images::{self, ColorMapOptions, ImageWriteError};
+use super::reference::{self, Pinhole, RenderOptions, RenderOutput};
+use crate::camera::{Camera, CameraModel};
+use crate::io::colmap_model::SparseModel;
+
+/// Something that renders one frame of a scene (all outputs).
+pub trait FrameRenderer {
+    /// Short name for reports ("gpu: <adapter>", "cpu reference").
+    fn name(&self) -> String;
+    fn render_frame(
+        &mut self,
+        gaussians: &Gaussians,
+        cam_from_world: &Isometry3<f64>,
+        camera: &Pinhole,
+        options: &RenderOptions,
+    ) -> Result<RenderOutput, Box<dyn std::error::Error + Send + Sync>>;
+}
+
+/// The f64 CPU reference as a [`FrameRenderer`] (slow: every Gaussian at every pixel).
+pub struct CpuReference;
+
+impl FrameRenderer for CpuReference {
+    fn name(&self) -> String {
+        "cpu reference (f64)".to_string()
+    }
+
+    fn render_frame(
+        &mut self,
+        gaussians: &Gaussians,
+        cam_from_world: &Isometry3<f64>,
+        camera: &Pinhole,
+        options: &RenderOptions,
+    ) -> Result<RenderOutput, Box<dyn std::error::Error + Send + Sync>> {
+        Ok(reference::render(
+            gaussians,
+            cam_from_world,
+            camera,
+            options,
+        )?)
+    }
+}
+
+/// Bad input or a failed frame.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderViewsError {
+    #[error(
+        "camera {camera} is {model}: only PINHOLE and SIMPLE_PINHOLE cameras can be rendered; \
+         undistort the images and model first (e.g. `colmap image_undistorter`)"
+    )]
+    NotPinhole { camera: u32, model: &'static str },
+    #[error("image {image} ({name}) uses camera {camera}, which the model does not have")]
+    MissingCamera {
+        image: u32,
+        name: String,
+        camera: u32,
+    },
+    #[error("rendering image {name}: {source}")]
+    Render {
+        name: String,
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    #[error("{}: {source}", path.display())]
+    OutputDir {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Write(#[from] ImageWriteError),
+}
+
+/// The pinhole intrinsics of a COLMAP camera, or an error for models with distortion.
+pub fn pinhole_from_camera(camera: &Camera) -> Result<Pinhole, RenderViewsError> {
+    if !matches!(
+        camera.model,
+        CameraModel::Pinhole | CameraModel::SimplePinhole
+    ) {
+        return Err(RenderViewsError::NotPinhole {
+            camera: camera.id.0,
+            model: camera.model.name(),
+        });
+    }
+    let (fx, fy) = camera.focal();
+    let (cx, cy) = camera.principal_point();
+    Ok(Pinhole {
+        fx,
+        fy,
+        cx,
+        cy,
+        width: camera.width as usize,
+        height: camera.height as usize,
+    })
+}
+
+/// Which images `render_views` writes besides RGB.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RenderViewsOptions {
+    pub render: RenderOptions,
+    /// Also write `<stem>.depth.png` (median depth, colour-mapped).
+    pub depth: bool,
+    /// Also write `<stem>.normal.png` (camera-frame normals).
+    pub normals: bool,
+    pub color_map: ColorMapOptions,
+}
+
+/// One rendered view.
+#[derive(Clone, Debug, Serialize)]
+pub struct RenderedView {
+    pub image: String,
+    pub files: Vec<PathBuf>,
+    pub seconds: f64,
+    /// Fraction of pixels with alpha ≥ 0.5.
+    pub coverage: f64,
+}
+
+/// Renders every registered image of `model` (in image-id order) into `out_dir`, one PNG per
+/// output, named after the image with its extension replaced.
+pub fn render_views(
+    gaussians: &Gaussians,
+    model: &SparseModel,
+    out_dir: &Path,
+    options: &RenderViewsOptions,
+    renderer: &mut dyn FrameRenderer,
+) -> Result<Vec<RenderedView>, RenderViewsError> {
+    // Check every camera before rendering anything.
+    let mut jobs = Vec::new();
+    for image in model.images.values() {
+        let camera =
+            model
+                .cameras
+                .get(&image.camera_id)
+                .ok_or_else(|| RenderViewsError::MissingCamera {
+                    image: image.id.0,
+                    name: image.name.clone(),
+                    camera: image.camera_id.0,
+                })?;
+        jobs.push((image, pinhole_from_camera(camera)?));
+    }
+    std::fs::create_dir_all(out_dir).map_err(|source| RenderViewsError::OutputDir {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
+    let mut views = Vec::new();
+    for (image, pinhole) in jobs {
+        let start = Instant::now();
+        let out = renderer
+            .render_frame(gaussians, &image.cam_from_world, &pinhole, &options.render)
+            .map_err(|source| RenderViewsError::Render {
+                name: image.name.clone(),
+                source,
+            })?;
+        let seconds = start.elapsed().as_secs_f64();
+        // Image names may hold directories ("cam0/001.jpg"): flatten them.
+        let stem = Path::new(&image.name)
+            .with_extension("")
+            .to_string_lossy()
+            .replace(['/', '\\'], "_");
+        let (w, h) = (pinhole.width, pinhole.height);
+        let mut files = vec![out_dir.join(format!("{stem}.png"))];
+        images::write_png(&files[0], w, h, &images::rgb_pixels(&out))?;
+        if options.depth {
+            let path = out_dir.join(format!("{stem}.depth.png"));
+            images::write_png(
+                &path,
+                w,
+                h,
+                &images::depth_pixels(&out, true, &options.color_map),
+            )?;
+            files.push(path);
+        }
+        if options.normals {
+            let path = out_dir.join(format!("{stem}.normal.png"));
+            images::write_png(
+                &path,
+                w,
+                h,
+                &images::normal_pixels(&out, &options.color_map),
+            )?;
+            files.push(path);
+        }
+        let covered = out.alpha.iter().filter(|&&a| a >= 0.5).count();
+        views.push(RenderedView {
+            image: image.name.clone(),
+            files,
+            seconds,
+            coverage: covered as f64 / out.alpha.len().max(1) as f64,
+        });
+    }
+    Ok(views)
+}
