@@ -11,6 +11,7 @@
 //! - [`sfm`]: global structure from motion.
 //! - [`mesh`]: marching tetrahedra, smoothers, quality reports, export.
 //! - [`eval`]: pose metrics against a reference.
+//! - [`train`]: joint pose–appearance training of the splats.
 
 pub mod bridge;
 pub mod camera;
@@ -22,3 +23,4 @@ pub mod io;
 pub mod mesh;
 pub mod sfm;
 pub mod splat;
+pub mod train;

@@ -536,6 +536,25 @@ impl GpuContext {
     }
 }
 
+/// A bind-group entry binding all of `buffer`.
+pub fn buffer_entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buffer.as_entire_binding(),
+    }
+}
+
+/// Workgroup grid `(x, y)` covering `workgroups`, folding into y beyond the per-dimension limit
+/// (kernels index `gid.x + gid.y · x · workgroup_size`).
+pub fn workgroup_grid(workgroups: u32, max_per_dimension: u32) -> (u32, u32) {
+    if workgroups <= max_per_dimension {
+        (workgroups, 1)
+    } else {
+        let y = workgroups.div_ceil(max_per_dimension);
+        (workgroups.div_ceil(y), y)
+    }
+}
+
 /// Buffer labels for error messages.
 trait LabelString {
     fn label_string(&self) -> String;

@@ -7,5 +7,8 @@
 pub mod context;
 pub mod prefix_sum;
 
-pub use context::{AdapterReport, GpuContext, GpuError, GpuFeatures, GpuLimits, GpuOptions};
+pub use context::{
+    buffer_entry, workgroup_grid, AdapterReport, GpuContext, GpuError, GpuFeatures, GpuLimits,
+    GpuOptions,
+};
 pub use prefix_sum::{PrefixSum, PrefixSumError, PrefixSumScratch, ScanVariant};

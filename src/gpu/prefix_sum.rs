@@ -15,7 +15,7 @@
 
 use wgpu::util::DeviceExt;
 
-use super::context::{GpuContext, GpuError};
+use super::context::{buffer_entry as entry, workgroup_grid as grid, GpuContext, GpuError};
 
 /// Elements per workgroup block; must match `BLOCK` in shaders/prefix_sum.wgsl.
 pub const BLOCK_LEN: u32 = 2048;
@@ -111,23 +111,6 @@ fn level_lens(len: u32) -> Vec<u32> {
         lens.push(current);
     }
     lens
-}
-
-fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buffer.as_entire_binding(),
-    }
-}
-
-/// Workgroup grid covering `blocks`, folding into y beyond the per-dimension limit.
-fn grid(blocks: u32, max_per_dimension: u32) -> (u32, u32) {
-    if blocks <= max_per_dimension {
-        (blocks, 1)
-    } else {
-        let y = blocks.div_ceil(max_per_dimension);
-        (blocks.div_ceil(y), y)
-    }
 }
 
 impl PrefixSum {
