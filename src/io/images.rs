@@ -70,6 +70,14 @@ pub fn read_rgb_f32(path: impl AsRef<Path>) -> Result<image::Rgb32FImage, ImageE
     Ok(decoded.into_rgb32f())
 }
 
+/// Decodes `path` to RGBA f32 in [0, 1] (alpha 1 where the file has none).
+pub fn read_rgba_f32(path: impl AsRef<Path>) -> Result<image::Rgba32FImage, ImageError> {
+    let path = path.as_ref();
+    exists(path)?;
+    let decoded = image::open(path).map_err(|e| error(path, e.into()))?;
+    Ok(decoded.into_rgba32f())
+}
+
 /// Width and height from the file header, without decoding the pixels.
 pub fn image_size(path: impl AsRef<Path>) -> Result<(u32, u32), ImageError> {
     let path = path.as_ref();
