@@ -5,6 +5,10 @@
 //!   their gradients, per-pixel images, the uniform block), and conversions to and from the CPU
 //!   types. Kernels are written against this module; change it and both sides together.
 //!
+//! - [`project`]: the per-Gaussian projection kernels, forward and backward (with the pose
+//!   gradient reduced on the GPU).
+//! - [`error`]: [`SplatGpuError`].
+//!
 //! The pipeline per frame: *project* (one thread per Gaussian: cull, EWA, SH colour, normal,
 //! bounding extents) → *tiles* (count 16×16 tiles per Gaussian, prefix sum, write
 //! (depth, Gaussian) keys, two stable 32-bit radix sorts: by depth, then by tile, tile ranges) →
@@ -12,4 +16,8 @@
 //! front per pixel, accumulating [`layout::ProjectedGradsGpu`] per Gaussian, then projection
 //! backward per Gaussian to the scene parameters and the pose.
 
+pub mod error;
 pub mod layout;
+pub mod project;
+
+pub use error::SplatGpuError;

@@ -1,0 +1,46 @@
+//! The error type of the GPU splatting kernels.
+
+use crate::gpu::GpuError;
+use crate::splat::reference::RenderError;
+
+/// Why a GPU splatting call failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SplatGpuError {
+    /// Device, shader or readback failure.
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    /// Bad scene, pose or intrinsics (the reference renderer's checks and messages).
+    #[error(transparent)]
+    Input(#[from] RenderError),
+    #[error("projected gradients hold {got} f32, {expected} expected ({per} per Gaussian)")]
+    ProjectedGradsLength {
+        got: usize,
+        expected: usize,
+        per: usize,
+    },
+    #[error(
+        "{which} buffer holds {size} bytes, fewer than the {needed} bytes {count} Gaussians need"
+    )]
+    BufferTooSmall {
+        which: &'static str,
+        size: u64,
+        needed: u64,
+        count: usize,
+    },
+    #[error("{which} has {got} Gaussians, the scene has {expected}")]
+    CountMismatch {
+        which: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    #[error("{count} Gaussians exceed what one dispatch can index ({limit})")]
+    TooManyGaussians { count: usize, limit: u64 },
+    #[error(
+        "the device allows {available} storage buffers per shader stage; {kernel} needs {needed}"
+    )]
+    StorageBufferLimit {
+        kernel: &'static str,
+        needed: u32,
+        available: u32,
+    },
+}
