@@ -13,3 +13,5 @@
 //! backward per Gaussian to the scene parameters and the pose.
 
 pub mod layout;
+pub mod error;
+pub mod sort;
