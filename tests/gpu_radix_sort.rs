@@ -13,7 +13,11 @@ fn context() -> GpuContext {
 }
 
 fn cpu_sort(keys: &[u32], values: &[u32], key_bits: u32) -> (Vec<u32>, Vec<u32>) {
-    let mask = if key_bits >= 32 { u32::MAX } else { (1u32 << key_bits) - 1 };
+    let mask = if key_bits >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << key_bits) - 1
+    };
     let mut pairs: Vec<(u32, u32)> = keys.iter().copied().zip(values.iter().copied()).collect();
     pairs.sort_by_key(|&(k, _)| k & mask); // stable
     pairs.into_iter().unzip()
@@ -27,7 +31,9 @@ fn check(sort: &RadixSort, ctx: &GpuContext, keys: &[u32], key_bits: u32, what: 
     assert_eq!(ctx.syncs() - syncs, 1, "one sync per sort_vec");
     let (cpu_keys, cpu_values) = cpu_sort(keys, &values, key_bits);
     assert_eq!(gpu_keys.len(), keys.len());
-    if let Some(bad) = (0..keys.len()).find(|&i| (gpu_keys[i], gpu_values[i]) != (cpu_keys[i], cpu_values[i])) {
+    if let Some(bad) =
+        (0..keys.len()).find(|&i| (gpu_keys[i], gpu_values[i]) != (cpu_keys[i], cpu_values[i]))
+    {
         panic!(
             "{what}, len {}, bits {key_bits}: first mismatch at {bad}: gpu ({}, {}) cpu ({}, {})",
             keys.len(),
@@ -59,7 +65,9 @@ fn many_equal_keys_stay_in_input_order() {
     for (s, &len) in SIZES.iter().enumerate() {
         let mut rng = ChaCha8Rng::seed_from_u64(200 + s as u64);
         // Few distinct values: long runs of equal keys across blocks.
-        let keys: Vec<u32> = (0..len).map(|_| rng.gen_range(0..7u32) * 0x0101_0101).collect();
+        let keys: Vec<u32> = (0..len)
+            .map(|_| rng.gen_range(0..7u32) * 0x0101_0101)
+            .collect();
         check(&sort, &ctx, &keys, 32, "seven distinct keys");
         let constant = vec![42u32; len];
         check(&sort, &ctx, &constant, 32, "constant");

@@ -9,7 +9,9 @@ pub enum SplatGpuError {
     Gpu(#[from] GpuError),
     #[error(transparent)]
     PrefixSum(#[from] PrefixSumError),
-    #[error("native f32 atomics requested, but the adapter {adapter:?} lacks SHADER_FLOAT32_ATOMIC")]
+    #[error(
+        "native f32 atomics requested, but the adapter {adapter:?} lacks SHADER_FLOAT32_ATOMIC"
+    )]
     F32AtomicsUnavailable { adapter: String },
     #[error("{what}: {got} exceeds the limit of {limit}")]
     TooLarge {

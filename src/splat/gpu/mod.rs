@@ -12,6 +12,8 @@
 //! front per pixel, accumulating [`layout::ProjectedGradsGpu`] per Gaussian, then projection
 //! backward per Gaussian to the scene parameters and the pose.
 
-pub mod layout;
 pub mod error;
+pub mod layout;
+pub mod raster;
 pub mod sort;
+pub mod tiles;

@@ -1,0 +1,159 @@
+// Rasterize backward (compiled after splat_common.wgsl and one of the two `grad_add` variants in
+// src/splat/gpu/raster.rs, which also declare binding 8, the ProjectedGradsGpu accumulator):
+// one 16×16 workgroup per tile, one thread per pixel, back to front from the pixel's last
+// contributor (stored by the forward), gradients as src/splat/reference/backward.rs.
+//
+// Transmittance is reconstructed by division, T_i = T_{i+1} / (1 − α_i), with (1 − α_i) computed
+// by the same code and from the same f32 inputs as the forward's multiplier, so each step
+// undoes the forward's rounded product to within one rounding: the relative error after n
+// steps is ≲ 2n ulp (≈ 3e-5 for n = 256), independent of how small T gets (α ≤ alpha_max < 1
+// keeps the divisor ≥ 0.01). Replaying the forward would need every T_i stored or O(n²) work.
+
+@group(0) @binding(0) var<storage, read> projected: array<Projected>;
+@group(0) @binding(1) var<uniform> u: RenderUniforms;
+@group(0) @binding(2) var<storage, read> ranges: array<vec2u>;
+@group(0) @binding(3) var<storage, read> tile_gaussians: array<u32>;
+@group(0) @binding(4) var<storage, read> pixel_state: array<vec4u>;
+@group(0) @binding(5) var<storage, read> cot_rgba: array<vec4f>;
+@group(0) @binding(6) var<storage, read> cot_depth: array<vec2f>;
+@group(0) @binding(7) var<storage, read> cot_normal: array<vec4f>;
+
+const BATCH: u32 = 256u;
+// Offsets of layout::proj_grad.
+const G_MEAN2D: u32 = 0u;
+const G_CONIC: u32 = 2u;
+const G_OPACITY: u32 = 5u;
+const G_COLOR: u32 = 6u;
+const G_NORMAL: u32 = 9u;
+const G_DEPTH: u32 = 12u;
+const G_STRIDE: u32 = 16u;
+
+var<workgroup> batch_a: array<vec4f, BATCH>;
+var<workgroup> batch_b: array<vec4f, BATCH>;
+var<workgroup> batch_c: array<vec4f, BATCH>;
+var<workgroup> batch_nz: array<f32, BATCH>;
+var<workgroup> batch_id: array<u32, BATCH>;
+var<workgroup> tile_range: vec2u;
+var<workgroup> max_last: atomic<u32>;
+var<workgroup> tile_end: u32;
+
+fn add_nonzero(base: u32, offset: u32, v: f32) {
+    if v != 0.0 {
+        grad_add(base + offset, v);
+    }
+}
+
+@compute @workgroup_size(16, 16)
+fn rasterize_backward(
+    @builtin(workgroup_id) wid: vec3u,
+    @builtin(local_invocation_id) lid: vec3u,
+    @builtin(local_invocation_index) li: u32,
+) {
+    let tile_id = wid.y * u.tile_count.x + wid.x;
+    let px = wid.xy * TILE + lid.xy;
+    let inside = px.x < u.image_size.x && px.y < u.image_size.y;
+    if li == 0u {
+        tile_range = ranges[tile_id];
+        atomicStore(&max_last, 0u);
+    }
+    let range = workgroupUniformLoad(&tile_range);
+    let pixel = pixel_centre(px);
+    let idx = px.y * u.image_size.x + px.x;
+
+    var t = 1.0;
+    var last = range.x;
+    var median = 0xffffffffu;
+    var g_rgb = vec3f(0.0);
+    var g_normal = vec3f(0.0);
+    var g_median = 0.0;
+    var g_depth_sum = 0.0;
+    var g_alpha = 0.0;
+    var suffix = 0.0;
+    if inside {
+        let s = pixel_state[idx];
+        t = bitcast<f32>(s.x);
+        last = s.y;
+        median = s.z;
+        let expected = bitcast<f32>(s.w);
+        g_rgb = cot_rgba[idx].xyz;
+        g_normal = cot_normal[idx].xyz;
+        let cd = cot_depth[idx];
+        g_median = cd.y;
+        // Expected depth D/A split into D = Σ wz (cotangent g_ED/A) and A (g_A − g_ED·D/A²).
+        let alpha = 1.0 - t;
+        if last > range.x {
+            g_depth_sum = cd.x / alpha;
+            g_alpha = cot_rgba[idx].w - cd.x * expected / alpha;
+        }
+        suffix = t * dot(g_rgb, u.background);
+    }
+    atomicMax(&max_last, last);
+    workgroupBarrier();
+    if li == 0u {
+        tile_end = atomicLoad(&max_last);
+    }
+    let end = max(workgroupUniformLoad(&tile_end), range.x);
+
+    let batches = (end - range.x + BATCH - 1u) / BATCH;
+    for (var b = 0u; b < batches; b++) {
+        let start = range.x + (batches - 1u - b) * BATCH;
+        workgroupBarrier();
+        let k = start + li;
+        if k < end {
+            let g = tile_gaussians[k];
+            let p = projected[g];
+            batch_a[li] = vec4f(p.mean2d, p.opacity, p.depth);
+            batch_b[li] = vec4f(p.conic, p.normal.x);
+            batch_c[li] = vec4f(p.color, p.normal.y);
+            batch_nz[li] = p.normal.z;
+            batch_id[li] = g;
+        }
+        workgroupBarrier();
+        let count = min(BATCH, end - start);
+        for (var jj = 0u; jj < count; jj++) {
+            let j = count - 1u - jj;
+            let k = start + j;
+            if k >= last {
+                continue;
+            }
+            let a = batch_a[j];
+            let bb = batch_b[j];
+            let e = evaluate(pixel, a.xy, bb.xyz, a.z, u);
+            if !e.hit {
+                continue;
+            }
+            let one_minus = 1.0 - e.alpha;
+            t = t / one_minus; // transmittance before this Gaussian
+            let c = batch_c[j];
+            let n = vec3f(bb.w, c.w, batch_nz[j]);
+            let w = e.alpha * t;
+            let f = dot(g_rgb, c.xyz) + g_alpha + g_depth_sum * a.w + dot(g_normal, n);
+            let g_a = t * f - suffix / one_minus;
+            suffix += w * f;
+
+            let base = batch_id[j] * G_STRIDE;
+            let g_color = w * g_rgb;
+            add_nonzero(base, G_COLOR, g_color.x);
+            add_nonzero(base, G_COLOR + 1u, g_color.y);
+            add_nonzero(base, G_COLOR + 2u, g_color.z);
+            let g_n = w * g_normal;
+            add_nonzero(base, G_NORMAL, g_n.x);
+            add_nonzero(base, G_NORMAL + 1u, g_n.y);
+            add_nonzero(base, G_NORMAL + 2u, g_n.z);
+            add_nonzero(base, G_DEPTH, w * g_depth_sum + select(0.0, g_median, k == median));
+            if e.clamped {
+                continue;
+            }
+            // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d.
+            add_nonzero(base, G_OPACITY, g_a * e.gauss);
+            let g_power = g_a * e.alpha;
+            let d = e.d;
+            let q = bb.xyz;
+            add_nonzero(base, G_MEAN2D, (q.x * d.x + q.y * d.y) * g_power);
+            add_nonzero(base, G_MEAN2D + 1u, (q.y * d.x + q.z * d.y) * g_power);
+            add_nonzero(base, G_CONIC, -0.5 * g_power * d.x * d.x);
+            add_nonzero(base, G_CONIC + 1u, -g_power * d.x * d.y); // G01 + G10
+            add_nonzero(base, G_CONIC + 2u, -0.5 * g_power * d.y * d.y);
+        }
+    }
+}

@@ -1,0 +1,378 @@
+//! Tile binning: which depth-sorted Gaussians touch each 16×16 tile (shaders/splat_tiles.wgsl).
+//!
+//! 1. `depth_keys` + a stable 32-bit [`RadixSort`] of the `N` Gaussians by depth bits (ties keep
+//!    index order: the reference's front-to-back order). Sorting the Gaussians first, rather
+//!    than all `M` (tile, Gaussian) intersections by depth, gives the same final lists with
+//!    `N` keys instead of `M` in the 8-pass sort.
+//! 2. `count_tiles` per sorted Gaussian (the rectangle of [`tile_rect`], culled → 0), exclusive
+//!    [`PrefixSum`]; the total `M` is **read back: one sync per frame**. The alternative, a
+//!    capacity buffer re-run when exceeded, saves that sync only with indirect dispatches and
+//!    GPU-computed sort parameters; every later stage here is sized on the CPU from `M`.
+//! 3. `write_tiles`: (tile id, Gaussian) pairs in depth order; a stable radix sort by tile id
+//!    over `bits_for(num_tiles − 1)` bits (one pass for ≤ 16 tiles, three for ≤ 4096) keeps
+//!    depth order within a tile.
+//! 4. `tile_ranges`: `[start, end)` per tile into the sorted list.
+//!
+//! Buffers ([`TileBuffers`]) are reused across frames and grow (×1.5 slack) when too small.
+
+use wgpu::util::DeviceExt;
+
+use super::error::SplatGpuError;
+use super::layout::{ProjectedGpu, RenderUniforms, TILE_SIZE};
+use super::sort::{bits_for, RadixSort, RadixSortBuffers};
+use crate::gpu::{GpuContext, PrefixSum, PrefixSumScratch, ScanVariant};
+
+pub(crate) const COMMON_WGSL: &str = include_str!("../../../shaders/splat_common.wgsl");
+const TILES_WGSL: &str = include_str!("../../../shaders/splat_tiles.wgsl");
+const WG: u32 = 256;
+
+/// The tile rectangle `[x0, y0, x1, y1)` (tile coordinates, clipped to the grid) that a
+/// Gaussian's box `mean2d ± extent` touches; empty for a culled record. CPU twin of WGSL
+/// `tile_rect` in shaders/splat_common.wgsl, same f32 operations.
+pub fn tile_rect(p: &ProjectedGpu, tile_count: [u32; 2]) -> [u32; 4] {
+    if p.is_culled() {
+        return [0; 4];
+    }
+    let mut out = [0; 4];
+    for axis in 0..2 {
+        let limit = tile_count[axis] as f32;
+        let lo = ((p.mean2d[axis] - p.extent[axis]) * 0.0625).floor();
+        let hi = ((p.mean2d[axis] + p.extent[axis]) * 0.0625).floor() + 1.0;
+        out[axis] = lo.clamp(0.0, limit) as u32;
+        out[axis + 2] = hi.clamp(0.0, limit) as u32;
+    }
+    out
+}
+
+/// Tile lists: per tile `[start, end)` into `gaussians` (Gaussian indices, front to back).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct TileLists {
+    pub ranges: Vec<[u32; 2]>,
+    pub gaussians: Vec<u32>,
+}
+
+/// The CPU construction of the tile lists from the same f32 records (tests).
+pub fn tile_lists_cpu(projected: &[ProjectedGpu], uniforms: &RenderUniforms) -> TileLists {
+    let [tx, ty] = uniforms.tile_count;
+    let mut order: Vec<u32> = (0..projected.len() as u32).collect();
+    order.sort_by_key(|&i| projected[i as usize].depth.to_bits()); // stable: ties by index
+    let mut per_tile = vec![Vec::new(); (tx * ty) as usize];
+    for &g in &order {
+        let [x0, y0, x1, y1] = tile_rect(&projected[g as usize], uniforms.tile_count);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                per_tile[(y * tx + x) as usize].push(g);
+            }
+        }
+    }
+    let mut lists = TileLists::default();
+    for list in per_tile {
+        let start = lists.gaussians.len() as u32;
+        lists.gaussians.extend(list);
+        let end = lists.gaussians.len() as u32;
+        lists
+            .ranges
+            .push(if end > start { [start, end] } else { [0, 0] });
+    }
+    lists
+}
+
+/// Pipelines of the binning stage.
+pub struct TileKernels {
+    depth_keys: wgpu::ComputePipeline,
+    count_tiles: wgpu::ComputePipeline,
+    write_tiles: wgpu::ComputePipeline,
+    tile_ranges: wgpu::ComputePipeline,
+    scan: PrefixSum,
+    sort: RadixSort,
+}
+
+/// Per-frame binning buffers, reused while sizes fit.
+pub struct TileBuffers {
+    gaussian_capacity: u32,
+    /// After binning: `values[0]` = Gaussian indices front to back.
+    depth_sort: RadixSortBuffers,
+    counts: wgpu::Buffer,
+    offsets: wgpu::Buffer,
+    scan_scratch: PrefixSumScratch,
+    /// After binning: `keys[0]` = tile ids, `values[0]` = Gaussian indices, sorted by tile, then
+    /// depth.
+    tile_sort: RadixSortBuffers,
+    tile_capacity: u32,
+    /// `[start, end)` per tile (`vec2u`).
+    ranges: wgpu::Buffer,
+    num_tiles: u32,
+    num_intersections: u32,
+}
+
+impl TileBuffers {
+    /// The sorted Gaussian indices, tile by tile (`num_intersections` valid entries).
+    pub fn tile_gaussians(&self) -> &wgpu::Buffer {
+        &self.tile_sort.values[0]
+    }
+
+    /// `[start, end)` per tile (`array<vec2u>`, `num_tiles` entries).
+    pub fn ranges(&self) -> &wgpu::Buffer {
+        &self.ranges
+    }
+
+    /// Tile–Gaussian pairs of the last binned frame.
+    pub fn num_intersections(&self) -> u32 {
+        self.num_intersections
+    }
+
+    pub fn num_tiles(&self) -> u32 {
+        self.num_tiles
+    }
+
+    /// Reads the lists back (one sync; tests).
+    pub fn read(&self, ctx: &GpuContext) -> Result<TileLists, SplatGpuError> {
+        let encoder = ctx.encoder("tile lists read");
+        let mut reads = ctx.submit_and_read::<u32>(
+            encoder,
+            &[
+                (&self.ranges, u64::from(self.num_tiles) * 2),
+                (self.tile_gaussians(), u64::from(self.num_intersections)),
+            ],
+        )?;
+        let gaussians = reads.pop().unwrap_or_default();
+        let flat = reads.pop().unwrap_or_default();
+        Ok(TileLists {
+            ranges: flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
+            gaussians,
+        })
+    }
+}
+
+/// Workgroups covering `threads` threads of a 256-wide 1-D kernel, folded into y beyond the
+/// per-dimension limit (the kernels rebuild the flat index).
+pub(crate) fn grid_1d(threads: u32, max_per_dimension: u32) -> (u32, u32) {
+    let groups = threads.div_ceil(WG);
+    if groups <= max_per_dimension {
+        (groups, 1)
+    } else {
+        let y = groups.div_ceil(max_per_dimension);
+        (groups.div_ceil(y), y)
+    }
+}
+
+fn grown(needed: u32) -> u32 {
+    needed.saturating_add(needed / 2).max(1024)
+}
+
+impl TileKernels {
+    pub fn new(ctx: &GpuContext) -> Result<Self, SplatGpuError> {
+        let module = ctx.shader_module("splat_tiles", &format!("{COMMON_WGSL}\n{TILES_WGSL}"))?;
+        let pipeline = |entry| ctx.compute_pipeline_from_module("splat_tiles", &module, entry);
+        Ok(Self {
+            depth_keys: pipeline("depth_keys")?,
+            count_tiles: pipeline("count_tiles")?,
+            write_tiles: pipeline("write_tiles")?,
+            tile_ranges: pipeline("tile_ranges")?,
+            scan: PrefixSum::with_variant(ctx, ScanVariant::best_for(ctx))?,
+            sort: RadixSort::new(ctx)?,
+        })
+    }
+
+    /// Empty buffers; the first [`Self::bin`] sizes them.
+    pub fn buffers(&self, ctx: &GpuContext) -> TileBuffers {
+        self.buffers_for(ctx, 0, 0, 0)
+    }
+
+    fn buffers_for(
+        &self,
+        ctx: &GpuContext,
+        gaussians: u32,
+        intersections: u32,
+        tiles: u32,
+    ) -> TileBuffers {
+        let n_bytes = u64::from(gaussians.max(1)) * 4;
+        let zeroed =
+            |label, bytes| ctx.storage_buffer_zeroed(label, bytes, wgpu::BufferUsages::empty());
+        TileBuffers {
+            gaussian_capacity: gaussians,
+            depth_sort: self.sort.buffers(ctx, gaussians),
+            counts: zeroed("tile counts", n_bytes),
+            offsets: zeroed("tile offsets", n_bytes),
+            scan_scratch: self.scan.scratch(ctx, gaussians),
+            tile_sort: self.sort.buffers(ctx, intersections),
+            tile_capacity: intersections,
+            ranges: zeroed("tile ranges", u64::from(tiles.max(1)) * 8),
+            num_tiles: tiles,
+            num_intersections: 0,
+        }
+    }
+
+    /// Bins one frame. Appends the depth sort, the counts and their scan to `encoder`, submits it
+    /// and reads the intersection total (**one sync**), then returns a new encoder holding the
+    /// pair writes, the tile sort and the ranges (not submitted: the caller appends the
+    /// rasterizer). `uniforms` must be the contents of `uniforms_buffer`.
+    pub fn bin(
+        &self,
+        ctx: &GpuContext,
+        mut encoder: wgpu::CommandEncoder,
+        buffers: &mut TileBuffers,
+        projected: &wgpu::Buffer,
+        uniforms_buffer: &wgpu::Buffer,
+        uniforms: &RenderUniforms,
+    ) -> Result<wgpu::CommandEncoder, SplatGpuError> {
+        let n = uniforms.num_gaussians;
+        let num_tiles = uniforms.tile_count[0] * uniforms.tile_count[1];
+        let needed_projected = u64::from(n) * std::mem::size_of::<ProjectedGpu>() as u64;
+        if projected.size() < needed_projected {
+            return Err(SplatGpuError::TooLarge {
+                what: "num_gaussians × 80 bytes (projected buffer size)",
+                got: needed_projected,
+                limit: projected.size(),
+            });
+        }
+        let expect_tiles = |size: u32| size.div_ceil(TILE_SIZE);
+        if uniforms.tile_count != uniforms.image_size.map(expect_tiles) {
+            return Err(SplatGpuError::Shape {
+                what: "tile_count (uniforms)",
+                got: num_tiles as usize,
+                expected: (expect_tiles(uniforms.image_size[0])
+                    * expect_tiles(uniforms.image_size[1])) as usize,
+            });
+        }
+        if n > buffers.gaussian_capacity || num_tiles > buffers.num_tiles.max(1) {
+            let tile_capacity = buffers.tile_capacity;
+            let gaussians = if n > buffers.gaussian_capacity {
+                grown(n)
+            } else {
+                buffers.gaussian_capacity
+            };
+            *buffers = self.buffers_for(
+                ctx,
+                gaussians,
+                tile_capacity,
+                num_tiles.max(buffers.num_tiles),
+            );
+        }
+        buffers.num_tiles = num_tiles;
+        let max_dim = ctx.limits().max_compute_workgroups_per_dimension;
+        let device = ctx.device();
+        let params = |len: u32| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("bin params"),
+                contents: bytemuck::cast_slice(&[len, 0, 0, 0]),
+                usage: wgpu::BufferUsages::UNIFORM,
+            })
+        };
+        let params_n = params(n);
+        let dispatch = |encoder: &mut wgpu::CommandEncoder,
+                        pipeline: &wgpu::ComputePipeline,
+                        entries: &[(u32, &wgpu::Buffer)],
+                        threads: u32| {
+            let entries: Vec<_> = entries
+                .iter()
+                .map(|&(binding, buffer)| wgpu::BindGroupEntry {
+                    binding,
+                    resource: buffer.as_entire_binding(),
+                })
+                .collect();
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("splat_tiles"),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries: &entries,
+            });
+            let (x, y) = grid_1d(threads, max_dim);
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("splat_tiles"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &group, &[]);
+            pass.dispatch_workgroups(x, y, 1);
+        };
+
+        if n > 0 {
+            let ds = &buffers.depth_sort;
+            dispatch(
+                &mut encoder,
+                &self.depth_keys,
+                &[
+                    (0, projected),
+                    (2, &params_n),
+                    (3, &ds.keys[0]),
+                    (4, &ds.values[0]),
+                ],
+                n,
+            );
+            self.sort.encode(ctx, &mut encoder, ds, n, 32)?;
+            dispatch(
+                &mut encoder,
+                &self.count_tiles,
+                &[
+                    (0, projected),
+                    (1, uniforms_buffer),
+                    (2, &params_n),
+                    (5, &ds.values[0]),
+                    (6, &buffers.counts),
+                ],
+                n,
+            );
+        }
+        self.scan.scan_exclusive(
+            ctx,
+            &mut encoder,
+            &buffers.counts,
+            &buffers.offsets,
+            n,
+            &buffers.scan_scratch,
+        )?;
+        let total = ctx
+            .submit_and_read::<u32>(encoder, &[(buffers.scan_scratch.total(), 1)])?
+            .pop()
+            .and_then(|t| t.first().copied())
+            .unwrap_or(0);
+        let limit = ctx.limits().max_storage_buffer_binding_size / 4;
+        if u64::from(total) > limit {
+            return Err(SplatGpuError::TooLarge {
+                what: "tile intersections (storage binding limit / 4 bytes)",
+                got: total.into(),
+                limit,
+            });
+        }
+        if total > buffers.tile_capacity {
+            buffers.tile_capacity = grown(total).min(limit as u32);
+            buffers.tile_sort = self.sort.buffers(ctx, buffers.tile_capacity);
+        }
+        buffers.num_intersections = total;
+
+        let mut encoder = ctx.encoder("splat tiles");
+        encoder.clear_buffer(&buffers.ranges, 0, None);
+        if total > 0 {
+            let ts = &buffers.tile_sort;
+            dispatch(
+                &mut encoder,
+                &self.write_tiles,
+                &[
+                    (0, projected),
+                    (1, uniforms_buffer),
+                    (2, &params_n),
+                    (3, &ts.keys[0]),
+                    (4, &ts.values[0]),
+                    (5, &buffers.depth_sort.values[0]),
+                    (7, &buffers.offsets),
+                ],
+                n,
+            );
+            self.sort.encode(
+                ctx,
+                &mut encoder,
+                ts,
+                total,
+                bits_for(num_tiles.saturating_sub(1)),
+            )?;
+            let params_m = params(total);
+            dispatch(
+                &mut encoder,
+                &self.tile_ranges,
+                &[(2, &params_m), (8, &ts.keys[0]), (9, &buffers.ranges)],
+                total,
+            );
+        }
+        Ok(encoder)
+    }
+}
