@@ -143,11 +143,27 @@ fn case_from_records(
 }
 
 /// Relative margin around each cut; f32 evaluation errs by ~1e-6 relative (m², α) and ~1e-5
-/// (T after hundreds of products), so 1e-4 leaves a wide safety factor.
-const MARGIN: f64 = 1e-4;
+/// (T after hundreds of products), so 2e-5 leaves a safety factor of about 10.
+const MARGIN: f64 = 2e-5;
+
+/// What a case exercises (f64, widened records), so that a test cannot pass vacuously.
+#[derive(Debug, Default)]
+struct Coverage {
+    /// Pixels whose compositing stopped at transmittance_min.
+    stopped: usize,
+    /// Contributions with α clamped to alpha_max.
+    clamped: usize,
+    /// Contributions in all.
+    contributions: usize,
+}
 
 /// Pixels (row-major) within `MARGIN` of a discontinuity, decided in f64 on the widened records.
 fn near_cut_mask(case: &Case) -> Vec<bool> {
+    near_cut_mask_and_coverage(case).0
+}
+
+fn near_cut_mask_and_coverage(case: &Case) -> (Vec<bool>, Coverage) {
+    let mut coverage = Coverage::default();
     let o = &case.options;
     let near = |value: f64, cut: f64, scale: f64| (value - cut).abs() <= MARGIN * scale;
     let mut mask = vec![false; case.width * case.height];
@@ -183,17 +199,20 @@ fn near_cut_mask(case: &Case) -> Vec<bool> {
                     masked = true;
                 }
                 if t_next < o.transmittance_min {
+                    coverage.stopped += 1;
                     break;
                 }
-                if near(t, 0.5, 10.0) {
+                if near(t, 0.5, 1.0) {
                     masked = true;
                 }
+                coverage.contributions += 1;
+                coverage.clamped += usize::from(raw > o.alpha_max);
                 t = t_next;
             }
             mask[j * case.width + i] = masked;
         }
     }
-    mask
+    (mask, coverage)
 }
 
 fn assert_few_masked(mask: &[bool], what: &str) {
@@ -222,23 +241,22 @@ fn compare(case: &Case, gpu: &ImagesGpu, mask: &[bool], what: &str) {
     };
     let mut check = |name: &str, px: usize, g: f64, r: f64, abs: f64, rel: f64| {
         let ratio = (g - r).abs() / (abs + rel * r.abs());
-        if !(ratio <= worst.ratio) {
+        // NaN counts as worst.
+        if ratio.is_nan() || ratio > worst.ratio {
             worst = Worst {
                 ratio,
                 at: format!("{name} at pixel {px}: gpu {g} reference {r}"),
             };
         }
     };
-    for px in 0..case.width * case.height {
-        if mask[px] {
-            continue;
-        }
+    for (px, _) in mask.iter().enumerate().filter(|(_, &masked)| !masked) {
         // Tolerances: RGB, alpha and normal are sums of ≤ a few hundred f32 products with
-        // values ≤ 1: 1e-5 absolute + 1e-4 relative. Depths ~2–6: expected depth divides by
-        // alpha = 1 − T (f32 cancellation when alpha is small), 1e-4 relative; the median is
-        // one record's depth, exactly.
+        // values ≤ 1: 1e-6 absolute + 1e-5 relative (observed: ≤ 2e-7 absolute). Depths ~2–6:
+        // expected depth divides by alpha = 1 − T (f32 cancellation when alpha is small),
+        // 1e-6 + 1e-5 relative (observed ≤ 1e-6 relative); the median is one record's depth,
+        // within 1e-7 relative (bit-exact in practice).
         for c in 0..3 {
-            check("rgb", px, got.rgb[px][c], reference.rgb[px][c], 1e-5, 1e-4);
+            check("rgb", px, got.rgb[px][c], reference.rgb[px][c], 1e-6, 1e-5);
             check(
                 "normal",
                 px,
@@ -248,14 +266,14 @@ fn compare(case: &Case, gpu: &ImagesGpu, mask: &[bool], what: &str) {
                 1e-4,
             );
         }
-        check("alpha", px, got.alpha[px], reference.alpha[px], 1e-5, 1e-4);
+        check("alpha", px, got.alpha[px], reference.alpha[px], 1e-6, 1e-5);
         check(
             "expected depth",
             px,
             got.expected_depth[px],
             reference.expected_depth[px],
+            1e-6,
             1e-5,
-            1e-4,
         );
         check(
             "median depth",
@@ -275,10 +293,12 @@ fn compare(case: &Case, gpu: &ImagesGpu, mask: &[bool], what: &str) {
 
 fn random_cotangents(rng: &mut ChaCha8Rng, n: usize, mask: &[bool]) -> OutputGrads {
     let mut g = OutputGrads::zeros(1, n);
-    for px in 0..n {
-        if mask[px] {
-            continue;
-        }
+    for (px, _) in mask
+        .iter()
+        .enumerate()
+        .take(n)
+        .filter(|(_, &masked)| !masked)
+    {
         let mut r = || rng.gen_range(-1.0..1.0);
         g.rgb[px] = [r(), r(), r()];
         g.alpha[px] = r();
@@ -289,7 +309,10 @@ fn random_cotangents(rng: &mut ChaCha8Rng, n: usize, mask: &[bool]) -> OutputGra
     g
 }
 
-/// Relative error per parameter group, `‖gpu − ref‖₂ / ‖ref‖₂` over all Gaussians.
+/// Relative error per parameter group, `‖gpu − ref‖₂ / ‖ref‖₂` over all Gaussians, below 1e-4:
+/// each term is a few f32 products (≈ 1e-7 relative), the reconstructed T errs by ≲ 2n ulp
+/// (n contributions, ≈ 3e-5 at worst for n = 256, ≈ 1e-6 typically), and the random-sign sums
+/// over hundreds of pixels cancel by at most a factor ~10 in norm; observed ≤ 1.2e-6.
 fn compare_backward(case: &Case, gpu: &[f32], cot: &OutputGrads, what: &str) {
     let n = case.records.len();
     assert_eq!(gpu.len(), n * proj_grad::STRIDE);
@@ -380,8 +403,12 @@ fn random_scenes_match_reference_forward_tiles_and_backward() {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let case = random_scene(&mut rng, n, width, height);
         let what = format!("{width}×{height}, {n} Gaussians");
-        let mask = near_cut_mask(&case);
+        let (mask, coverage) = near_cut_mask_and_coverage(&case);
         assert_few_masked(&mask, &what);
+        eprintln!(
+            "{what}: {} masked pixels, {coverage:?}",
+            mask.iter().filter(|&&m| m).count()
+        );
 
         let syncs = ctx.syncs();
         let (images, frame) = kernels
@@ -391,6 +418,65 @@ fn random_scenes_match_reference_forward_tiles_and_backward() {
         compare(&case, &images, &mask, &what);
 
         let lists = frame.tiles.read(&ctx).expect("tile lists");
+        assert_eq!(
+            lists,
+            tile_lists_cpu(&case.records, &case.uniforms),
+            "{what}: tile lists"
+        );
+
+        let cot = random_cotangents(&mut rng, width * height, &mask);
+        let cot_gpu = ImagesGpu::from_output_grads(&cot);
+        for &mode in &modes {
+            let grads = kernels
+                .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)
+                .expect("backward");
+            compare_backward(&case, &grads, &cot, &format!("{what}, {mode:?}"));
+        }
+    }
+}
+
+/// Tiles with more than one 256-Gaussian batch: opaque ones (most pixels stop early, the
+/// workgroup exits before the end of its list) and faint ones (every batch is composited).
+#[test]
+fn dense_tiles_span_several_batches() {
+    let ctx = context();
+    let kernels = RasterKernels::new(&ctx).expect("pipelines");
+    let modes = atomics_modes(&ctx);
+    for (seed, logits, expect_stops) in [(21u64, -1.0f32..6.0, true), (22, -4.5..-2.5, false)] {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (width, height, n) = (40, 35, 1500);
+        let mut case = random_scene(&mut rng, n, width, height);
+        // Re-draw the opacities within `logits` (same geometry).
+        for r in case.records.iter_mut().filter(|r| !r.is_culled()) {
+            let logit: f32 = rng.gen_range(logits.clone());
+            let opacity = 1.0 / (1.0 + (-logit).exp());
+            let m2_max = 9.0f32.min(2.0 * (opacity * 255.0f32).ln());
+            if m2_max < 0.0 {
+                *r = ProjectedGpu::default();
+                continue;
+            }
+            let var = [r.conic[2], r.conic[0]]
+                .map(|v| v / (r.conic[0] * r.conic[2] - r.conic[1] * r.conic[1]));
+            r.opacity = opacity;
+            r.extent = var.map(|v| (m2_max * v).sqrt());
+        }
+        let case = case_from_records(case.records, case.uniforms, case.options);
+        let what = format!("dense {width}×{height}, logits {logits:?}");
+        let (mask, coverage) = near_cut_mask_and_coverage(&case);
+        assert_few_masked(&mask, &what);
+        eprintln!(
+            "{what}: {} masked, {coverage:?}",
+            mask.iter().filter(|&&m| m).count()
+        );
+        assert_eq!(coverage.stopped > 0, expect_stops, "{what}: early stops");
+
+        let (images, frame) = kernels
+            .rasterize(&ctx, &case.records, &case.uniforms)
+            .expect("forward");
+        compare(&case, &images, &mask, &what);
+        let lists = frame.tiles.read(&ctx).expect("tile lists");
+        let longest = lists.ranges.iter().map(|r| r[1] - r[0]).max().unwrap_or(0);
+        assert!(longest > 2 * 256, "{what}: longest tile list {longest}");
         assert_eq!(
             lists,
             tile_lists_cpu(&case.records, &case.uniforms),
