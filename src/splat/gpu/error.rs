@@ -1,6 +1,6 @@
 //! The error type of the GPU splatting kernels.
 
-use crate::gpu::GpuError;
+use crate::gpu::{GpuError, PrefixSumError};
 use crate::splat::reference::RenderError;
 
 /// Why a GPU splatting call failed.
@@ -9,6 +9,8 @@ pub enum SplatGpuError {
     /// Device, shader or readback failure.
     #[error(transparent)]
     Gpu(#[from] GpuError),
+    #[error(transparent)]
+    PrefixSum(#[from] PrefixSumError),
     /// Bad scene, pose or intrinsics (the reference renderer's checks and messages).
     #[error(transparent)]
     Input(#[from] RenderError),
@@ -42,5 +44,21 @@ pub enum SplatGpuError {
         kernel: &'static str,
         needed: u32,
         available: u32,
+    },
+    #[error(
+        "native f32 atomics requested, but the adapter {adapter:?} lacks SHADER_FLOAT32_ATOMIC"
+    )]
+    F32AtomicsUnavailable { adapter: String },
+    #[error("{what}: {got} exceeds the limit of {limit}")]
+    TooLarge {
+        what: &'static str,
+        got: u64,
+        limit: u64,
+    },
+    #[error("{what} has {got} entries, expected {expected}")]
+    Shape {
+        what: &'static str,
+        got: usize,
+        expected: usize,
     },
 }

@@ -19,5 +19,8 @@
 pub mod error;
 pub mod layout;
 pub mod project;
+pub mod raster;
+pub mod sort;
+pub mod tiles;
 
 pub use error::SplatGpuError;
