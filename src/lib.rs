@@ -10,6 +10,7 @@
 //! - [`gpu`]: the wgpu context (adapter choice, feature probing) and compute kernels.
 //! - [`sfm`]: global structure from motion.
 //! - [`mesh`]: marching tetrahedra, smoothers, quality reports, export.
+//! - [`train`]: the photometric loss (L1 + SSIM) and Adam, CPU references and GPU kernels.
 //! - [`eval`]: pose metrics against a reference.
 
 pub mod bridge;
@@ -22,3 +23,4 @@ pub mod io;
 pub mod mesh;
 pub mod sfm;
 pub mod splat;
+pub mod train;

@@ -1,0 +1,102 @@
+//! Training: the photometric loss and the Adam optimizer, each with an f64 CPU reference and a
+//! wgpu kernel tested against it.
+//!
+//! - [`loss`]: `(1 − λ)·L1 + λ·(1 − SSIM)` and its gradient (CPU reference), SSIM, PSNR.
+//! - [`loss_gpu`]: the same loss on the GPU ([`PhotometricLoss`]): separable window passes,
+//!   gradient written per pixel, deterministic tree reduction of the value.
+//! - [`adam`]: Adam (torch / 3DGS formulation) on the CPU and the GPU ([`AdamGpu`]), with
+//!   non-finite gradient reporting; the 3DGS learning rates and the means' exponential decay.
+
+pub mod adam;
+pub mod loss;
+pub mod loss_gpu;
+
+pub use adam::{
+    adam_on_gpu, adam_step, AdamGpu, AdamGpuRun, AdamOptions, AdamState, AdamStep,
+    ExponentialSchedule, LearningRates, NonFinite,
+};
+pub use loss::{
+    photometric_loss, photometric_loss_with_options, psnr, ssim, ssim_map, LossOptions,
+};
+pub use loss_gpu::{photometric_loss_on_gpu, PhotometricLoss};
+
+use crate::gpu::GpuError;
+
+/// Errors of the training kernels and their references.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error("image of {width}×{height} pixels is empty or too large")]
+    EmptyImage { width: usize, height: usize },
+    #[error("{which} image holds {len} pixels, but {width}×{height} needs {}", width * height)]
+    ImageSize {
+        which: &'static str,
+        len: usize,
+        width: usize,
+        height: usize,
+    },
+    #[error("bad loss options: {0}")]
+    BadLossOptions(String),
+    #[error("bad Adam options: {0}")]
+    BadAdamOptions(String),
+    #[error("{which} holds {len} values, but the parameters hold {expected}")]
+    LengthMismatch {
+        which: &'static str,
+        len: usize,
+        expected: usize,
+    },
+    #[error("Adam step numbers start at 1 (bias correction 1 − β^t), got 0")]
+    StepZero,
+    #[error("{which} buffer holds {size} bytes, fewer than the {needed} bytes needed")]
+    BufferTooSmall {
+        which: &'static str,
+        size: u64,
+        needed: u64,
+    },
+    #[error("{which} buffer lacks STORAGE usage")]
+    NotStorage { which: &'static str },
+    #[error(
+        "{what} needs {needed} bytes in one storage binding, more than the device's limit of \
+         {limit} bytes; use a smaller image"
+    )]
+    TooLarge {
+        what: &'static str,
+        needed: u64,
+        limit: u64,
+    },
+    #[error(
+        "the photometric loss needs {needed} storage buffers per shader stage; the device allows \
+         {limit}"
+    )]
+    TooFewStorageBindings { needed: u32, limit: u32 },
+}
+
+/// Checks a caller's buffer: STORAGE usage and at least `needed` bytes.
+pub(crate) fn check_buffer(
+    which: &'static str,
+    buffer: &wgpu::Buffer,
+    needed: u64,
+) -> Result<(), TrainError> {
+    if !buffer.usage().contains(wgpu::BufferUsages::STORAGE) {
+        return Err(TrainError::NotStorage { which });
+    }
+    if buffer.size() < needed {
+        return Err(TrainError::BufferTooSmall {
+            which,
+            size: buffer.size(),
+            needed,
+        });
+    }
+    Ok(())
+}
+
+/// Workgroup grid covering `groups` workgroups, folding into y beyond the per-dimension limit.
+pub(crate) fn grid_1d(groups: u32, max_per_dimension: u32) -> (u32, u32) {
+    if groups <= max_per_dimension {
+        (groups, 1)
+    } else {
+        let y = groups.div_ceil(max_per_dimension);
+        (groups.div_ceil(y), y)
+    }
+}
