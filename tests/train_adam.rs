@@ -230,6 +230,10 @@ fn bad_arguments_are_errors() {
         Err(TrainError::StepZero)
     ));
     assert!(matches!(
+        adam.encode_step(&ctx, &mut encoder, &right, &right, &state, step),
+        Err(TrainError::AliasedBuffers { .. })
+    ));
+    assert!(matches!(
         adam_on_gpu(&ctx, &adam, &[0.0; 4], &[vec![0.0; 3]], |_| 1e-3),
         Err(TrainError::LengthMismatch { which: "grads", .. })
     ));

@@ -294,31 +294,45 @@ fn value_is_optional_and_encodes_share_a_submission() {
     }
 }
 
-/// The loss of a fixed pair is bit-identical from run to run (tree reduction, no atomics).
+/// The loss of a fixed pair is bit-identical from run to run (tree reduction, no atomics), and
+/// equals the f64 mean of the per-pixel contributions it reduced. 700×400 pixels: three
+/// reduction levels (280,000 → 547 → 2 → 1).
 #[test]
-fn gpu_value_is_deterministic() {
+fn gpu_value_is_deterministic_and_reduces_exactly() {
     let ctx = context();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
-    let (width, height) = (300u32, 211u32);
+    let (width, height) = (700u32, 400u32);
     let pixels = (width * height) as usize;
     let target = to_rgba(&random_image(pixels, &mut rng), &mut rng);
     let rendered = to_rgba(&random_image(pixels, &mut rng), &mut rng);
-    let options = LossOptions::default();
-    let (a, _) =
-        photometric_loss_on_gpu(&ctx, &rendered, &target, width, height, &options).unwrap();
-    let (b, _) =
-        photometric_loss_on_gpu(&ctx, &rendered, &target, width, height, &options).unwrap();
+    let loss = PhotometricLoss::new(&ctx, width, height).expect("pipelines");
+    let usage = wgpu::BufferUsages::empty();
+    let rendered_buf = ctx.storage_buffer_from_slice("rendered", &rendered, usage);
+    let target_buf = ctx.storage_buffer_from_slice("target", &target, usage);
+    let grad = ctx.storage_buffer_zeroed("grad", pixels as u64 * 16, usage);
+    let run = || {
+        let mut encoder = ctx.encoder("loss");
+        loss.encode(&mut encoder, &rendered_buf, &target_buf, &grad, true)
+            .expect("encode");
+        let reads = ctx
+            .submit_and_read::<f32>(
+                encoder,
+                &[
+                    (loss.value_buffer(), 1),
+                    (loss.per_pixel_buffer(), pixels as u64),
+                ],
+            )
+            .expect("readback");
+        (reads[0][0], reads[1].clone())
+    };
+    let (a, per_pixel) = run();
+    let (b, _) = run();
     assert_eq!(a.to_bits(), b.to_bits());
-    let (cpu, _) = photometric_loss_with_options(
-        &to_rgb(&rendered),
-        &to_rgb(&target),
-        width as usize,
-        height as usize,
-        &options,
-    )
-    .unwrap();
-    // 63,300 pixels: three reduction levels.
-    assert!((f64::from(a) - cpu).abs() < 1e-5 * cpu, "gpu {a} cpu {cpu}");
+    let mean = per_pixel.iter().map(|&v| f64::from(v)).sum::<f64>() / (3 * pixels) as f64;
+    assert!(
+        (f64::from(a) - mean).abs() < 1e-6 * mean,
+        "reduced {a} vs f64 mean {mean}"
+    );
 }
 
 #[test]
@@ -333,6 +347,14 @@ fn bad_buffers_and_sizes_are_errors() {
         Err(TrainError::BufferTooSmall {
             which: "rendered",
             ..
+        })
+    ));
+    let other = ctx.storage_buffer_zeroed("other", 16 * 64, wgpu::BufferUsages::empty());
+    assert!(matches!(
+        loss.encode(&mut encoder, &right, &other, &right, false),
+        Err(TrainError::AliasedBuffers {
+            written: "gradient",
+            read: "rendered"
         })
     ));
     assert!(matches!(

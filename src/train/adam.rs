@@ -225,7 +225,8 @@ struct AdamParams {
     _pad: [u32; 2],
 }
 
-/// The first non-finite gradients a state's steps have seen since its flags were cleared.
+/// The first non-finite gradients a state's steps have seen since its flags were cleared. The
+/// parameter group is the one the [`AdamState`] belongs to (one state per group).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct NonFinite {
     /// Non-finite gradients seen, over all steps (wraps at 2^32).
@@ -370,6 +371,12 @@ impl AdamGpu {
         let bytes = u64::from(state.len) * 4;
         check_buffer("params", params, bytes)?;
         check_buffer("grads", grads, bytes)?;
+        if params == grads {
+            return Err(TrainError::AliasedBuffers {
+                written: "params",
+                read: "grads",
+            });
+        }
         let (step_size, bc2_sqrt) = self.options.bias_corrections(step.step, step.lr);
         let device = ctx.device();
         let max_dim = ctx.limits().max_compute_workgroups_per_dimension;

@@ -58,7 +58,7 @@ impl LossOptions {
         }
     }
 
-    fn validate(&self) -> Result<(), TrainError> {
+    pub(crate) fn validate(&self) -> Result<(), TrainError> {
         let ok = self.lambda.is_finite()
             && (0.0..=1.0).contains(&self.lambda)
             && self.sigma.is_finite()

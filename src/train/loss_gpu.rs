@@ -99,8 +99,7 @@ impl PhotometricLoss {
         height: u32,
         options: &LossOptions,
     ) -> Result<Self, TrainError> {
-        // Validate the options through the CPU reference's rules.
-        super::loss::photometric_loss_with_options(&[[0.0; 3]], &[[0.0; 3]], 1, 1, options)?;
+        options.validate()?;
         let pixels = u64::from(width) * u64::from(height);
         if pixels == 0 {
             return Err(TrainError::EmptyImage {
@@ -306,6 +305,17 @@ impl PhotometricLoss {
         check_buffer("rendered", rendered, needed)?;
         check_buffer("target", target, needed)?;
         check_buffer("gradient", grad_out, needed)?;
+        if grad_out == rendered || grad_out == target {
+            // wgpu would reject the read-only and read-write bindings of one buffer (a panic).
+            return Err(TrainError::AliasedBuffers {
+                written: "gradient",
+                read: if grad_out == rendered {
+                    "rendered"
+                } else {
+                    "target"
+                },
+            });
+        }
         let forward_h_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("photometric_loss forward_h"),
             layout: &self.forward_h.get_bind_group_layout(0),

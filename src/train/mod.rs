@@ -54,6 +54,11 @@ pub enum TrainError {
         size: u64,
         needed: u64,
     },
+    #[error("the {written} buffer is also bound as {read}; pass distinct buffers")]
+    AliasedBuffers {
+        written: &'static str,
+        read: &'static str,
+    },
     #[error("{which} buffer lacks STORAGE usage")]
     NotStorage { which: &'static str },
     #[error(
