@@ -10,6 +10,7 @@
 //! - [`gpu`]: the wgpu context (adapter choice, feature probing) and compute kernels.
 //! - [`sfm`]: global structure from motion.
 //! - [`mesh`]: marching tetrahedra, smoothers, quality reports, export.
+//! - [`train`]: the photometric loss (L1 + SSIM) and Adam, CPU references and GPU kernels.
 //! - [`eval`]: pose metrics against a reference.
 //! - [`train`]: joint pose–appearance training of the splats.
 
