@@ -22,3 +22,4 @@ pub mod io;
 pub mod mesh;
 pub mod sfm;
 pub mod splat;
+pub mod train;

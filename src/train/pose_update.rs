@@ -1,0 +1,368 @@
+//! Camera-pose updates on SE(3) and the small CPU Adam that drives them (SPEC §4: "camera
+//! extrinsics (SE(3), updated by composition with exp(ξ))"; GloSplat does this through PyPose).
+//!
+//! # Convention
+//! The tangent `ξ = [ρ, φ]` (translation, rotation) is that of the renderer's pose gradient
+//! (`splat::reference`): a LEFT perturbation `cam_from_world ← exp(ξ)·cam_from_world`, so the
+//! photometric gradient and the BA gradient ([`super::joint_ba`]) add coordinate by coordinate.
+//! One Adam step computes the per-coordinate direction `d = m̂ / (√v̂ + ε)` and applies
+//! `cam_from_world ← exp(−lr·d)·cam_from_world` with the exact SE(3) exponential [`se3_exp`].
+//!
+//! nalgebra's `Isometry3::new(translation, axis_angle)` is NOT that exponential: it takes the
+//! translation as is, where `exp(ξ)` has translation `V(φ)·ρ`. The two agree to first order in
+//! `φ`; here the exact `V` is used so that a step is a true group exponential.
+//!
+//! The Adam moments are kept in the tangent at the current pose and are not transported when the
+//! pose moves (the per-step change of frame is a rotation by `lr·|d| ≲ lr` radians); PyPose and
+//! gsplat's pose module do the same.
+//!
+//! # Gauge
+//! SPEC §2.5 fixes the first pose and nothing else, and SPEC §4 says nothing more, so the first
+//! pose is frozen (never touched: it stays bit-identical) and the scale is left free. L_BA alone is
+//! scale-invariant (its gradient has no component along the global scale), and in joint training
+//! the Gaussians pin the scale through the photometric loss.
+
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+
+/// Bad input to a pose or point update.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PoseUpdateError {
+    #[error("{what}: {got} entries, the optimizer holds {expected}")]
+    Length {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    #[error("the gradient of entry {index} is not finite")]
+    NonFinite { index: usize },
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// The left Jacobian of SO(3), `V(φ) = I + (1−cos θ)/θ² [φ]× + (θ − sin θ)/θ³ [φ]×²`, with
+/// Taylor coefficients below θ = 1e-4 (where the closed form loses digits to cancellation).
+pub fn so3_left_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let theta2 = phi.norm_squared();
+    let theta = theta2.sqrt();
+    let (a, b) = if theta < 1e-4 {
+        (0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0)
+    } else {
+        (
+            (1.0 - theta.cos()) / theta2,
+            (theta - theta.sin()) / (theta2 * theta),
+        )
+    };
+    let k = skew(phi);
+    Matrix3::identity() + k * a + k * k * b
+}
+
+/// The exact SE(3) exponential of `ξ = [ρ, φ]`: rotation `exp([φ]×)`, translation `V(φ)·ρ`.
+pub fn se3_exp(xi: &[f64; 6]) -> Isometry3<f64> {
+    let rho = Vector3::new(xi[0], xi[1], xi[2]);
+    let phi = Vector3::new(xi[3], xi[4], xi[5]);
+    let rotation = UnitQuaternion::from_scaled_axis(phi);
+    let translation = so3_left_jacobian(&phi) * rho;
+    Isometry3::from_parts(Translation3::from(translation), rotation)
+}
+
+/// The SE(3) logarithm, inverse of [`se3_exp`] for rotation angles below π.
+pub fn se3_log(pose: &Isometry3<f64>) -> [f64; 6] {
+    let phi = pose.rotation.scaled_axis();
+    let v = so3_left_jacobian(&phi);
+    let rho = v
+        .try_inverse()
+        .map_or(pose.translation.vector, |inv| inv * pose.translation.vector);
+    [rho.x, rho.y, rho.z, phi.x, phi.y, phi.z]
+}
+
+/// Adam hyper-parameters shared by [`VecAdam`] users.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdamParams {
+    /// First-moment decay (Adam paper / PyTorch default 0.9).
+    pub beta1: f64,
+    /// Second-moment decay (Adam paper / PyTorch default 0.999).
+    pub beta2: f64,
+    /// Added to `√v̂` (PyTorch default 1e-8, which gsplat's pose optimizer uses).
+    pub eps: f64,
+}
+
+impl Default for AdamParams {
+    fn default() -> Self {
+        Self {
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
+    }
+}
+
+/// Adam over `len` small fixed-size vectors (6 for poses, 3 for track points), f64, CPU.
+/// One shared step counter (all entries step together), bias-corrected as in the Adam paper.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VecAdam<const N: usize> {
+    pub params: AdamParams,
+    /// Number of steps taken.
+    pub step: u64,
+    /// First moments.
+    pub m: Vec<[f64; N]>,
+    /// Second moments.
+    pub v: Vec<[f64; N]>,
+}
+
+impl<const N: usize> VecAdam<N> {
+    pub fn new(len: usize, params: AdamParams) -> Self {
+        Self {
+            params,
+            step: 0,
+            m: vec![[0.0; N]; len],
+            v: vec![[0.0; N]; len],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.m.is_empty()
+    }
+
+    /// Advances the step counter; call once per optimizer step before [`Self::direction`].
+    pub fn begin_step(&mut self) {
+        self.step += 1;
+    }
+
+    /// Updates entry `i`'s moments with `grad` and returns the Adam direction `m̂ / (√v̂ + ε)`
+    /// (the caller multiplies by `−lr`).
+    pub fn direction(&mut self, i: usize, grad: &[f64; N]) -> [f64; N] {
+        let AdamParams { beta1, beta2, eps } = self.params;
+        let t = self.step.max(1) as i32;
+        let bias1 = 1.0 - beta1.powi(t);
+        let bias2 = 1.0 - beta2.powi(t);
+        let (m, v) = (&mut self.m[i], &mut self.v[i]);
+        let mut d = [0.0; N];
+        for c in 0..N {
+            m[c] = beta1 * m[c] + (1.0 - beta1) * grad[c];
+            v[c] = beta2 * v[c] + (1.0 - beta2) * grad[c] * grad[c];
+            d[c] = (m[c] / bias1) / ((v[c] / bias2).sqrt() + eps);
+        }
+        d
+    }
+
+    /// Zeroes entry `i`'s moments.
+    pub fn reset(&mut self, i: usize) {
+        self.m[i] = [0.0; N];
+        self.v[i] = [0.0; N];
+    }
+
+    fn check_len(&self, what: &'static str, got: usize) -> Result<(), PoseUpdateError> {
+        if got != self.len() {
+            return Err(PoseUpdateError::Length {
+                what,
+                got,
+                expected: self.len(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Options of the pose optimizer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseAdamOptions {
+    /// Learning rate of the translation part `ρ`, scene units per step. SPEC §4 leaves the
+    /// extrinsics rate *choose*; default gsplat's pose-module rate 1e-5 (times the scene extent
+    /// if the caller wants it scale-aware).
+    pub lr_translation: f64,
+    /// Learning rate of the rotation part `φ`, radians per step (gsplat's 1e-5 likewise).
+    pub lr_rotation: f64,
+    pub adam: AdamParams,
+    /// `--freeze-poses`: no pose is ever updated (the SPEC §4 ablation "poses frozen after SfM").
+    pub freeze_all: bool,
+    /// Freeze pose 0 to fix the gauge (SPEC §2.5 "first pose fixed"). Default true.
+    pub freeze_first: bool,
+}
+
+impl Default for PoseAdamOptions {
+    fn default() -> Self {
+        Self {
+            lr_translation: 1e-5,
+            lr_rotation: 1e-5,
+            adam: AdamParams::default(),
+            freeze_all: false,
+            freeze_first: true,
+        }
+    }
+}
+
+/// Per-pose Adam on the 6-vector left tangent, applied by composition (module docs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseAdam {
+    pub options: PoseAdamOptions,
+    pub adam: VecAdam<6>,
+    /// Poses that are never updated (pose 0 with `freeze_first`, all with `freeze_all`, and any
+    /// the caller adds, e.g. held-out views under [`super::split::HeldOutPoses::Frozen`]).
+    pub frozen: Vec<bool>,
+}
+
+impl PoseAdam {
+    pub fn new(num_poses: usize, options: PoseAdamOptions) -> Self {
+        let mut frozen = vec![options.freeze_all; num_poses];
+        if options.freeze_first {
+            if let Some(first) = frozen.first_mut() {
+                *first = true;
+            }
+        }
+        Self {
+            adam: VecAdam::new(num_poses, options.adam),
+            options,
+            frozen,
+        }
+    }
+
+    /// One Adam step: `cam_from_world[j] ← exp(−lr·d_j)·cam_from_world[j]` for every pose that is
+    /// not frozen, `lr = lr_scale · (lr_translation, lr_rotation)` (the caller's schedule).
+    /// Frozen poses and their moments are not touched.
+    pub fn step(
+        &mut self,
+        cam_from_world: &mut [Isometry3<f64>],
+        grads: &[[f64; 6]],
+        lr_scale: f64,
+    ) -> Result<(), PoseUpdateError> {
+        self.adam.check_len("poses", cam_from_world.len())?;
+        self.adam.check_len("pose gradients", grads.len())?;
+        if let Some(index) = grads.iter().position(|g| !g.iter().all(|v| v.is_finite())) {
+            return Err(PoseUpdateError::NonFinite { index });
+        }
+        self.adam.begin_step();
+        let lr_t = lr_scale * self.options.lr_translation;
+        let lr_r = lr_scale * self.options.lr_rotation;
+        for (j, (pose, grad)) in cam_from_world.iter_mut().zip(grads).enumerate() {
+            if self.frozen[j] {
+                continue;
+            }
+            let d = self.adam.direction(j, grad);
+            let xi = [
+                -lr_t * d[0],
+                -lr_t * d[1],
+                -lr_t * d[2],
+                -lr_r * d[3],
+                -lr_r * d[4],
+                -lr_r * d[5],
+            ];
+            *pose = se3_exp(&xi) * *pose;
+        }
+        Ok(())
+    }
+}
+
+/// Plain Adam on 3D points (the track points `X_k` of [`super::joint_ba`]):
+/// `X ← X − lr·m̂/(√v̂+ε)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointAdam {
+    /// Scene units per step. SPEC gives no rate for track points; the natural choice is the
+    /// Gaussian-mean rate (SPEC §4: 1.6e-4 × scene extent), which the caller passes in.
+    pub lr: f64,
+    pub adam: VecAdam<3>,
+}
+
+impl PointAdam {
+    pub fn new(num_points: usize, lr: f64, params: AdamParams) -> Self {
+        Self {
+            lr,
+            adam: VecAdam::new(num_points, params),
+        }
+    }
+
+    /// One step with learning rate `lr_scale · lr`.
+    pub fn step(
+        &mut self,
+        points_world: &mut [Vector3<f64>],
+        grads: &[Vector3<f64>],
+        lr_scale: f64,
+    ) -> Result<(), PoseUpdateError> {
+        self.adam.check_len("points", points_world.len())?;
+        self.adam.check_len("point gradients", grads.len())?;
+        if let Some(index) = grads.iter().position(|g| !g.iter().all(|v| v.is_finite())) {
+            return Err(PoseUpdateError::NonFinite { index });
+        }
+        self.adam.begin_step();
+        let lr = lr_scale * self.lr;
+        for (k, (x, g)) in points_world.iter_mut().zip(grads).enumerate() {
+            let d = self.adam.direction(k, &[g.x, g.y, g.z]);
+            *x -= Vector3::new(d[0], d[1], d[2]) * lr;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn se3_exp_matches_the_matrix_exponential_and_log_inverts_it() {
+        let xi = [0.3, -0.2, 0.5, 0.4, -0.7, 0.2];
+        // exp of the 4×4 twist matrix by a long Taylor series.
+        let mut twist = nalgebra::Matrix4::zeros();
+        let phi = Vector3::new(xi[3], xi[4], xi[5]);
+        twist.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&phi));
+        twist[(0, 3)] = xi[0];
+        twist[(1, 3)] = xi[1];
+        twist[(2, 3)] = xi[2];
+        let mut term = nalgebra::Matrix4::identity();
+        let mut sum = nalgebra::Matrix4::identity();
+        for k in 1..40 {
+            term = term * twist / k as f64;
+            sum += term;
+        }
+        let exp = se3_exp(&xi).to_homogeneous();
+        assert!((exp - sum).abs().max() < 1e-14, "{exp} vs {sum}");
+        // nalgebra's Isometry3::new is not the exponential (translation not multiplied by V).
+        let naive = Isometry3::new(Vector3::new(xi[0], xi[1], xi[2]), phi).to_homogeneous();
+        assert!((naive - sum).abs().max() > 1e-2);
+        let back = se3_log(&se3_exp(&xi));
+        for (a, b) in back.iter().zip(&xi) {
+            assert!((a - b).abs() < 1e-13);
+        }
+        // Small angles use the Taylor branch; it must agree with the closed form at the seam.
+        let tiny = Vector3::new(1e-4, 0.0, 0.0);
+        let just_above = Vector3::new(1.0001e-4, 0.0, 0.0);
+        assert!((so3_left_jacobian(&tiny) - so3_left_jacobian(&just_above)).abs().max() < 1e-8);
+    }
+
+    #[test]
+    fn frozen_poses_are_not_touched_and_steps_follow_the_gradient() {
+        let poses0 = vec![
+            Isometry3::new(Vector3::new(0.1, 0.2, 0.3), Vector3::new(0.01, 0.02, 0.03)),
+            Isometry3::new(Vector3::new(-0.1, 0.0, 1.0), Vector3::new(0.0, 0.5, 0.0)),
+        ];
+        let grads = [[1.0, -2.0, 0.5, 0.1, 0.0, -0.3]; 2];
+        let mut poses = poses0.clone();
+        let mut opt = PoseAdam::new(2, PoseAdamOptions::default());
+        opt.step(&mut poses, &grads, 1.0).unwrap();
+        assert_eq!(poses[0], poses0[0]);
+        // First Adam step: d = sign(g) (up to ε), so ξ = −lr·sign(g).
+        let delta = se3_log(&(poses[1] * poses0[1].inverse()));
+        let sign = [-1.0, 1.0, -1.0, -1.0, 0.0, 1.0];
+        for c in 0..6 {
+            assert!((delta[c] - 1e-5 * sign[c]).abs() < 1e-11, "{delta:?}");
+        }
+        let mut frozen = poses0.clone();
+        let mut opt = PoseAdam::new(
+            2,
+            PoseAdamOptions {
+                freeze_all: true,
+                ..Default::default()
+            },
+        );
+        opt.step(&mut frozen, &grads, 1.0).unwrap();
+        assert_eq!(frozen, poses0);
+        assert!(matches!(
+            opt.step(&mut frozen, &grads[..1], 1.0),
+            Err(PoseUpdateError::Length { .. })
+        ));
+    }
+}
