@@ -80,7 +80,10 @@ pub struct JointBaOptions {
     pub weight: f64,
     pub normalization: BaNormalization,
     /// Observations whose camera-frame depth is not above this are skipped (and counted), scene
-    /// units. Default 0.01, the renderer's near plane (gsplat `near_plane`).
+    /// units. Default 0: only points at or behind the camera centre. The renderer's 0.01
+    /// (gsplat `near_plane`) presumes a world normalized to unit extent; COLMAP models come at
+    /// any scale (fixtures/lund-mini has depths ≈ 1e-3), so pass the renderer's near once the
+    /// world is normalized.
     pub near: f64,
 }
 
@@ -90,7 +93,7 @@ impl Default for JointBaOptions {
             huber_delta_px: 1.0,
             weight: 1.0,
             normalization: BaNormalization::Mean,
-            near: 0.01,
+            near: 0.0,
         }
     }
 }
@@ -151,8 +154,11 @@ impl TrackObservations {
     /// keypoint that observes a point (ordered by image, then keypoint).
     pub fn from_model(model: &SparseModel) -> Result<Self, JointBaError> {
         let point_ids: Vec<Point3DId> = model.points.keys().copied().collect();
-        let point_index: HashMap<Point3DId, usize> =
-            point_ids.iter().enumerate().map(|(k, id)| (*id, k)).collect();
+        let point_index: HashMap<Point3DId, usize> = point_ids
+            .iter()
+            .enumerate()
+            .map(|(k, id)| (*id, k))
+            .collect();
         let mut out = TrackObservations {
             image_ids: Vec::with_capacity(model.images.len()),
             intrinsics: Vec::with_capacity(model.images.len()),
@@ -253,8 +259,7 @@ impl TrackObservations {
             .iter()
             .map(|o| {
                 let x = cam_from_world[o.image] * nalgebra::Point3::from(points_world[o.point]);
-                project(&x.coords, &self.intrinsics[o.image], near)
-                    .map(|uv| (uv - o.pixel).norm())
+                project(&x.coords, &self.intrinsics[o.image], near).map(|uv| (uv - o.pixel).norm())
             })
             .collect())
     }
@@ -483,7 +488,11 @@ mod tests {
             }
         }
         // Some gradient is non-trivial (the test is not passing on zeros).
-        assert!(eval.grad_cam_from_world.iter().flatten().any(|g| g.abs() > 1.0));
+        assert!(eval
+            .grad_cam_from_world
+            .iter()
+            .flatten()
+            .any(|g| g.abs() > 1.0));
     }
 
     #[test]
@@ -504,6 +513,89 @@ mod tests {
     fn wrong_lengths_are_errors() {
         let (problem, poses, points) = problem();
         let err = evaluate(&problem, &poses[..2], &points, &JointBaOptions::default());
-        assert!(matches!(err, Err(JointBaError::Length { what: "poses", .. })));
+        assert!(matches!(
+            err,
+            Err(JointBaError::Length { what: "poses", .. })
+        ));
+    }
+
+    /// The real COLMAP model of fixtures/lund-mini: our reprojection errors reproduce COLMAP's
+    /// stored per-point errors, and the non-pinhole camera is refused.
+    #[test]
+    fn from_model_reproduces_colmap_reprojection_errors() {
+        let dir =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/lund-mini/sparse/0");
+        let mut model = crate::io::colmap_model::read_model(&dir).unwrap();
+        let err = TrackObservations::from_model(&model).unwrap_err();
+        assert!(matches!(err, JointBaError::NotPinhole { .. }), "{err}");
+        // SIMPLE_RADIAL with k ≈ −8.8e-5: inside the 512×384 image, dropping k moves a
+        // projection by < 0.02 px (k·r³·f with r ≤ 0.83).
+        for camera in model.cameras.values_mut() {
+            assert_eq!(camera.model, CameraModel::SimpleRadial);
+            assert!(camera.params[3].abs() < 1e-4);
+            camera.params[3] = 0.0;
+        }
+        let problem = TrackObservations::from_model(&model).unwrap();
+        assert_eq!(problem.num_images(), model.images.len());
+        assert_eq!(problem.num_points(), model.points.len());
+        assert_eq!(problem.observations.len(), model.num_observations());
+        let errors = problem
+            .reprojection_errors(
+                &problem.initial_cam_from_world,
+                &problem.initial_points_world,
+                JointBaOptions::default().near,
+            )
+            .unwrap();
+        assert!(errors.iter().all(Option::is_some));
+        // COLMAP's point error is the mean over its track; compare per point. A point seen
+        // outside the image in the pinhole model is one that COLMAP explains through the
+        // distortion polynomial folding over far from the centre (lund-mini has one: depth 0.05
+        // in image 7, normalized radius ≈ 107, where 1 + k·r² ≈ 0); those are left out.
+        let mut per_point = vec![(0.0, 0usize, true); problem.num_points()];
+        for (o, e) in problem.observations.iter().zip(&errors) {
+            let k = &problem.intrinsics[o.image];
+            let x = problem.initial_cam_from_world[o.image]
+                * nalgebra::Point3::from(problem.initial_points_world[o.point]);
+            let (u, v) = (k.fx * x.x / x.z + k.cx, k.fy * x.y / x.z + k.cy);
+            let inside = (0.0..k.width as f64).contains(&u) && (0.0..k.height as f64).contains(&v);
+            let entry = &mut per_point[o.point];
+            entry.0 += e.unwrap_or(f64::NAN);
+            entry.1 += 1;
+            entry.2 &= inside;
+        }
+        let mut worst: f64 = 0.0;
+        let mut outside = 0;
+        for (k, point) in model.points.values().enumerate() {
+            let (sum, count, inside) = per_point[k];
+            if !inside {
+                outside += 1;
+                continue;
+            }
+            worst = worst.max((sum / count as f64 - point.error).abs());
+        }
+        eprintln!(
+            "lund-mini: largest per-point error difference to COLMAP {worst:.2e} px, {outside} \
+             point(s) outside the image"
+        );
+        assert!(outside <= 1, "{outside} points project outside the image");
+        assert!(worst < 0.03, "largest per-point difference {worst} px");
+        let eval = evaluate(
+            &problem,
+            &problem.initial_cam_from_world,
+            &problem.initial_points_world,
+            &JointBaOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(eval.num_behind, 0);
+        let expected: f64 = errors
+            .iter()
+            .map(|e| huber_squared(e.unwrap_or(f64::NAN).powi(2), 1.0).0)
+            .sum::<f64>()
+            / errors.len() as f64;
+        assert!(
+            (eval.loss - expected).abs() < 1e-9 * expected,
+            "{} vs {expected}",
+            eval.loss
+        );
     }
 }

@@ -330,7 +330,12 @@ mod tests {
         // Small angles use the Taylor branch; it must agree with the closed form at the seam.
         let tiny = Vector3::new(1e-4, 0.0, 0.0);
         let just_above = Vector3::new(1.0001e-4, 0.0, 0.0);
-        assert!((so3_left_jacobian(&tiny) - so3_left_jacobian(&just_above)).abs().max() < 1e-8);
+        assert!(
+            (so3_left_jacobian(&tiny) - so3_left_jacobian(&just_above))
+                .abs()
+                .max()
+                < 1e-8
+        );
     }
 
     #[test]
@@ -364,5 +369,187 @@ mod tests {
             opt.step(&mut frozen, &grads[..1], 1.0),
             Err(PoseUpdateError::Length { .. })
         ));
+    }
+
+    /// Camera on a circle of radius 4 around the origin, looking at it (OpenCV axes).
+    fn look_at(centre: Vector3<f64>) -> Isometry3<f64> {
+        let z = (-centre).normalize();
+        let x = Vector3::new(0.0, 0.0, 1.0).cross(&z).normalize();
+        let y = z.cross(&x);
+        let r = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_rows(&[
+            x.transpose(),
+            y.transpose(),
+            z.transpose(),
+        ]));
+        let rotation = UnitQuaternion::from_rotation_matrix(&r);
+        Isometry3::from_parts(Translation3::from(-(rotation * centre)), rotation)
+    }
+
+    fn random_unit(rng: &mut impl rand::Rng) -> Vector3<f64> {
+        loop {
+            let v = Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            );
+            let n = v.norm();
+            if n > 0.1 && n <= 1.0 {
+                return v / n;
+            }
+        }
+    }
+
+    /// SPEC §4: gradient steps on L_BA alone (pose Adam + point Adam) recover perturbed poses.
+    #[test]
+    fn adam_on_ba_alone_recovers_perturbed_poses_and_points() {
+        use crate::ids::{ImageId, Point3DId};
+        use crate::splat::reference::Pinhole;
+        use crate::train::joint_ba::{evaluate, JointBaOptions, Observation, TrackObservations};
+        use rand::{Rng, SeedableRng};
+
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let scene_size = 2.0; // points in [−1, 1]³
+        let points_true: Vec<Vector3<f64>> = (0..20)
+            .map(|_| {
+                Vector3::new(
+                    rng.gen_range(-1.0..1.0),
+                    rng.gen_range(-1.0..1.0),
+                    rng.gen_range(-1.0..1.0),
+                )
+            })
+            .collect();
+        let poses_true: Vec<Isometry3<f64>> = (0..5)
+            .map(|j| {
+                let a = 0.4 * j as f64;
+                look_at(Vector3::new(4.0 * a.cos(), 4.0 * a.sin(), 0.5))
+            })
+            .collect();
+        let k = Pinhole {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 320.0,
+            cy: 240.0,
+            width: 640,
+            height: 480,
+        };
+        let mut observations = Vec::new();
+        for (j, pose) in poses_true.iter().enumerate() {
+            for (p, x) in points_true.iter().enumerate() {
+                let xc = pose * nalgebra::Point3::from(*x);
+                observations.push(Observation {
+                    image: j,
+                    point: p,
+                    pixel: nalgebra::Vector2::new(
+                        k.fx * xc.x / xc.z + k.cx,
+                        k.fy * xc.y / xc.z + k.cy,
+                    ),
+                });
+            }
+        }
+        let problem = TrackObservations {
+            image_ids: (1..=5).map(ImageId).collect(),
+            intrinsics: vec![k; 5],
+            point_ids: (1..=20).map(Point3DId).collect(),
+            observations,
+            initial_cam_from_world: poses_true.clone(),
+            initial_points_world: points_true.clone(),
+        };
+        // Perturb every pose but the first (the gauge) by 1–2° and 2% of the scene size.
+        let mut poses = poses_true.clone();
+        for pose in poses.iter_mut().skip(1) {
+            let angle = rng.gen_range(1.0f64..2.0).to_radians();
+            let rotation = UnitQuaternion::from_scaled_axis(random_unit(&mut rng) * angle);
+            let centre = crate::geometry::pose::centre(pose).coords
+                + random_unit(&mut rng) * (0.02 * scene_size);
+            let new_rotation = rotation * pose.rotation;
+            *pose = crate::geometry::pose::pose_from_rotation_centre(
+                new_rotation,
+                &nalgebra::Point3::from(centre),
+            );
+        }
+        let mut points: Vec<Vector3<f64>> = points_true
+            .iter()
+            .map(|x| x + random_unit(&mut rng) * (0.02 * scene_size))
+            .collect();
+        let first = poses[0];
+
+        let options = PoseAdamOptions {
+            lr_translation: 2e-3 * scene_size,
+            lr_rotation: 2e-3,
+            ..Default::default()
+        };
+        let mut pose_adam = PoseAdam::new(5, options);
+        let mut point_adam = PointAdam::new(20, 2e-3 * scene_size, AdamParams::default());
+        let ba = JointBaOptions::default();
+        let steps = 3000;
+        let initial_loss = evaluate(&problem, &poses, &points, &ba).unwrap().loss;
+        for step in 0..steps {
+            // Exponential decay to 1% (the 3DGS mean-rate schedule's shape).
+            let lr_scale = 0.01f64.powf(step as f64 / steps as f64);
+            let eval = evaluate(&problem, &poses, &points, &ba).unwrap();
+            pose_adam
+                .step(&mut poses, &eval.grad_cam_from_world, lr_scale)
+                .unwrap();
+            point_adam
+                .step(&mut points, &eval.grad_points_world, lr_scale)
+                .unwrap();
+        }
+        let final_loss = evaluate(&problem, &poses, &points, &ba).unwrap().loss;
+
+        // The first pose is never touched.
+        assert_eq!(poses[0].to_homogeneous(), first.to_homogeneous());
+        assert_eq!(poses[0].rotation.coords, first.rotation.coords);
+        // Rotations are gauge-free once the first pose is fixed.
+        let max_rot_deg = poses
+            .iter()
+            .zip(&poses_true)
+            .map(|(p, t)| (p.rotation * t.rotation.inverse()).angle().to_degrees())
+            .fold(0.0, f64::max);
+        // The remaining gauge is a scale about the first camera centre (SPEC fixes only the first
+        // pose): fit it, then compare points and centres.
+        let c0 = crate::geometry::pose::centre(&first).coords;
+        let (num, den) = points
+            .iter()
+            .zip(&points_true)
+            .fold((0.0, 0.0), |(n, d), (x, xt)| {
+                (n + (x - c0).dot(&(xt - c0)), d + (xt - c0).norm_squared())
+            });
+        let scale = num / den;
+        let max_point_err = points
+            .iter()
+            .zip(&points_true)
+            .map(|(x, xt)| (x - (c0 + (xt - c0) * scale)).norm())
+            .fold(0.0, f64::max);
+        let max_centre_err = poses
+            .iter()
+            .zip(&poses_true)
+            .map(|(p, t)| {
+                let c = crate::geometry::pose::centre(p).coords;
+                let ct = crate::geometry::pose::centre(t).coords;
+                (c - (c0 + (ct - c0) * scale)).norm()
+            })
+            .fold(0.0, f64::max);
+        let max_raw_point_err = points
+            .iter()
+            .zip(&points_true)
+            .map(|(x, xt)| (x - xt).norm())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "BA recovery: loss {initial_loss:.3e} → {final_loss:.3e}, max rotation error \
+             {max_rot_deg:.2e}°, gauge scale {scale:.5}, max point error {max_point_err:.2e} \
+             (raw {max_raw_point_err:.2e}), max centre error {max_centre_err:.2e} (scene size \
+             {scene_size})"
+        );
+        assert!(max_rot_deg < 0.05, "rotation error {max_rot_deg}°");
+        assert!((scale - 1.0).abs() < 0.05, "scale drift {scale}");
+        assert!(
+            max_point_err < 1e-3 * scene_size,
+            "point error {max_point_err}"
+        );
+        assert!(
+            max_centre_err < 1e-3 * scene_size,
+            "centre error {max_centre_err}"
+        );
+        assert!(final_loss < 1e-4 * initial_loss);
     }
 }
