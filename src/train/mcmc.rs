@@ -1,1 +1,775 @@
+//! 3DGS-MCMC densification (Kheradmand et al. 2024) with gsplat's `MCMCStrategy` defaults, as
+//! SPEC §4 states it, on the flat f32 scene arrays ([`SceneArrays`]) that the GPU buffers mirror.
+//!
+//! # Refinement (every `refine_every` steps, `refine_start < step < refine_stop`)
+//! 1. **Relocation.** Gaussians with opacity `o < min_opacity` (dead; also any whose opacity
+//!    logit is not finite) are moved onto live ones sampled with replacement ∝ opacity. A source
+//!    sampled `c` times ends up as `n = c + 1` identical Gaussians (itself and its copies), each
+//!    with `o' = 1 − (1 − o)^(1/n)` and scales `s' = s · o / D(o', n)`,
+//!    `D = Σ_{i=1..n} Σ_{k=0..i−1} C(i−1, k) (−1)^k o'^(k+1) / √(k+1)` (the MCMC paper's
+//!    binomial correction; `n` capped at `max_ratio` = gsplat's 51-entry binomial table), `o'`
+//!    then clamped to `[min_opacity, 1 − ε_f32]`. The copies take every parameter of their
+//!    source (after its update): same mean, rotation, SH.
+//!    Why this `D`: the `n` coincident copies composite to `1 − (1 − o'g)^n`; expanding it and
+//!    integrating each power `g^(k+1)` of a 1D Gaussian of width `s'` gives `s'√(2π)·D`, and
+//!    matching the original's `o·s√(2π)` gives `s'`. The test checks exactly this integral.
+//!    SPEC calls dead `o < 0.005`; gsplat writes `≤` (they differ on a set of measure zero).
+//! 2. **Growth.** `n_new = min(cap_max, ⌊(1 + grow_rate)·N⌋) − N` new Gaussians (grow_rate 5%,
+//!    cap 1M), sampled ∝ opacity among all, with the same split of opacity and scale between
+//!    source and copy; the copies are appended.
+//!
+//! # Every step (after the optimizer step)
+//! **Position noise**: `μ ← μ + lr_means · noise_lr · σ(−k(o − t)) · Σ·ε`, `ε ~ N(0, I)`,
+//! `Σ = R diag(s²) Rᵀ`, k = 100, t = 0.005, noise_lr = 5e5 (SPEC §4; gsplat writes the gate as
+//! `sigmoid(100·((1 − o) − 0.995))`, the same function).
+//!
+//! # Regularizers (added to the loss and, here, to the gradient arrays)
+//! `λ_o · mean_i o_i + λ_Σ · mean_{i,a} s_ia`, λ_o = λ_Σ = 0.01 (the MCMC paper's values, and the
+//! mean as both its code and gsplat's `simple_trainer` write it).
+//!
+//! # Optimizer state
+//! [`RefineReport::moments_to_reset`] lists the Gaussians whose Adam moments must be zeroed:
+//! relocation sources (their opacity and scale jumped; both reference codes reset them) and
+//! targets (their moments belonged to a dead Gaussian). Growth sources keep theirs, as in gsplat;
+//! appended Gaussians start at zero ([`reset_moments`] grows the moment arrays).
 
+use std::ops::Range;
+
+use nalgebra::{Matrix3, Vector3};
+use rand::Rng;
+
+use crate::splat::gaussians::{normalize_quat, quat_to_rotation};
+use crate::splat::gpu::layout::{
+    SceneArrays, LOG_SCALE_STRIDE, MEAN_STRIDE, OPACITY_STRIDE, QUAT_STRIDE, SH_STRIDE,
+};
+
+/// Options of MCMC densification (gsplat `MCMCStrategy` and `simple_trainer` MCMC defaults).
+#[derive(Clone, Debug, PartialEq)]
+pub struct McmcOptions {
+    /// Largest number of Gaussians (SPEC §4 / gsplat `cap_max` 1,000,000).
+    pub cap_max: usize,
+    /// Refinement happens at steps `refine_start < step < refine_stop` that are multiples of
+    /// `refine_every` (gsplat 500, 25,000, 100; strict inequalities as in gsplat).
+    pub refine_start: u64,
+    pub refine_stop: u64,
+    pub refine_every: u64,
+    /// Opacity below which a Gaussian is dead; also the floor of a relocated opacity (0.005).
+    pub min_opacity: f64,
+    /// Fractional growth per refinement (5%).
+    pub grow_rate: f64,
+    /// Position-noise multiplier of the means' learning rate (gsplat `noise_lr` 5e5).
+    pub noise_lr: f64,
+    /// Sharpness `k` of the noise gate `σ(−k(o − t))` (100).
+    pub noise_gate_sharpness: f64,
+    /// Gate threshold `t` (0.005).
+    pub noise_gate_opacity: f64,
+    /// λ_o (0.01).
+    pub opacity_reg: f64,
+    /// λ_Σ (0.01).
+    pub scale_reg: f64,
+    /// Largest copy count `n` in the relocation formula (gsplat's binomial table, 51).
+    pub max_ratio: usize,
+}
+
+impl Default for McmcOptions {
+    fn default() -> Self {
+        Self {
+            cap_max: 1_000_000,
+            refine_start: 500,
+            refine_stop: 25_000,
+            refine_every: 100,
+            min_opacity: 0.005,
+            grow_rate: 0.05,
+            noise_lr: 5e5,
+            noise_gate_sharpness: 100.0,
+            noise_gate_opacity: 0.005,
+            opacity_reg: 0.01,
+            scale_reg: 0.01,
+            max_ratio: 51,
+        }
+    }
+}
+
+/// Scene arrays whose lengths disagree.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum McmcError {
+    #[error("{what}: {got} f32, expected {expected} for {num_gaussians} Gaussians")]
+    Length {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+        num_gaussians: usize,
+    },
+}
+
+/// Number of Gaussians after checking that every array has the layout's length.
+pub fn check_scene(scene: &SceneArrays) -> Result<usize, McmcError> {
+    let n = scene.opacity_logits.len() / OPACITY_STRIDE;
+    for (what, got, stride) in [
+        ("means", scene.means.len(), MEAN_STRIDE),
+        ("log_scales", scene.log_scales.len(), LOG_SCALE_STRIDE),
+        ("quats", scene.quats.len(), QUAT_STRIDE),
+        ("opacity_logits", scene.opacity_logits.len(), OPACITY_STRIDE),
+        ("sh", scene.sh.len(), SH_STRIDE),
+    ] {
+        if got != n * stride {
+            return Err(McmcError::Length {
+                what,
+                got,
+                expected: n * stride,
+                num_gaussians: n,
+            });
+        }
+    }
+    Ok(n)
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+fn logit(p: f64) -> f64 {
+    (p / (1.0 - p)).ln()
+}
+
+/// Binomial coefficients `C(n, k)`, `n < size`, as f64.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Binomials {
+    size: usize,
+    table: Vec<f64>,
+}
+
+impl Binomials {
+    pub fn new(size: usize) -> Self {
+        let size = size.max(1);
+        let mut table = vec![0.0; size * size];
+        for n in 0..size {
+            table[n * size] = 1.0;
+            for k in 1..=n {
+                table[n * size + k] = table[(n - 1) * size + k - 1]
+                    + if k < n {
+                        table[(n - 1) * size + k]
+                    } else {
+                        0.0
+                    };
+            }
+        }
+        Self { size, table }
+    }
+
+    /// `C(n, k)` (0 for `k > n`); `n < size`.
+    pub fn get(&self, n: usize, k: usize) -> f64 {
+        if k > n {
+            0.0
+        } else {
+            self.table[n * self.size + k]
+        }
+    }
+
+    /// Largest `n + 1` the table serves (the cap on the copy count).
+    pub fn size(&self) -> usize {
+        self.size
+    }
+}
+
+/// The MCMC paper's split of one Gaussian into `ratio` identical ones (module docs): the new
+/// opacity (before clamping) and scales. `ratio` is clamped to `1..=binomials.size()`.
+pub fn relocation_update(
+    opacity: f64,
+    scales: [f64; 3],
+    ratio: usize,
+    binomials: &Binomials,
+) -> (f64, [f64; 3]) {
+    let n = ratio.clamp(1, binomials.size());
+    let new_opacity = 1.0 - (1.0 - opacity).powf(1.0 / n as f64);
+    let mut denom = 0.0;
+    for i in 1..=n {
+        for k in 0..i {
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            denom += binomials.get(i - 1, k) * sign * new_opacity.powi(k as i32 + 1)
+                / ((k + 1) as f64).sqrt();
+        }
+    }
+    let coeff = opacity / denom;
+    (new_opacity, scales.map(|s| coeff * s))
+}
+
+/// True at the steps where [`refine`] runs (gsplat: `start < step < stop`, `step % every == 0`).
+pub fn should_refine(step: u64, options: &McmcOptions) -> bool {
+    options.refine_every > 0
+        && step > options.refine_start
+        && step < options.refine_stop
+        && step % options.refine_every == 0
+}
+
+/// What one refinement changed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RefineReport {
+    /// `(dead target, live source)` pairs of the relocation.
+    pub relocations: Vec<(usize, usize)>,
+    /// Live Gaussians sampled as relocation sources (sorted, unique).
+    pub relocation_sources: Vec<usize>,
+    /// Gaussians sampled as growth sources (sorted, unique); their opacity and scale changed.
+    pub growth_sources: Vec<usize>,
+    /// Indices of the appended Gaussians.
+    pub added: Range<usize>,
+}
+
+impl RefineReport {
+    /// Existing Gaussians whose Adam moments must be zeroed (module docs), sorted, unique.
+    pub fn moments_to_reset(&self) -> Vec<usize> {
+        let mut v: Vec<usize> = self
+            .relocations
+            .iter()
+            .map(|&(target, _)| target)
+            .chain(self.relocation_sources.iter().copied())
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// Number of Gaussians after the refinement.
+    pub fn num_gaussians(&self) -> usize {
+        self.added.end
+    }
+}
+
+fn copy_row(values: &mut [f32], stride: usize, from: usize, to: usize) {
+    values.copy_within(from * stride..(from + 1) * stride, to * stride);
+}
+
+fn copy_gaussian(scene: &mut SceneArrays, from: usize, to: usize) {
+    copy_row(&mut scene.means, MEAN_STRIDE, from, to);
+    copy_row(&mut scene.log_scales, LOG_SCALE_STRIDE, from, to);
+    copy_row(&mut scene.quats, QUAT_STRIDE, from, to);
+    copy_row(&mut scene.opacity_logits, OPACITY_STRIDE, from, to);
+    copy_row(&mut scene.sh, SH_STRIDE, from, to);
+}
+
+fn push_copy(scene: &mut SceneArrays, from: usize) {
+    fn push(values: &mut Vec<f32>, stride: usize, from: usize) {
+        values.extend_from_within(from * stride..(from + 1) * stride);
+    }
+    push(&mut scene.means, MEAN_STRIDE, from);
+    push(&mut scene.log_scales, LOG_SCALE_STRIDE, from);
+    push(&mut scene.quats, QUAT_STRIDE, from);
+    push(&mut scene.opacity_logits, OPACITY_STRIDE, from);
+    push(&mut scene.sh, SH_STRIDE, from);
+}
+
+/// `count` indices drawn with replacement from `candidates` with probability ∝ `weights`
+/// (inverse CDF on f64 prefix sums; empty when the weights sum to zero).
+fn sample_proportional(
+    candidates: &[usize],
+    weights: &[f64],
+    count: usize,
+    rng: &mut impl Rng,
+) -> Vec<usize> {
+    let mut cdf = Vec::with_capacity(weights.len());
+    let mut total = 0.0;
+    for &w in weights {
+        total += w;
+        cdf.push(total);
+    }
+    if total.is_nan() || total <= 0.0 || candidates.is_empty() {
+        return Vec::new();
+    }
+    (0..count)
+        .map(|_| {
+            let u = rng.gen::<f64>() * total;
+            let i = cdf.partition_point(|&c| c <= u).min(candidates.len() - 1);
+            candidates[i]
+        })
+        .collect()
+}
+
+/// Splits each sampled source's opacity and scale among itself and its copies; returns the
+/// sorted unique sources.
+fn update_sources(
+    scene: &mut SceneArrays,
+    sampled: &[usize],
+    options: &McmcOptions,
+    binomials: &Binomials,
+) -> Vec<usize> {
+    let mut sources = sampled.to_vec();
+    sources.sort_unstable();
+    let mut counted: Vec<(usize, usize)> = Vec::new();
+    for s in sources {
+        match counted.last_mut() {
+            Some((last, c)) if *last == s => *c += 1,
+            _ => counted.push((s, 1)),
+        }
+    }
+    let max_opacity = 1.0 - f32::EPSILON as f64;
+    for &(s, count) in &counted {
+        let opacity = sigmoid(scene.opacity_logits[s] as f64);
+        let ls = &mut scene.log_scales[s * LOG_SCALE_STRIDE..][..LOG_SCALE_STRIDE];
+        let scales = [ls[0], ls[1], ls[2]].map(|v| (v as f64).exp());
+        let (new_opacity, new_scales) = relocation_update(opacity, scales, count + 1, binomials);
+        let new_opacity = new_opacity.clamp(options.min_opacity, max_opacity);
+        for (dst, s) in ls.iter_mut().zip(new_scales) {
+            *dst = s.ln() as f32;
+        }
+        scene.opacity_logits[s] = logit(new_opacity) as f32;
+    }
+    counted.into_iter().map(|(s, _)| s).collect()
+}
+
+/// Step 1 of a refinement (module docs); fills `relocations` and `relocation_sources`.
+pub fn relocate_dead(
+    scene: &mut SceneArrays,
+    options: &McmcOptions,
+    rng: &mut impl Rng,
+    report: &mut RefineReport,
+) -> Result<(), McmcError> {
+    let n = check_scene(scene)?;
+    let opacities: Vec<f64> = scene
+        .opacity_logits
+        .iter()
+        .map(|&l| sigmoid(l as f64))
+        .collect();
+    let dead: Vec<usize> = (0..n)
+        .filter(|&i| !scene.opacity_logits[i].is_finite() || opacities[i] < options.min_opacity)
+        .collect();
+    let alive: Vec<usize> = (0..n)
+        .filter(|&i| scene.opacity_logits[i].is_finite() && opacities[i] >= options.min_opacity)
+        .collect();
+    if dead.is_empty() || alive.is_empty() {
+        return Ok(());
+    }
+    let weights: Vec<f64> = alive.iter().map(|&i| opacities[i]).collect();
+    let sampled = sample_proportional(&alive, &weights, dead.len(), rng);
+    if sampled.is_empty() {
+        return Ok(());
+    }
+    let binomials = Binomials::new(options.max_ratio);
+    report.relocation_sources = update_sources(scene, &sampled, options, &binomials);
+    for (&target, &source) in dead.iter().zip(&sampled) {
+        copy_gaussian(scene, source, target);
+        report.relocations.push((target, source));
+    }
+    Ok(())
+}
+
+/// Step 2 of a refinement (module docs); fills `growth_sources` and `added`.
+pub fn add_new(
+    scene: &mut SceneArrays,
+    options: &McmcOptions,
+    rng: &mut impl Rng,
+    report: &mut RefineReport,
+) -> Result<(), McmcError> {
+    let n = check_scene(scene)?;
+    report.added = n..n;
+    let target = options
+        .cap_max
+        .min(((1.0 + options.grow_rate) * n as f64).floor() as usize);
+    let count = target.saturating_sub(n);
+    if count == 0 {
+        return Ok(());
+    }
+    let all: Vec<usize> = (0..n).collect();
+    let weights: Vec<f64> = scene
+        .opacity_logits
+        .iter()
+        .map(|&l| {
+            if l.is_finite() {
+                sigmoid(l as f64)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let sampled = sample_proportional(&all, &weights, count, rng);
+    let binomials = Binomials::new(options.max_ratio);
+    report.growth_sources = update_sources(scene, &sampled, options, &binomials);
+    for &source in &sampled {
+        push_copy(scene, source);
+    }
+    report.added = n..n + sampled.len();
+    Ok(())
+}
+
+/// One refinement: relocation, then growth (gsplat's order). Call at [`should_refine`] steps.
+pub fn refine(
+    scene: &mut SceneArrays,
+    options: &McmcOptions,
+    rng: &mut impl Rng,
+) -> Result<RefineReport, McmcError> {
+    let mut report = RefineReport::default();
+    relocate_dead(scene, options, rng, &mut report)?;
+    add_new(scene, options, rng, &mut report)?;
+    Ok(report)
+}
+
+/// Zeroes the moments [`RefineReport::moments_to_reset`] names and grows `moments` (an Adam
+/// first- or second-moment array set in the scene layout) with zeros to the new count.
+pub fn reset_moments(moments: &mut SceneArrays, report: &RefineReport) -> Result<(), McmcError> {
+    check_scene(moments)?;
+    let zero_rows = |values: &mut Vec<f32>, stride: usize| {
+        for i in report.moments_to_reset() {
+            if let Some(row) = values.get_mut(i * stride..(i + 1) * stride) {
+                row.fill(0.0);
+            }
+        }
+        values.resize(report.num_gaussians() * stride, 0.0);
+    };
+    zero_rows(&mut moments.means, MEAN_STRIDE);
+    zero_rows(&mut moments.log_scales, LOG_SCALE_STRIDE);
+    zero_rows(&mut moments.quats, QUAT_STRIDE);
+    zero_rows(&mut moments.opacity_logits, OPACITY_STRIDE);
+    zero_rows(&mut moments.sh, SH_STRIDE);
+    Ok(())
+}
+
+/// A standard normal pair (Box–Muller on two uniforms in (0, 1]).
+fn standard_normal_pair(rng: &mut impl Rng) -> (f64, f64) {
+    let u1 = 1.0 - rng.gen::<f64>();
+    let u2 = rng.gen::<f64>();
+    let r = (-2.0 * u1.ln()).sqrt();
+    let a = std::f64::consts::TAU * u2;
+    (r * a.cos(), r * a.sin())
+}
+
+/// World covariance `R diag(s²) Rᵀ` of Gaussian `i`, `None` for a zero or non-finite quaternion
+/// or non-finite scales.
+fn covariance(scene: &SceneArrays, i: usize) -> Option<Matrix3<f64>> {
+    let q = &scene.quats[i * QUAT_STRIDE..][..QUAT_STRIDE];
+    let q = [q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64];
+    let ls = &scene.log_scales[i * LOG_SCALE_STRIDE..][..LOG_SCALE_STRIDE];
+    let s2 = Vector3::new(ls[0] as f64, ls[1] as f64, ls[2] as f64).map(|v| (2.0 * v).exp());
+    let finite = q.iter().chain(s2.iter()).all(|v| v.is_finite());
+    if !finite || q.iter().all(|&v| v == 0.0) {
+        return None;
+    }
+    let r = quat_to_rotation(&normalize_quat(q));
+    Some(r * Matrix3::from_diagonal(&s2) * r.transpose())
+}
+
+/// Adds the MCMC position noise (module docs) to every mean, `lr_means` the means' learning rate
+/// at this step. Gaussians with a non-finite opacity or covariance get none.
+pub fn inject_position_noise(
+    scene: &mut SceneArrays,
+    lr_means: f64,
+    options: &McmcOptions,
+    rng: &mut impl Rng,
+) -> Result<(), McmcError> {
+    let n = check_scene(scene)?;
+    let scaler = lr_means * options.noise_lr;
+    for i in 0..n {
+        // Draw for every Gaussian so the stream position does not depend on the values.
+        let (e0, e1) = standard_normal_pair(rng);
+        let (e2, _) = standard_normal_pair(rng);
+        let o = sigmoid(scene.opacity_logits[i] as f64);
+        let gate = sigmoid(-options.noise_gate_sharpness * (o - options.noise_gate_opacity));
+        let Some(cov) = covariance(scene, i) else {
+            continue;
+        };
+        let noise = cov * Vector3::new(e0, e1, e2) * (scaler * gate);
+        if !noise.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        let mean = &mut scene.means[i * MEAN_STRIDE..][..MEAN_STRIDE];
+        for (m, d) in mean.iter_mut().zip(noise.iter()) {
+            *m = (*m as f64 + d) as f32;
+        }
+    }
+    Ok(())
+}
+
+/// Adds the gradients of `λ_o·mean(o) + λ_Σ·mean(s)` (module docs) to `grads` (scene layout;
+/// only `opacity_logits` and `log_scales` change) and returns that loss.
+pub fn add_regularizer_grads(
+    scene: &SceneArrays,
+    grads: &mut SceneArrays,
+    options: &McmcOptions,
+) -> Result<f64, McmcError> {
+    let n = check_scene(scene)?;
+    let n_grads = check_scene(grads)?;
+    if n_grads != n {
+        return Err(McmcError::Length {
+            what: "gradient opacity_logits",
+            got: n_grads,
+            expected: n,
+            num_gaussians: n,
+        });
+    }
+    if n == 0 {
+        return Ok(0.0);
+    }
+    let mut loss = 0.0;
+    let w_o = options.opacity_reg / n as f64;
+    for (g, &l) in grads.opacity_logits.iter_mut().zip(&scene.opacity_logits) {
+        let o = sigmoid(l as f64);
+        loss += w_o * o;
+        *g = (*g as f64 + w_o * o * (1.0 - o)) as f32;
+    }
+    let w_s = options.scale_reg / (LOG_SCALE_STRIDE * n) as f64;
+    for (g, &ls) in grads.log_scales.iter_mut().zip(&scene.log_scales) {
+        let s = (ls as f64).exp();
+        loss += w_s * s;
+        *g = (*g as f64 + w_s * s) as f32;
+    }
+    Ok(loss)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// `n` Gaussians; `opacities[i]` gives Gaussian `i`'s opacity; every other parameter is
+    /// distinct per Gaussian so copies can be traced.
+    fn scene(opacities: &[f64]) -> SceneArrays {
+        let n = opacities.len();
+        let mut s = SceneArrays {
+            means: Vec::new(),
+            log_scales: Vec::new(),
+            quats: Vec::new(),
+            opacity_logits: opacities.iter().map(|&o| logit(o) as f32).collect(),
+            sh: Vec::new(),
+        };
+        for i in 0..n {
+            let t = i as f32;
+            s.means.extend([t, 2.0 * t, -t]);
+            s.log_scales.extend([-2.0 - 0.1 * t, -2.5, -3.0 + 0.05 * t]);
+            s.quats.extend([1.0, 0.1 * t, -0.2, 0.05 * t]);
+            s.sh.extend((0..SH_STRIDE).map(|k| t + 0.01 * k as f32));
+        }
+        s
+    }
+
+    fn row(values: &[f32], stride: usize, i: usize) -> &[f32] {
+        &values[i * stride..(i + 1) * stride]
+    }
+
+    #[test]
+    fn binomials_and_relocation_formula_on_hand_values() {
+        let b = Binomials::new(51);
+        assert_eq!(b.get(4, 2), 6.0);
+        assert_eq!(b.get(50, 25), 126_410_606_437_752.0);
+        // n = 1 leaves the Gaussian unchanged.
+        let (o, s) = relocation_update(0.3, [1.0, 2.0, 3.0], 1, &b);
+        assert!((o - 0.3).abs() < 1e-15);
+        assert!((s[1] - 2.0).abs() < 1e-14);
+        // n = 2, o = 0.75: o' = 1 − √0.25 = 0.5, D = 2·0.5 − 0.5²/√2, s' = 0.75/D · s.
+        let (o, s) = relocation_update(0.75, [1.0, 1.0, 2.0], 2, &b);
+        assert!((o - 0.5).abs() < 1e-15);
+        let expected = 0.75 / (1.0 - 0.25 / 2f64.sqrt());
+        assert!((s[0] - expected).abs() < 1e-14 && (s[2] - 2.0 * expected).abs() < 1e-14);
+        assert!((expected - 0.911_052_925_390_944_6).abs() < 1e-15);
+        // The defining property: n coincident copies composite to the same 1D opacity integral.
+        for (opacity, n) in [(0.9, 3), (0.4, 5), (0.05, 12), (0.99, 40)] {
+            let sigma = 0.7;
+            let (o_new, s_new) = relocation_update(opacity, [sigma; 3], n, &b);
+            let s_new = s_new[0];
+            let (steps, half) = (20_000, 12.0 * sigma);
+            let dx = 2.0 * half / steps as f64;
+            let integral: f64 = (0..=steps)
+                .map(|j| {
+                    let x = -half + j as f64 * dx;
+                    let g = (-0.5 * x * x / (s_new * s_new)).exp();
+                    let w = if j == 0 || j == steps { 0.5 } else { 1.0 };
+                    w * (1.0 - (1.0 - o_new * g).powi(n as i32))
+                })
+                .sum::<f64>()
+                * dx;
+            let target = opacity * sigma * (2.0 * std::f64::consts::PI).sqrt();
+            assert!(
+                (integral - target).abs() < 1e-6 * target,
+                "o {opacity} n {n}: {integral} vs {target}"
+            );
+            assert!((1.0 - (1.0 - o_new).powi(n as i32) - opacity).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn relocation_revives_the_dead_onto_their_sources() {
+        let opacities = [0.9, 0.001, 0.5, 0.0001, 0.3, 0.002, 0.7, 0.8];
+        let before = scene(&opacities);
+        let mut s = before.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let options = McmcOptions::default();
+        let mut report = RefineReport::default();
+        relocate_dead(&mut s, &options, &mut rng, &mut report).unwrap();
+        assert_eq!(check_scene(&s).unwrap(), opacities.len());
+        let dead = [1, 3, 5];
+        assert_eq!(
+            report.relocations.iter().map(|r| r.0).collect::<Vec<_>>(),
+            dead
+        );
+        let b = Binomials::new(options.max_ratio);
+        for &(target, source) in &report.relocations {
+            assert!(!dead.contains(&source), "source {source} is dead");
+            // The target is a copy of the (updated) source, position and all.
+            assert_eq!(row(&s.means, 3, target), row(&before.means, 3, source));
+            assert_eq!(row(&s.quats, 4, target), row(&before.quats, 4, source));
+            assert_eq!(
+                row(&s.sh, SH_STRIDE, target),
+                row(&before.sh, SH_STRIDE, source)
+            );
+            assert_eq!(row(&s.log_scales, 3, target), row(&s.log_scales, 3, source));
+            assert_eq!(s.opacity_logits[target], s.opacity_logits[source]);
+            assert!(sigmoid(s.opacity_logits[target] as f64) > options.min_opacity);
+        }
+        for &source in &report.relocation_sources {
+            let copies = report.relocations.iter().filter(|r| r.1 == source).count();
+            let o = sigmoid(before.opacity_logits[source] as f64);
+            let ls = row(&before.log_scales, 3, source);
+            let scales = [ls[0], ls[1], ls[2]].map(|v| (v as f64).exp());
+            let (o_new, s_new) = relocation_update(o, scales, copies + 1, &b);
+            let got_o = sigmoid(s.opacity_logits[source] as f64);
+            assert!((got_o - o_new).abs() < 1e-6, "{got_o} vs {o_new}");
+            let got_s = (s.log_scales[source * 3] as f64).exp();
+            assert!((got_s - s_new[0]).abs() < 1e-6 * s_new[0]);
+        }
+        // Gaussians that were neither dead nor sampled are untouched.
+        for i in 0..opacities.len() {
+            if !dead.contains(&i) && !report.relocation_sources.contains(&i) {
+                assert_eq!(s.opacity_logits[i], before.opacity_logits[i]);
+                assert_eq!(row(&s.log_scales, 3, i), row(&before.log_scales, 3, i));
+            }
+        }
+        let mut reset = report.moments_to_reset();
+        assert!(dead.iter().all(|d| reset.contains(d)));
+        reset.retain(|i| !dead.contains(i));
+        assert_eq!(reset, report.relocation_sources);
+    }
+
+    #[test]
+    fn growth_respects_the_cap_and_is_deterministic_per_seed() {
+        let opacities: Vec<f64> = (0..100).map(|i| 0.01 + 0.009 * i as f64).collect();
+        let options = McmcOptions {
+            cap_max: 112,
+            ..Default::default()
+        };
+        let run = |seed: u64| {
+            let mut s = scene(&opacities);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut counts = Vec::new();
+            for _ in 0..4 {
+                let report = refine(&mut s, &options, &mut rng).unwrap();
+                counts.push(report.num_gaussians());
+                assert_eq!(check_scene(&s).unwrap(), report.num_gaussians());
+                for i in report.added.clone() {
+                    // Each new Gaussian is a copy of some existing one (its mean is one of the
+                    // originals': noise was not injected here).
+                    let m = row(&s.means, 3, i);
+                    assert!((0..100).any(|j| row(&s.means, 3, j) == m));
+                }
+            }
+            (s, counts)
+        };
+        let (a, counts) = run(11);
+        // 100 → 105 → 110 → 112 (cap) → 112.
+        assert_eq!(counts, vec![105, 110, 112, 112]);
+        let (b, _) = run(11);
+        assert_eq!(a, b);
+        let (c, _) = run(12);
+        assert_ne!(a, c);
+
+        let mut moments = scene(&opacities);
+        let mut s = scene(&opacities);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let report = refine(&mut s, &options, &mut rng).unwrap();
+        reset_moments(&mut moments, &report).unwrap();
+        assert_eq!(check_scene(&moments).unwrap(), 105);
+        assert!(moments.sh[100 * SH_STRIDE..].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn refine_schedule_matches_gsplat() {
+        let o = McmcOptions::default();
+        assert!(!should_refine(500, &o));
+        assert!(should_refine(600, &o));
+        assert!(!should_refine(650, &o));
+        assert!(should_refine(24_900, &o));
+        assert!(!should_refine(25_000, &o));
+    }
+
+    #[test]
+    fn position_noise_has_the_gated_covariance() {
+        // 4000 copies of one low-opacity Gaussian, plus one opaque Gaussian that must not move.
+        let n = 4000;
+        let mut opacities = vec![0.001; n];
+        opacities.push(0.9);
+        let mut s = scene(&opacities);
+        let q = unit_quat();
+        for i in 0..=n {
+            s.means[3 * i..3 * i + 3].fill(0.0);
+            s.log_scales[3 * i..3 * i + 3].copy_from_slice(&[-1.0, -1.5, -2.0]);
+            s.quats[4 * i..4 * i + 4].copy_from_slice(&q);
+        }
+        let options = McmcOptions::default();
+        let lr = 1.6e-6;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        inject_position_noise(&mut s, lr, &options, &mut rng).unwrap();
+        // Gate σ(−100·0.895) ≈ 1e-39: the opaque one moves by less than f32 can tell from 0.
+        assert!(s.means[3 * n..].iter().all(|v| v.abs() < 1e-30));
+        let cov = covariance(&s, 0).unwrap();
+        let gate = sigmoid(-100.0 * (0.001 - 0.005));
+        let c = lr * 5e5 * gate;
+        let expected = cov * cov * (c * c);
+        let mut empirical = Matrix3::zeros();
+        for i in 0..n {
+            let m =
+                Vector3::new(s.means[3 * i], s.means[3 * i + 1], s.means[3 * i + 2]).cast::<f64>();
+            empirical += m * m.transpose() / n as f64;
+        }
+        let rel = (empirical - expected).norm() / expected.norm();
+        assert!(rel < 0.08, "empirical {empirical} vs {expected} ({rel})");
+    }
+
+    fn unit_quat() -> [f32; 4] {
+        let n = (1.0f32 + 0.09 + 0.04 + 0.01).sqrt();
+        [1.0 / n, 0.3 / n, -0.2 / n, 0.1 / n]
+    }
+
+    #[test]
+    fn regularizer_gradients_match_finite_differences() {
+        let opacities = [0.2, 0.7, 0.01];
+        let s = scene(&opacities);
+        let mut grads = scene(&opacities);
+        for v in [
+            &mut grads.means,
+            &mut grads.log_scales,
+            &mut grads.quats,
+            &mut grads.opacity_logits,
+            &mut grads.sh,
+        ] {
+            v.fill(0.5);
+        }
+        let options = McmcOptions::default();
+        let loss = add_regularizer_grads(&s, &mut grads, &options).unwrap();
+        // f64 evaluation of the same loss for finite differences.
+        let f = |logits: &[f64], log_scales: &[f64]| {
+            0.01 * logits.iter().map(|&l| sigmoid(l)).sum::<f64>() / 3.0
+                + 0.01 * log_scales.iter().map(|&v| v.exp()).sum::<f64>() / 9.0
+        };
+        let logits: Vec<f64> = s.opacity_logits.iter().map(|&v| v as f64).collect();
+        let ls: Vec<f64> = s.log_scales.iter().map(|&v| v as f64).collect();
+        assert!((loss - f(&logits, &ls)).abs() < 1e-12);
+        let h = 1e-6;
+        for i in 0..3 {
+            let (mut p, mut m) = (logits.clone(), logits.clone());
+            p[i] += h;
+            m[i] -= h;
+            let fd = (f(&p, &ls) - f(&m, &ls)) / (2.0 * h);
+            assert!(
+                (grads.opacity_logits[i] as f64 - 0.5 - fd).abs() < 1e-7,
+                "{fd}"
+            );
+        }
+        for j in 0..9 {
+            let (mut p, mut m) = (ls.clone(), ls.clone());
+            p[j] += h;
+            m[j] -= h;
+            let fd = (f(&logits, &p) - f(&logits, &m)) / (2.0 * h);
+            assert!((grads.log_scales[j] as f64 - 0.5 - fd).abs() < 1e-7, "{fd}");
+        }
+        assert!(grads.means.iter().all(|&v| v == 0.5));
+        let short = SceneArrays::default();
+        assert!(add_regularizer_grads(&s, &mut short.clone(), &options).is_err());
+    }
+}
