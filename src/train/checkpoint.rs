@@ -1,1 +1,683 @@
+//! Training checkpoints: everything needed to resume bit for bit (step, scene, every Adam state,
+//! poses, track points, the RNG position, a hash of the options).
+//!
+//! # Format (version 1, little-endian)
+//! ```text
+//! magic    8 bytes  "GLOMCKPT"
+//! version  u32      1
+//! hlen     u64      length of the header
+//! header   hlen     JSON (`Header`): step, options hash, SH degree, counts N (Gaussians),
+//!                   I (images), P (track points), Adam step counters, image ids, frozen
+//!                   flags, RNG state
+//! arrays, in this order, lengths from the counts:
+//!   scene          f32: means 3N, log_scales 3N, quats 4N, opacity_logits N, sh 48N
+//!   scene Adam m   f32: the same five arrays
+//!   scene Adam v   f32: the same five arrays
+//!   poses          f64: 7I (qw qx qy qz tx ty tz, the quaternion exactly as held)
+//!   pose Adam      f64: m 6I, v 6I
+//!   point ids      u64: P
+//!   track points   f64: 3P
+//!   point Adam     f64: m 3P, v 3P
+//! ```
+//! Floats are stored by their bits, so a reload is bit-identical (NaN payloads included). The
+//! file is written atomically ([`crate::io::write_atomic`]), so a crash mid-write leaves the
+//! previous checkpoint; the reader checks magic, version, header and every length, and names the
+//! section where a file ends early. There is no checksum: atomic writes rule out torn files, and
+//! hashing gigabytes at every save was not worth it.
 
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::pose_update::{AdamParams, VecAdam};
+use crate::ids::{ImageId, Point3DId};
+use crate::splat::gpu::layout::{
+    SceneArrays, LOG_SCALE_STRIDE, MEAN_STRIDE, OPACITY_STRIDE, QUAT_STRIDE, SH_STRIDE,
+};
+
+/// First bytes of every checkpoint.
+pub const CHECKPOINT_MAGIC: [u8; 8] = *b"GLOMCKPT";
+/// The format version this code writes and reads.
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+/// A checkpoint error, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {kind}", path.display())]
+pub struct CheckpointError {
+    pub path: PathBuf,
+    pub kind: CheckpointErrorKind,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointErrorKind {
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("not a glomesh checkpoint (magic bytes {0:?})")]
+    BadMagic(Vec<u8>),
+    #[error("checkpoint format version {found}; this build reads version {supported}")]
+    Version { found: u32, supported: u32 },
+    #[error("truncated in {section}: needs {needed} bytes at offset {offset}, the file has {len}")]
+    Truncated {
+        section: &'static str,
+        offset: usize,
+        needed: usize,
+        len: usize,
+    },
+    #[error("{0} unexpected bytes after the last array")]
+    TrailingBytes(usize),
+    #[error("header: {0}")]
+    Header(String),
+    #[error("inconsistent checkpoint: {0}")]
+    Inconsistent(String),
+    #[error(
+        "written with options hash {found:#018x}, the current options hash to {expected:#018x}"
+    )]
+    OptionsMismatch { found: u64, expected: u64 },
+}
+
+/// The position of a `ChaCha8Rng` stream: restoring it continues the same numbers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RngState {
+    pub seed: [u8; 32],
+    pub stream: u64,
+    /// Words (u32) consumed since the stream start.
+    pub word_pos: u128,
+}
+
+impl RngState {
+    pub fn capture(rng: &ChaCha8Rng) -> Self {
+        Self {
+            seed: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos(),
+        }
+    }
+
+    pub fn restore(&self) -> ChaCha8Rng {
+        use rand::SeedableRng;
+        let mut rng = ChaCha8Rng::from_seed(self.seed);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(self.word_pos);
+        rng
+    }
+}
+
+/// Moments and step of an Adam over the scene arrays (one group per array; SH DC and rest share
+/// the `sh` array, their rates differ but not their moments' layout).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SceneAdamState {
+    pub step: u64,
+    pub m: SceneArrays,
+    pub v: SceneArrays,
+}
+
+/// Moments and step of a [`VecAdam`] (its hyper-parameters live in the options).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VecAdamState<const N: usize> {
+    pub step: u64,
+    pub m: Vec<[f64; N]>,
+    pub v: Vec<[f64; N]>,
+}
+
+impl<const N: usize> VecAdamState<N> {
+    pub fn capture(adam: &VecAdam<N>) -> Self {
+        Self {
+            step: adam.step,
+            m: adam.m.clone(),
+            v: adam.v.clone(),
+        }
+    }
+
+    pub fn restore(&self, params: AdamParams) -> VecAdam<N> {
+        VecAdam {
+            params,
+            step: self.step,
+            m: self.m.clone(),
+            v: self.v.clone(),
+        }
+    }
+}
+
+/// Everything a training run needs to resume.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Checkpoint {
+    /// Optimizer steps taken.
+    pub step: u64,
+    /// [`options_hash`] of the options the run was started with.
+    pub options_hash: u64,
+    pub sh_degree: u32,
+    pub scene: SceneArrays,
+    pub scene_adam: SceneAdamState,
+    /// Image `j`'s id; poses, pose moments and frozen flags follow this order.
+    pub image_ids: Vec<ImageId>,
+    pub cam_from_world: Vec<Isometry3<f64>>,
+    pub pose_adam: VecAdamState<6>,
+    pub pose_frozen: Vec<bool>,
+    /// Track point `k`'s id; points and their moments follow this order.
+    pub point_ids: Vec<Point3DId>,
+    pub points_world: Vec<Vector3<f64>>,
+    pub point_adam: VecAdamState<3>,
+    pub rng: RngState,
+}
+
+/// FNV-1a (64 bit) of a canonical serialization of the options (e.g. their JSON), so a resume
+/// with different options is caught.
+pub fn options_hash(canonical: &[u8]) -> u64 {
+    canonical.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    step: u64,
+    options_hash: u64,
+    sh_degree: u32,
+    num_gaussians: u64,
+    num_images: u64,
+    num_points: u64,
+    scene_adam_step: u64,
+    pose_adam_step: u64,
+    point_adam_step: u64,
+    image_ids: Vec<u32>,
+    pose_frozen: Vec<bool>,
+    rng_seed: Vec<u8>,
+    rng_stream: u64,
+    /// u128 as a decimal string (JSON numbers stop at 2⁶⁴ in most readers).
+    rng_word_pos: String,
+}
+
+const SCENE_STRIDES: [(&str, usize); 5] = [
+    ("means", MEAN_STRIDE),
+    ("log_scales", LOG_SCALE_STRIDE),
+    ("quats", QUAT_STRIDE),
+    ("opacity_logits", OPACITY_STRIDE),
+    ("sh", SH_STRIDE),
+];
+
+fn scene_fields(s: &SceneArrays) -> [&Vec<f32>; 5] {
+    [&s.means, &s.log_scales, &s.quats, &s.opacity_logits, &s.sh]
+}
+
+impl Checkpoint {
+    fn num_gaussians(&self) -> usize {
+        self.scene.opacity_logits.len()
+    }
+
+    /// Checks that every array length agrees with the counts.
+    pub fn validate(&self) -> Result<(), CheckpointErrorKind> {
+        let n = self.num_gaussians();
+        let bad = |what: String| Err(CheckpointErrorKind::Inconsistent(what));
+        for (label, arrays) in [
+            ("scene", &self.scene),
+            ("scene Adam m", &self.scene_adam.m),
+            ("scene Adam v", &self.scene_adam.v),
+        ] {
+            for ((name, stride), values) in SCENE_STRIDES.iter().zip(scene_fields(arrays)) {
+                if values.len() != n * stride {
+                    return bad(format!(
+                        "{label} {name} has {} f32, {n} Gaussians need {}",
+                        values.len(),
+                        n * stride
+                    ));
+                }
+            }
+        }
+        let i = self.image_ids.len();
+        for (what, len) in [
+            ("poses", self.cam_from_world.len()),
+            ("pose Adam m", self.pose_adam.m.len()),
+            ("pose Adam v", self.pose_adam.v.len()),
+            ("pose frozen flags", self.pose_frozen.len()),
+        ] {
+            if len != i {
+                return bad(format!("{what}: {len} entries for {i} images"));
+            }
+        }
+        let p = self.point_ids.len();
+        for (what, len) in [
+            ("track points", self.points_world.len()),
+            ("point Adam m", self.point_adam.m.len()),
+            ("point Adam v", self.point_adam.v.len()),
+        ] {
+            if len != p {
+                return bad(format!("{what}: {len} entries for {p} point ids"));
+            }
+        }
+        Ok(())
+    }
+
+    /// An error unless the checkpoint was written with options hashing to `expected`.
+    pub fn check_options(&self, expected: u64) -> Result<(), CheckpointErrorKind> {
+        if self.options_hash == expected {
+            Ok(())
+        } else {
+            Err(CheckpointErrorKind::OptionsMismatch {
+                found: self.options_hash,
+                expected,
+            })
+        }
+    }
+
+    /// The file's bytes (format in the module docs).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, CheckpointErrorKind> {
+        self.validate()?;
+        let header = Header {
+            step: self.step,
+            options_hash: self.options_hash,
+            sh_degree: self.sh_degree,
+            num_gaussians: self.num_gaussians() as u64,
+            num_images: self.image_ids.len() as u64,
+            num_points: self.point_ids.len() as u64,
+            scene_adam_step: self.scene_adam.step,
+            pose_adam_step: self.pose_adam.step,
+            point_adam_step: self.point_adam.step,
+            image_ids: self.image_ids.iter().map(|id| id.0).collect(),
+            pose_frozen: self.pose_frozen.clone(),
+            rng_seed: self.rng.seed.to_vec(),
+            rng_stream: self.rng.stream,
+            rng_word_pos: self.rng.word_pos.to_string(),
+        };
+        let header =
+            serde_json::to_vec(&header).map_err(|e| CheckpointErrorKind::Header(e.to_string()))?;
+        let n = self.num_gaussians();
+        let (i, p) = (self.image_ids.len(), self.point_ids.len());
+        let array_bytes = 4 * 3 * 59 * n + 8 * (19 * i + 10 * p);
+        let mut out = Vec::with_capacity(20 + header.len() + array_bytes);
+        out.extend_from_slice(&CHECKPOINT_MAGIC);
+        out.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(header.len() as u64).to_le_bytes());
+        out.extend_from_slice(&header);
+        for arrays in [&self.scene, &self.scene_adam.m, &self.scene_adam.v] {
+            for values in scene_fields(arrays) {
+                values
+                    .iter()
+                    .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+            }
+        }
+        let mut f64s = |values: &mut dyn Iterator<Item = f64>| {
+            values.for_each(|v| out.extend_from_slice(&v.to_le_bytes()))
+        };
+        f64s(&mut self.cam_from_world.iter().flat_map(|pose| {
+            let q = pose.rotation.quaternion();
+            let t = pose.translation.vector;
+            [q.w, q.i, q.j, q.k, t.x, t.y, t.z]
+        }));
+        f64s(&mut self.pose_adam.m.iter().flatten().copied());
+        f64s(&mut self.pose_adam.v.iter().flatten().copied());
+        self.point_ids
+            .iter()
+            .for_each(|id| out.extend_from_slice(&id.0.to_le_bytes()));
+        let mut f64s = |values: &mut dyn Iterator<Item = f64>| {
+            values.for_each(|v| out.extend_from_slice(&v.to_le_bytes()))
+        };
+        f64s(&mut self.points_world.iter().flat_map(|x| [x.x, x.y, x.z]));
+        f64s(&mut self.point_adam.m.iter().flatten().copied());
+        f64s(&mut self.point_adam.v.iter().flatten().copied());
+        Ok(out)
+    }
+
+    /// Parses the bytes of a checkpoint file.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, CheckpointErrorKind> {
+        let mut r = Reader { bytes, offset: 0 };
+        let magic = r.take("magic", 8)?;
+        if magic != CHECKPOINT_MAGIC {
+            return Err(CheckpointErrorKind::BadMagic(magic.to_vec()));
+        }
+        let version = u32::from_le_bytes(r.array("version")?);
+        if version != CHECKPOINT_VERSION {
+            return Err(CheckpointErrorKind::Version {
+                found: version,
+                supported: CHECKPOINT_VERSION,
+            });
+        }
+        let header_len = u64::from_le_bytes(r.array("header length")?);
+        let header_len = usize::try_from(header_len)
+            .map_err(|_| CheckpointErrorKind::Header(format!("length {header_len}")))?;
+        let header: Header = serde_json::from_slice(r.take("header", header_len)?)
+            .map_err(|e| CheckpointErrorKind::Header(e.to_string()))?;
+        let count = |what: &str, v: u64| {
+            usize::try_from(v)
+                .map_err(|_| CheckpointErrorKind::Header(format!("{what} count {v} is too large")))
+        };
+        let n = count("Gaussian", header.num_gaussians)?;
+        let i = count("image", header.num_images)?;
+        let p = count("point", header.num_points)?;
+        if header.image_ids.len() != i || header.pose_frozen.len() != i {
+            return Err(CheckpointErrorKind::Header(format!(
+                "{} image ids and {} frozen flags for {i} images",
+                header.image_ids.len(),
+                header.pose_frozen.len()
+            )));
+        }
+        let seed: [u8; 32] = header.rng_seed.as_slice().try_into().map_err(|_| {
+            CheckpointErrorKind::Header(format!(
+                "RNG seed has {} bytes, not 32",
+                header.rng_seed.len()
+            ))
+        })?;
+        let word_pos: u128 = header.rng_word_pos.parse().map_err(|_| {
+            CheckpointErrorKind::Header(format!("RNG word position {:?}", header.rng_word_pos))
+        })?;
+        let mut scene_set = |label: &'static str| -> Result<SceneArrays, CheckpointErrorKind> {
+            let mut field = |stride: usize| r.f32s(label, n.saturating_mul(stride));
+            Ok(SceneArrays {
+                means: field(MEAN_STRIDE)?,
+                log_scales: field(LOG_SCALE_STRIDE)?,
+                quats: field(QUAT_STRIDE)?,
+                opacity_logits: field(OPACITY_STRIDE)?,
+                sh: field(SH_STRIDE)?,
+            })
+        };
+        let scene = scene_set("scene arrays")?;
+        let scene_m = scene_set("scene Adam first moments")?;
+        let scene_v = scene_set("scene Adam second moments")?;
+        let poses = r.f64s("poses", i.saturating_mul(7))?;
+        let pose_m = r.f64s("pose Adam first moments", i.saturating_mul(6))?;
+        let pose_v = r.f64s("pose Adam second moments", i.saturating_mul(6))?;
+        let point_ids = r.u64s("point ids", p)?;
+        let points = r.f64s("track points", p.saturating_mul(3))?;
+        let point_m = r.f64s("point Adam first moments", p.saturating_mul(3))?;
+        let point_v = r.f64s("point Adam second moments", p.saturating_mul(3))?;
+        if r.offset != bytes.len() {
+            return Err(CheckpointErrorKind::TrailingBytes(bytes.len() - r.offset));
+        }
+        let chunks = |v: &[f64]| -> Vec<[f64; 3]> {
+            v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+        };
+        let chunks6 = |v: &[f64]| -> Vec<[f64; 6]> {
+            v.chunks_exact(6)
+                .map(|c| [c[0], c[1], c[2], c[3], c[4], c[5]])
+                .collect()
+        };
+        let checkpoint = Checkpoint {
+            step: header.step,
+            options_hash: header.options_hash,
+            sh_degree: header.sh_degree,
+            scene,
+            scene_adam: SceneAdamState {
+                step: header.scene_adam_step,
+                m: scene_m,
+                v: scene_v,
+            },
+            image_ids: header.image_ids.iter().map(|&id| ImageId(id)).collect(),
+            cam_from_world: poses
+                .chunks_exact(7)
+                .map(|c| {
+                    let rotation =
+                        UnitQuaternion::new_unchecked(Quaternion::new(c[0], c[1], c[2], c[3]));
+                    Isometry3::from_parts(Translation3::new(c[4], c[5], c[6]), rotation)
+                })
+                .collect(),
+            pose_adam: VecAdamState {
+                step: header.pose_adam_step,
+                m: chunks6(&pose_m),
+                v: chunks6(&pose_v),
+            },
+            pose_frozen: header.pose_frozen,
+            point_ids: point_ids.into_iter().map(Point3DId).collect(),
+            points_world: points
+                .chunks_exact(3)
+                .map(|c| Vector3::new(c[0], c[1], c[2]))
+                .collect(),
+            point_adam: VecAdamState {
+                step: header.point_adam_step,
+                m: chunks(&point_m),
+                v: chunks(&point_v),
+            },
+            rng: RngState {
+                seed,
+                stream: header.rng_stream,
+                word_pos,
+            },
+        };
+        checkpoint.validate()?;
+        Ok(checkpoint)
+    }
+}
+
+/// A cursor that reports where a short file ends.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    offset: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, section: &'static str, len: usize) -> Result<&'a [u8], CheckpointErrorKind> {
+        let available = self.bytes.len() - self.offset;
+        if len > available {
+            return Err(CheckpointErrorKind::Truncated {
+                section,
+                offset: self.offset,
+                needed: len,
+                len: self.bytes.len(),
+            });
+        }
+        let out = &self.bytes[self.offset..self.offset + len];
+        self.offset += len;
+        Ok(out)
+    }
+
+    fn array<const K: usize>(
+        &mut self,
+        section: &'static str,
+    ) -> Result<[u8; K], CheckpointErrorKind> {
+        let bytes = self.take(section, K)?;
+        let mut out = [0u8; K];
+        out.copy_from_slice(bytes);
+        Ok(out)
+    }
+
+    fn words<const K: usize>(
+        &mut self,
+        section: &'static str,
+        count: usize,
+    ) -> Result<impl Iterator<Item = [u8; K]> + 'a, CheckpointErrorKind> {
+        let len = count
+            .checked_mul(K)
+            .ok_or(CheckpointErrorKind::Header(format!(
+                "{section}: {count} entries"
+            )))?;
+        let bytes = self.take(section, len)?;
+        Ok(bytes.chunks_exact(K).map(|c| {
+            let mut w = [0u8; K];
+            w.copy_from_slice(c);
+            w
+        }))
+    }
+
+    fn f32s(
+        &mut self,
+        section: &'static str,
+        count: usize,
+    ) -> Result<Vec<f32>, CheckpointErrorKind> {
+        Ok(self
+            .words::<4>(section, count)?
+            .map(f32::from_le_bytes)
+            .collect())
+    }
+
+    fn f64s(
+        &mut self,
+        section: &'static str,
+        count: usize,
+    ) -> Result<Vec<f64>, CheckpointErrorKind> {
+        Ok(self
+            .words::<8>(section, count)?
+            .map(f64::from_le_bytes)
+            .collect())
+    }
+
+    fn u64s(
+        &mut self,
+        section: &'static str,
+        count: usize,
+    ) -> Result<Vec<u64>, CheckpointErrorKind> {
+        Ok(self
+            .words::<8>(section, count)?
+            .map(u64::from_le_bytes)
+            .collect())
+    }
+}
+
+/// Writes `checkpoint` to `path` atomically.
+pub fn save(path: &Path, checkpoint: &Checkpoint) -> Result<(), CheckpointError> {
+    let err = |kind| CheckpointError {
+        path: path.to_path_buf(),
+        kind,
+    };
+    let bytes = checkpoint.to_bytes().map_err(err)?;
+    crate::io::write_atomic(path, &bytes).map_err(|e| err(e.into()))
+}
+
+/// Reads and validates the checkpoint at `path`.
+pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
+    let err = |kind| CheckpointError {
+        path: path.to_path_buf(),
+        kind,
+    };
+    let bytes = std::fs::read(path).map_err(|e| err(e.into()))?;
+    Checkpoint::from_bytes(&bytes).map_err(err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, RngCore, SeedableRng};
+
+    fn checkpoint() -> (Checkpoint, ChaCha8Rng) {
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        let n = 7;
+        let arrays = |rng: &mut ChaCha8Rng| SceneArrays {
+            means: (0..3 * n).map(|_| rng.gen_range(-1.0..1.0)).collect(),
+            log_scales: (0..3 * n).map(|_| rng.gen_range(-5.0..0.0)).collect(),
+            quats: (0..4 * n).map(|_| rng.gen()).collect(),
+            opacity_logits: (0..n).map(|_| rng.gen_range(-3.0..3.0)).collect(),
+            sh: (0..SH_STRIDE * n).map(|_| rng.gen()).collect(),
+        };
+        let scene = arrays(&mut rng);
+        let m = arrays(&mut rng);
+        let mut v = arrays(&mut rng);
+        // NaN payloads and signed zeros survive.
+        v.sh[3] = f32::from_bits(0x7fc0_1234);
+        v.sh[4] = -0.0;
+        let poses: Vec<Isometry3<f64>> = (0..4)
+            .map(|j| {
+                Isometry3::new(
+                    Vector3::new(j as f64, 0.5, -1.0 / 3.0),
+                    Vector3::new(0.1, -0.2 * j as f64, 0.3),
+                )
+            })
+            .collect();
+        let mut pose_adam = VecAdam::<6>::new(4, AdamParams::default());
+        pose_adam.begin_step();
+        pose_adam.direction(2, &[0.1, -0.2, 0.3, 1e-9, 0.0, 5.0]);
+        let mut point_adam = VecAdam::<3>::new(5, AdamParams::default());
+        point_adam.begin_step();
+        point_adam.direction(4, &[1.0, 2.0, std::f64::consts::PI]);
+        // Leave the RNG mid-block (an odd number of u32 words).
+        for _ in 0..3 {
+            rng.next_u32();
+        }
+        let checkpoint = Checkpoint {
+            step: 1234,
+            options_hash: options_hash(b"{\"lr\":1e-5}"),
+            sh_degree: 3,
+            scene,
+            scene_adam: SceneAdamState { step: 1234, m, v },
+            image_ids: [3, 1, 7, 9].map(ImageId).to_vec(),
+            cam_from_world: poses,
+            pose_adam: VecAdamState::capture(&pose_adam),
+            pose_frozen: vec![true, false, false, true],
+            point_ids: [10, 11, 12, 13, u64::MAX - 1].map(Point3DId).to_vec(),
+            points_world: (0..5)
+                .map(|k| Vector3::new(k as f64 / 7.0, -1e-300, 1e300))
+                .collect(),
+            point_adam: VecAdamState::capture(&point_adam),
+            rng: RngState::capture(&rng),
+        };
+        (checkpoint, rng)
+    }
+
+    fn bits(c: &Checkpoint) -> Vec<u8> {
+        c.to_bytes().unwrap()
+    }
+
+    #[test]
+    fn round_trip_is_bit_identical_and_the_rng_continues() {
+        let (original, mut rng) = checkpoint();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("step_1234.ckpt");
+        save(&path, &original).unwrap();
+        let loaded = load(&path).unwrap();
+        // PartialEq on f32 would fail on the NaN; compare bytes and the NaN's bits.
+        assert_eq!(bits(&loaded), bits(&original));
+        assert_eq!(loaded.scene_adam.v.sh[3].to_bits(), 0x7fc0_1234);
+        assert_eq!(loaded.cam_from_world, original.cam_from_world);
+        assert_eq!(loaded.points_world, original.points_world);
+        assert_eq!(loaded.pose_adam, original.pose_adam);
+        assert_eq!(loaded.point_ids, original.point_ids);
+        assert_eq!(loaded.rng, original.rng);
+        let mut restored = loaded.rng.restore();
+        let expected: Vec<u64> = (0..10).map(|_| rng.next_u64()).collect();
+        let got: Vec<u64> = (0..10).map(|_| restored.next_u64()).collect();
+        assert_eq!(got, expected);
+        assert!(loaded.check_options(original.options_hash).is_ok());
+        assert!(matches!(
+            loaded.check_options(options_hash(b"{}")),
+            Err(CheckpointErrorKind::OptionsMismatch { .. })
+        ));
+        // No temp file is left beside it.
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn truncated_and_foreign_files_are_clear_errors() {
+        let (original, _) = checkpoint();
+        let bytes = bits(&original);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.ckpt");
+        // Every truncation point is an error naming a section, never a panic.
+        for cut in (0..bytes.len()).step_by(97).chain([bytes.len() - 1]) {
+            std::fs::write(&path, &bytes[..cut]).unwrap();
+            let err = load(&path).unwrap_err();
+            assert!(
+                matches!(err.kind, CheckpointErrorKind::Truncated { .. }),
+                "cut at {cut}: {err}"
+            );
+        }
+        std::fs::write(&path, &bytes[..bytes.len() - 5]).unwrap();
+        let message = load(&path).unwrap_err().to_string();
+        assert!(message.contains("bad.ckpt") && message.contains("point Adam second moments"));
+        let mut extra = bytes.clone();
+        extra.push(0);
+        assert!(matches!(
+            Checkpoint::from_bytes(&extra),
+            Err(CheckpointErrorKind::TrailingBytes(1))
+        ));
+        let mut foreign = bytes.clone();
+        foreign[0] = b'X';
+        assert!(matches!(
+            Checkpoint::from_bytes(&foreign),
+            Err(CheckpointErrorKind::BadMagic(_))
+        ));
+        let mut future = bytes.clone();
+        future[8..12].copy_from_slice(&2u32.to_le_bytes());
+        assert!(matches!(
+            Checkpoint::from_bytes(&future),
+            Err(CheckpointErrorKind::Version { found: 2, .. })
+        ));
+        let mut inconsistent = original.clone();
+        inconsistent.scene_adam.m.sh.pop();
+        assert!(matches!(
+            save(&path, &inconsistent).unwrap_err().kind,
+            CheckpointErrorKind::Inconsistent(_)
+        ));
+        assert!(matches!(
+            load(&dir.path().join("missing.ckpt")).unwrap_err().kind,
+            CheckpointErrorKind::Io(_)
+        ));
+    }
+}

@@ -578,7 +578,7 @@ mod tests {
              point(s) outside the image"
         );
         assert!(outside <= 1, "{outside} points project outside the image");
-        assert!(worst < 0.03, "largest per-point difference {worst} px");
+        assert!(worst < 0.01, "largest per-point difference {worst} px");
         let eval = evaluate(
             &problem,
             &problem.initial_cam_from_world,
