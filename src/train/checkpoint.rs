@@ -292,9 +292,7 @@ impl Checkpoint {
         out.extend_from_slice(&header);
         for arrays in [&self.scene, &self.scene_adam.m, &self.scene_adam.v] {
             for values in scene_fields(arrays) {
-                values
-                    .iter()
-                    .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+                extend_f32_le(&mut out, values);
             }
         }
         let mut f64s = |values: &mut dyn Iterator<Item = f64>| {
@@ -438,6 +436,17 @@ impl Checkpoint {
     }
 }
 
+/// Appends `values` little-endian (one copy on little-endian hosts).
+fn extend_f32_le(out: &mut Vec<u8>, values: &[f32]) {
+    if cfg!(target_endian = "little") {
+        out.extend_from_slice(bytemuck::cast_slice(values));
+    } else {
+        values
+            .iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+    }
+}
+
 /// A cursor that reports where a short file ends.
 struct Reader<'a> {
     bytes: &'a [u8],
@@ -493,6 +502,15 @@ impl<'a> Reader<'a> {
         section: &'static str,
         count: usize,
     ) -> Result<Vec<f32>, CheckpointErrorKind> {
+        if cfg!(target_endian = "little") {
+            // The bulk of a checkpoint: one copy instead of a loop (the bytes may be unaligned).
+            let len = count
+                .checked_mul(4)
+                .ok_or(CheckpointErrorKind::Header(format!(
+                    "{section}: {count} entries"
+                )))?;
+            return Ok(bytemuck::pod_collect_to_vec(self.take(section, len)?));
+        }
         Ok(self
             .words::<4>(section, count)?
             .map(f32::from_le_bytes)

@@ -495,6 +495,50 @@ mod tests {
             .any(|g| g.abs() > 1.0));
     }
 
+    /// The pose gradient is the renderer's: feeding `∂L/∂R = g_x Xᵀ`, `∂L/∂t = g_x` to
+    /// `PoseGradAccum::to_tangent` gives the same tangent, so BA and photometric gradients add.
+    #[test]
+    fn pose_gradient_uses_the_renderer_convention() {
+        let (mut problem, poses, points) = problem();
+        problem
+            .observations
+            .retain(|o| o.image == 1 && o.point == 3);
+        assert_eq!(problem.observations.len(), 1);
+        let options = JointBaOptions::default();
+        let eval = evaluate(&problem, &poses, &points, &options).unwrap();
+        let o = problem.observations[0];
+        let pose = poses[o.image];
+        let x = pose * nalgebra::Point3::from(points[o.point]);
+        let k = &problem.intrinsics[o.image];
+        let r = Vector2::new(k.fx * x.x / x.z + k.cx, k.fy * x.y / x.z + k.cy) - o.pixel;
+        let (_, drho) = huber_squared(r.norm_squared(), options.huber_delta_px);
+        let g_r = r * (2.0 * drho);
+        let jac = Matrix2x3::new(
+            k.fx / x.z,
+            0.0,
+            -k.fx * x.x / (x.z * x.z),
+            0.0,
+            k.fy / x.z,
+            -k.fy * x.y / (x.z * x.z),
+        );
+        let g_x = jac.transpose() * g_r;
+        let accum = crate::splat::reference::project::PoseGradAccum {
+            rotation: g_x * points[o.point].transpose(),
+            translation: g_x,
+        };
+        let renderer = accum.to_tangent(&pose);
+        for (c, (ours, theirs)) in eval.grad_cam_from_world[o.image]
+            .iter()
+            .zip(renderer)
+            .enumerate()
+        {
+            assert!(
+                (ours - theirs).abs() <= 1e-9 * (1.0 + ours.abs()),
+                "{c}: {ours} vs {theirs}"
+            );
+        }
+    }
+
     #[test]
     fn sum_normalization_is_n_times_the_mean() {
         let (problem, poses, points) = problem();

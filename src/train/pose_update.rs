@@ -222,6 +222,16 @@ impl PoseAdam {
         }
     }
 
+    /// Also freezes every pose whose flag is set in `mask` (e.g.
+    /// [`super::split::Split::frozen_poses`]); existing freezes stay.
+    pub fn freeze(&mut self, mask: &[bool]) -> Result<(), PoseUpdateError> {
+        self.adam.check_len("freeze mask", mask.len())?;
+        for (frozen, &m) in self.frozen.iter_mut().zip(mask) {
+            *frozen |= m;
+        }
+        Ok(())
+    }
+
     /// One Adam step: `cam_from_world[j] ← exp(−lr·d_j)·cam_from_world[j]` for every pose that is
     /// not frozen, `lr = lr_scale · (lr_translation, lr_rotation)` (the caller's schedule).
     /// Frozen poses and their moments are not touched.
@@ -365,6 +375,12 @@ mod tests {
         );
         opt.step(&mut frozen, &grads, 1.0).unwrap();
         assert_eq!(frozen, poses0);
+        let mut opt = PoseAdam::new(2, PoseAdamOptions::default());
+        opt.freeze(&[false, true]).unwrap();
+        assert_eq!(opt.frozen, [true, true]);
+        let mut held = poses0.clone();
+        opt.step(&mut held, &grads, 1.0).unwrap();
+        assert_eq!(held, poses0);
         assert!(matches!(
             opt.step(&mut frozen, &grads[..1], 1.0),
             Err(PoseUpdateError::Length { .. })
