@@ -77,6 +77,7 @@ pub struct JointBaOptions {
     /// 0.1 px), an L1 photometric loss ≈ `mean|∇I|·f` (≈ 10–50), so at λ_BA = 1 the BA term
     /// dominates pose updates for errors of a few pixels and the photometric term refines below
     /// a pixel, the division of labour the paper describes. Not yet measured on training runs.
+    /// 0 gives SPEC §4's "no joint BA" ablation.
     pub weight: f64,
     pub normalization: BaNormalization,
     /// Observations whose camera-frame depth is not above this are skipped (and counted), scene

@@ -181,7 +181,8 @@ pub fn relocation_update(
     binomials: &Binomials,
 ) -> (f64, [f64; 3]) {
     let n = ratio.clamp(1, binomials.size());
-    let new_opacity = 1.0 - (1.0 - opacity).powf(1.0 / n as f64);
+    // 1 − (1 − o)^(1/n) without losing tiny opacities to rounding.
+    let new_opacity = -((-opacity).ln_1p() / n as f64).exp_m1();
     let mut denom = 0.0;
     for i in 1..=n {
         for k in 0..i {
@@ -190,7 +191,8 @@ pub fn relocation_update(
                 / ((k + 1) as f64).sqrt();
         }
     }
-    let coeff = opacity / denom;
+    // D > 0 for 0 < o' ≤ 1; a zero or NaN opacity (D = 0) keeps the scales.
+    let coeff = if denom > 0.0 { opacity / denom } else { 1.0 };
     (new_opacity, scales.map(|s| coeff * s))
 }
 
@@ -559,6 +561,12 @@ mod tests {
         let expected = 0.75 / (1.0 - 0.25 / 2f64.sqrt());
         assert!((s[0] - expected).abs() < 1e-14 && (s[2] - 2.0 * expected).abs() < 1e-14);
         assert!((expected - 0.911_052_925_390_944_6).abs() < 1e-15);
+        // A vanishing opacity splits without NaN: o' ≈ o/n, D ≈ n·o', so the scale is kept.
+        let (o, s) = relocation_update(1e-44, [1.0; 3], 4, &b);
+        assert!((o / 2.5e-45 - 1.0).abs() < 1e-12);
+        assert!((s[0] - 1.0).abs() < 1e-12);
+        let (o, s) = relocation_update(0.0, [1.0; 3], 4, &b);
+        assert_eq!((o, s), (0.0, [1.0; 3]));
         // The defining property: n coincident copies composite to the same 1D opacity integral.
         for (opacity, n) in [(0.9, 3), (0.4, 5), (0.05, 12), (0.99, 40)] {
             let sigma = 0.7;
