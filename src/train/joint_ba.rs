@@ -48,6 +48,17 @@ pub enum JointBaError {
         image_id: ImageId,
         point_id: Point3DId,
     },
+    #[error(
+        "observation {index} refers to image {image} and point {point}; the problem has \
+         {num_images} images and {num_points} points"
+    )]
+    ObservationIndex {
+        index: usize,
+        image: usize,
+        point: usize,
+        num_images: usize,
+        num_points: usize,
+    },
     #[error("{what}: {got} entries, the problem has {expected}")]
     Length {
         what: &'static str,
@@ -232,15 +243,18 @@ impl TrackObservations {
         check("poses", cam_from_world.len(), self.num_images())?;
         check("intrinsics", self.intrinsics.len(), self.num_images())?;
         check("track points", points_world.len(), self.num_points())?;
-        if let Some(bad) = self
+        if let Some((index, bad)) = self
             .observations
             .iter()
-            .find(|o| o.image >= self.num_images() || o.point >= self.num_points())
+            .enumerate()
+            .find(|(_, o)| o.image >= self.num_images() || o.point >= self.num_points())
         {
-            return Err(JointBaError::Length {
-                what: "observation index (image or point) beyond",
-                got: bad.image.max(bad.point),
-                expected: self.num_images().min(self.num_points()),
+            return Err(JointBaError::ObservationIndex {
+                index,
+                image: bad.image,
+                point: bad.point,
+                num_images: self.num_images(),
+                num_points: self.num_points(),
             });
         }
         Ok(())
@@ -561,6 +575,17 @@ mod tests {
         assert!(matches!(
             err,
             Err(JointBaError::Length { what: "poses", .. })
+        ));
+        let mut broken = problem.clone();
+        broken.observations[4].point = 99;
+        let err = evaluate(&broken, &poses, &points, &JointBaOptions::default());
+        assert!(matches!(
+            err,
+            Err(JointBaError::ObservationIndex {
+                index: 4,
+                point: 99,
+                ..
+            })
         ));
     }
 
