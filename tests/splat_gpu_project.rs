@@ -4,12 +4,13 @@
 //! the parameters the GPU sees; the remaining differences are f32 arithmetic (and the f32
 //! rounding of the pose's rotation matrix).
 //!
-//! Tolerances (forward, per field, `|gpu − ref| ≤ rel·scale + abs`):
-//! - mean2d: rel 1e-5 of |ref| + 1e-3 px·(fx/z)/400 … see `check_record` for the exact rule,
-//!   derived from the f32 rounding of x_cam = W μ + t (|μ| ≤ ~12 here).
-//! - depth 1e-5 rel + 1e-5; opacity 1e-4 rel + 1e-7; colour 1e-4 rel + 1e-5; normal 1e-5 abs;
-//!   extent 1e-4 rel + 1e-5 px; conic 1e-4 of its largest entry (the rasterizer uses dᵀQd, so
+//! Tolerances (forward, per field, `|gpu − ref| ≤ rel·|ref| + abs`):
+//! - mean2d: rel 1e-5, abs 3e-6·f/z px: x_cam = W μ + t in f32 is off by ~1e-7·(|μ| + |t|)
+//!   (≤ 2e-6 for these scenes, |μ| ≲ 12), which moves the 2D mean by that times f/z.
+//! - depth rel 1e-5 + 1e-5; opacity rel 1e-4 + 1e-7; colour rel 1e-4 + 1e-5; normal 1e-5 abs;
+//!   extent rel 1e-4 + 1e-5 px; conic 1e-4 of its largest entry (the rasterizer uses dᵀQd, so
 //!   the error that matters is relative to the matrix, not to a near-zero off-diagonal).
+//!   The tests print the largest error/tolerance ratio per field (run with `--nocapture`).
 //! - Culled sets identical except Gaussians within a margin of a cut: |z − near| ≤ 1e-5 or
 //!   |2 ln(o/α_min)| ≤ 1e-4 (m² bound at 0); normals compared up to sign where
 //!   |n·x_cam| ≤ 1e-5 |x_cam| (the facing rule's cut).
@@ -696,6 +697,24 @@ fn rel_err(gpu: &[f32], reference: &[f64]) -> f64 {
     diff / scale
 }
 
+fn format_errs(errs: &[f64; 7]) -> String {
+    let names = [
+        "means",
+        "log_scales",
+        "quats",
+        "opacity",
+        "sh",
+        "rho",
+        "phi",
+    ];
+    let parts: Vec<String> = names
+        .iter()
+        .zip(errs)
+        .map(|(n, e)| format!("{n} {e:.1e}"))
+        .collect();
+    format!("relative errors: {}", parts.join(", "))
+}
+
 const GROUPS: [&str; 5] = ["means", "log_scales", "quats", "opacity_logits", "sh"];
 
 /// Runs one backward comparison; returns the relative errors of the 5 groups, ρ and φ.
@@ -739,20 +758,6 @@ fn check_backward(
             );
         }
         errs[k] = rel_err(got, want);
-        if std::env::var_os("DEBUG_WORST").is_some() {
-            let (j, d) = got
-                .iter()
-                .zip(want)
-                .enumerate()
-                .map(|(j, (&a, &b))| (j, (a as f64 - b).abs()))
-                .fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m });
-            let stride = [3, 3, 4, 1, SH_STRIDE][k];
-            let gi = j / stride;
-            let p = reference[gi]
-                .as_ref()
-                .map(|(p, _)| (p.cov2d, p.mean_cam, p.opacity));
-            eprintln!("{}: worst [{j}] gpu {} ref {} diff {d:e}; norm {}; gaussian {gi} log_scale {:?} {:?}", GROUPS[k], got[j], want[j], want.iter().map(|v| v * v).sum::<f64>().sqrt(), g.log_scales[gi], p);
-        }
     }
     errs[5] = rel_err(&gpu_pose[..3], &expected_pose[..3]);
     errs[6] = rel_err(&gpu_pose[3..], &expected_pose[3..]);
@@ -783,7 +788,7 @@ fn backward_matches_reference_on_random_scenes() {
             let mut rng = ChaCha8Rng::seed_from_u64(200 + degree as u64);
             let g = random_scene(&mut rng, 300, degree, degree);
             let errs = check_backward(&kernels, &ctx, &g, &opts, 300 + degree as u64, 1e-4);
-            eprintln!("backward degree {degree} {name}: rel errors [means, log_scales, quats, opacity, sh, rho, phi] {errs:.2?}");
+            eprintln!("backward degree {degree} {name}: {}", format_errs(&errs));
         }
     }
     // The degree in use below the scene's: SH gradients above it are zero.
@@ -803,7 +808,7 @@ fn backward_edge_cases_match_reference() {
     let (g, _) = edge_case_scene();
     for (name, opts) in option_sets() {
         let errs = check_backward(&kernels, &ctx, &g, &opts, 11, 1e-4);
-        eprintln!("backward edge cases {name}: {errs:.2?}");
+        eprintln!("backward edge cases {name}: {}", format_errs(&errs));
     }
 }
 

@@ -7,7 +7,7 @@
 //!
 //! - [`project`]: the per-Gaussian projection kernels, forward and backward (with the pose
 //!   gradient reduced on the GPU).
-//! - [`error`]: [`SplatGpuError`].
+//! - [`error`]: the kernels' error type, [`SplatGpuError`].
 //!
 //! The pipeline per frame: *project* (one thread per Gaussian: cull, EWA, SH colour, normal,
 //! bounding extents) → *tiles* (count 16×16 tiles per Gaussian, prefix sum, write
