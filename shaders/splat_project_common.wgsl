@@ -16,7 +16,8 @@
 //   edge-on: relative error ε·ac/det, 1e-3 and worse for realistic scenes) but from the 2×2
 //   minors of A = J·W·R·S (Cauchy–Binet, a sum of squares in closed form), plus the eps2d terms,
 //   all non-negative. Everything 2D is scaled by κ² = 1/tr Σ2D first, so huge Gaussians (scales
-//   e^30, Σ2D ~ 1e30 px², det ~ 1e60) neither overflow nor lose the conic.
+//   e^30, Σ2D ~ 1e30 px², det ~ 1e60) neither overflow nor lose the conic. The backward reuses
+//   the minors for Σ2D⁻¹·A (see there).
 
 const WG: u32 = 256u;
 const SH_STRIDE: u32 = 48u;
@@ -95,8 +96,10 @@ fn gaussian_index(wid: vec3u, nwg: vec3u, lid: u32) -> u32 {
     return (wid.x + wid.y * nwg.x) * WG + lid;
 }
 
+// (degree + 1)², the degree clamped to 3 so that no index leaves the 16 stored coefficients.
 fn sh_coeffs_used() -> u32 {
-    return (u.sh_degree + 1u) * (u.sh_degree + 1u);
+    let degree = min(u.sh_degree, 3u);
+    return (degree + 1u) * (degree + 1u);
 }
 
 fn load_mean(i: u32) -> vec3f {
@@ -346,11 +349,21 @@ fn project_gaussian(i: u32) -> View {
         return v;
     }
 
-    // Projected::bounding_half_extents: contributions need m² ≤ min(max m², 2 ln(o/α_min)).
-    if !(v.opacity >= u.alpha_min) {
+    // Projected::bounding_half_extents: contributions need m² ≤ min(max m², 2 ln(o/α_min));
+    // with α_min ≤ 0 the α skip never applies (the reference's ln is then +inf or NaN, which
+    // f64::min ignores).
+    // An opacity of 0 (sigmoid underflow) is culled whatever α_min: the record's zero opacity
+    // is what marks a culled Gaussian.
+    if !(v.opacity > 0.0) {
         return v;
     }
-    let m2_max = min(u.max_mahalanobis_sq, 2.0 * log(v.opacity / u.alpha_min));
+    var m2_max = u.max_mahalanobis_sq;
+    if u.alpha_min > 0.0 {
+        if !(v.opacity >= u.alpha_min) {
+            return v;
+        }
+        m2_max = min(m2_max, 2.0 * log(v.opacity / u.alpha_min));
+    }
     if !(m2_max >= 0.0) {
         return v;
     }

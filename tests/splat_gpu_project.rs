@@ -264,6 +264,24 @@ fn option_sets() -> Vec<(&'static str, RenderOptions)> {
     ]
 }
 
+/// The defaults plus one set where every option differs (near plane, blur, α rules, 2σ cutoff).
+fn random_option_sets() -> Vec<(&'static str, RenderOptions)> {
+    let mut sets = option_sets();
+    sets.push((
+        "non-default",
+        RenderOptions {
+            near: 0.8,
+            eps2d: 0.1,
+            antialiased: true,
+            alpha_min: 0.0,
+            alpha_max: 0.999,
+            max_mahalanobis_sq: 4.0,
+            ..Default::default()
+        },
+    ));
+    sets
+}
+
 #[test]
 fn forward_matches_reference_on_random_scenes() {
     let ctx = context();
@@ -271,7 +289,7 @@ fn forward_matches_reference_on_random_scenes() {
     let cam = camera();
     let cam_from_world = pose();
     for degree in 0..=3 {
-        for (name, opts) in option_sets() {
+        for (name, opts) in random_option_sets() {
             let mut rng = ChaCha8Rng::seed_from_u64(100 + degree as u64);
             let g = random_scene(&mut rng, 300, degree, degree);
             let gpu = kernels
@@ -784,7 +802,7 @@ fn backward_matches_reference_on_random_scenes() {
     let ctx = context();
     let kernels = ProjectKernels::new(&ctx).expect("pipelines");
     for degree in 0..=3 {
-        for (name, opts) in option_sets() {
+        for (name, opts) in random_option_sets() {
             let mut rng = ChaCha8Rng::seed_from_u64(200 + degree as u64);
             let g = random_scene(&mut rng, 300, degree, degree);
             let errs = check_backward(&kernels, &ctx, &g, &opts, 300 + degree as u64, 1e-4);
