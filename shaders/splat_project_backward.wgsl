@@ -145,8 +145,8 @@ fn backward_one(i: u32) -> PoseTangent {
 
     // Conic Q = Σ2D⁻¹  ⇒  ∂L/∂Σ2D = −Q G Q (Q, G symmetric), and with Σ2D_raw = A Aᵀ,
     // ∂L/∂A = 2 ∂L/∂Σ2D_raw · A = −2 Q G (Q A). P = Q A is not formed from the f32 conic: along
-    // the long axis of a thin Gaussian that product cancels (relative error ε·cond Σ2D, 5% on
-    // the log-scale gradient of a 1:100 needle). Instead adj(Σ2D)·A = [Â₁ × d + ê Â₀;
+    // the long axis of a thin Gaussian that product cancels (relative error ε·cond Σ2D; measured:
+    // 5% on the log-scale gradient of one elongated Gaussian of the random tests). Instead adj(Σ2D)·A = [Â₁ × d + ê Â₀;
     // ê Â₁ − Â₀ × d]/κ³ with d the closed-form minors (Â = κA, ê = κ²·eps2d), so
     // P = κ (…) / det_scaled; every factor is accurate.
     let q = mat2x2f(v.conic.x, v.conic.y, v.conic.y, v.conic.z);
