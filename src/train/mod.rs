@@ -27,7 +27,6 @@ pub mod pose_update;
 pub mod split;
 pub mod views;
 
-
 pub use adam::{
     adam_on_gpu, adam_step, AdamGpu, AdamGpuRun, AdamOptions, AdamState, AdamStep,
     ExponentialSchedule, LearningRates, NonFinite,

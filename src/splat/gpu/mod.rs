@@ -20,6 +20,7 @@ pub mod error;
 pub mod layout;
 pub mod project;
 pub mod raster;
+pub mod renderer;
 pub mod sort;
 pub mod tiles;
 

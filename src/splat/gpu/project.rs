@@ -30,7 +30,7 @@ use super::error::SplatGpuError;
 use super::layout::{proj_grad, ProjectedGpu, RenderUniforms, SceneArrays, SceneBuffers};
 use crate::gpu::GpuContext;
 use crate::splat::gaussians::Gaussians;
-use crate::splat::reference::{Pinhole, RenderError, RenderOptions};
+use crate::splat::reference::{Pinhole, RenderOptions};
 
 const COMMON_WGSL: &str = include_str!("../../../shaders/splat_project_common.wgsl");
 const FORWARD_WGSL: &str = include_str!("../../../shaders/splat_project.wgsl");
@@ -110,28 +110,6 @@ fn check_size(
             needed,
             count,
         });
-    }
-    Ok(())
-}
-
-/// The reference renderer's input checks (same errors).
-fn check_inputs(
-    gaussians: &Gaussians,
-    cam_from_world: &Isometry3<f64>,
-    camera: &Pinhole,
-) -> Result<(), RenderError> {
-    gaussians.check()?;
-    if !cam_from_world
-        .to_homogeneous()
-        .iter()
-        .all(|v| v.is_finite())
-    {
-        return Err(RenderError::Pose);
-    }
-    let Pinhole { fx, fy, cx, cy, .. } = *camera;
-    let finite = [fx, fy, cx, cy].iter().all(|v| v.is_finite());
-    if !finite || fx <= 0.0 || fy <= 0.0 {
-        return Err(RenderError::Intrinsics { fx, fy, cx, cy });
     }
     Ok(())
 }
@@ -458,7 +436,7 @@ impl Frame {
         camera: &Pinhole,
         options: &RenderOptions,
     ) -> Result<Self, SplatGpuError> {
-        check_inputs(gaussians, cam_from_world, camera)?;
+        crate::splat::reference::check_inputs(gaussians, cam_from_world, camera)?;
         let n = gaussians.len();
         let scene =
             SceneBuffers::upload(ctx, "splat scene", &SceneArrays::from_gaussians(gaussians));

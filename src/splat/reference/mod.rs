@@ -186,12 +186,18 @@ pub enum RenderError {
     },
 }
 
-fn check_inputs(
+/// The checks every renderer makes of its inputs: a consistent scene, then [`check_camera`].
+pub fn check_inputs(
     gaussians: &Gaussians,
     cam_from_world: &Isometry3<f64>,
     camera: &Pinhole,
 ) -> Result<(), RenderError> {
     gaussians.check()?;
+    check_camera(cam_from_world, camera)
+}
+
+/// A finite pose and finite intrinsics with positive focal lengths.
+pub fn check_camera(cam_from_world: &Isometry3<f64>, camera: &Pinhole) -> Result<(), RenderError> {
     let pose = cam_from_world.to_homogeneous();
     if !pose.iter().all(|v| v.is_finite()) {
         return Err(RenderError::Pose);
