@@ -357,6 +357,13 @@ fn bad_buffers_and_sizes_are_errors() {
             read: "rendered"
         })
     ));
+    // One pixel more than the storage binding limit allows: refused before any allocation.
+    let limit = ctx.limits().max_storage_buffer_binding_size;
+    let side = ((limit / 16) as f64).sqrt() as u32 + 1;
+    assert!(matches!(
+        PhotometricLoss::new(&ctx, side, side),
+        Err(TrainError::TooLarge { .. })
+    ));
     assert!(matches!(
         PhotometricLoss::new(&ctx, 0, 5),
         Err(TrainError::EmptyImage { .. })

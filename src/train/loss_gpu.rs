@@ -111,9 +111,17 @@ impl PhotometricLoss {
         let needed = pixels * PIXEL_BYTES;
         if needed > limits.max_storage_buffer_binding_size {
             return Err(TrainError::TooLarge {
-                what: "an RGBA image",
+                what: "an RGBA image (bytes in one storage binding)",
                 needed,
                 limit: limits.max_storage_buffer_binding_size,
+            });
+        }
+        let max_side = u64::from(limits.max_compute_workgroups_per_dimension) * u64::from(TILE);
+        if u64::from(width.max(height)) > max_side {
+            return Err(TrainError::TooLarge {
+                what: "an image side (pixels; one workgroup row per 16)",
+                needed: u64::from(width.max(height)),
+                limit: max_side,
             });
         }
         if limits.max_storage_buffers_per_shader_stage < STORAGE_BINDINGS {

@@ -61,10 +61,7 @@ pub enum TrainError {
     },
     #[error("{which} buffer lacks STORAGE usage")]
     NotStorage { which: &'static str },
-    #[error(
-        "{what} needs {needed} bytes in one storage binding, more than the device's limit of \
-         {limit} bytes; use a smaller image"
-    )]
+    #[error("{what} needs {needed}, more than the device's limit of {limit}; use a smaller image")]
     TooLarge {
         what: &'static str,
         needed: u64,
