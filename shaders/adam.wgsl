@@ -25,8 +25,14 @@ struct Params {
     len: u32,
     base: u32,
     step: u32,
+    // Elements whose global index i has i % period >= head take step_size · tail_scale (SH: DC
+    // and higher coefficients share one buffer but not one learning rate); period 0: no split.
+    period: u32,
+    head: u32,
+    tail_scale: f32,
     _pad0: u32,
     _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -64,5 +70,9 @@ fn adam_step(
     let v = params.beta2 * exp_avg_sq[i] + params.one_minus_beta2 * g * g;
     exp_avg[i] = m;
     exp_avg_sq[i] = v;
-    values[i] = values[i] - params.step_size * m / (sqrt(v) / params.bc2_sqrt + params.eps);
+    var step_size = params.step_size;
+    if params.period > 0u && (params.base + i) % params.period >= params.head {
+        step_size = step_size * params.tail_scale;
+    }
+    values[i] = values[i] - step_size * m / (sqrt(v) / params.bc2_sqrt + params.eps);
 }

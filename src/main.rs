@@ -89,6 +89,85 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Render splats from every camera of a COLMAP model (PINHOLE / SIMPLE_PINHOLE) to PNGs:
+    /// `<image>.png`, with --depth `<image>.depth.png` (median depth, colour-mapped) and with
+    /// --normals `<image>.normal.png` (camera-frame normals).
+    Render {
+        /// 3DGS PLY splats; without it, one Gaussian per model point (the training init).
+        #[arg(long, value_name = "X.ply")]
+        splats: Option<PathBuf>,
+        /// Sparse model directory (cameras and poses; points for the init).
+        #[arg(long, value_name = "SPARSE_DIR")]
+        model: PathBuf,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        #[arg(long)]
+        depth: bool,
+        #[arg(long)]
+        normals: bool,
+        /// Use the f64 CPU reference renderer (slow) instead of the GPU.
+        #[arg(long)]
+        cpu: bool,
+        /// Background colour, e.g. `1,1,1` for white.
+        #[arg(long, value_name = "R,G,B", value_parser = parse_rgb, default_value = "0,0,0")]
+        background: [f64; 3],
+        /// gsplat's anti-aliased mode (Mip-Splatting opacity compensation).
+        #[arg(long)]
+        antialiased: bool,
+        /// Gaussians nearer than this (camera-frame depth, scene units) are culled.
+        #[arg(long, default_value_t = 0.01)]
+        near: f64,
+    },
+    /// Joint pose–appearance training (GloSplat): splats, refined poses and track points.
+    /// Writes OUTPUT/splats.ply, OUTPUT/sparse (+ sparse_txt), OUTPUT/metrics.json and
+    /// OUTPUT/checkpoints/latest.ckpt.
+    Train {
+        /// Sparse model directory (e.g. from `glomesh sfm`).
+        #[arg(long, value_name = "SPARSE_DIR")]
+        model: PathBuf,
+        /// The model's images.
+        #[arg(long, value_name = "DIR")]
+        images: PathBuf,
+        /// Run directory.
+        #[arg(long, value_name = "RUN_DIR")]
+        output: PathBuf,
+        /// Optimizer steps.
+        #[arg(long, default_value_t = 3000)]
+        steps: u32,
+        /// Integer downscale of images and intrinsics.
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Cap on the Gaussian count (MCMC growth stops there).
+        #[arg(long, default_value_t = 300_000)]
+        max_gaussians: usize,
+        /// Composite transparent images onto white and render on white (NeRF-synthetic).
+        #[arg(long)]
+        white_background: bool,
+        /// Ablation: no Huber reprojection term (poses follow the photometric loss only).
+        #[arg(long)]
+        no_joint_ba: bool,
+        /// Ablation: poses stay at the model's.
+        #[arg(long)]
+        freeze_poses: bool,
+        /// Checkpoint every this many steps (0: only at the end).
+        #[arg(long, default_value_t = 1000)]
+        checkpoint_every: u32,
+        /// Continue from OUTPUT/checkpoints/latest.ckpt.
+        #[arg(long)]
+        resume: bool,
+        /// Ground-truth poses (COLMAP model or NeRF transforms JSON) for pose metrics.
+        #[arg(long, value_name = "MODEL|JSON")]
+        gt: Option<PathBuf>,
+        /// Print steps/s and the time split per phase.
+        #[arg(long)]
+        bench: bool,
+        /// Print metrics.json instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {
@@ -198,6 +277,153 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{comparison}");
             }
         }
+        Command::Render {
+            splats,
+            model,
+            out,
+            depth,
+            normals,
+            cpu,
+            background,
+            antialiased,
+            near,
+        } => {
+            use glomesh::splat::render_views::{render_views, CpuReference, RenderViewsOptions};
+            let sparse = glomesh::io::colmap_model::read_model(&model)?;
+            let gaussians = match &splats {
+                Some(path) => glomesh::splat::ply::read_ply(path)?,
+                None => glomesh::train::run::initial_gaussians(&sparse, &Default::default())?,
+            };
+            let options = RenderViewsOptions {
+                render: glomesh::splat::reference::RenderOptions {
+                    background,
+                    antialiased,
+                    near,
+                    ..Default::default()
+                },
+                depth,
+                normals,
+                ..Default::default()
+            };
+            let ctx;
+            let mut gpu;
+            let mut reference = CpuReference;
+            let renderer: &mut dyn glomesh::splat::render_views::FrameRenderer = if cpu {
+                &mut reference
+            } else {
+                ctx = glomesh::gpu::GpuContext::new()?;
+                gpu = glomesh::splat::gpu::renderer::GpuFrames {
+                    ctx: &ctx,
+                    renderer: glomesh::splat::gpu::renderer::GpuRenderer::new(&ctx)?,
+                };
+                &mut gpu
+            };
+            let name = renderer.name();
+            let views = render_views(&gaussians, &sparse, &out, &options, renderer)?;
+            for v in &views {
+                println!(
+                    "{}  {:.3} s  coverage {:.2}  {}",
+                    v.image,
+                    v.seconds,
+                    v.coverage,
+                    v.files
+                        .iter()
+                        .map(|f| f.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                );
+            }
+            println!(
+                "{} Gaussians, {} views, {name}",
+                gaussians.len(),
+                views.len()
+            );
+        }
+        Command::Train {
+            model,
+            images,
+            output,
+            steps,
+            downscale,
+            seed,
+            max_gaussians,
+            white_background,
+            no_joint_ba,
+            freeze_poses,
+            checkpoint_every,
+            resume,
+            gt,
+            bench,
+            json,
+        } => {
+            let background = if white_background { [1.0; 3] } else { [0.0; 3] };
+            let mut options = glomesh::train::trainer::TrainOptions {
+                steps,
+                seed,
+                joint_ba_enabled: !no_joint_ba,
+                checkpoint_every,
+                ..Default::default()
+            };
+            options.render.background = background.map(f64::from);
+            options.mcmc.cap_max = max_gaussians;
+            options.pose.freeze_all = freeze_poses;
+            let run = glomesh::train::run::TrainRun {
+                model,
+                images,
+                output,
+                options,
+                views: glomesh::train::views::ViewOptions {
+                    downscale,
+                    background,
+                },
+                init: Default::default(),
+                resume,
+                ground_truth: gt,
+                progress: true,
+            };
+            let ctx = glomesh::gpu::GpuContext::new()?;
+            let report = glomesh::train::run::run_training(&ctx, &run)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!(
+                    "steps {}  wall {:.1} s  {:.2} steps/s  Gaussians {}  held-out PSNR {:.2} dB \
+                     SSIM {:.4} ({} views)",
+                    report.steps,
+                    report.wall_seconds,
+                    report.steps_per_second,
+                    report.num_gaussians,
+                    report.held_out.mean_psnr,
+                    report.held_out.mean_ssim,
+                    report.held_out.views.len()
+                );
+                if let Some(p) = &report.poses_vs_ground_truth {
+                    println!(
+                        "poses vs GT: rotation error mean {:.3}° max {:.3}°, ATE {:.5}",
+                        p.rotation_error_deg.mean, p.rotation_error_deg.max, p.ate
+                    );
+                }
+                println!(
+                    "peak RSS {:.0} MiB ({:.0} MiB per million Gaussians)",
+                    report.peak_rss_mib, report.peak_rss_mib_per_million_gaussians
+                );
+                if bench {
+                    let p = &report.phases;
+                    println!("| phase | seconds | share |");
+                    println!("|---|---:|---:|");
+                    let total = report.wall_seconds.max(1e-9);
+                    for (name, s) in [
+                        ("render forward", p.render_forward),
+                        ("loss + backward + Adam", p.loss_backward_adam),
+                        ("joint BA (CPU)", p.bundle_adjustment),
+                        ("densification", p.densification),
+                        ("checkpoints", p.checkpoints),
+                    ] {
+                        println!("| {name} | {s:.2} | {:.0}% |", 100.0 * s / total);
+                    }
+                }
+            }
+        }
         Command::GpuInfo { json } => {
             let report = glomesh::gpu::GpuContext::new()?.report();
             if json {
@@ -227,6 +453,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `R,G,B` with each in [0, 1].
+fn parse_rgb(text: &str) -> Result<[f64; 3], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("{v:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match values[..] {
+        [r, g, b] if values.iter().all(|v| (0.0..=1.0).contains(v)) => Ok([r, g, b]),
+        _ => Err(format!("expected R,G,B in [0, 1], got {text:?}")),
+    }
 }
 
 fn main() -> ExitCode {

@@ -238,3 +238,73 @@ fn bad_arguments_are_errors() {
         Err(TrainError::LengthMismatch { which: "grads", .. })
     ));
 }
+
+/// The SH buffer's split: the first 3 of every 48 at one rate, the rest at another.
+#[test]
+fn split_learning_rates_match_the_cpu_per_element() {
+    let ctx = context();
+    let adam = AdamGpu::new(&ctx).expect("pipelines");
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let len = 48 * 37;
+    let params: Vec<f32> = (0..len).map(|_| rng.gen_range(-1.0f32..1.0)).collect();
+    let grads = random_grads(len, 4, &mut rng);
+    let (lr_dc, lr_rest) = (2.5e-3, 2.5e-3 / 20.0);
+    let none = wgpu::BufferUsages::empty();
+    let p_gpu = ctx.storage_buffer_from_slice("p", &params, none);
+    let state = AdamState::new(&ctx, len as u32);
+    for (t, g) in grads.iter().enumerate() {
+        let g_gpu = ctx.storage_buffer_from_slice("g", g, none);
+        let mut encoder = ctx.encoder("split");
+        let step = AdamStep {
+            step: t as u32 + 1,
+            lr: lr_dc,
+        };
+        let split = glomesh::train::LrSplit {
+            period: 48,
+            head: 3,
+            tail_lr: lr_rest,
+        };
+        adam.encode_step_split(&ctx, &mut encoder, &p_gpu, &g_gpu, &state, step, split)
+            .expect("encode");
+        ctx.submit_and_wait(encoder).expect("submit");
+    }
+    let got: Vec<f32> = ctx.read_buffer(&p_gpu, len as u64).expect("read");
+    let mut cpu = params.clone();
+    let (mut m, mut v) = (vec![0.0f32; len], vec![0.0f32; len]);
+    for (t, g) in grads.iter().enumerate() {
+        for i in 0..len {
+            let lr = if i % 48 < 3 { lr_dc } else { lr_rest };
+            adam_step(
+                &mut cpu[i..i + 1],
+                &g[i..i + 1],
+                &mut m[i..i + 1],
+                &mut v[i..i + 1],
+                t as u32 + 1,
+                lr,
+                &AdamOptions::default(),
+            )
+            .expect("cpu step");
+        }
+    }
+    for i in 0..len {
+        let moved = (cpu[i] - params[i]).abs();
+        assert!(
+            (got[i] - cpu[i]).abs() <= 1e-5 * moved + 2.5e-7 * cpu[i].abs(), // 2 ulp of the value
+            "element {i}: GPU {} CPU {} (start {})",
+            got[i],
+            cpu[i],
+            params[i]
+        );
+    }
+    // The two rates really differ: DC elements moved up to 20× further.
+    let moved = |i: usize| (cpu[i] - params[i]).abs();
+    let dc: f32 = (0..len)
+        .filter(|i| i % 48 < 3)
+        .map(moved)
+        .fold(0.0, f32::max);
+    let rest: f32 = (0..len)
+        .filter(|i| i % 48 >= 3)
+        .map(moved)
+        .fold(0.0, f32::max);
+    assert!(dc > 5.0 * rest, "dc {dc} rest {rest}");
+}

@@ -67,6 +67,14 @@ impl AdamOptions {
     }
 }
 
+/// A second learning rate for part of a vector: elements `i % period >= head` take `tail_lr`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LrSplit {
+    pub period: u32,
+    pub head: u32,
+    pub tail_lr: f64,
+}
+
 /// The learning rate and step number of one Adam step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdamStep {
@@ -222,7 +230,10 @@ struct AdamParams {
     len: u32,
     base: u32,
     step: u32,
-    _pad: [u32; 2],
+    period: u32,
+    head: u32,
+    tail_scale: f32,
+    _pad: [u32; 3],
 }
 
 /// The first non-finite gradients a state's steps have seen since its flags were cleared. The
@@ -362,6 +373,44 @@ impl AdamGpu {
         state: &AdamState,
         step: AdamStep,
     ) -> Result<(), TrainError> {
+        self.encode(ctx, encoder, params, grads, state, step, None)
+    }
+
+    /// As [`Self::encode_step`], with elements `i % split.period >= split.head` at
+    /// `split.tail_lr` instead of `step.lr` (the SH buffer: DC at `sh_dc`, the rest at
+    /// `sh_rest`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn encode_step_split(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        params: &wgpu::Buffer,
+        grads: &wgpu::Buffer,
+        state: &AdamState,
+        step: AdamStep,
+        split: LrSplit,
+    ) -> Result<(), TrainError> {
+        if split.period == 0 || !(split.tail_lr.is_finite() && step.lr > 0.0) {
+            return Err(TrainError::BadAdamOptions(format!(
+                "learning-rate split needs period > 0 and lr > 0 (got period {}, lr {}, tail \
+                 lr {})",
+                split.period, step.lr, split.tail_lr
+            )));
+        }
+        self.encode(ctx, encoder, params, grads, state, step, Some(split))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn encode(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        params: &wgpu::Buffer,
+        grads: &wgpu::Buffer,
+        state: &AdamState,
+        step: AdamStep,
+        split: Option<LrSplit>,
+    ) -> Result<(), TrainError> {
         if step.step == 0 {
             return Err(TrainError::StepZero);
         }
@@ -401,7 +450,10 @@ impl AdamGpu {
                     len,
                     base,
                     step: step.step,
-                    _pad: [0; 2],
+                    period: split.map_or(0, |s| s.period),
+                    head: split.map_or(0, |s| s.head),
+                    tail_scale: split.map_or(1.0, |s| (s.tail_lr / step.lr) as f32),
+                    _pad: [0; 3],
                 }),
                 usage: wgpu::BufferUsages::UNIFORM,
             });

@@ -24,12 +24,14 @@ pub mod loss_gpu;
 pub mod mcmc;
 pub mod mcmc_gpu;
 pub mod pose_update;
+pub mod run;
 pub mod split;
+pub mod trainer;
 pub mod views;
 
 pub use adam::{
     adam_on_gpu, adam_step, AdamGpu, AdamGpuRun, AdamOptions, AdamState, AdamStep,
-    ExponentialSchedule, LearningRates, NonFinite,
+    ExponentialSchedule, LearningRates, LrSplit, NonFinite,
 };
 pub use loss::{
     photometric_loss, photometric_loss_with_options, psnr, ssim, ssim_map, LossOptions,

@@ -294,3 +294,28 @@ fn check_scene(gaussians: &Gaussians) -> Result<(), SplatGpuError> {
         .check()
         .map_err(|e| SplatGpuError::Input(e.into()))
 }
+
+/// The GPU renderer as a [`crate::splat::render_views::FrameRenderer`] (uploads the scene per
+/// frame: for `glomesh render`, not for training).
+pub struct GpuFrames<'a> {
+    pub ctx: &'a GpuContext,
+    pub renderer: GpuRenderer,
+}
+
+impl crate::splat::render_views::FrameRenderer for GpuFrames<'_> {
+    fn name(&self) -> String {
+        format!("gpu ({})", self.ctx.adapter_info().name)
+    }
+
+    fn render_frame(
+        &mut self,
+        gaussians: &Gaussians,
+        cam_from_world: &Isometry3<f64>,
+        camera: &Pinhole,
+        options: &RenderOptions,
+    ) -> Result<RenderOutput, Box<dyn std::error::Error + Send + Sync>> {
+        Ok(self
+            .renderer
+            .render(self.ctx, gaussians, cam_from_world, camera, options)?)
+    }
+}

@@ -1,0 +1,270 @@
+//! `glomesh train`: a training run from a COLMAP model and its images to a run directory —
+//! `splats.ply`, the refined model in `sparse/` (binary and text), `metrics.json`, and
+//! `checkpoints/latest.ckpt` (resumable with `--resume`).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use super::joint_ba::TrackObservations;
+use super::trainer::{HeldOutMetrics, PhaseTimes, TrainOptions, Trainer, TrainingError};
+use super::views::{load_views, pinhole_model, ViewOptions};
+use crate::eval::pose::{compare_poses, PoseComparison, PoseMetricsOptions};
+use crate::gpu::GpuContext;
+use crate::io::colmap_model::{read_model, write_model, ModelFormat, SparseModel};
+use crate::splat::init::{gaussians_from_points, InitOptions};
+
+/// Everything `glomesh train` takes.
+#[derive(Clone, Debug)]
+pub struct TrainRun {
+    pub model: PathBuf,
+    pub images: PathBuf,
+    pub output: PathBuf,
+    pub options: TrainOptions,
+    pub views: ViewOptions,
+    pub init: InitOptions,
+    /// Continue from `output/checkpoints/latest.ckpt`.
+    pub resume: bool,
+    /// Ground-truth poses (COLMAP model or NeRF transforms JSON), matched by image name.
+    pub ground_truth: Option<PathBuf>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// What a run reports (`metrics.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainReport {
+    pub steps: u32,
+    pub resumed_from_step: Option<u32>,
+    pub wall_seconds: f64,
+    pub steps_per_second: f64,
+    pub phases: PhaseTimes,
+    pub num_gaussians: usize,
+    pub num_train_views: usize,
+    pub held_out: HeldOutMetrics,
+    pub final_loss: Option<f32>,
+    pub poses_vs_ground_truth: Option<PoseComparison>,
+    /// Peak resident memory of the process (lavapipe's buffers live there too), MiB.
+    pub peak_rss_mib: f64,
+    pub peak_rss_mib_per_million_gaussians: f64,
+    pub adapter: String,
+}
+
+/// Failures of `glomesh train` around the training loop itself.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainRunError {
+    #[error(transparent)]
+    Model(#[from] crate::io::colmap_model::ModelError),
+    #[error(transparent)]
+    Views(#[from] super::views::ViewError),
+    #[error(transparent)]
+    Init(#[from] crate::splat::init::InitError),
+    #[error(transparent)]
+    Training(#[from] TrainingError),
+    #[error(transparent)]
+    JointBa(#[from] super::joint_ba::JointBaError),
+    #[error(transparent)]
+    GroundTruth(#[from] crate::sfm::compare_colmap::CompareError),
+    #[error("pose comparison: {0}")]
+    PoseMetrics(String),
+    #[error(transparent)]
+    Ply(#[from] crate::splat::ply::PlyError),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("--resume: no checkpoint at {}", .0.display())]
+    NoCheckpoint(PathBuf),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainRunError + '_ {
+    move |source| TrainRunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Peak resident set size of this process in MiB (`VmHWM`), 0 where /proc is missing.
+pub fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).map(str::to_string))
+        })
+        .and_then(|kb| kb.parse::<f64>().ok())
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// The initial Gaussians: one per model point (SPEC §4).
+pub fn initial_gaussians(
+    model: &SparseModel,
+    options: &InitOptions,
+) -> Result<crate::splat::Gaussians, TrainRunError> {
+    let points: Vec<Vector3<f64>> = model.points.values().map(|p| p.xyz).collect();
+    let colors: Vec<[f64; 3]> = model
+        .points
+        .values()
+        .map(|p| p.rgb.map(|c| c as f64 / 255.0))
+        .collect();
+    if points.is_empty() {
+        return Err(TrainingError::NoPoints.into());
+    }
+    Ok(gaussians_from_points(&points, &colors, options)?)
+}
+
+/// Runs `run` to the end (module docs).
+pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, TrainRunError> {
+    let model = pinhole_model(&read_model(&run.model)?);
+    if model.images.is_empty() {
+        return Err(TrainingError::NoViews(0).into());
+    }
+    let views = load_views(&model, &run.images, &run.views)?;
+    let tracks = TrackObservations::from_model(&scaled_model(&model, run.views.downscale))?;
+    let gaussians = initial_gaussians(&model, &run.init)?;
+    let mut trainer = Trainer::new(ctx, run.options.clone(), views, tracks, &gaussians)?;
+
+    let checkpoint_dir = run.output.join("checkpoints");
+    std::fs::create_dir_all(&checkpoint_dir).map_err(io_err(&checkpoint_dir))?;
+    let checkpoint_path = checkpoint_dir.join("latest.ckpt");
+    let mut resumed_from_step = None;
+    if run.resume {
+        if !checkpoint_path.is_file() {
+            return Err(TrainRunError::NoCheckpoint(checkpoint_path));
+        }
+        trainer.resume_from(&checkpoint_path)?;
+        resumed_from_step = Some(trainer.state.step);
+    }
+
+    let steps = run.options.steps;
+    let bar = if run.progress {
+        indicatif::ProgressBar::new(u64::from(steps))
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "train {bar:30} {pos}/{len} {per_sec} eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_position(u64::from(trainer.state.step));
+    let start = Instant::now();
+    let first_step = trainer.state.step;
+    while trainer.state.step < steps {
+        if let Err(error) = trainer.step() {
+            bar.abandon();
+            return Err(error.into());
+        }
+        let t = trainer.state.step;
+        if let Some(loss) = trainer.last_loss {
+            // L1-dominated loss ≈ mean |error|; PSNR of the training view needs the MSE, so the
+            // bar shows the loss and the Gaussian count.
+            bar.set_message(format!(
+                "loss {loss:.4} gaussians {}",
+                trainer.num_gaussians()
+            ));
+        }
+        bar.set_position(u64::from(t));
+        let every = run.options.checkpoint_every;
+        if every > 0 && t % every == 0 && t < steps {
+            trainer.save_checkpoint(&checkpoint_path)?;
+        }
+    }
+    bar.finish_and_clear();
+    let wall_seconds = start.elapsed().as_secs_f64();
+    trainer.save_checkpoint(&checkpoint_path)?;
+
+    let held_out = trainer.evaluate_held_out()?;
+    let gaussians = trainer.gaussians()?;
+    crate::splat::ply::write_ply(&run.output.join("splats.ply"), &gaussians)?;
+    let refined = refined_model(&model, &trainer);
+    for (dir, format) in [
+        (run.output.join("sparse"), ModelFormat::Binary),
+        (run.output.join("sparse_txt"), ModelFormat::Text),
+    ] {
+        write_model(&dir, &refined, format)?;
+    }
+    let poses_vs_ground_truth = match &run.ground_truth {
+        Some(path) => {
+            let gt = crate::sfm::compare_colmap::read_ground_truth(path)?;
+            let estimate: Vec<(String, nalgebra::Isometry3<f64>)> = trainer
+                .views()
+                .iter()
+                .zip(&trainer.state.cam_from_world)
+                .map(|(v, p)| (v.name.clone(), *p))
+                .collect();
+            Some(
+                compare_poses(&gt, &estimate, &PoseMetricsOptions::default())
+                    .map_err(|e| TrainRunError::PoseMetrics(e.to_string()))?,
+            )
+        }
+        None => None,
+    };
+    let done = trainer.state.step - first_step;
+    let peak = peak_rss_mib();
+    let n = trainer.num_gaussians();
+    let report = TrainReport {
+        steps: trainer.state.step,
+        resumed_from_step,
+        wall_seconds,
+        steps_per_second: f64::from(done) / wall_seconds.max(1e-9),
+        phases: trainer.times.clone(),
+        num_gaussians: n,
+        num_train_views: trainer.split.train.len(),
+        held_out,
+        final_loss: trainer.last_loss,
+        poses_vs_ground_truth,
+        peak_rss_mib: peak,
+        peak_rss_mib_per_million_gaussians: peak / (n.max(1) as f64 / 1e6),
+        adapter: ctx.adapter_info().name.clone(),
+    };
+    let json = serde_json::to_vec_pretty(&report).unwrap_or_default();
+    let metrics = run.output.join("metrics.json");
+    crate::io::write_atomic(&metrics, &json).map_err(io_err(&metrics))?;
+    Ok(report)
+}
+
+/// The pinhole model with intrinsics and keypoints divided by the downscale factor, so that
+/// the joint-BA term works in training pixels.
+fn scaled_model(model: &SparseModel, downscale: u32) -> SparseModel {
+    let s = f64::from(downscale.max(1));
+    let mut out = model.clone();
+    for camera in out.cameras.values_mut() {
+        camera.width /= u64::from(downscale.max(1));
+        camera.height /= u64::from(downscale.max(1));
+        for p in &mut camera.params {
+            *p /= s;
+        }
+    }
+    for image in out.images.values_mut() {
+        for p in &mut image.points2d {
+            p.xy /= s;
+        }
+    }
+    out
+}
+
+/// The input (pinhole) model with the trained poses and track points.
+fn refined_model(model: &SparseModel, trainer: &Trainer<'_>) -> SparseModel {
+    let mut out = model.clone();
+    for (view, pose) in trainer.views().iter().zip(&trainer.state.cam_from_world) {
+        if let Some(image) = out.images.get_mut(&view.image_id) {
+            image.cam_from_world = *pose;
+        }
+    }
+    for (id, xyz) in trainer
+        .track_point_ids()
+        .iter()
+        .zip(&trainer.state.points_world)
+    {
+        if let Some(point) = out.points.get_mut(id) {
+            point.xyz = *xyz;
+        }
+    }
+    out
+}
