@@ -9,7 +9,9 @@ fn context() -> GpuContext {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
-    GpuContext::with_options(&GpuOptions::default()).expect("an adapter (lavapipe)")
+    // The environment picks the adapter (`WGPU_BACKEND=gl` runs the no-f32-atomics path).
+    let options = GpuOptions::from_env().expect("GLOMESH_ADAPTER / WGPU_BACKEND");
+    GpuContext::with_options(&options).expect("an adapter (lavapipe)")
 }
 
 fn cpu_sort(keys: &[u32], values: &[u32], key_bits: u32) -> (Vec<u32>, Vec<u32>) {
