@@ -99,8 +99,9 @@ pub struct TileBuffers {
     /// depth.
     tile_sort: RadixSortBuffers,
     tile_capacity: u32,
-    /// `[start, end)` per tile (`vec2u`).
+    /// `[start, end)` per tile (`vec2u`), room for `ranges_capacity` tiles.
     ranges: wgpu::Buffer,
+    ranges_capacity: u32,
     num_tiles: u32,
     num_intersections: u32,
 }
@@ -198,6 +199,7 @@ impl TileKernels {
             tile_sort: self.sort.buffers(ctx, intersections),
             tile_capacity: intersections,
             ranges: zeroed("tile ranges", u64::from(tiles.max(1)) * 8),
+            ranges_capacity: tiles.max(1),
             num_tiles: tiles,
             num_intersections: 0,
         }
@@ -235,19 +237,17 @@ impl TileKernels {
                     * expect_tiles(uniforms.image_size[1])) as usize,
             });
         }
-        if n > buffers.gaussian_capacity || num_tiles > buffers.num_tiles.max(1) {
-            let tile_capacity = buffers.tile_capacity;
-            let gaussians = if n > buffers.gaussian_capacity {
-                grown(n)
-            } else {
-                buffers.gaussian_capacity
-            };
-            *buffers = self.buffers_for(
-                ctx,
-                gaussians,
-                tile_capacity,
-                num_tiles.max(buffers.num_tiles),
+        if n > buffers.gaussian_capacity {
+            let (tile_capacity, tiles) = (buffers.tile_capacity, buffers.ranges_capacity);
+            *buffers = self.buffers_for(ctx, grown(n), tile_capacity, tiles.max(num_tiles));
+        }
+        if num_tiles > buffers.ranges_capacity {
+            buffers.ranges = ctx.storage_buffer_zeroed(
+                "tile ranges",
+                u64::from(num_tiles) * 8,
+                wgpu::BufferUsages::empty(),
             );
+            buffers.ranges_capacity = num_tiles;
         }
         buffers.num_tiles = num_tiles;
         let max_dim = ctx.limits().max_compute_workgroups_per_dimension;
