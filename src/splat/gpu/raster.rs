@@ -7,8 +7,8 @@
 //! Reading results back costs one more each; the test conveniences below do that.
 //!
 //! # Atomics
-//! The backward adds each (pixel, Gaussian) contribution to `ProjectedGradsGpu` ([`super::layout`]) (flat f32,
-//! stride 16) with float atomics, skipping zero terms: [`AtomicsMode::Native`] uses `atomicAdd`
+//! The backward adds each (pixel, Gaussian) contribution to the `ProjectedGradsGpu` buffer
+//! ([`super::layout`]: flat f32, stride 16) with float atomics, skipping zero terms: [`AtomicsMode::Native`] uses `atomicAdd`
 //! on `array<atomic<f32>>` (wgpu `SHADER_FLOAT32_ATOMIC`), [`AtomicsMode::CompareExchange`] a
 //! compare-exchange loop on `atomic<u32>` with bitcasts (every adapter). Summation order differs
 //! from run to run in both, so gradients are reproducible to rounding only.
@@ -284,7 +284,7 @@ impl RasterKernels {
     }
 
     /// Backward of the last forward run with `frame` (same `projected` and uniforms): zeroes
-    /// `grads` (`ProjectedGradsGpu` (layout in [`super::layout`]), `16·num_gaussians` f32)
+    /// `grads` (`ProjectedGradsGpu`, [`super::layout`]; `16·num_gaussians` f32)
     /// and accumulates into it. Only encodes (no sync).
     #[allow(clippy::too_many_arguments)]
     pub fn encode_backward(
@@ -411,7 +411,7 @@ impl RasterKernels {
         Ok((images, frame))
     }
 
-    /// Upload, forward, backward with `cotangents`, read the `ProjectedGradsGpu` ([`super::layout`]) flat f32 back
+    /// Upload, forward, backward with `cotangents`, read the `ProjectedGradsGpu` flat f32 back
     /// (two syncs).
     pub fn rasterize_backward(
         &self,
