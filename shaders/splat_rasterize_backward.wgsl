@@ -1,7 +1,12 @@
-// Rasterize backward (compiled after splat_common.wgsl and one of the two `grad_add` variants in
-// src/splat/gpu/raster.rs, which also declare binding 8, the ProjectedGradsGpu accumulator):
-// one 16×16 workgroup per tile, one thread per pixel, back to front from the pixel's last
-// contributor (stored by the forward), gradients as src/splat/reference/backward.rs.
+// Rasterize backward (compiled after splat_common.wgsl and one of the two atomics variants in
+// src/splat/gpu/raster.rs, which declare binding 8, the ProjectedGradsGpu accumulator `grads`,
+// the workgroup accumulator `acc` and `grad_add`, `acc_add`, `acc_take`): one 16×16 workgroup
+// per tile, one thread per pixel, back to front from the pixel's last contributor (stored by
+// the forward), gradients as src/splat/reference/backward.rs.
+//
+// Atomics: a batch's pixel terms are summed per Gaussian in workgroup memory (`acc`, 13 f32 per
+// batch Gaussian), then each nonzero sum goes to `grads` with one global atomic: one global add
+// per (tile, Gaussian, field) instead of one per (pixel, Gaussian, field).
 //
 // Transmittance is reconstructed by division, T_i = T_{i+1} / (1 − α_i), with (1 − α_i) computed
 // by the same code and from the same f32 inputs as the forward's multiplier, so each step
@@ -18,7 +23,10 @@
 @group(0) @binding(6) var<storage, read> cot_depth: array<vec2f>;
 @group(0) @binding(7) var<storage, read> cot_normal: array<vec4f>;
 
-const BATCH: u32 = 256u;
+// 128, not 256: batch data (7 KiB) and `acc` (6.5 KiB) stay under WebGPU's 16 KiB default.
+const BATCH: u32 = 128u;
+const ACC_FIELDS: u32 = 13u;
+const ACC_LEN: u32 = 1664u; // BATCH * ACC_FIELDS
 // Offsets of layout::proj_grad.
 const G_MEAN2D: u32 = 0u;
 const G_CONIC: u32 = 2u;
@@ -37,9 +45,10 @@ var<workgroup> tile_range: vec2u;
 var<workgroup> max_last: atomic<u32>;
 var<workgroup> tile_end: u32;
 
-fn add_nonzero(base: u32, offset: u32, v: f32) {
+// Adds a term of batch Gaussian `j` (field `offset` of layout::proj_grad) to the workgroup sum.
+fn add_nonzero(j: u32, offset: u32, v: f32) {
     if v != 0.0 {
-        grad_add(base + offset, v);
+        acc_add(j * ACC_FIELDS + offset, v);
     }
 }
 
@@ -99,7 +108,7 @@ fn rasterize_backward(
         let start = range.x + (batches - 1u - b) * BATCH;
         workgroupBarrier();
         let k = start + li;
-        if k < end {
+        if li < BATCH && k < end {
             let g = tile_gaussians[k];
             let p = projected[g];
             batch_a[li] = vec4f(p.mean2d, p.opacity, p.depth);
@@ -131,7 +140,7 @@ fn rasterize_backward(
             let g_a = t * f - suffix / one_minus;
             suffix += w * f;
 
-            let base = batch_id[j] * G_STRIDE;
+            let base = j;
             let g_color = w * g_rgb;
             add_nonzero(base, G_COLOR, g_color.x);
             add_nonzero(base, G_COLOR + 1u, g_color.y);
@@ -154,6 +163,14 @@ fn rasterize_backward(
             add_nonzero(base, G_CONIC, -0.5 * g_power * d.x * d.x);
             add_nonzero(base, G_CONIC + 1u, -g_power * d.x * d.y); // G01 + G10
             add_nonzero(base, G_CONIC + 2u, -0.5 * g_power * d.y * d.y);
+        }
+        // Flush the batch's sums (and zero them for the next batch) with one global add each.
+        workgroupBarrier();
+        for (var e = li; e < count * ACC_FIELDS; e += TILE * TILE) {
+            let v = acc_take(e);
+            if v != 0.0 {
+                grad_add(batch_id[e / ACC_FIELDS] * G_STRIDE + e % ACC_FIELDS, v);
+            }
         }
     }
 }

@@ -7,11 +7,15 @@
 //! Reading results back costs one more each; the test conveniences below do that.
 //!
 //! # Atomics
-//! The backward adds each (pixel, Gaussian) contribution to the `ProjectedGradsGpu` buffer
-//! ([`super::layout`]: flat f32, stride 16) with float atomics, skipping zero terms: [`AtomicsMode::Native`] uses `atomicAdd`
-//! on `array<atomic<f32>>` (wgpu `SHADER_FLOAT32_ATOMIC`), [`AtomicsMode::CompareExchange`] a
-//! compare-exchange loop on `atomic<u32>` with bitcasts (every adapter). Summation order differs
-//! from run to run in both, so gradients are reproducible to rounding only.
+//! The backward sums each 128-Gaussian batch's pixel terms per Gaussian in workgroup memory
+//! (compare-exchange on `atomic<u32>`: naga has no workgroup f32 atomics), then adds each
+//! nonzero sum to the `ProjectedGradsGpu` buffer ([`super::layout`]: flat f32, stride 16) with
+//! one global atomic: [`AtomicsMode::Native`] uses `atomicAdd` on `array<atomic<f32>>` (wgpu
+//! `SHADER_FLOAT32_ATOMIC`), [`AtomicsMode::CompareExchange`] a compare-exchange loop on
+//! `atomic<u32>` with bitcasts (every adapter). Summation order varies from run to run, so
+//! gradients are reproducible to rounding only. Measured on lavapipe (256×192, 5000 Gaussians,
+//! 23k tile intersections): per-pixel global atomics took 0.81 s (native) / 2.2 s (CAS); with
+//! the workgroup sums 0.90 s / 0.99 s (timings on a shared 2-core machine, ±20%).
 
 use super::error::SplatGpuError;
 use super::layout::{proj_grad, ImagesGpu, ProjectedGpu, RenderUniforms};
@@ -39,6 +43,25 @@ fn grad_add(i: u32, v: f32) {
         }
         old = r.old_value;
     }
+}
+";
+
+/// The workgroup sums of both variants: naga has no f32 atomics in workgroup memory, so they are
+/// compare-exchange loops on `atomic<u32>` (cheap there: no traffic beyond the workgroup).
+const WORKGROUP_ADD_WGSL: &str = "
+var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
+fn acc_add(i: u32, v: f32) {
+    var old = atomicLoad(&acc[i]);
+    loop {
+        let r = atomicCompareExchangeWeak(&acc[i], old, bitcast<u32>(bitcast<f32>(old) + v));
+        if r.exchanged {
+            break;
+        }
+        old = r.old_value;
+    }
+}
+fn acc_take(i: u32) -> f32 {
+    return bitcast<f32>(atomicExchange(&acc[i], 0u));
 }
 ";
 
@@ -180,7 +203,7 @@ impl RasterKernels {
         let backward = |add: &str| {
             ctx.compute_pipeline(
                 "splat_rasterize_backward",
-                &format!("{COMMON_WGSL}\n{add}\n{BACKWARD_WGSL}"),
+                &format!("{COMMON_WGSL}\n{add}\n{WORKGROUP_ADD_WGSL}\n{BACKWARD_WGSL}"),
                 "rasterize_backward",
             )
         };
