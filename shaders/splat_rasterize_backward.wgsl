@@ -1,12 +1,13 @@
-// Rasterize backward (compiled after splat_common.wgsl and one of the two atomics variants in
-// src/splat/gpu/raster.rs, which declare binding 8, the ProjectedGradsGpu accumulator `grads`,
-// the workgroup accumulator `acc` and `grad_add`, `acc_add`, `acc_take`): one 16×16 workgroup
-// per tile, one thread per pixel, back to front from the pixel's last contributor (stored by
-// the forward), gradients as src/splat/reference/backward.rs.
+// Rasterize backward (compiled after splat_common.wgsl and two snippets from
+// src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
+// accumulator, and `grad_add`; a sums variant defining `acc_add` / `acc_take`): one 16×16
+// workgroup per tile, one thread per pixel, back to front from the pixel's last contributor
+// (stored by the forward), gradients as src/splat/reference/backward.rs.
 //
-// Atomics: a batch's pixel terms are summed per Gaussian in workgroup memory (`acc`, 13 f32 per
-// batch Gaussian), then each nonzero sum goes to `grads` with one global atomic: one global add
-// per (tile, Gaussian, field) instead of one per (pixel, Gaussian, field).
+// Sums: `acc_add(j·13 + field, v)` takes the term of batch Gaussian j. The direct variant adds
+// it to the global accumulator at once; the workgroup variant sums it in workgroup memory and
+// the flush after each batch (`acc_take`, which also zeroes) adds each nonzero sum with one
+// global atomic.
 //
 // Transmittance is reconstructed by division, T_i = T_{i+1} / (1 − α_i), with (1 − α_i) computed
 // by the same code and from the same f32 inputs as the forward's multiplier, so each step

@@ -12,7 +12,7 @@ use glomesh::gpu::{GpuContext, GpuOptions};
 use glomesh::splat::gpu::layout::{
     proj_grad, projected_from_reference, ImagesGpu, ProjectedGpu, RenderUniforms,
 };
-use glomesh::splat::gpu::raster::{AtomicsMode, RasterKernels};
+use glomesh::splat::gpu::raster::{AtomicsMode, BackwardSums, RasterKernels};
 use glomesh::splat::gpu::tiles::tile_lists_cpu;
 use glomesh::splat::reference::project::{project_all, Projected};
 use glomesh::splat::reference::rasterize::{pixel_centre, rasterize};
@@ -401,6 +401,8 @@ fn random_scenes_match_reference_forward_tiles_and_backward() {
     let ctx = context();
     let kernels = RasterKernels::new(&ctx).expect("pipelines");
     let modes = atomics_modes(&ctx);
+    let workgroup_sums =
+        RasterKernels::with_backward_sums(&ctx, BackwardSums::Workgroup).expect("pipelines");
     for &(width, height, n, seed) in &SCENES {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let case = random_scene(&mut rng, n, width, height);
@@ -428,11 +430,16 @@ fn random_scenes_match_reference_forward_tiles_and_backward() {
 
         let cot = random_cotangents(&mut rng, width * height, &mask);
         let cot_gpu = ImagesGpu::from_output_grads(&cot);
-        for &mode in &modes {
-            let grads = kernels
-                .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)
-                .expect("backward");
-            compare_backward(&case, &grads, &cot, &format!("{what}, {mode:?}"));
+        for (sums, k) in [
+            (BackwardSums::Direct, &kernels),
+            (BackwardSums::Workgroup, &workgroup_sums),
+        ] {
+            for &mode in &modes {
+                let grads = k
+                    .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)
+                    .expect("backward");
+                compare_backward(&case, &grads, &cot, &format!("{what}, {mode:?}, {sums:?}"));
+            }
         }
     }
 }
@@ -444,6 +451,8 @@ fn dense_tiles_span_several_batches() {
     let ctx = context();
     let kernels = RasterKernels::new(&ctx).expect("pipelines");
     let modes = atomics_modes(&ctx);
+    let workgroup_sums =
+        RasterKernels::with_backward_sums(&ctx, BackwardSums::Workgroup).expect("pipelines");
     for (seed, logits, expect_stops) in [(21u64, -1.0f32..6.0, true), (22, -4.5..-2.5, false)] {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (width, height, n) = (40, 35, 1500);
@@ -487,11 +496,16 @@ fn dense_tiles_span_several_batches() {
 
         let cot = random_cotangents(&mut rng, width * height, &mask);
         let cot_gpu = ImagesGpu::from_output_grads(&cot);
-        for &mode in &modes {
-            let grads = kernels
-                .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)
-                .expect("backward");
-            compare_backward(&case, &grads, &cot, &format!("{what}, {mode:?}"));
+        for (sums, k) in [
+            (BackwardSums::Direct, &kernels),
+            (BackwardSums::Workgroup, &workgroup_sums),
+        ] {
+            for &mode in &modes {
+                let grads = k
+                    .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)
+                    .expect("backward");
+                compare_backward(&case, &grads, &cot, &format!("{what}, {mode:?}, {sums:?}"));
+            }
         }
     }
 }

@@ -7,15 +7,15 @@
 //! Reading results back costs one more each; the test conveniences below do that.
 //!
 //! # Atomics
-//! The backward sums each 128-Gaussian batch's pixel terms per Gaussian in workgroup memory
-//! (compare-exchange on `atomic<u32>`: naga has no workgroup f32 atomics), then adds each
-//! nonzero sum to the `ProjectedGradsGpu` buffer ([`super::layout`]: flat f32, stride 16) with
-//! one global atomic: [`AtomicsMode::Native`] uses `atomicAdd` on `array<atomic<f32>>` (wgpu
-//! `SHADER_FLOAT32_ATOMIC`), [`AtomicsMode::CompareExchange`] a compare-exchange loop on
-//! `atomic<u32>` with bitcasts (every adapter). Summation order varies from run to run, so
-//! gradients are reproducible to rounding only. Measured on lavapipe (256×192, 5000 Gaussians,
-//! 23k tile intersections): per-pixel global atomics took 0.81 s (native) / 2.2 s (CAS); with
-//! the workgroup sums 0.90 s / 0.99 s (timings on a shared 2-core machine, ±20%).
+//! The backward adds its terms to the `ProjectedGradsGpu` buffer ([`super::layout`]: flat f32,
+//! stride 16) with float atomics, skipping zero terms: [`AtomicsMode::Native`] uses `atomicAdd`
+//! on `array<atomic<f32>>` (wgpu `SHADER_FLOAT32_ATOMIC`), [`AtomicsMode::CompareExchange`] a
+//! compare-exchange loop on `atomic<u32>` with bitcasts (every adapter). [`BackwardSums`]
+//! chooses whether a tile's pixel terms are first summed per Gaussian in workgroup memory.
+//! Summation order varies from run to run, so gradients are reproducible to rounding only.
+//!
+//! Backward on lavapipe (256×192, 5000 Gaussians, 23k tile intersections; a shared 2-core
+//! machine, ±20%): direct 0.81 s native / 2.2 s CAS; workgroup sums 0.90 s / 0.99 s.
 
 use super::error::SplatGpuError;
 use super::layout::{proj_grad, ImagesGpu, ProjectedGpu, RenderUniforms};
@@ -46,9 +46,19 @@ fn grad_add(i: u32, v: f32) {
 }
 ";
 
-/// The workgroup sums of both variants: naga has no f32 atomics in workgroup memory, so they are
-/// compare-exchange loops on `atomic<u32>` (cheap there: no traffic beyond the workgroup).
-const WORKGROUP_ADD_WGSL: &str = "
+/// Each pixel term straight to the global accumulator (`acc_take` has nothing left to flush).
+const DIRECT_SUMS_WGSL: &str = "
+fn acc_add(i: u32, v: f32) {
+    grad_add(batch_id[i / ACC_FIELDS] * G_STRIDE + i % ACC_FIELDS, v);
+}
+fn acc_take(i: u32) -> f32 {
+    return 0.0;
+}
+";
+
+/// Workgroup sums per batch Gaussian: naga has no f32 atomics in workgroup memory, so they are
+/// compare-exchange loops on `atomic<u32>`.
+const WORKGROUP_SUMS_WGSL: &str = "
 var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
 fn acc_add(i: u32, v: f32) {
     var old = atomicLoad(&acc[i]);
@@ -193,8 +203,30 @@ impl RasterFrame {
     }
 }
 
+/// Where the backward sums a tile's pixel terms before the global atomics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BackwardSums {
+    /// One global atomic per (pixel, Gaussian, field) term. The default: on Mesa's software
+    /// adapters workgroup compare-exchange loops cost as much as (lavapipe, native f32 atomics)
+    /// or far more than (llvmpipe GL: the test suite 2.8 s → 97 s) the global atomics they save.
+    #[default]
+    Direct,
+    /// Per 128-Gaussian batch, summed per Gaussian in workgroup memory, then one global atomic
+    /// per (tile, Gaussian, field). Lavapipe with CAS global atomics: 2.2 s → 1.0 s (module docs).
+    Workgroup,
+}
+
 impl RasterKernels {
+    /// Kernels with [`BackwardSums::Direct`].
     pub fn new(ctx: &GpuContext) -> Result<Self, SplatGpuError> {
+        Self::with_backward_sums(ctx, BackwardSums::default())
+    }
+
+    pub fn with_backward_sums(ctx: &GpuContext, sums: BackwardSums) -> Result<Self, SplatGpuError> {
+        let sums_wgsl = match sums {
+            BackwardSums::Direct => DIRECT_SUMS_WGSL,
+            BackwardSums::Workgroup => WORKGROUP_SUMS_WGSL,
+        };
         let forward = ctx.compute_pipeline(
             "splat_rasterize",
             &format!("{COMMON_WGSL}\n{FORWARD_WGSL}"),
@@ -203,7 +235,7 @@ impl RasterKernels {
         let backward = |add: &str| {
             ctx.compute_pipeline(
                 "splat_rasterize_backward",
-                &format!("{COMMON_WGSL}\n{add}\n{WORKGROUP_ADD_WGSL}\n{BACKWARD_WGSL}"),
+                &format!("{COMMON_WGSL}\n{add}\n{sums_wgsl}\n{BACKWARD_WGSL}"),
                 "rasterize_backward",
             )
         };
