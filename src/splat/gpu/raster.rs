@@ -14,8 +14,9 @@
 //! chooses whether a tile's pixel terms are first summed per Gaussian in workgroup memory.
 //! Summation order varies from run to run, so gradients are reproducible to rounding only.
 //!
-//! Backward on lavapipe (256×192, 5000 Gaussians, 23k tile intersections; a shared 2-core
-//! machine, ±20%): direct 0.81 s native / 2.2 s CAS; workgroup sums 0.90 s / 0.99 s.
+//! Measured on lavapipe in one run (256×192, 5000 Gaussians, 23k tile intersections, dev
+//! profile, a shared 2-core machine so ±20%): forward 0.11 s (binning up to the count readback
+//! 5 ms); backward direct 0.45 s native / 1.11 s CAS, workgroup sums 0.90 s / 0.85 s.
 
 use super::error::SplatGpuError;
 use super::layout::{proj_grad, ImagesGpu, ProjectedGpu, RenderUniforms};
@@ -207,12 +208,14 @@ impl RasterFrame {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BackwardSums {
     /// One global atomic per (pixel, Gaussian, field) term. The default: on Mesa's software
-    /// adapters workgroup compare-exchange loops cost as much as (lavapipe, native f32 atomics)
-    /// or far more than (llvmpipe GL: the test suite 2.8 s → 97 s) the global atomics they save.
+    /// adapters the workgroup compare-exchange loops cost more than the global atomics they
+    /// save (lavapipe native: 0.45 s → 0.90 s, module docs; llvmpipe GL: this crate's raster
+    /// tests 2.8 s → 97 s).
     #[default]
     Direct,
     /// Per 128-Gaussian batch, summed per Gaussian in workgroup memory, then one global atomic
-    /// per (tile, Gaussian, field). Lavapipe with CAS global atomics: 2.2 s → 1.0 s (module docs).
+    /// per (tile, Gaussian, field). Lavapipe with CAS global atomics: 1.11 s → 0.85 s. Untried
+    /// on hardware GPUs, where contended global atomics are the usual bottleneck.
     Workgroup,
 }
 
