@@ -4,7 +4,7 @@
 //! (tile ids of a 64×48 image: 4 bits, one pass; f32 depths: 8 passes). Each pass is a histogram
 //! per 2048-key block, an exclusive scan of the digit-major histogram ([`PrefixSum`]) and a
 //! stable scatter; keys and payloads ping-pong between two buffer pairs and end in pair 0. Only
-//! encodes: a sort costs no CPU↔GPU sync. Portable: no subgroups, 8.1 KiB workgroup memory.
+//! encodes: a sort costs no CPU↔GPU sync. Portable: no subgroups, 8.6 KiB of workgroup memory.
 
 use wgpu::util::DeviceExt;
 
