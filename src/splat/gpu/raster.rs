@@ -7,13 +7,16 @@
 //! Reading results back costs one more each; the test conveniences below do that.
 //!
 //! # Atomics
-//! The backward adds each (pixel, Gaussian) contribution to [`ProjectedGradsGpu`] (flat f32,
+//! The backward adds its terms to the `ProjectedGradsGpu` buffer ([`super::layout`]: flat f32,
 //! stride 16) with float atomics, skipping zero terms: [`AtomicsMode::Native`] uses `atomicAdd`
 //! on `array<atomic<f32>>` (wgpu `SHADER_FLOAT32_ATOMIC`), [`AtomicsMode::CompareExchange`] a
-//! compare-exchange loop on `atomic<u32>` with bitcasts (every adapter). Summation order differs
-//! from run to run in both, so gradients are reproducible to rounding only.
+//! compare-exchange loop on `atomic<u32>` with bitcasts (every adapter). [`BackwardSums`]
+//! chooses whether a tile's pixel terms are first summed per Gaussian in workgroup memory.
+//! Summation order varies from run to run, so gradients are reproducible to rounding only.
 //!
-//! [`ProjectedGradsGpu`]: super::layout::ProjectedGradsGpu
+//! Measured on lavapipe in one run (256×192, 5000 Gaussians, 23k tile intersections, dev
+//! profile, a shared 2-core machine so ±20%): forward 0.11 s (binning up to the count readback
+//! 5 ms); backward direct 0.45 s native / 1.11 s CAS, workgroup sums 0.90 s / 0.85 s.
 
 use super::error::SplatGpuError;
 use super::layout::{proj_grad, ImagesGpu, ProjectedGpu, RenderUniforms};
@@ -41,6 +44,35 @@ fn grad_add(i: u32, v: f32) {
         }
         old = r.old_value;
     }
+}
+";
+
+/// Each pixel term straight to the global accumulator (`acc_take` has nothing left to flush).
+const DIRECT_SUMS_WGSL: &str = "
+fn acc_add(i: u32, v: f32) {
+    grad_add(batch_id[i / ACC_FIELDS] * G_STRIDE + i % ACC_FIELDS, v);
+}
+fn acc_take(i: u32) -> f32 {
+    return 0.0;
+}
+";
+
+/// Workgroup sums per batch Gaussian: naga has no f32 atomics in workgroup memory, so they are
+/// compare-exchange loops on `atomic<u32>`.
+const WORKGROUP_SUMS_WGSL: &str = "
+var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
+fn acc_add(i: u32, v: f32) {
+    var old = atomicLoad(&acc[i]);
+    loop {
+        let r = atomicCompareExchangeWeak(&acc[i], old, bitcast<u32>(bitcast<f32>(old) + v));
+        if r.exchanged {
+            break;
+        }
+        old = r.old_value;
+    }
+}
+fn acc_take(i: u32) -> f32 {
+    return bitcast<f32>(atomicExchange(&acc[i], 0u));
 }
 ";
 
@@ -172,8 +204,32 @@ impl RasterFrame {
     }
 }
 
+/// Where the backward sums a tile's pixel terms before the global atomics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BackwardSums {
+    /// One global atomic per (pixel, Gaussian, field) term. The default: on Mesa's software
+    /// adapters the workgroup compare-exchange loops cost more than the global atomics they
+    /// save (lavapipe native: 0.45 s → 0.90 s, module docs; llvmpipe GL: this crate's raster
+    /// tests 2.8 s → 97 s).
+    #[default]
+    Direct,
+    /// Per 128-Gaussian batch, summed per Gaussian in workgroup memory, then one global atomic
+    /// per (tile, Gaussian, field). Lavapipe with CAS global atomics: 1.11 s → 0.85 s. Untried
+    /// on hardware GPUs, where contended global atomics are the usual bottleneck.
+    Workgroup,
+}
+
 impl RasterKernels {
+    /// Kernels with [`BackwardSums::Direct`].
     pub fn new(ctx: &GpuContext) -> Result<Self, SplatGpuError> {
+        Self::with_backward_sums(ctx, BackwardSums::default())
+    }
+
+    pub fn with_backward_sums(ctx: &GpuContext, sums: BackwardSums) -> Result<Self, SplatGpuError> {
+        let sums_wgsl = match sums {
+            BackwardSums::Direct => DIRECT_SUMS_WGSL,
+            BackwardSums::Workgroup => WORKGROUP_SUMS_WGSL,
+        };
         let forward = ctx.compute_pipeline(
             "splat_rasterize",
             &format!("{COMMON_WGSL}\n{FORWARD_WGSL}"),
@@ -182,7 +238,7 @@ impl RasterKernels {
         let backward = |add: &str| {
             ctx.compute_pipeline(
                 "splat_rasterize_backward",
-                &format!("{COMMON_WGSL}\n{add}\n{BACKWARD_WGSL}"),
+                &format!("{COMMON_WGSL}\n{add}\n{sums_wgsl}\n{BACKWARD_WGSL}"),
                 "rasterize_backward",
             )
         };
@@ -286,7 +342,7 @@ impl RasterKernels {
     }
 
     /// Backward of the last forward run with `frame` (same `projected` and uniforms): zeroes
-    /// `grads` ([`ProjectedGradsGpu`](super::layout::ProjectedGradsGpu), `16·num_gaussians` f32)
+    /// `grads` (`ProjectedGradsGpu`, [`super::layout`]; `16·num_gaussians` f32)
     /// and accumulates into it. Only encodes (no sync).
     #[allow(clippy::too_many_arguments)]
     pub fn encode_backward(
@@ -413,10 +469,8 @@ impl RasterKernels {
         Ok((images, frame))
     }
 
-    /// Upload, forward, backward with `cotangents`, read the [`ProjectedGradsGpu`] flat f32 back
+    /// Upload, forward, backward with `cotangents`, read the `ProjectedGradsGpu` flat f32 back
     /// (two syncs).
-    ///
-    /// [`ProjectedGradsGpu`]: super::layout::ProjectedGradsGpu
     pub fn rasterize_backward(
         &self,
         ctx: &GpuContext,
