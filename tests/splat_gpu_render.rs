@@ -134,6 +134,7 @@ fn random_cotangents(rng: &mut ChaCha8Rng, w: usize, h: usize) -> OutputGrads {
     g
 }
 
+#[allow(clippy::too_many_arguments)]
 fn check_scene(
     ctx: &GpuContext,
     renderer: &mut GpuRenderer,
