@@ -11,7 +11,12 @@ struct McmcUniforms {
     scale_reg_per_entry: f32,
     // lr_means · noise_lr (gsplat 5e5).
     noise_scale: f32,
+    // The gate sigmoid(−k (o − t)): gsplat k = 100, t = 0.005.
+    gate_sharpness: f32,
+    gate_opacity: f32,
     _pad1: f32,
+    _pad2: f32,
+    _pad3: f32,
 }
 
 @group(0) @binding(0) var<uniform> u: McmcUniforms;
@@ -76,9 +81,9 @@ fn perturb_means(@builtin(global_invocation_id) gid: vec3u,
     if (i >= u.num_gaussians) {
         return;
     }
-    // Only nearly transparent Gaussians move much: sigmoid(−100 (o − 0.005)).
+    // Only nearly transparent Gaussians move much: sigmoid(−k (o − t)).
     let o = sigmoid(opacity_logits[i]);
-    let gate = 1.0 / (1.0 + exp(100.0 * (o - 0.005)));
+    let gate = sigmoid(-u.gate_sharpness * (o - u.gate_opacity));
     var q = vec4f(quats[4u * i], quats[4u * i + 1u], quats[4u * i + 2u], quats[4u * i + 3u]);
     let qn = length(q);
     if (!(qn > 0.0) || gate == 0.0) {

@@ -3,10 +3,8 @@
 
 use glomesh::gpu::{GpuContext, GpuOptions};
 use glomesh::splat::gpu::layout::{SceneArrays, SceneBuffers};
-use glomesh::train::mcmc_gpu::{
-    normal_sample, perturb_means_cpu, regularizer_grads_cpu, McmcKernels, McmcStepOptions,
-    NoiseDraw,
-};
+use glomesh::train::mcmc::{add_regularizer_grads, inject_position_noise, McmcOptions};
+use glomesh::train::mcmc_gpu::{normal_sample, McmcKernels, NoiseDraw};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -52,14 +50,14 @@ fn regularizer_grads_match_cpu() {
     let scene = random_scene(1000, 1);
     let mut grads_cpu = random_scene(1000, 2);
     let grads_start = grads_cpu.clone();
-    let options = McmcStepOptions::default();
+    let options = McmcOptions::default();
     let scene_gpu = SceneBuffers::upload(&ctx, "scene", &scene);
     let grads_gpu = SceneBuffers::upload(&ctx, "grads", &grads_cpu);
     let mut encoder = ctx.encoder("test");
     kernels.encode_regularizer_grads(&ctx, &mut encoder, &scene_gpu, &grads_gpu, &options);
     ctx.submit_and_wait(encoder).expect("submit");
     let got = grads_gpu.download(&ctx).expect("download");
-    regularizer_grads_cpu(&scene, &mut grads_cpu, &options);
+    add_regularizer_grads(&scene, &mut grads_cpu, &options).expect("cpu regularizers");
     assert!(max_abs_diff(&got.opacity_logits, &grads_cpu.opacity_logits) < 1e-6);
     assert!(max_abs_diff(&got.log_scales, &grads_cpu.log_scales) < 1e-6);
     // The regularizers really moved the gradients (by λ/N-sized amounts).
@@ -72,7 +70,7 @@ fn mean_noise_matches_cpu_and_only_moves_transparent_gaussians() {
     let ctx = context();
     let kernels = McmcKernels::new(&ctx).expect("pipelines");
     let scene = random_scene(3000, 3);
-    let options = McmcStepOptions::default();
+    let options = McmcOptions::default();
     let draw = NoiseDraw {
         seed: 7,
         step: 42,
@@ -85,7 +83,7 @@ fn mean_noise_matches_cpu_and_only_moves_transparent_gaussians() {
     ctx.submit_and_wait(encoder).expect("submit");
     let got = scene_gpu.download(&ctx).expect("download");
     let mut expected = scene.clone();
-    perturb_means_cpu(&mut expected, draw, &options);
+    inject_position_noise(&mut expected, draw, &options).expect("cpu noise");
     let mut moved_transparent = 0;
     for i in 0..3000 {
         let step: f32 = (0..3)

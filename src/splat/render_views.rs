@@ -10,7 +10,7 @@ use serde::Serialize;
 use super::gaussians::Gaussians;
 use super::images::{self, ColorMapOptions, ImageWriteError};
 use super::reference::{self, Pinhole, RenderOptions, RenderOutput};
-use crate::camera::{Camera, CameraModel};
+use crate::camera::Camera;
 use crate::io::colmap_model::SparseModel;
 
 /// Something that renders one frame of a scene (all outputs).
@@ -54,7 +54,7 @@ impl FrameRenderer for CpuReference {
 #[derive(Debug, thiserror::Error)]
 pub enum RenderViewsError {
     #[error(
-        "camera {camera} is {model}: only PINHOLE and SIMPLE_PINHOLE cameras can be rendered; \
+        "camera {camera} is {model} with distortion: only pinhole cameras can be rendered; \
          undistort the images and model first (e.g. `colmap image_undistorter`)"
     )]
     NotPinhole { camera: u32, model: &'static str },
@@ -80,24 +80,9 @@ pub enum RenderViewsError {
 
 /// The pinhole intrinsics of a COLMAP camera, or an error for models with distortion.
 pub fn pinhole_from_camera(camera: &Camera) -> Result<Pinhole, RenderViewsError> {
-    if !matches!(
-        camera.model,
-        CameraModel::Pinhole | CameraModel::SimplePinhole
-    ) {
-        return Err(RenderViewsError::NotPinhole {
-            camera: camera.id.0,
-            model: camera.model.name(),
-        });
-    }
-    let (fx, fy) = camera.focal();
-    let (cx, cy) = camera.principal_point();
-    Ok(Pinhole {
-        fx,
-        fy,
-        cx,
-        cy,
-        width: camera.width as usize,
-        height: camera.height as usize,
+    Pinhole::from_camera(camera).ok_or(RenderViewsError::NotPinhole {
+        camera: camera.id.0,
+        model: camera.model.name(),
     })
 }
 

@@ -25,7 +25,7 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Matrix2x3, Vector2, Vector3};
 
-use crate::camera::{Camera, CameraModel};
+use crate::camera::Camera;
 use crate::ids::{CameraId, ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
 use crate::splat::reference::Pinhole;
@@ -138,26 +138,9 @@ pub struct TrackObservations {
 
 /// Pinhole intrinsics of a COLMAP camera whose model has no distortion or zero distortion.
 pub fn pinhole_of(camera: &Camera) -> Result<Pinhole, JointBaError> {
-    let extra = &camera.params[camera.model.extra_param_range()];
-    let pinhole = matches!(
-        camera.model,
-        CameraModel::SimplePinhole | CameraModel::Pinhole
-    );
-    if !pinhole && extra.iter().any(|&k| k != 0.0) {
-        return Err(JointBaError::NotPinhole {
-            camera_id: camera.id,
-            model: camera.model.name().to_string(),
-        });
-    }
-    let (fx, fy) = camera.focal();
-    let (cx, cy) = camera.principal_point();
-    Ok(Pinhole {
-        fx,
-        fy,
-        cx,
-        cy,
-        width: camera.width as usize,
-        height: camera.height as usize,
+    Pinhole::from_camera(camera).ok_or_else(|| JointBaError::NotPinhole {
+        camera_id: camera.id,
+        model: camera.model.name().to_string(),
     })
 }
 
@@ -601,7 +584,7 @@ mod tests {
         // SIMPLE_RADIAL with k ≈ −8.8e-5: inside the 512×384 image, dropping k moves a
         // projection by < 0.02 px (k·r³·f with r ≤ 0.83).
         for camera in model.cameras.values_mut() {
-            assert_eq!(camera.model, CameraModel::SimpleRadial);
+            assert_eq!(camera.model, crate::camera::CameraModel::SimpleRadial);
             assert!(camera.params[3].abs() < 1e-4);
             camera.params[3] = 0.0;
         }

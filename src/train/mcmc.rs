@@ -38,6 +38,7 @@ use std::ops::Range;
 use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 
+use super::mcmc_gpu::{normal_sample, NoiseDraw};
 use crate::splat::gaussians::{normalize_quat, quat_to_rotation};
 use crate::splat::gpu::layout::{
     SceneArrays, LOG_SCALE_STRIDE, MEAN_STRIDE, OPACITY_STRIDE, QUAT_STRIDE, SH_STRIDE,
@@ -424,15 +425,6 @@ pub fn reset_moments(moments: &mut SceneArrays, report: &RefineReport) -> Result
     Ok(())
 }
 
-/// A standard normal pair (Box–Muller on two uniforms in (0, 1]).
-fn standard_normal_pair(rng: &mut impl Rng) -> (f64, f64) {
-    let u1 = 1.0 - rng.gen::<f64>();
-    let u2 = rng.gen::<f64>();
-    let r = (-2.0 * u1.ln()).sqrt();
-    let a = std::f64::consts::TAU * u2;
-    (r * a.cos(), r * a.sin())
-}
-
 /// World covariance `R diag(s²) Rᵀ` of Gaussian `i`, `None` for a zero or non-finite quaternion
 /// or non-finite scales.
 fn covariance(scene: &SceneArrays, i: usize) -> Option<Matrix3<f64>> {
@@ -448,26 +440,25 @@ fn covariance(scene: &SceneArrays, i: usize) -> Option<Matrix3<f64>> {
     Some(r * Matrix3::from_diagonal(&s2) * r.transpose())
 }
 
-/// Adds the MCMC position noise (module docs) to every mean, `lr_means` the means' learning rate
-/// at this step. Gaussians with a non-finite opacity or covariance get none.
+/// `means += Σ ε · σ(−k(o − t)) · lr_means · noise_lr` with ε the draws of
+/// [`super::mcmc_gpu::normal_sample`] for `(draw.seed, draw.step)`: the CPU twin of
+/// [`super::mcmc_gpu::McmcKernels::encode_perturb_means`], which training runs. Non-finite
+/// noise (a degenerate covariance) leaves the mean as it is.
 pub fn inject_position_noise(
     scene: &mut SceneArrays,
-    lr_means: f64,
+    draw: NoiseDraw,
     options: &McmcOptions,
-    rng: &mut impl Rng,
 ) -> Result<(), McmcError> {
     let n = check_scene(scene)?;
-    let scaler = lr_means * options.noise_lr;
+    let scaler = draw.lr_means * options.noise_lr;
     for i in 0..n {
-        // Draw for every Gaussian so the stream position does not depend on the values.
-        let (e0, e1) = standard_normal_pair(rng);
-        let (e2, _) = standard_normal_pair(rng);
         let o = sigmoid(scene.opacity_logits[i] as f64);
         let gate = sigmoid(-options.noise_gate_sharpness * (o - options.noise_gate_opacity));
         let Some(cov) = covariance(scene, i) else {
             continue;
         };
-        let noise = cov * Vector3::new(e0, e1, e2) * (scaler * gate);
+        let eps = Vector3::from_fn(|k, _| normal_sample(draw.seed, draw.step, (3 * i + k) as u32));
+        let noise = cov * eps * (scaler * gate);
         if !noise.iter().all(|v| v.is_finite()) {
             continue;
         }
@@ -711,8 +702,12 @@ mod tests {
         }
         let options = McmcOptions::default();
         let lr = 1.6e-6;
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        inject_position_noise(&mut s, lr, &options, &mut rng).unwrap();
+        let draw = NoiseDraw {
+            seed: 5,
+            step: 1,
+            lr_means: lr,
+        };
+        inject_position_noise(&mut s, draw, &options).unwrap();
         // Gate σ(−100·0.895) ≈ 1e-39: the opaque one moves by less than f32 can tell from 0.
         assert!(s.means[3 * n..].iter().all(|v| v.abs() < 1e-30));
         let cov = covariance(&s, 0).unwrap();

@@ -1,41 +1,20 @@
 //! 3DGS-MCMC per-step work on the GPU scene buffers (SPEC §4, gsplat's `MCMCStrategy`): the
 //! opacity and scale regularizer gradients (added before Adam) and the covariance-shaped noise on
-//! the means (added after Adam). Relocation and growth happen every 100 steps on the CPU.
+//! the means (added after Adam), with the options of [`super::mcmc::McmcOptions`]. Relocation
+//! and growth happen every 100 steps on the CPU.
 //!
-//! The noise draws come from a counter-based hash of `(seed, step, entry)`, so a run resumed
-//! from a checkpoint draws exactly what the uninterrupted run would have, and the CPU twin
-//! ([`perturb_means_cpu`]) reproduces the GPU's draws for testing.
+//! The noise draws come from a counter-based hash of `(seed, step, entry)` ([`normal_sample`]),
+//! so a run resumed from a checkpoint draws exactly what the uninterrupted run would have, and
+//! the CPU twins in [`super::mcmc`] (`add_regularizer_grads`, `inject_position_noise`) compute
+//! what the kernels compute.
 
-use bytemuck::{Pod, Zeroable};
-use nalgebra::{Matrix3, Vector3};
-
+use super::mcmc::McmcOptions;
 use crate::gpu::{buffer_entry, workgroup_grid, GpuContext, GpuError};
-use crate::splat::gaussians::{normalize_quat, quat_to_rotation, sigmoid};
-use crate::splat::gpu::layout::{SceneArrays, SceneBuffers};
+use crate::splat::gpu::layout::SceneBuffers;
+use bytemuck::{Pod, Zeroable};
 
 const WGSL: &str = include_str!("../../shaders/mcmc.wgsl");
 const WORKGROUP: u32 = 256;
-
-/// The MCMC regularizers and noise, gsplat `MCMCStrategy` / `simple_trainer` defaults.
-#[derive(Clone, Debug, PartialEq)]
-pub struct McmcStepOptions {
-    /// λ_o of `λ_o · mean(opacity)` (gsplat `opacity_reg` 0.01).
-    pub opacity_reg: f64,
-    /// λ_Σ of `λ_Σ · mean(scale)` over all Gaussians and axes (gsplat `scale_reg` 0.01).
-    pub scale_reg: f64,
-    /// Multiplies the means' learning rate to scale the noise (gsplat `noise_lr` 5e5).
-    pub noise_lr: f64,
-}
-
-impl Default for McmcStepOptions {
-    fn default() -> Self {
-        Self {
-            opacity_reg: 0.01,
-            scale_reg: 0.01,
-            noise_lr: 5e5,
-        }
-    }
-}
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
@@ -47,11 +26,13 @@ struct McmcUniforms {
     opacity_reg_per_gaussian: f32,
     scale_reg_per_entry: f32,
     noise_scale: f32,
-    _pad1: f32,
+    gate_sharpness: f32,
+    gate_opacity: f32,
+    _pad1: [f32; 3],
 }
 
 impl McmcUniforms {
-    fn new(n: usize, seed: u32, step: u32, lr_means: f64, options: &McmcStepOptions) -> Self {
+    fn new(n: usize, seed: u32, step: u32, lr_means: f64, options: &McmcOptions) -> Self {
         let n_f = n.max(1) as f64;
         Self {
             num_gaussians: n as u32,
@@ -61,7 +42,9 @@ impl McmcUniforms {
             opacity_reg_per_gaussian: (options.opacity_reg / n_f) as f32,
             scale_reg_per_entry: (options.scale_reg / (3.0 * n_f)) as f32,
             noise_scale: (lr_means * options.noise_lr) as f32,
-            _pad1: 0.0,
+            gate_sharpness: options.noise_gate_sharpness as f32,
+            gate_opacity: options.noise_gate_opacity as f32,
+            _pad1: [0.0; 3],
         }
     }
 }
@@ -100,7 +83,7 @@ impl McmcKernels {
         encoder: &mut wgpu::CommandEncoder,
         scene: &SceneBuffers,
         grads: &SceneBuffers,
-        options: &McmcStepOptions,
+        options: &McmcOptions,
     ) {
         let uniforms = McmcUniforms::new(scene.num_gaussians, 0, 0, 0.0, options);
         // Bindings the entry point uses (wgpu derives the layout from them).
@@ -124,7 +107,7 @@ impl McmcKernels {
         scene: &SceneBuffers,
         grads: &SceneBuffers,
         draw: NoiseDraw,
-        options: &McmcStepOptions,
+        options: &McmcOptions,
     ) {
         let NoiseDraw {
             seed,
@@ -212,52 +195,4 @@ pub fn normal_sample(seed: u32, step: u32, entry: u32) -> f64 {
     let u1 = uniform01(base);
     let u2 = uniform01(pcg_hash(base));
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
-/// CPU twin of [`McmcKernels::encode_regularizer_grads`].
-pub fn regularizer_grads_cpu(
-    scene: &SceneArrays,
-    grads: &mut SceneArrays,
-    options: &McmcStepOptions,
-) {
-    let n = scene.opacity_logits.len();
-    let u = McmcUniforms::new(n, 0, 0, 0.0, options);
-    for i in 0..n {
-        let o = sigmoid(scene.opacity_logits[i] as f64);
-        grads.opacity_logits[i] += (u.opacity_reg_per_gaussian as f64 * o * (1.0 - o)) as f32;
-        for k in 0..3 {
-            let s = (scene.log_scales[3 * i + k] as f64).exp();
-            grads.log_scales[3 * i + k] += (u.scale_reg_per_entry as f64 * s) as f32;
-        }
-    }
-}
-
-/// CPU twin of [`McmcKernels::encode_perturb_means`] (f64 arithmetic, same draws).
-pub fn perturb_means_cpu(scene: &mut SceneArrays, draw: NoiseDraw, options: &McmcStepOptions) {
-    let NoiseDraw {
-        seed,
-        step,
-        lr_means,
-    } = draw;
-    let n = scene.opacity_logits.len();
-    let noise_scale = lr_means * options.noise_lr;
-    for i in 0..n {
-        let o = sigmoid(scene.opacity_logits[i] as f64);
-        let gate = 1.0 / (1.0 + (100.0 * (o - 0.005)).exp());
-        let q = &scene.quats[4 * i..4 * i + 4];
-        let q = [q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64];
-        if q.iter().map(|v| v * v).sum::<f64>() <= 0.0 || gate == 0.0 {
-            continue;
-        }
-        let r = quat_to_rotation(&normalize_quat(q));
-        let s = Vector3::from_fn(|k, _| (scene.log_scales[3 * i + k] as f64).exp());
-        let cov: Matrix3<f64> = r * Matrix3::from_diagonal(&s.component_mul(&s)) * r.transpose();
-        let eps = Vector3::from_fn(|k, _| normal_sample(seed, step, (3 * i + k) as u32));
-        let noise = cov * eps * (gate * noise_scale);
-        if noise.iter().all(|v| v.is_finite()) {
-            for k in 0..3 {
-                scene.means[3 * i + k] += noise[k] as f32;
-            }
-        }
-    }
 }

@@ -31,7 +31,7 @@ use super::joint_ba::{self, JointBaOptions, TrackObservations};
 use super::loss::{psnr, ssim, LossOptions};
 use super::loss_gpu::PhotometricLoss;
 use super::mcmc::{self, McmcOptions};
-use super::mcmc_gpu::{McmcKernels, McmcStepOptions, NoiseDraw};
+use super::mcmc_gpu::{McmcKernels, NoiseDraw};
 use super::pose_update::{PointAdam, PoseAdam, PoseAdamOptions};
 use super::split::{Split, SplitOptions};
 use super::views::TrainingView;
@@ -57,8 +57,6 @@ pub struct TrainOptions {
     pub adam: AdamOptions,
     #[serde(skip)]
     pub mcmc: McmcOptions,
-    #[serde(skip)]
-    pub mcmc_step: McmcStepOptions,
     #[serde(skip)]
     pub joint_ba: JointBaOptions,
     #[serde(skip)]
@@ -86,7 +84,6 @@ impl Default for TrainOptions {
             loss: LossOptions::default(),
             adam: AdamOptions::default(),
             mcmc: McmcOptions::default(),
-            mcmc_step: McmcStepOptions::default(),
             joint_ba: JointBaOptions::default(),
             pose: PoseAdamOptions::default(),
             split: SplitOptions::default(),
@@ -449,7 +446,7 @@ impl<'a> Trainer<'a> {
             &mut encoder,
             &self.state.scene,
             &self.state.grads,
-            &self.options.mcmc_step,
+            &self.options.mcmc,
         );
         let lr_means = self.lr.means_lr_at(t);
         let rates = [
@@ -500,7 +497,7 @@ impl<'a> Trainer<'a> {
                 step: t,
                 lr_means,
             },
-            &self.options.mcmc_step,
+            &self.options.mcmc,
         );
         let mut reads: Vec<(&wgpu::Buffer, u64)> = vec![(self.renderer.pose_grad_buffer(), 6)];
         for state in &self.state.adam {

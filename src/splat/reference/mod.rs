@@ -49,6 +49,27 @@ pub struct Pinhole {
     pub height: usize,
 }
 
+impl Pinhole {
+    /// The intrinsics of a COLMAP camera that is a pinhole: PINHOLE / SIMPLE_PINHOLE, or any
+    /// model whose distortion terms are all zero; `None` otherwise.
+    pub fn from_camera(camera: &crate::camera::Camera) -> Option<Self> {
+        let extra = &camera.params[camera.model.extra_param_range()];
+        if extra.iter().any(|&k| k != 0.0) {
+            return None;
+        }
+        let (fx, fy) = camera.focal();
+        let (cx, cy) = camera.principal_point();
+        Some(Self {
+            fx,
+            fy,
+            cx,
+            cy,
+            width: camera.width as usize,
+            height: camera.height as usize,
+        })
+    }
+}
+
 /// Rasterization options; the defaults are those of 3DGS / gsplat.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderOptions {
