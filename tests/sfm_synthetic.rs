@@ -50,6 +50,8 @@ struct Spec {
     seed: u64,
     /// Whether images a < b are matched.
     paired: fn(usize, usize, usize) -> bool,
+    /// Whether the pair a < b is stored as PLANAR_OR_PANORAMIC (else CALIBRATED).
+    ambiguous: fn(usize, usize) -> bool,
     /// Camera centre of image k (of n).
     centre: fn(usize, usize, &mut ChaCha8Rng) -> Vector3<f64>,
     /// Write two_view_geometries (else only raw matches).
@@ -66,6 +68,7 @@ impl Default for Spec {
             num_points: 600,
             seed: 7,
             paired: ring_neighbours,
+            ambiguous: |_, _| false,
             centre: ring_centre,
             geometries: true,
             db_focal: FOCAL,
@@ -198,7 +201,11 @@ fn write_scene(path: &Path, spec: &Spec) -> Scene {
                     .add_two_view_geometry(&TwoViewGeometry {
                         image_id1: ia,
                         image_id2: ib,
-                        config: TwoViewConfig::Calibrated,
+                        config: if (spec.ambiguous)(a, b) {
+                            TwoViewConfig::PlanarOrPanoramic
+                        } else {
+                            TwoViewConfig::Calibrated
+                        },
                         inlier_matches: matches,
                         f: None,
                         e: None,
@@ -218,11 +225,15 @@ fn write_scene(path: &Path, spec: &Spec) -> Scene {
 }
 
 fn map(spec: &Spec) -> (Scene, Result<SfmResult, SfmError>) {
+    map_with(spec, &SfmOptions::default())
+}
+
+fn map_with(spec: &Spec, options: &SfmOptions) -> (Scene, Result<SfmResult, SfmError>) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("database.db");
     let scene = write_scene(&path, spec);
     let database = ColmapDatabase::open(&path).unwrap();
-    let result = run_global_sfm(&database, &SfmOptions::default(), Progress::Hidden);
+    let result = run_global_sfm(&database, options, Progress::Hidden);
     (scene, result)
 }
 
@@ -386,6 +397,60 @@ fn disconnected_view_graph_registers_the_largest_component() {
         "{:?}",
         result.stats.warnings
     );
+}
+
+#[test]
+fn a_planar_or_panoramic_bridge_is_not_trusted() {
+    // Two clusters (0..12 and 12..20) joined only by the pair (11, 12), which COLMAP would have
+    // called PLANAR_OR_PANORAMIC. Its essential-matrix pose is ambiguous (on nerf-chair such a
+    // pair was 32° off) and no cycle can check it, so the mapper keeps the larger cluster only;
+    // the same pair stored as CALIBRATED, or inside a cluster, is used.
+    let spec = Spec {
+        num_cameras: 20,
+        num_points: 300,
+        seed: 12,
+        paired: |a, b, _| ((a < 12) == (b < 12) && b - a <= 3) || (a, b) == (11, 12),
+        ambiguous: |a, b| (a, b) == (11, 12) || (a, b) == (2, 3),
+        ..Spec::default()
+    };
+    let (scene, result) = map(&spec);
+    let result = result.unwrap();
+    let names: Vec<usize> = result
+        .model
+        .images
+        .values()
+        .map(|im| im.name[..3].parse().unwrap())
+        .collect();
+    assert_eq!(names, (0..12).collect::<Vec<_>>());
+    assert_eq!(
+        result
+            .stats
+            .rejected_pairs
+            .get("view graph: planar or panoramic pair on no cycle"),
+        Some(&1),
+        "{:?}",
+        result.stats.rejected_pairs
+    );
+    let comparison = compare_poses(
+        &scene.poses,
+        &estimated_poses(&result),
+        &PoseMetricsOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        comparison.rotation_error_deg.max < 0.2,
+        "{:?}",
+        comparison.rotation_error_deg
+    );
+
+    // With the rule off, the bridge joins both clusters (here its pose is right: the synthetic
+    // scene is not planar).
+    let options = SfmOptions {
+        drop_ambiguous_bridges: false,
+        ..SfmOptions::default()
+    };
+    let (_, result) = map_with(&spec, &options);
+    assert_eq!(result.unwrap().stats.registered_images, 20);
 }
 
 #[test]

@@ -53,7 +53,8 @@ pub struct BundleAdjustmentOptions {
     pub constant_points: Vec<usize>,
     /// Default [`Gauge::FirstPose`] (SPEC §2.5).
     pub gauge: Gauge,
-    /// Default: [`SolverOptions::default`] with 200 iterations (GLOMAP `BundleAdjusterOptions`).
+    /// Default: [`SolverOptions::default`] with 200 iterations and function tolerance 1e-5
+    /// (GLOMAP `BundleAdjusterOptions` and `OptimizationBaseOptions`).
     pub solver: SolverOptions,
 }
 
@@ -70,6 +71,7 @@ impl Default for BundleAdjustmentOptions {
             gauge: Gauge::FirstPose,
             solver: SolverOptions {
                 max_iterations: 200,
+                function_tolerance: 1e-5,
                 ..SolverOptions::default()
             },
         }

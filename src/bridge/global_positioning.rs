@@ -27,7 +27,8 @@ pub struct GlobalPositioningOptions {
     /// Fix the first observation's scale at its initial value 1 to hold the scale gauge; default
     /// true (SPEC §2.4). The translation gauge stays free (LM damping keeps it still).
     pub fix_first_scale: bool,
-    /// Default: SPARSE_SCHUR, ≤ 100 iterations (SPEC §2.4).
+    /// Default: SPARSE_SCHUR, ≤ 100 iterations (SPEC §2.4), function tolerance 1e-5 (GLOMAP
+    /// `OptimizationBaseOptions`).
     pub solver: SolverOptions,
 }
 
@@ -37,7 +38,10 @@ impl Default for GlobalPositioningOptions {
             loss: Loss::Huber(0.1),
             min_scale: 1e-5,
             fix_first_scale: true,
-            solver: SolverOptions::default(),
+            solver: SolverOptions {
+                function_tolerance: 1e-5,
+                ..SolverOptions::default()
+            },
         }
     }
 }

@@ -66,6 +66,15 @@ impl Reconstruction {
         }
     }
 
+    /// Observations of all points.
+    pub fn num_observations(&self) -> usize {
+        self.points
+            .iter()
+            .flatten()
+            .map(|p| p.observations.len())
+            .sum()
+    }
+
     fn observation_counts(&self) -> Vec<usize> {
         let mut counts = vec![0; self.images.len()];
         for point in self.points.iter().flatten() {

@@ -16,7 +16,7 @@ use crate::bridge::bundle_adjustment::BundleAdjustmentOptions;
 use crate::bridge::global_positioning::{
     global_positioning, random_positions, BearingObservation, GlobalPositioningOptions,
 };
-use crate::bridge::solver::SolverError;
+use crate::bridge::solver::{LinearSolver, SolverError};
 use crate::geometry::pose_from_rotation_centre;
 use crate::ids::Point3DId;
 use crate::io::colmap_db::ColmapDatabase;
@@ -28,7 +28,7 @@ use super::rotation_averaging::{
     average_rotations, RelativeRotation, RotationAveragingError, RotationAveragingOptions,
 };
 use super::tracks::{build_tracks, TrackOptions, TrackStats};
-use super::view_graph::{load_view_graph, PairSource, ViewGraphError, ViewGraphInput};
+use super::view_graph::{bridges, load_view_graph, PairSource, ViewGraphError, ViewGraphInput};
 
 /// Every stage's options. Defaults are GLOMAP's unless a field says otherwise.
 #[derive(Clone, Debug)]
@@ -49,8 +49,17 @@ pub struct SfmOptions {
     /// Bundle adjustment: Huber 1 px, first pose fixed, focal and distortion refined, principal
     /// point fixed, ≤ 200 iterations (GLOMAP).
     pub bundle_adjustment: BundleAdjustmentOptions,
+    /// Bundle adjustment solves its reduced camera system densely (Ceres DENSE_SCHUR) instead of
+    /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered.
+    /// *Chosen*: 100, after Ceres' guidance (DENSE_SCHUR for up to about a hundred cameras); the
+    /// mapper then gives the same model (lund, 29 images: identical poses) in 0.7× the BA time.
+    /// 0 never switches.
+    pub dense_schur_max_images: usize,
     /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
     pub bundle_adjustment_rounds: usize,
+    /// The rounds stop early when a filter pass removes at most this fraction of the
+    /// observations (GLOMAP: 1e-3, "fewer than 0.1% tracks are filtered, stop the iteration").
+    pub min_filtered_fraction_for_next_round: f64,
     /// Observations with a larger reprojection error are dropped after each BA, pixels. GLOMAP
     /// states its threshold in normalized units (1e-2); we use COLMAP's mapper value in pixels,
     /// 4 px (`Mapper.filter_max_reproj_error`), which does not depend on the focal length.
@@ -64,6 +73,13 @@ pub struct SfmOptions {
     pub min_observations_per_image: usize,
     /// Retriangulate tracks that lost their point, then BA again (GLOMAP: true).
     pub retriangulate: bool,
+    /// Drop image pairs that COLMAP classified as planar or panoramic
+    /// ([`super::view_graph::AMBIGUOUS_CONFIGS`]) when they lie on no cycle of the verified view
+    /// graph (a bridge). Their essential-matrix pose is ambiguous, and rotation averaging cannot
+    /// check a bridge against anything, so a wrong one rotates everything behind it. *Chosen*
+    /// (GLOMAP has no such rule): true, after nerf-chair, where one such bridge joined two
+    /// clusters with a 32° error and left every camera ≈ 3° off after bundle adjustment.
+    pub drop_ambiguous_bridges: bool,
     /// Seed of the random positioning start (relative-pose MSAC has its own in `relative_pose`).
     pub seed: u64,
 }
@@ -78,11 +94,14 @@ impl Default for SfmOptions {
             positioning_init_half_extent: 100.0,
             max_angular_error_deg: 1.0,
             bundle_adjustment: BundleAdjustmentOptions::default(),
+            dense_schur_max_images: 100,
             bundle_adjustment_rounds: 3,
+            min_filtered_fraction_for_next_round: 1e-3,
             max_reprojection_error_px: 4.0,
             min_triangulation_angle_deg: 1.5,
             min_observations_per_image: 6,
             retriangulate: true,
+            drop_ambiguous_bridges: true,
             seed: 0,
         }
     }
@@ -165,6 +184,10 @@ pub struct SfmStats {
     pub positioning_dropped_observations: usize,
     /// What each BA round's filter removed, in order (the last entry follows retriangulation).
     pub bundle_adjustment_filters: Vec<FilterCounts>,
+    /// Levenberg–Marquardt iterations of global positioning and of each bundle adjustment, in
+    /// order (Ceres `summary.iterations.size()`).
+    pub positioning_iterations: usize,
+    pub bundle_adjustment_iterations: Vec<usize>,
     pub retriangulated_points: usize,
     pub stage_seconds: Vec<StageTime>,
     pub wall_seconds: f64,
@@ -337,6 +360,26 @@ pub fn run_global_sfm(
             loaded: input.pairs.len(),
             reasons,
         });
+    }
+
+    if options.drop_ambiguous_bridges {
+        // One pass suffices: no cycle passes through a bridge, so removing bridges changes no
+        // other edge's membership of a cycle.
+        let pairs: Vec<(usize, usize)> = relative_poses.iter().map(|p| (p.i, p.j)).collect();
+        let is_bridge = bridges(input.images.len(), &pairs);
+        let before = relative_poses.len();
+        let mut index = 0;
+        relative_poses.retain(|p| {
+            let keep = !(is_bridge[index] && p.ambiguous);
+            index += 1;
+            keep
+        });
+        let dropped = before - relative_poses.len();
+        if dropped > 0 {
+            *rejected_pairs
+                .entry("view graph: planar or panoramic pair on no cycle".into())
+                .or_default() += dropped;
+        }
     }
 
     stages.start("rotation averaging");
@@ -512,32 +555,42 @@ pub fn run_global_sfm(
     };
 
     stages.start("bundle adjustment");
+    let mut ba_options = options.bundle_adjustment.clone();
+    if registered.len() <= options.dense_schur_max_images {
+        ba_options.solver.linear_solver = LinearSolver::DenseSchur;
+    }
     let mut filters = Vec::new();
+    let mut ba_iterations = Vec::new();
     let ba_error = |source| SfmError::Solver {
         database: db_name.clone(),
         stage: "bundle adjustment",
         source,
     };
     for _ in 0..options.bundle_adjustment_rounds {
-        reconstruction
-            .bundle_adjust(
-                &options.bundle_adjustment,
-                options.min_observations_per_image,
-            )
+        let summary = reconstruction
+            .bundle_adjust(&ba_options, options.min_observations_per_image)
             .map_err(ba_error)?;
+        ba_iterations.extend(summary.map(|s| s.iterations));
+        let observations_before = reconstruction.num_observations();
         filters.push(reconstruction.filter(options));
+        let removed = observations_before.saturating_sub(reconstruction.num_observations());
+        // GLOMAP stops the rounds once a filter pass changes almost nothing: another BA would
+        // start at its own optimum.
+        if (removed as f64)
+            <= options.min_filtered_fraction_for_next_round * observations_before as f64
+        {
+            break;
+        }
     }
     let mut retriangulated = 0;
     if options.retriangulate {
         stages.start("retriangulation");
         retriangulated = reconstruction.retriangulate(options);
         stages.start("bundle adjustment (final)");
-        reconstruction
-            .bundle_adjust(
-                &options.bundle_adjustment,
-                options.min_observations_per_image,
-            )
+        let summary = reconstruction
+            .bundle_adjust(&ba_options, options.min_observations_per_image)
             .map_err(ba_error)?;
+        ba_iterations.extend(summary.map(|s| s.iterations));
         filters.push(reconstruction.filter(options));
     }
     reconstruction.drop_weak_images(options.min_observations_per_image);
@@ -577,6 +630,8 @@ pub fn run_global_sfm(
         positioning_observations: observations.len(),
         positioning_dropped_observations: dropped,
         bundle_adjustment_filters: filters,
+        positioning_iterations: positioning.summary.iterations,
+        bundle_adjustment_iterations: ba_iterations,
         retriangulated_points: retriangulated,
         stage_seconds: std::mem::take(&mut stages.times),
         wall_seconds: stages.started.elapsed().as_secs_f64(),

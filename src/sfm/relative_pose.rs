@@ -17,6 +17,10 @@ pub struct ImagePair {
     pub i: usize,
     pub j: usize,
     pub matches: Vec<(u32, u32)>,
+    /// COLMAP's verification found a homography explaining the inliers (PLANAR, PANORAMIC or
+    /// PLANAR_OR_PANORAMIC): the relative pose from the essential matrix is then ambiguous (a
+    /// planar scene admits two poses, a pure rotation no baseline), see [`super::view_graph`].
+    pub ambiguous: bool,
 }
 
 #[derive(Clone, Debug)]
@@ -66,6 +70,8 @@ pub struct RelativePose {
     pub cam_j_from_cam_i: Isometry3<f64>,
     pub inlier_matches: Vec<(u32, u32)>,
     pub inlier_ratio: f64,
+    /// Copied from [`ImagePair::ambiguous`].
+    pub ambiguous: bool,
 }
 
 /// Estimates one pair. `keypoints_*` are pixel positions; the cameras turn them into normalized
@@ -78,6 +84,13 @@ pub fn estimate_pair(
     pair: &ImagePair,
     options: &RelativePoseOptions,
 ) -> Result<RelativePose, PairRejection> {
+    // Fewer matches than the inlier floor can never pass it: skip the MSAC (whose trial count
+    // is largest exactly for such small, low-ratio pairs). A bad index still reports as such.
+    let in_range =
+        |&(a, b): &(u32, u32)| (a as usize) < keypoints_i.len() && (b as usize) < keypoints_j.len();
+    if pair.matches.len() < options.min_inliers && pair.matches.iter().all(in_range) {
+        return Err(PairRejection::TooFewInliers);
+    }
     let mut correspondences = Vec::with_capacity(pair.matches.len());
     for &(a, b) in &pair.matches {
         let (Some(pa), Some(pb)) = (keypoints_i.get(a as usize), keypoints_j.get(b as usize))
@@ -132,6 +145,7 @@ pub fn estimate_pair(
         cam_j_from_cam_i,
         inlier_matches,
         inlier_ratio,
+        ambiguous: pair.ambiguous,
     })
 }
 
@@ -215,6 +229,7 @@ mod tests {
             i: 0,
             j: 1,
             matches,
+            ambiguous: false,
         };
         let pose = estimate_pair(
             &camera,
@@ -250,6 +265,7 @@ mod tests {
             i: 0,
             j: 1,
             matches: (0..300u32).map(|k| (k, (k * 7 + 13) % 300)).collect(),
+            ambiguous: false,
         };
         let rejected = estimate_pair(
             &camera,
@@ -267,6 +283,7 @@ mod tests {
             i: 0,
             j: 1,
             matches: vec![(0, 999)],
+            ambiguous: false,
         };
         assert_eq!(
             estimate_pair(

@@ -26,6 +26,71 @@ pub const USABLE_CONFIGS: [TwoViewConfig; 5] = [
     TwoViewConfig::PlanarOrPanoramic,
 ];
 
+/// Configurations in which a homography explains the pair's inliers (COLMAP: the H inliers are
+/// more than `max_H_inlier_ratio` = 0.8 of the E inliers): the scene is planar or the motion a pure
+/// rotation, and the pose decomposed from the essential matrix is ambiguous. On nerf-chair a
+/// PLANAR_OR_PANORAMIC pair with 41 inliers gave a relative rotation 32° from the truth that fits
+/// its matches better (36 Sampson inliers at 1 px) than the true pose (33).
+pub const AMBIGUOUS_CONFIGS: [TwoViewConfig; 3] = [
+    TwoViewConfig::Planar,
+    TwoViewConfig::Panoramic,
+    TwoViewConfig::PlanarOrPanoramic,
+];
+
+/// Per edge `(i, j)` of an undirected multigraph on `num_images` vertices: whether it is a bridge,
+/// i.e. lies on no cycle, so that removing it disconnects its component. Rotation averaging can
+/// only reject a wrong relative rotation that some cycle contradicts; a bridge is taken on trust.
+/// Iterative Tarjan lowlink (no recursion: view graphs can be long chains).
+pub fn bridges(num_images: usize, edges: &[(usize, usize)]) -> Vec<bool> {
+    let mut adjacent: Vec<Vec<(usize, usize)>> = vec![Vec::new(); num_images];
+    for (e, &(i, j)) in edges.iter().enumerate() {
+        if i < num_images && j < num_images && i != j {
+            adjacent[i].push((j, e));
+            adjacent[j].push((i, e));
+        }
+    }
+    let mut is_bridge = vec![false; edges.len()];
+    let mut order = vec![usize::MAX; num_images];
+    let mut low = vec![0usize; num_images];
+    let mut counter = 0;
+    for root in 0..num_images {
+        if order[root] != usize::MAX {
+            continue;
+        }
+        order[root] = counter;
+        low[root] = counter;
+        counter += 1;
+        // (vertex, edge it was entered by, next adjacency index)
+        let mut stack = vec![(root, usize::MAX, 0usize)];
+        while let Some(top) = stack.last_mut() {
+            let (v, parent_edge) = (top.0, top.1);
+            if let Some(&(w, e)) = adjacent[v].get(top.2) {
+                top.2 += 1;
+                if e == parent_edge {
+                    continue;
+                }
+                if order[w] == usize::MAX {
+                    order[w] = counter;
+                    low[w] = counter;
+                    counter += 1;
+                    stack.push((w, e, 0));
+                } else {
+                    low[v] = low[v].min(order[w]);
+                }
+            } else {
+                stack.pop();
+                if let Some(&(u, _, _)) = stack.last() {
+                    low[u] = low[u].min(low[v]);
+                    if low[v] > order[u] {
+                        is_bridge[parent_edge] = true;
+                    }
+                }
+            }
+        }
+    }
+    is_bridge
+}
+
 /// Where the pairs' matches came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub enum PairSource {
@@ -130,7 +195,8 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
     }
 
     let mut skipped_pairs: BTreeMap<String, usize> = BTreeMap::new();
-    let mut raw: Vec<(ImageId, ImageId, Vec<[u32; 2]>)> = Vec::new();
+    // (image 1, image 2, matches, ambiguous configuration)
+    let mut raw: Vec<(ImageId, ImageId, Vec<[u32; 2]>, bool)> = Vec::new();
     let geometries = database.two_view_geometries()?;
     let pair_source = if geometries.is_empty() {
         warnings.push(
@@ -139,13 +205,18 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
                 .to_string(),
         );
         for m in database.matches()? {
-            raw.push((m.image_id1, m.image_id2, m.matches));
+            raw.push((m.image_id1, m.image_id2, m.matches, false));
         }
         PairSource::RawMatches
     } else {
         for g in geometries {
             if USABLE_CONFIGS.contains(&g.config) {
-                raw.push((g.image_id1, g.image_id2, g.inlier_matches));
+                raw.push((
+                    g.image_id1,
+                    g.image_id2,
+                    g.inlier_matches,
+                    AMBIGUOUS_CONFIGS.contains(&g.config),
+                ));
             } else {
                 *skipped_pairs
                     .entry(format!("config {}", g.config.name()))
@@ -160,7 +231,7 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
     };
 
     let mut pairs = Vec::with_capacity(raw.len());
-    for (id1, id2, matches) in raw {
+    for (id1, id2, matches, ambiguous) in raw {
         if matches.is_empty() {
             *skipped_pairs.entry("no matches".to_string()).or_default() += 1;
             continue;
@@ -189,6 +260,7 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
             i: a.min(b),
             j: a.max(b),
             matches,
+            ambiguous,
         });
     }
     pairs.sort_by_key(|p| (p.i, p.j));
@@ -204,4 +276,35 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
         skipped_pairs,
         warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bridges;
+
+    #[test]
+    fn bridges_are_the_edges_on_no_cycle() {
+        // Triangle 0-1-2, bridge 2-3, square 3-4-5-6, bridge 6-7, a doubled edge 7-8 (a cycle of
+        // two parallel edges: not a bridge), and an isolated vertex 9.
+        let edges = [
+            (0, 1),
+            (1, 2),
+            (2, 0),
+            (2, 3),
+            (3, 4),
+            (4, 5),
+            (5, 6),
+            (6, 3),
+            (6, 7),
+            (7, 8),
+            (8, 7),
+        ];
+        let expected = [
+            false, false, false, true, false, false, false, false, true, false, false,
+        ];
+        assert_eq!(bridges(10, &edges), expected);
+        // A chain: every edge is a bridge.
+        assert_eq!(bridges(4, &[(0, 1), (1, 2), (2, 3)]), [true, true, true]);
+        assert!(bridges(3, &[]).is_empty());
+    }
 }
