@@ -44,11 +44,34 @@ const MONOMIALS: [[u8; 3]; 20] = [
     [0, 0, 0],
 ];
 
-fn monomial_index(exponents: [u8; 3]) -> usize {
-    MONOMIALS
-        .iter()
-        .position(|&m| m == exponents)
-        .unwrap_or_else(|| unreachable!("degree > 3 never arises from products of E entries"))
+/// `PRODUCT[i][j]`: the index in [`MONOMIALS`] of the product of monomials i and j, or `NONE`
+/// when its degree exceeds 3 (never needed: the products formed below stay within degree 3).
+/// A table built at compile time, so that [`Poly::mul`] does no search in its inner loop (it is
+/// called about 80 times per five-point solve, and an image pair takes hundreds of solves).
+const PRODUCT: [[u8; 20]; 20] = product_table();
+const NONE: u8 = u8::MAX;
+
+const fn product_table() -> [[u8; 20]; 20] {
+    let mut table = [[NONE; 20]; 20];
+    let mut i = 0;
+    while i < 20 {
+        let mut j = 0;
+        while j < 20 {
+            let (a, b) = (MONOMIALS[i], MONOMIALS[j]);
+            let sum = [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+            let mut k = 0;
+            while k < 20 {
+                let m = MONOMIALS[k];
+                if m[0] == sum[0] && m[1] == sum[1] && m[2] == sum[2] {
+                    table[i][j] = k as u8;
+                }
+                k += 1;
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+    table
 }
 
 /// A polynomial in (x, y, z) of degree ≤ 3, dense over [`MONOMIALS`].
@@ -80,9 +103,12 @@ impl Poly {
                 if b == 0.0 {
                     continue;
                 }
-                let (mi, mj) = (MONOMIALS[i], MONOMIALS[j]);
-                let k = monomial_index([mi[0] + mj[0], mi[1] + mj[1], mi[2] + mj[2]]);
-                out.0[k] += a * b;
+                let k = PRODUCT[i][j];
+                debug_assert!(
+                    k != NONE,
+                    "degree > 3 never arises from products of E entries"
+                );
+                out.0[usize::from(k)] += a * b;
             }
         }
         out
@@ -213,18 +239,31 @@ pub fn five_point(correspondences: &[Correspondence; 5]) -> Vec<Matrix3<f64>> {
         if eigenvalue.im.abs() > 1e-8 * (1.0 + eigenvalue.re.abs()) {
             continue;
         }
-        // The eigenvector is the basis evaluated at the root: the null vector of A − λI.
-        let shifted = action - SMatrix::<f64, 10, 10>::identity() * eigenvalue.re;
-        let svd = shifted.svd(false, true);
-        let Some(v_t) = svd.v_t else { continue };
-        let smallest = (0..10)
-            .min_by(|&a, &b| svd.singular_values[a].total_cmp(&svd.singular_values[b]))
-            .unwrap_or(9);
-        let v: SVector<f64, 10> = v_t.row(smallest).transpose();
-        if v[9].abs() < 1e-12 {
+        // The eigenvector is the basis evaluated at the root, v = [x², xy, xz, y², yz, z², x, y,
+        // z, 1] with x = λ (rows 6..10 of A say exactly that). Rows 0..6 of (A − λI)·v = 0 are
+        // then six linear equations in u = (y², yz, z², y, z): a 6×5 least-squares solve by QR
+        // instead of the null vector of the 10×10 A − λI by SVD, several times cheaper.
+        let x = eigenvalue.re;
+        let mut lhs = SMatrix::<f64, 6, 5>::zeros();
+        let mut rhs = SVector::<f64, 6>::zeros();
+        for r in 0..6 {
+            let a = |k: usize| action[(r, k)];
+            let delta = |k: usize| if r == k { 1.0 } else { 0.0 };
+            lhs[(r, 0)] = a(3) - x * delta(3);
+            lhs[(r, 1)] = a(4) - x * delta(4);
+            lhs[(r, 2)] = a(5) - x * delta(5);
+            lhs[(r, 3)] = x * a(1) + a(7) - x * x * delta(1);
+            lhs[(r, 4)] = x * a(2) + a(8) - x * x * delta(2);
+            rhs[r] = -(a(0) * x * x + a(6) * x + a(9) - x * x * x * delta(0));
+        }
+        let qr = lhs.qr();
+        let Some(u) = qr.r().solve_upper_triangular(&(qr.q().transpose() * rhs)) else {
+            continue;
+        };
+        if !u.iter().all(|c| c.is_finite()) {
             continue;
         }
-        let (x, y, z) = (v[6] / v[9], v[7] / v[9], v[8] / v[9]);
+        let (y, z) = (u[3], u[4]);
         let essential = bx * x + by * y + bz * z + bw;
         let norm = essential.norm();
         if norm > 0.0 && norm.is_finite() {
