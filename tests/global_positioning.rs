@@ -83,7 +83,7 @@ fn centres_recovered_up_to_similarity_from_random_start() {
     let options = GlobalPositioningOptions {
         solver: SolverOptions {
             num_threads: 2,
-            ..SolverOptions::default()
+            ..GlobalPositioningOptions::default().solver
         },
         ..GlobalPositioningOptions::default()
     };
