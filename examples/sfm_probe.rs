@@ -12,7 +12,9 @@ use glomesh::sfm::rotation_averaging::{
 };
 use glomesh::sfm::view_graph::load_view_graph;
 use glomesh::sfm::{run_global_sfm, Progress, SfmOptions};
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Vector3};
+
+type Variant = (&'static str, Box<dyn Fn(&mut SfmOptions)>);
 
 fn stats(name: &str, v: &mut [f64]) {
     if v.is_empty() {
@@ -195,10 +197,8 @@ fn main() {
         "rotation averaging pairwise error deg",
         &mut pairwise(&ra_poses, &gt),
     );
-    // GT rotation averaging input: how well would perfect edges do? (sanity of the metric)
-    let _ = UnitQuaternion::<f64>::identity();
 
-    let variants: Vec<(&str, Box<dyn Fn(&mut SfmOptions)>)> = vec![
+    let variants: Vec<Variant> = vec![
         ("default", Box::new(|_o: &mut SfmOptions| {})),
         (
             "positioning only",
