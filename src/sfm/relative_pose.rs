@@ -279,6 +279,25 @@ mod tests {
             rejected,
             Err(PairRejection::TooFewInliers | PairRejection::LowInlierRatio)
         ));
+        // Fewer matches than the inlier floor: rejected without running MSAC.
+        let few = ImagePair {
+            i: 0,
+            j: 1,
+            matches: (0..20u32).map(|k| (k, k)).collect(),
+            ambiguous: false,
+        };
+        assert_eq!(
+            estimate_pair(
+                &camera,
+                &camera,
+                &ki,
+                &kj,
+                &few,
+                &RelativePoseOptions::default()
+            )
+            .unwrap_err(),
+            PairRejection::TooFewInliers
+        );
         let bad = ImagePair {
             i: 0,
             j: 1,
