@@ -58,7 +58,8 @@ pub struct SfmOptions {
     /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
     pub bundle_adjustment_rounds: usize,
     /// The rounds stop early when a filter pass removes at most this fraction of the
-    /// observations (GLOMAP: 1e-3, "fewer than 0.1% tracks are filtered, stop the iteration").
+    /// observations for their reprojection error (GLOMAP: 1e-3, "fewer than 0.1% tracks are
+    /// filtered, stop the iteration").
     pub min_filtered_fraction_for_next_round: f64,
     /// Observations with a larger reprojection error are dropped after each BA, pixels. GLOMAP
     /// states its threshold in normalized units (1e-2); we use COLMAP's mapper value in pixels,
@@ -572,13 +573,14 @@ pub fn run_global_sfm(
             .map_err(ba_error)?;
         ba_iterations.extend(summary.map(|s| s.iterations));
         let observations_before = reconstruction.num_observations();
-        filters.push(reconstruction.filter(options));
-        let removed = observations_before.saturating_sub(reconstruction.num_observations());
-        // GLOMAP stops the rounds once a filter pass changes almost nothing: another BA would
-        // start at its own optimum.
-        if (removed as f64)
-            <= options.min_filtered_fraction_for_next_round * observations_before as f64
-        {
+        let counts = reconstruction.filter(options);
+        // GLOMAP stops the rounds once the reprojection filter removes almost nothing: the next
+        // BA would start at (nearly) its own optimum. Points dropped for a small triangulation
+        // angle do not count, as in GLOMAP, which applies that filter only after the rounds;
+        // removing such weak points barely moves the others.
+        let removed = counts.observations_reprojection as f64;
+        filters.push(counts);
+        if removed <= options.min_filtered_fraction_for_next_round * observations_before as f64 {
             break;
         }
     }
