@@ -2,13 +2,21 @@
 //! memory, beside the f64 CPU reference on the same scene.
 //!
 //! `cargo bench --bench splat_render -- [--model DIR] [--camera K] [--synthetic N] [--frames F]
-//! [--near Z]`
+//! [--near Z] [--cpu-scale S]`
 //!
 //! Scenes: a COLMAP model's points as initial Gaussians (3DGS nearest-neighbour scales; default
 //! `fixtures/garden-mini/sparse`; the full garden from `scripts/garden_to_colmap.py`), and, with
-//! `--synthetic N`, N random Gaussians filling the view of the same camera. The CPU reference
-//! composites every Gaussian at every pixel, so it is timed on the same scene and camera at 1/8
-//! of the size and scaled by the pixel ratio (its cost is linear in pixels).
+//! `--synthetic N`, N random Gaussians filling the view of the same camera.
+//!
+//! A GPU forward frame is what `glomesh render` does per view: forward (one sync, the
+//! intersection count) and the read of all three images (one sync). A forward+backward frame is
+//! a training step's renderer work: forward (one sync), backward with random cotangents of every
+//! image and the read of the pose gradient (one sync); images and scene gradients stay on the GPU.
+//!
+//! The CPU reference composites every Gaussian at every pixel, so it is timed on the same scene
+//! and camera at 1/S of the width and height (default S = 8): its per-Gaussian stages
+//! (projection and depth sort; projection backward) are counted as measured, its per-pixel
+//! stages (compositing; compositing backward, which composites again) scaled by the pixel ratio.
 
 use std::time::Instant;
 
@@ -18,7 +26,7 @@ use glomesh::splat::gaussians::Gaussians;
 use glomesh::splat::gpu::layout::{SceneArrays, SceneBuffers};
 use glomesh::splat::gpu::renderer::GpuRenderer;
 use glomesh::splat::init::{gaussians_from_points, InitOptions};
-use glomesh::splat::reference::{self, OutputGrads, Pinhole, RenderOptions};
+use glomesh::splat::reference::{self, project, rasterize, OutputGrads, Pinhole, RenderOptions};
 use glomesh::splat::render_views::pinhole_from_camera;
 use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -30,6 +38,7 @@ struct Args {
     synthetic: Option<usize>,
     frames: usize,
     near: f64,
+    cpu_scale: usize,
 }
 
 fn parse_args() -> Args {
@@ -39,6 +48,7 @@ fn parse_args() -> Args {
         synthetic: None,
         frames: 5,
         near: 0.01,
+        cpu_scale: 8,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -49,6 +59,7 @@ fn parse_args() -> Args {
             "--synthetic" => args.synthetic = value().parse().ok(),
             "--frames" => args.frames = value().parse().unwrap_or(5).max(1),
             "--near" => args.near = value().parse().unwrap_or(0.01),
+            "--cpu-scale" => args.cpu_scale = value().parse().unwrap_or(8).max(1),
             _ => {} // cargo passes --bench
         }
     }
@@ -57,6 +68,37 @@ fn parse_args() -> Args {
 
 fn peak_rss_mib() -> f64 {
     glomesh::train::run::peak_rss_mib()
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".to_string())
+}
+
+fn ratio_text(r: f64) -> String {
+    if r < 10.0 {
+        format!("{r:.2}×")
+    } else {
+        format!("{r:.0}×")
+    }
+}
+
+fn mib(bytes: u64) -> f64 {
+    bytes as f64 / (1024.0 * 1024.0)
+}
+
+fn random_grads(rng: &mut ChaCha8Rng, width: usize, height: usize) -> OutputGrads {
+    let mut g = OutputGrads::zeros(width, height);
+    let mut r = || rng.gen_range(-1.0..1.0);
+    for k in 0..width * height {
+        g.rgb[k] = [r(), r(), r()];
+        g.alpha[k] = r();
+        g.expected_depth[k] = r();
+        g.median_depth[k] = r();
+        g.normal[k] = [r(), r(), r()];
+    }
+    g
 }
 
 /// `n` Gaussians spread through the camera's view between depths 2 and 8, small and opaque
@@ -131,6 +173,27 @@ fn main() {
         camera.height,
         ctx.adapter_info().name
     );
+    println!(
+        "near {} · {} frames · load average before: {}",
+        args.near,
+        args.frames,
+        load_average()
+    );
+    // The SH block (48 f32 per Gaussian) is the largest scene buffer and is bound whole: past
+    // the adapter's storage-binding limit wgpu's validation would abort mid-frame.
+    let sh_bytes = (gaussians.len() * glomesh::splat::gpu::layout::SH_STRIDE * 4) as u64;
+    let binding_limit = u64::from(ctx.limits().max_storage_buffer_binding_size);
+    if sh_bytes > binding_limit {
+        eprintln!(
+            "error: {} Gaussians need a {:.0} MiB SH buffer, over this adapter's {:.0} MiB \
+             storage-binding limit (at most {} Gaussians)",
+            gaussians.len(),
+            mib(sh_bytes),
+            mib(binding_limit),
+            binding_limit / (glomesh::splat::gpu::layout::SH_STRIDE as u64 * 4)
+        );
+        std::process::exit(2);
+    }
     let rss_before = peak_rss_mib();
     let mut renderer = GpuRenderer::new(&ctx).expect("renderer");
     let scene = SceneBuffers::upload(
@@ -161,9 +224,8 @@ fn main() {
         renderer
             .forward(&ctx, &scene, gaussians.sh_degree, &pose, &camera, &options)
             .expect("forward");
-        // Wait for the rasterizer: read one pixel's worth.
-        ctx.submit_and_read::<f32>(ctx.encoder("wait"), &[(renderer.images().rgba, 4)])
-            .expect("wait");
+        let images = renderer.read_images(&ctx).expect("read images");
+        assert_eq!(images.rgba.len(), pixels);
     };
     let frame_backward = |renderer: &mut GpuRenderer| {
         renderer
@@ -203,49 +265,97 @@ fn main() {
     let (forward_s, forward_syncs) = time(&frame_forward, &mut renderer);
     let (backward_s, backward_syncs) = time(&frame_backward, &mut renderer);
     let rss_gpu = peak_rss_mib();
+    let load_gpu = load_average();
+    let renderer_bytes = renderer.allocated_bytes();
+    let scene_bytes: u64 = [&scene, &grads]
+        .iter()
+        .flat_map(|s| [&s.means, &s.log_scales, &s.quats, &s.opacity_logits, &s.sh])
+        .map(|b| b.size())
+        .sum();
+    let cot_bytes = rgba.size() + depth.size() + normal.size();
+    // The projected records alone are 80 bytes per Gaussian, the images 40 bytes per pixel.
+    assert!(renderer_bytes >= (gaussians.len() * 80 + pixels * 40) as u64);
 
-    // CPU reference at 1/8 size, scaled by the pixel ratio.
+    // CPU reference at 1/S size: per-Gaussian stages as measured, per-pixel stages scaled.
+    let k = args.cpu_scale as f64;
     let small = Pinhole {
-        fx: camera.fx / 8.0,
-        fy: camera.fy / 8.0,
-        cx: camera.cx / 8.0,
-        cy: camera.cy / 8.0,
-        width: (camera.width / 8).max(1),
-        height: (camera.height / 8).max(1),
+        fx: camera.fx / k,
+        fy: camera.fy / k,
+        cx: camera.cx / k,
+        cy: camera.cy / k,
+        width: (camera.width / args.cpu_scale).max(1),
+        height: (camera.height / args.cpu_scale).max(1),
     };
     let ratio = pixels as f64 / (small.width * small.height) as f64;
     let start = Instant::now();
-    reference::render(&gaussians, &pose, &small, &options).expect("reference forward");
-    let cpu_forward_s = start.elapsed().as_secs_f64() * ratio;
+    let projected = project::project_all(&gaussians, &pose, &small, &options);
+    let cpu_project_s = start.elapsed().as_secs_f64();
     let start = Instant::now();
-    // render_backward composites each pixel again before its backward: forward + backward.
-    let mut g = OutputGrads::zeros(small.width, small.height);
-    for v in g.rgb.iter_mut() {
-        *v = [1.0, -0.5, 0.25];
+    let out = rasterize::rasterize(&projected, small.width, small.height, &options);
+    let cpu_composite_s = start.elapsed().as_secs_f64();
+    assert_eq!(out.rgb.len(), small.width * small.height);
+    let cot_small = random_grads(&mut rng, small.width, small.height);
+    let start = Instant::now();
+    let pgrads =
+        reference::rasterize_backward(&projected, small.width, small.height, &options, &cot_small)
+            .expect("reference compositing backward");
+    let cpu_composite_backward_s = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let mut pose_accum = project::PoseGradAccum::default();
+    let mut grad_sum = 0.0;
+    for (p, pg) in projected.iter().zip(&pgrads) {
+        let g =
+            project::project_backward(&gaussians, p, pg, &pose, &small, &options, &mut pose_accum);
+        grad_sum += g.opacity_logit;
     }
-    reference::render_backward(&gaussians, &pose, &small, &options, &g)
-        .expect("reference backward");
-    let cpu_backward_s = start.elapsed().as_secs_f64() * ratio;
+    let cpu_project_backward_s = start.elapsed().as_secs_f64();
+    assert!(grad_sum.is_finite());
+    let cpu_forward_s = cpu_project_s + ratio * cpu_composite_s;
+    let cpu_backward_s = cpu_project_s + ratio * cpu_composite_backward_s + cpu_project_backward_s;
+    println!(
+        "CPU reference at {}×{} px (1/{}), {} Gaussians projected: project {:.0} ms, composite \
+         {:.0} ms, composite backward {:.0} ms, project backward {:.0} ms; per-pixel stages × {:.0}",
+        small.width,
+        small.height,
+        args.cpu_scale,
+        projected.len(),
+        cpu_project_s * 1e3,
+        cpu_composite_s * 1e3,
+        cpu_composite_backward_s * 1e3,
+        cpu_project_backward_s * 1e3,
+        ratio
+    );
 
-    println!("| pass | GPU ms/frame | syncs/frame | CPU reference ms/frame (scaled from 1/8 size) | ratio |");
+    println!(
+        "| pass | GPU ms/frame | syncs/frame | CPU reference ms/frame (from 1/{} size) | CPU/GPU |",
+        args.cpu_scale
+    );
     println!("|---|---:|---:|---:|---:|");
     println!(
-        "| forward | {:.1} | {:.0} | {:.0} | {:.0}× |",
+        "| forward | {:.1} | {:.0} | {:.0} | {} |",
         forward_s * 1e3,
         forward_syncs,
         cpu_forward_s * 1e3,
-        cpu_forward_s / forward_s
+        ratio_text(cpu_forward_s / forward_s)
     );
     println!(
-        "| forward + backward | {:.1} | {:.0} | {:.0} | {:.0}× |",
+        "| forward + backward | {:.1} | {:.0} | {:.0} | {} |",
         backward_s * 1e3,
         backward_syncs,
         cpu_backward_s * 1e3,
-        cpu_backward_s / backward_s
+        ratio_text(cpu_backward_s / backward_s)
+    );
+    println!(
+        "tile–Gaussian intersections: {}; GPU buffers: renderer {:.1} MiB, scene + its gradients \
+         {:.1} MiB, cotangents {:.1} MiB",
+        renderer.num_intersections(),
+        mib(renderer_bytes),
+        mib(scene_bytes),
+        mib(cot_bytes)
     );
     println!(
         "peak RSS: {:.0} MiB before the renderer, {:.0} MiB after the GPU frames (lavapipe's \
-         buffers are host memory)",
-        rss_before, rss_gpu
+         buffers are host memory); load average after the GPU frames: {}",
+        rss_before, rss_gpu, load_gpu
     );
 }

@@ -96,6 +96,11 @@ impl PrefixSumScratch {
         self.capacity
     }
 
+    /// Bytes of GPU buffers held (block sums and total).
+    pub fn allocated_bytes(&self) -> u64 {
+        self.level_sums.iter().map(|b| b.size()).sum::<u64>() + self.total.size()
+    }
+
     /// A 4-byte storage buffer (`STORAGE | COPY_SRC | COPY_DST`) holding the last scan's total.
     pub fn total(&self) -> &wgpu::Buffer {
         &self.total

@@ -64,6 +64,11 @@ impl ProjectScratch {
     pub fn capacity(&self) -> usize {
         self.capacity
     }
+
+    /// Bytes of GPU buffers held.
+    pub fn allocated_bytes(&self) -> u64 {
+        self.partials.size()
+    }
 }
 
 /// Workgroup grid covering `blocks`, folding into y beyond the per-dimension limit.

@@ -153,6 +153,21 @@ impl RasterFrame {
         self.height
     }
 
+    /// Bytes of GPU buffers held: images, pixel state and the tile buffers.
+    pub fn allocated_bytes(&self) -> u64 {
+        [
+            &self.rgba,
+            &self.depth,
+            &self.normal,
+            &self.pixel_state,
+            &self.empty_projected,
+        ]
+        .iter()
+        .map(|b| b.size())
+        .sum::<u64>()
+            + self.tiles.allocated_bytes()
+    }
+
     /// `projected`, or a one-record stand-in when it is too small for a binding (0 Gaussians).
     fn projected_binding<'a>(&'a self, projected: &'a wgpu::Buffer) -> &'a wgpu::Buffer {
         if projected.size() < std::mem::size_of::<ProjectedGpu>() as u64 {

@@ -141,6 +141,28 @@ impl GpuRenderer {
         self.frame.read_images(ctx)
     }
 
+    /// Bytes of the GPU buffers this renderer holds now (projected records and their gradients,
+    /// pose scratch, raster frame and tile buffers; not the scene, its gradients or the
+    /// cotangents, which the caller owns, nor the per-frame uniform and readback buffers).
+    pub fn allocated_bytes(&self) -> u64 {
+        [
+            &self.projected,
+            &self.projected_grads,
+            &self.pose_grad,
+            &self.uniforms_buffer,
+        ]
+        .iter()
+        .map(|b| b.size())
+        .sum::<u64>()
+            + self.scratch.allocated_bytes()
+            + self.frame.allocated_bytes()
+    }
+
+    /// Tile–Gaussian intersections of the last forward.
+    pub fn num_intersections(&self) -> u32 {
+        self.frame.tiles.num_intersections()
+    }
+
     /// The 6-float pose gradient `[ρ, φ]` buffer written by [`Self::encode_backward`].
     pub fn pose_grad_buffer(&self) -> &wgpu::Buffer {
         &self.pose_grad

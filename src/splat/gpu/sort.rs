@@ -39,6 +39,12 @@ impl RadixSortBuffers {
     pub fn capacity(&self) -> u32 {
         self.capacity
     }
+
+    /// Bytes of GPU buffers held (ping-pong keys and values, histogram, scan scratch).
+    pub fn allocated_bytes(&self) -> u64 {
+        let pairs: u64 = self.keys.iter().chain(&self.values).map(|b| b.size()).sum();
+        pairs + self.hist.size() + self.scratch.allocated_bytes()
+    }
 }
 
 /// Passes needed for keys below `2^key_bits`.

@@ -126,6 +126,16 @@ impl TileBuffers {
         self.num_tiles
     }
 
+    /// Bytes of GPU buffers held (both sorts, counts, offsets, scan scratch, ranges).
+    pub fn allocated_bytes(&self) -> u64 {
+        self.depth_sort.allocated_bytes()
+            + self.tile_sort.allocated_bytes()
+            + self.counts.size()
+            + self.offsets.size()
+            + self.scan_scratch.allocated_bytes()
+            + self.ranges.size()
+    }
+
     /// Reads the lists back (one sync; tests).
     pub fn read(&self, ctx: &GpuContext) -> Result<TileLists, SplatGpuError> {
         let encoder = ctx.encoder("tile lists read");
