@@ -182,7 +182,7 @@ fn main() {
     // The SH block (48 f32 per Gaussian) is the largest scene buffer and is bound whole: past
     // the adapter's storage-binding limit wgpu's validation would abort mid-frame.
     let sh_bytes = (gaussians.len() * glomesh::splat::gpu::layout::SH_STRIDE * 4) as u64;
-    let binding_limit = u64::from(ctx.limits().max_storage_buffer_binding_size);
+    let binding_limit = ctx.limits().max_storage_buffer_binding_size;
     if sh_bytes > binding_limit {
         eprintln!(
             "error: {} Gaussians need a {:.0} MiB SH buffer, over this adapter's {:.0} MiB \
