@@ -152,6 +152,9 @@ enum Command {
         /// Ablation: poses stay at the model's.
         #[arg(long)]
         freeze_poses: bool,
+        /// Ablation: the track points are the Gaussian centres they started as (no separate X_k).
+        #[arg(long)]
+        merge_tracks: bool,
         /// Checkpoint every this many steps (0: only at the end).
         #[arg(long, default_value_t = 1000)]
         checkpoint_every: u32,
@@ -350,6 +353,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             white_background,
             no_joint_ba,
             freeze_poses,
+            merge_tracks,
             checkpoint_every,
             resume,
             gt,
@@ -361,6 +365,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 steps,
                 seed,
                 joint_ba_enabled: !no_joint_ba,
+                merge_tracks,
                 checkpoint_every,
                 ..Default::default()
             };

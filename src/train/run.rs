@@ -231,7 +231,7 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
 
 /// The pinhole model with intrinsics and keypoints divided by the downscale factor, so that
 /// the joint-BA term works in training pixels.
-fn scaled_model(model: &SparseModel, downscale: u32) -> SparseModel {
+pub fn scaled_model(model: &SparseModel, downscale: u32) -> SparseModel {
     let s = f64::from(downscale.max(1));
     let mut out = model.clone();
     for camera in out.cameras.values_mut() {

@@ -67,6 +67,17 @@ pub struct TrainOptions {
     pub split: SplitOptions,
     /// `--no-joint-ba`: no L_BA; poses follow the photometric gradient alone.
     pub joint_ba_enabled: bool,
+    /// `--merge-tracks` (SPEC §4 ablation): the track points ARE the centres of the Gaussians
+    /// they were initialized from (track `k` ↔ Gaussian `k`, both in ascending Point3DId order)
+    /// instead of separate parameters X_k. Each step the means are read back after the GPU Adam
+    /// step, L_BA moves them on the CPU and they are written back, so the merged parameter
+    /// follows both gradients. MCMC relocation may put another Gaussian into slot `k`; the
+    /// track then follows that slot (its Huber loss bounds the pull of the jump).
+    pub merge_tracks: bool,
+    /// Scan the scene for non-finite parameters every this many steps (one download each; 0:
+    /// only at checkpoints, which always scan). The renderer culls non-finite Gaussians, so a
+    /// NaN parameter never shows up as a NaN gradient in Adam's flags; this scan finds it.
+    pub finite_check_every: u32,
     /// The SH degree in use rises by one every this many steps up to the scene's (3DGS
     /// `oneupSHdegree` every 1000).
     pub sh_degree_interval: u32,
@@ -91,6 +102,8 @@ impl Default for TrainOptions {
             pose: PoseAdamOptions::default(),
             split: SplitOptions::default(),
             joint_ba_enabled: true,
+            merge_tracks: false,
+            finite_check_every: 100,
             sh_degree_interval: 1000,
             checkpoint_every: 1000,
             log_every: 10,
@@ -115,6 +128,21 @@ pub enum TrainingError {
         index: u32,
         gaussian: u32,
     },
+    #[error(
+        "non-finite parameter at step {step} in {group} (element {index}, Gaussian {gaussian}); \
+         training stopped, the last good checkpoint is kept"
+    )]
+    NonFiniteParameter {
+        step: u32,
+        group: &'static str,
+        index: u32,
+        gaussian: u32,
+    },
+    #[error(
+        "--merge-tracks: the model has {points} track points but the scene only {gaussians} \
+         Gaussians"
+    )]
+    MergeTracks { points: usize, gaussians: usize },
     #[error("non-finite pose gradient at step {step} (view {view}); training stopped")]
     NonFinitePose { step: u32, view: String },
     #[error(transparent)]
@@ -285,6 +313,12 @@ impl<'a> Trainer<'a> {
         }
         if gaussians.is_empty() {
             return Err(TrainingError::NoPoints);
+        }
+        if options.merge_tracks && tracks.num_points() > gaussians.len() {
+            return Err(TrainingError::MergeTracks {
+                points: tracks.num_points(),
+                gaussians: gaussians.len(),
+            });
         }
         let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
         let split = Split::by_name(&names, &options.split)?;
@@ -509,7 +543,21 @@ impl<'a> Trainer<'a> {
         if want_loss {
             reads.push((loss.value_buffer(), 1));
         }
-        let raw = ctx.submit_and_read::<u32>(encoder, &reads)?;
+        let merged = self.options.merge_tracks && self.options.joint_ba_enabled;
+        let num_means = 3 * self.state.scene.num_gaussians as u64;
+        if merged {
+            reads.push((&self.state.scene.means, num_means));
+        }
+        let mut raw = ctx.submit_and_read::<u32>(encoder, &reads)?;
+        let mut means: Vec<f32> = if merged {
+            raw.pop()
+                .unwrap_or_default()
+                .into_iter()
+                .map(f32::from_bits)
+                .collect()
+        } else {
+            Vec::new()
+        };
         self.times.loss_backward_adam += start.elapsed().as_secs_f64();
         for (g, flags) in raw[1..1 + GROUPS.len()].iter().enumerate() {
             if let Some(NonFinite { first_index, .. }) = AdamState::decode_flags(flags) {
@@ -531,7 +579,19 @@ impl<'a> Trainer<'a> {
             std::array::from_fn(|k| f32::from_bits(raw[0].get(k).copied().unwrap_or(0)) as f64);
 
         let start = Instant::now();
+        if merged {
+            self.points_from_means(&means);
+        }
         self.update_poses_and_tracks(t, view, photometric_pose)?;
+        if merged {
+            for (k, x) in self.state.points_world.iter().enumerate() {
+                for c in 0..3 {
+                    means[3 * k + c] = x[c] as f32;
+                }
+            }
+            ctx.queue()
+                .write_buffer(&self.state.scene.means, 0, bytemuck::cast_slice(&means));
+        }
         self.times.bundle_adjustment += start.elapsed().as_secs_f64();
 
         self.state.step = t;
@@ -540,7 +600,60 @@ impl<'a> Trainer<'a> {
             self.refine()?;
             self.times.densification += start.elapsed().as_secs_f64();
         }
+        let every = self.options.finite_check_every;
+        if every > 0 && t % every == 0 {
+            let scene = self.state.scene.download(ctx)?;
+            self.check_finite(&scene)?;
+        }
         Ok(())
+    }
+
+    /// `--merge-tracks`: X_k ← the mean of Gaussian `k` (`means` packed xyz).
+    fn points_from_means(&mut self, means: &[f32]) {
+        for (k, x) in self.state.points_world.iter_mut().enumerate() {
+            if let Some(m) = means.get(3 * k..3 * k + 3) {
+                *x = Vector3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
+            }
+        }
+    }
+
+    /// The first non-finite scene parameter, as an error naming the step and the group.
+    fn check_finite(&self, scene: &SceneArrays) -> Result<(), TrainingError> {
+        let groups = [
+            &scene.means,
+            &scene.log_scales,
+            &scene.quats,
+            &scene.opacity_logits,
+            &scene.sh,
+        ];
+        for (g, values) in groups.iter().enumerate() {
+            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                return Err(TrainingError::NonFiniteParameter {
+                    step: self.state.step,
+                    group: GROUPS[g],
+                    index: index as u32,
+                    gaussian: (index / GROUP_STRIDES[g]) as u32,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Test hook (fault injection): sets element `index` of parameter group `group` (one of
+    /// "means", "log_scales", "quats", "opacity_logits", "sh") on the GPU.
+    #[doc(hidden)]
+    pub fn set_parameter(&mut self, group: &str, index: usize, value: f32) -> bool {
+        let Some(g) = GROUPS.iter().position(|name| *name == group) else {
+            return false;
+        };
+        if index >= self.state.scene.num_gaussians * GROUP_STRIDES[g] {
+            return false;
+        }
+        let buffer = group_buffer(&self.state.scene, g);
+        self.ctx
+            .queue()
+            .write_buffer(buffer, (index * 4) as u64, bytemuck::bytes_of(&value));
+        true
     }
 
     fn update_poses_and_tracks(
@@ -595,6 +708,9 @@ impl<'a> Trainer<'a> {
         self.state.scene = SceneBuffers::upload(ctx, "train scene", &scene);
         self.state.grads = SceneBuffers::zeroed(ctx, "train grads", n);
         self.state.adam = adam_states(ctx, n, Some((&m, &v)));
+        if self.options.merge_tracks && self.options.joint_ba_enabled {
+            self.points_from_means(&scene.means);
+        }
         Ok(())
     }
 
@@ -664,14 +780,25 @@ impl<'a> Trainer<'a> {
             .to_gaussians(self.state.sh_degree))
     }
 
+    /// Hash of the options that shape the trajectory: the step count, checkpoint, log and
+    /// finite-check intervals are left out, so a run of N/2 steps resumes to N.
     fn options_hash(&self) -> u64 {
-        let canonical = serde_json::to_vec(&self.options).unwrap_or_default();
+        let defaults = TrainOptions::default();
+        let trajectory = TrainOptions {
+            steps: defaults.steps,
+            checkpoint_every: defaults.checkpoint_every,
+            log_every: defaults.log_every,
+            finite_check_every: defaults.finite_check_every,
+            ..self.options.clone()
+        };
+        let canonical = serde_json::to_vec(&trajectory).unwrap_or_default();
         checkpoint::options_hash(&canonical)
     }
 
     /// Everything needed to resume.
     pub fn checkpoint(&self) -> Result<Checkpoint, TrainingError> {
         let (scene, m, v) = self.download_scene_and_moments()?;
+        self.check_finite(&scene)?;
         Ok(Checkpoint {
             step: u64::from(self.state.step),
             options_hash: self.options_hash(),

@@ -1,0 +1,448 @@
+//! The joint training loop end to end on lund-mini at 64×48 (downscale 8): resume equivalence,
+//! bad input, NaN detection, joint BA against its ablations, and `--merge-tracks`.
+
+use std::path::{Path, PathBuf};
+
+use glomesh::gpu::GpuContext;
+use glomesh::io::colmap_model::{read_model, write_model, ModelFormat, SparseModel};
+use glomesh::train::checkpoint;
+use glomesh::train::joint_ba::TrackObservations;
+use glomesh::train::run::{
+    initial_gaussians, run_training, scaled_model, TrainReport, TrainRun, TrainRunError,
+};
+use glomesh::train::trainer::{scene_extent, TrainOptions, Trainer, TrainingError};
+use glomesh::train::views::{load_views, pinhole_model, ViewOptions};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+
+const DOWNSCALE: u32 = 8;
+
+fn fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/lund-mini")
+}
+
+fn base_run(output: &Path, steps: u32) -> TrainRun {
+    TrainRun {
+        model: fixture().join("sparse/0"),
+        images: fixture().join("images"),
+        output: output.to_path_buf(),
+        options: TrainOptions {
+            steps,
+            seed: 7,
+            checkpoint_every: 0,
+            ..Default::default()
+        },
+        views: ViewOptions {
+            downscale: DOWNSCALE,
+            ..Default::default()
+        },
+        init: Default::default(),
+        resume: false,
+        ground_truth: None,
+        progress: false,
+    }
+}
+
+fn ckpt_of(run: &TrainRun) -> checkpoint::Checkpoint {
+    checkpoint::load(&run.output.join("checkpoints/latest.ckpt")).expect("checkpoint loads")
+}
+
+fn max_pose_difference(a: &[Isometry3<f64>], b: &[Isometry3<f64>]) -> (f64, f64) {
+    a.iter().zip(b).fold((0.0, 0.0), |(r, t), (p, q)| {
+        let d = p * q.inverse();
+        (
+            r.max(d.rotation.angle()),
+            t.max(d.translation.vector.norm()),
+        )
+    })
+}
+
+/// N steps uninterrupted (twice, for the spread of GPU float atomics) against N/2 + resume to N.
+/// MCMC refines every 5 steps from step 5, so the resumed half crosses relocations (MCMC RNG)
+/// and the SH degree schedule (one degree up every 8 steps) crosses the checkpoint too.
+#[test]
+fn resume_matches_uninterrupted_run() {
+    let ctx = GpuContext::new().expect("GPU");
+    let dir = tempfile::tempdir().unwrap();
+    let n = 16;
+    let configure = |run: &mut TrainRun| {
+        run.options.mcmc.refine_start = 5;
+        run.options.mcmc.refine_every = 5;
+        run.options.sh_degree_interval = 8;
+    };
+    let mut reports: Vec<(TrainReport, checkpoint::Checkpoint)> = Vec::new();
+    for name in ["a", "b"] {
+        let mut run = base_run(&dir.path().join(name), n);
+        configure(&mut run);
+        let report = run_training(&ctx, &run).expect("uninterrupted run");
+        reports.push((report, ckpt_of(&run)));
+    }
+    let mut run = base_run(&dir.path().join("resumed"), n / 2);
+    configure(&mut run);
+    run_training(&ctx, &run).expect("first half");
+    assert_eq!(ckpt_of(&run).step, u64::from(n / 2));
+    run.options.steps = n;
+    run.resume = true;
+    let resumed = run_training(&ctx, &run).expect("resumed half");
+    assert_eq!(resumed.resumed_from_step, Some(n / 2));
+    assert_eq!(resumed.steps, n);
+    let resumed_ckpt = ckpt_of(&run);
+
+    let (a, ca) = &reports[0];
+    let (b, cb) = &reports[1];
+    let spread = (a.held_out.mean_psnr - b.held_out.mean_psnr).abs();
+    let gap = (a.held_out.mean_psnr - resumed.held_out.mean_psnr).abs();
+    let (spread_r, spread_t) = max_pose_difference(&ca.cam_from_world, &cb.cam_from_world);
+    let (gap_r, gap_t) = max_pose_difference(&ca.cam_from_world, &resumed_ckpt.cam_from_world);
+    eprintln!(
+        "PSNR a {:.6} b {:.6} resumed {:.6}; spread {spread:.2e} dB, resume gap {gap:.2e} dB; \
+         poses: spread {spread_r:.2e} rad {spread_t:.2e}, gap {gap_r:.2e} rad {gap_t:.2e}; \
+         Gaussians {} {} {}",
+        a.held_out.mean_psnr,
+        b.held_out.mean_psnr,
+        resumed.held_out.mean_psnr,
+        a.num_gaussians,
+        b.num_gaussians,
+        resumed.num_gaussians
+    );
+    assert_eq!(a.num_gaussians, resumed.num_gaussians);
+    // Tolerances from the measured spread of two uninterrupted runs (report: ≤ 1e-3 dB and
+    // ≤ 1e-6 rad / 1e-6 units over 16 steps on lavapipe); a lost state (Adam step, MCMC RNG, SH
+    // schedule, pose moments) moves PSNR by ≥ 0.05 dB and poses by ≥ 1e-5 rad.
+    assert!(gap <= 0.01, "held-out PSNR gap {gap} dB after resume");
+    assert!(
+        gap_r <= 1e-5 && gap_t <= 1e-5,
+        "poses differ after resume: {gap_r} rad {gap_t}"
+    );
+    assert_eq!(ca.sh_degree, resumed_ckpt.sh_degree);
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+    }
+}
+
+fn expect_error(ctx: &GpuContext, run: &TrainRun, needle: &str) -> String {
+    let sentinel = run.output.join("metrics.json");
+    std::fs::create_dir_all(&run.output).unwrap();
+    std::fs::write(&sentinel, b"previous good output").unwrap();
+    let error = match run_training(ctx, run) {
+        Ok(_) => panic!("expected an error containing {needle:?}"),
+        Err(e) => e.to_string(),
+    };
+    assert!(error.contains(needle), "{error:?} lacks {needle:?}");
+    assert_eq!(std::fs::read(&sentinel).unwrap(), b"previous good output");
+    assert!(!run.output.join("splats.ply").exists());
+    error
+}
+
+#[test]
+fn bad_input_is_a_clear_error_and_overwrites_nothing() {
+    let ctx = GpuContext::new().expect("GPU");
+    let dir = tempfile::tempdir().unwrap();
+    let model = read_model(fixture().join("sparse/0")).unwrap();
+
+    // No 3D points.
+    let mut empty = model.clone();
+    empty.points.clear();
+    for image in empty.images.values_mut() {
+        for p in &mut image.points2d {
+            p.point3d_id = None;
+        }
+    }
+    let empty_dir = dir.path().join("empty_model");
+    write_model(&empty_dir, &empty, ModelFormat::Binary).unwrap();
+    let mut run = base_run(&dir.path().join("out_empty"), 2);
+    run.model = empty_dir;
+    expect_error(&ctx, &run, "no 3D points");
+
+    // An image missing on disk.
+    let missing = dir.path().join("images_missing");
+    copy_dir(&fixture().join("images"), &missing);
+    let name = model.images.values().nth(3).unwrap().name.clone();
+    std::fs::remove_file(missing.join(&name)).unwrap();
+    let mut run = base_run(&dir.path().join("out_missing"), 2);
+    run.images = missing.clone();
+    let error = expect_error(&ctx, &run, &name);
+    eprintln!("missing image: {error}");
+
+    // An image whose size disagrees with its camera.
+    let resized = dir.path().join("images_resized");
+    copy_dir(&fixture().join("images"), &resized);
+    let img = image::open(resized.join(&name)).unwrap();
+    img.resize_exact(256, 192, image::imageops::FilterType::Triangle)
+        .save(resized.join(&name))
+        .unwrap();
+    let mut run = base_run(&dir.path().join("out_resized"), 2);
+    run.images = resized;
+    let error = expect_error(&ctx, &run, "256x192");
+    assert!(
+        error.contains(&name) && error.contains("512x384"),
+        "{error}"
+    );
+
+    // --resume without a checkpoint.
+    let mut run = base_run(&dir.path().join("out_resume"), 2);
+    run.resume = true;
+    let error = expect_error(&ctx, &run, "--resume: no checkpoint");
+    assert!(matches!(
+        run_training(&ctx, &run),
+        Err(TrainRunError::NoCheckpoint(_))
+    ));
+    eprintln!("resume: {error}");
+
+    // The CLI: one `error: …` line naming the missing file, non-zero exit, no panic.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_glomesh"))
+        .args(["train", "--model"])
+        .arg(fixture().join("sparse/0"))
+        .arg("--images")
+        .arg(&missing)
+        .arg("--output")
+        .arg(dir.path().join("out_cli"))
+        .args(["--steps", "2", "--downscale", "8"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    // The Vulkan loader may warn about XDG_RUNTIME_DIR on this machine; that is not ours.
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.contains("XDG_RUNTIME_DIR"))
+        .collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(
+        lines[0].starts_with("error: ") && lines[0].contains(&name),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+/// Views, tracks and Gaussians of lund-mini at the test resolution, as `run_training` builds them.
+fn lund_mini_inputs(
+    model: &SparseModel,
+) -> (
+    Vec<glomesh::train::views::TrainingView>,
+    TrackObservations,
+    glomesh::splat::Gaussians,
+) {
+    let model = pinhole_model(model);
+    let options = ViewOptions {
+        downscale: DOWNSCALE,
+        ..Default::default()
+    };
+    let views = load_views(&model, &fixture().join("images"), &options).unwrap();
+    let tracks = TrackObservations::from_model(&scaled_model(&model, DOWNSCALE)).unwrap();
+    let gaussians = initial_gaussians(&model, &Default::default()).unwrap();
+    (views, tracks, gaussians)
+}
+
+/// Runs `trainer` until it fails (at most to step 10).
+fn run_until_error(trainer: &mut Trainer<'_>) -> TrainingError {
+    loop {
+        match trainer.step() {
+            Ok(()) => assert!(trainer.state.step < 10, "NaN never detected"),
+            Err(e) => break e,
+        }
+    }
+}
+
+/// Two ways a NaN appears: in a log-scale (the MCMC scale regularizer's gradient turns NaN and
+/// Adam's non-finite flags catch it at once), and in an SH coefficient above the degree in use
+/// (no gradient at all: the renderer never reads it, so only the periodic scene scan finds it).
+/// Either way the error names the step, the group and the Gaussian, a checkpoint is refused,
+/// and the last good one still loads.
+#[test]
+fn nan_parameter_stops_training_and_keeps_the_last_good_checkpoint() {
+    let ctx = GpuContext::new().expect("GPU");
+    let dir = tempfile::tempdir().unwrap();
+    let model = read_model(fixture().join("sparse/0")).unwrap();
+    let (views, tracks, gaussians) = lund_mini_inputs(&model);
+    let options = TrainOptions {
+        steps: 10,
+        finite_check_every: 2,
+        ..Default::default()
+    };
+    let sh_stride = glomesh::splat::gpu::layout::SH_STRIDE;
+    for (group, gaussian, element) in [("log_scales", 5, 1), ("sh", 7, 20)] {
+        let stride = if group == "sh" { sh_stride } else { 3 };
+        let mut trainer = Trainer::new(
+            &ctx,
+            options.clone(),
+            views.clone(),
+            tracks.clone(),
+            &gaussians,
+        )
+        .unwrap();
+        let path = dir.path().join(format!("{group}.ckpt"));
+        for _ in 0..3 {
+            trainer.step().unwrap();
+        }
+        trainer.save_checkpoint(&path).unwrap();
+        assert!(trainer.set_parameter(group, stride * gaussian + element, f32::NAN));
+        let error = run_until_error(&mut trainer);
+        let message = error.to_string();
+        eprintln!("{group}: {message}");
+        match error {
+            TrainingError::NonFinite {
+                step,
+                group: g,
+                gaussian: i,
+                ..
+            } if group == "log_scales" => {
+                assert_eq!((step, g, i as usize), (4, group, gaussian));
+            }
+            TrainingError::NonFiniteParameter {
+                step,
+                group: g,
+                gaussian: i,
+                ..
+            } if group == "sh" => {
+                assert_eq!((step, g, i as usize), (4, group, gaussian));
+            }
+            other => panic!("unexpected error for {group}: {other}"),
+        }
+        assert!(
+            message.contains("step 4") && message.contains(group),
+            "{message}"
+        );
+        assert!(message.contains("last good checkpoint"), "{message}");
+        // Saving now is refused and leaves the good checkpoint in place.
+        assert!(matches!(
+            trainer.save_checkpoint(&path),
+            Err(TrainingError::NonFiniteParameter { .. })
+        ));
+        let good = checkpoint::load(&path).unwrap();
+        assert_eq!(good.step, 3);
+        assert!(good.scene.log_scales.iter().all(|v| v.is_finite()));
+        assert!(good.scene.sh.iter().all(|v| v.is_finite()));
+    }
+}
+
+/// `--merge-tracks`: after every step the track points equal the means of their Gaussians, and
+/// they move (L_BA and the photometric loss both act on them).
+#[test]
+fn merged_tracks_are_the_gaussian_means() {
+    let ctx = GpuContext::new().expect("GPU");
+    let model = read_model(fixture().join("sparse/0")).unwrap();
+    let (views, tracks, gaussians) = lund_mini_inputs(&model);
+    let initial = tracks.initial_points_world.clone();
+    let options = TrainOptions {
+        steps: 6,
+        merge_tracks: true,
+        ..Default::default()
+    };
+    let mut trainer = Trainer::new(&ctx, options, views, tracks, &gaussians).unwrap();
+    for _ in 0..6 {
+        trainer.step().unwrap();
+    }
+    let scene = trainer.gaussians().unwrap();
+    let mut moved: f64 = 0.0;
+    for (k, x) in trainer.state.points_world.iter().enumerate() {
+        let mean = scene.means[k];
+        let d = (x - mean).norm();
+        assert!(
+            d <= 1e-6 * (1.0 + x.norm()),
+            "track {k}: {x:?} vs mean {mean:?}"
+        );
+        moved = moved.max((x - initial[k]).norm());
+    }
+    eprintln!("merged: max track-point motion {moved:.3e}");
+    assert!(moved > 0.0);
+}
+
+/// The model with every pose but the first perturbed by 1–2° about a random axis and its centre
+/// moved by 2% of the scene extent in a random direction.
+fn perturbed(model: &SparseModel, seed: u64) -> SparseModel {
+    let poses: Vec<Isometry3<f64>> = model.images.values().map(|i| i.cam_from_world).collect();
+    let extent = scene_extent(&poses);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = model.clone();
+    for image in out.images.values_mut().skip(1) {
+        let axis = Vector3::new(
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0f64),
+        )
+        .normalize();
+        let angle = rng.gen_range(1.0..2.0f64).to_radians();
+        let dir = Vector3::new(
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0f64),
+        )
+        .normalize();
+        let pose = image.cam_from_world;
+        let centre = pose.inverse().translation.vector + dir * 0.02 * extent;
+        let rotation = UnitQuaternion::from_scaled_axis(axis * angle) * pose.rotation;
+        image.cam_from_world =
+            Isometry3::from_parts(Translation3::from(-(rotation * centre)), rotation);
+    }
+    out
+}
+
+/// The CI-size acceptance of issue 6: perturbed poses, 40 steps; joint training recovers them
+/// better than `--no-joint-ba` and `--freeze-poses` on the same seed.
+#[test]
+fn joint_ba_beats_both_ablations_on_perturbed_poses() {
+    let ctx = GpuContext::new().expect("GPU");
+    let dir = tempfile::tempdir().unwrap();
+    let model = read_model(fixture().join("sparse/0")).unwrap();
+    let poses: Vec<Isometry3<f64>> = model.images.values().map(|i| i.cam_from_world).collect();
+    let extent = scene_extent(&poses);
+    let noisy_dir = dir.path().join("perturbed");
+    write_model(&noisy_dir, &perturbed(&model, 3), ModelFormat::Binary).unwrap();
+    let steps = std::env::var("EXP_STEPS").map_or(40, |s| s.parse().unwrap());
+    let mut results = Vec::new();
+    for variant in ["joint", "no-joint-ba", "freeze-poses"] {
+        let mut run = base_run(&dir.path().join(variant), steps);
+        run.model = noisy_dir.clone();
+        run.ground_truth = Some(fixture().join("sparse/0"));
+        // Rates that let 40 steps move ~2° and 2% of the scene (the 1e-5 defaults are sized for
+        // 30k steps); documented options only.
+        run.options.pose.lr_rotation = 1e-3;
+        run.options.pose.lr_translation = 1e-3 * extent;
+        if let Ok(w) = std::env::var("EXP_BA_WEIGHT") {
+            run.options.joint_ba.weight = w.parse().unwrap();
+        }
+        if let Ok(w) = std::env::var("EXP_LR") {
+            let w: f64 = w.parse().unwrap();
+            run.options.pose.lr_rotation = w;
+            run.options.pose.lr_translation = w * extent;
+        }
+        if std::env::var("EXP_ONLY_JOINT").is_ok() && variant != "joint" {
+            continue;
+        }
+        match variant {
+            "no-joint-ba" => run.options.joint_ba_enabled = false,
+            "freeze-poses" => run.options.pose.freeze_all = true,
+            _ => {}
+        }
+        let start = std::time::Instant::now();
+        let report = run_training(&ctx, &run).unwrap();
+        let poses = report.poses_vs_ground_truth.clone().unwrap();
+        eprintln!(
+            "{variant}: rotation error mean {:.4}° max {:.4}°, ATE {:.5} ({:.3}% of extent \
+             {extent:.3}), PSNR {:.3} dB, {:.1} s",
+            poses.rotation_error_deg.mean,
+            poses.rotation_error_deg.max,
+            poses.ate,
+            100.0 * poses.ate / extent,
+            report.held_out.mean_psnr,
+            start.elapsed().as_secs_f64()
+        );
+        results.push(poses);
+    }
+    let (joint, rest) = results.split_first().unwrap();
+    for other in rest {
+        assert!(joint.rotation_error_deg.mean < other.rotation_error_deg.mean);
+        assert!(joint.ate < other.ate);
+    }
+    assert!(
+        joint.rotation_error_deg.mean < 0.5,
+        "{:?}",
+        joint.rotation_error_deg
+    );
+}
