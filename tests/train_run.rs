@@ -353,6 +353,60 @@ fn merged_tracks_are_the_gaussian_means() {
     assert!(moved > 0.0);
 }
 
+/// The model (made pinhole) with every keypoint of a track replaced by the exact projection of
+/// its 3D point, observations nearer than 0.5 units or outside the image dropped, and points
+/// seen fewer than twice removed. lund-mini's own keypoints are not at a BA optimum of its poses
+/// (mean Huber loss 5.8 px² at downscale 8, points at depth 2e-4), so BA on them would pull the
+/// poses elsewhere; with exact tracks the model's poses are THE optimum (loss 2e-29).
+fn consistent(model: &SparseModel) -> SparseModel {
+    let mut out = glomesh::train::views::pinhole_model(model);
+    let mut keep: std::collections::BTreeMap<
+        glomesh::ids::Point3DId,
+        Vec<(glomesh::ids::ImageId, u32)>,
+    > = Default::default();
+    let points = out.points.clone();
+    for image in out.images.values_mut() {
+        let camera = &out.cameras[&image.camera_id];
+        let (fx, fy, cx, cy) = (
+            camera.params[0],
+            camera.params[1],
+            camera.params[2],
+            camera.params[3],
+        );
+        for (i, p) in image.points2d.iter_mut().enumerate() {
+            let Some(id) = p.point3d_id else { continue };
+            let x = image.cam_from_world * nalgebra::Point3::from(points[&id].xyz);
+            let xy = nalgebra::Vector2::new(fx * x.x / x.z + cx, fy * x.y / x.z + cy);
+            if x.z > 0.5
+                && xy.x > 0.0
+                && xy.y > 0.0
+                && xy.x < camera.width as f64
+                && xy.y < camera.height as f64
+            {
+                p.xy = xy;
+                keep.entry(id).or_default().push((image.id, i as u32));
+            } else {
+                p.point3d_id = None;
+            }
+        }
+    }
+    for image in out.images.values_mut() {
+        for p in &mut image.points2d {
+            if p.point3d_id
+                .is_some_and(|id| keep.get(&id).map_or(0, |t| t.len()) < 2)
+            {
+                p.point3d_id = None;
+            }
+        }
+    }
+    out.points
+        .retain(|id, _| keep.get(id).map_or(0, |t| t.len()) >= 2);
+    for (id, point) in out.points.iter_mut() {
+        point.track = keep[id].clone();
+    }
+    out
+}
+
 /// The model with every pose but the first perturbed by 1–2° about a random axis and its centre
 /// moved by 2% of the scene extent in a random direction.
 fn perturbed(model: &SparseModel, seed: u64) -> SparseModel {
@@ -383,38 +437,29 @@ fn perturbed(model: &SparseModel, seed: u64) -> SparseModel {
     out
 }
 
-/// The CI-size acceptance of issue 6: perturbed poses, 40 steps; joint training recovers them
-/// better than `--no-joint-ba` and `--freeze-poses` on the same seed.
+/// The CI-size acceptance of issue 6: lund-mini with exact tracks ([`consistent`]), every pose
+/// but the first perturbed by 1–2° and 2% of the scene, 40 steps at 64×48; joint training
+/// recovers the poses better than `--no-joint-ba` and `--freeze-poses` on the same seed.
 #[test]
 fn joint_ba_beats_both_ablations_on_perturbed_poses() {
     let ctx = GpuContext::new().expect("GPU");
     let dir = tempfile::tempdir().unwrap();
-    let model = read_model(fixture().join("sparse/0")).unwrap();
+    let model = consistent(&read_model(fixture().join("sparse/0")).unwrap());
     let poses: Vec<Isometry3<f64>> = model.images.values().map(|i| i.cam_from_world).collect();
     let extent = scene_extent(&poses);
     let noisy_dir = dir.path().join("perturbed");
     write_model(&noisy_dir, &perturbed(&model, 3), ModelFormat::Binary).unwrap();
-    let steps = std::env::var("EXP_STEPS").map_or(40, |s| s.parse().unwrap());
+    let steps = 40;
     let mut results = Vec::new();
     for variant in ["joint", "no-joint-ba", "freeze-poses"] {
         let mut run = base_run(&dir.path().join(variant), steps);
         run.model = noisy_dir.clone();
         run.ground_truth = Some(fixture().join("sparse/0"));
         // Rates that let 40 steps move ~2° and 2% of the scene (the 1e-5 defaults are sized for
-        // 30k steps); documented options only.
-        run.options.pose.lr_rotation = 1e-3;
-        run.options.pose.lr_translation = 1e-3 * extent;
-        if let Ok(w) = std::env::var("EXP_BA_WEIGHT") {
-            run.options.joint_ba.weight = w.parse().unwrap();
-        }
-        if let Ok(w) = std::env::var("EXP_LR") {
-            let w: f64 = w.parse().unwrap();
-            run.options.pose.lr_rotation = w;
-            run.options.pose.lr_translation = w * extent;
-        }
-        if std::env::var("EXP_ONLY_JOINT").is_ok() && variant != "joint" {
-            continue;
-        }
+        // 30k steps; 1e-3 left the weakly observed images at ~0.3° after 40 BA-only steps, 3e-3
+        // at ~0.15°); documented options only, λ_BA at its default.
+        run.options.pose.lr_rotation = 3e-3;
+        run.options.pose.lr_translation = 3e-3 * extent;
         match variant {
             "no-joint-ba" => run.options.joint_ba_enabled = false,
             "freeze-poses" => run.options.pose.freeze_all = true,
