@@ -106,12 +106,13 @@ fn resume_matches_uninterrupted_run() {
         resumed.num_gaussians
     );
     assert_eq!(a.num_gaussians, resumed.num_gaussians);
-    // Tolerances from the measured spread of two uninterrupted runs (report: ≤ 1e-3 dB and
-    // ≤ 1e-6 rad / 1e-6 units over 16 steps on lavapipe); a lost state (Adam step, MCMC RNG, SH
-    // schedule, pose moments) moves PSNR by ≥ 0.05 dB and poses by ≥ 1e-5 rad.
-    assert!(gap <= 0.01, "held-out PSNR gap {gap} dB after resume");
+    // Measured on lavapipe (16 steps, 421 Gaussians), two runs of this test: two uninterrupted
+    // runs differ by 2.7e-5–5.0e-5 dB held-out PSNR and ≤ 3.7e-8 rad / 2.8e-8 units in the poses
+    // (float atomics in the backward); the resumed run differs from the first by 1.7e-5–8.5e-5 dB
+    // and ≤ 2.9e-8 rad / 4.1e-8 units. The tolerances are ≥ 20× the largest measured difference.
+    assert!(gap <= 2e-3, "held-out PSNR gap {gap} dB after resume");
     assert!(
-        gap_r <= 1e-5 && gap_t <= 1e-5,
+        gap_r <= 1e-6 && gap_t <= 1e-6,
         "poses differ after resume: {gap_r} rad {gap_t}"
     );
     assert_eq!(ca.sh_degree, resumed_ckpt.sh_degree);
