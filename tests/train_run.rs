@@ -58,7 +58,7 @@ fn max_pose_difference(a: &[Isometry3<f64>], b: &[Isometry3<f64>]) -> (f64, f64)
 }
 
 /// N steps uninterrupted (twice, for the spread of GPU float atomics) against N/2 + resume to N.
-/// MCMC refines every 5 steps from step 5, so the resumed half crosses relocations (MCMC RNG)
+/// MCMC refines at steps 3, 6, 9, 12, 15, so the resumed half crosses relocations (MCMC RNG)
 /// and the SH degree schedule (one degree up every 8 steps) crosses the checkpoint too.
 #[test]
 fn resume_matches_uninterrupted_run() {
@@ -66,8 +66,8 @@ fn resume_matches_uninterrupted_run() {
     let dir = tempfile::tempdir().unwrap();
     let n = 16;
     let configure = |run: &mut TrainRun| {
-        run.options.mcmc.refine_start = 5;
-        run.options.mcmc.refine_every = 5;
+        run.options.mcmc.refine_start = 2;
+        run.options.mcmc.refine_every = 3;
         run.options.sh_degree_interval = 8;
     };
     let mut reports: Vec<(TrainReport, checkpoint::Checkpoint)> = Vec::new();
@@ -106,11 +106,19 @@ fn resume_matches_uninterrupted_run() {
         resumed.num_gaussians
     );
     assert_eq!(a.num_gaussians, resumed.num_gaussians);
-    // Measured on lavapipe (16 steps, 421 Gaussians), two runs of this test: two uninterrupted
-    // runs differ by 2.7e-5–5.0e-5 dB held-out PSNR and ≤ 3.7e-8 rad / 2.8e-8 units in the poses
-    // (float atomics in the backward); the resumed run differs from the first by 1.7e-5–8.5e-5 dB
-    // and ≤ 2.9e-8 rad / 4.1e-8 units. The tolerances are ≥ 20× the largest measured difference.
-    assert!(gap <= 2e-3, "held-out PSNR gap {gap} dB after resume");
+    // The integer state is exact: the MCMC stream position (two refinements before the
+    // checkpoint, three after), the Adam step counters and the frozen poses.
+    assert_eq!(ca.rng, resumed_ckpt.rng);
+    assert_eq!(ca.scene_adam.step, resumed_ckpt.scene_adam.step);
+    assert_eq!(ca.pose_adam.step, resumed_ckpt.pose_adam.step);
+    assert_eq!(ca.point_adam.step, resumed_ckpt.point_adam.step);
+    assert_eq!(ca.pose_frozen, resumed_ckpt.pose_frozen);
+    // Measured on lavapipe (16 steps, 382 → 487 Gaussians), three runs of this test: two
+    // uninterrupted runs differ by 3e-4–1e-3 dB held-out PSNR and ≤ 1.4e-7 rad / 1.4e-8 units in
+    // the poses (float atomics in the backward, amplified by five refinements); the resumed run
+    // differs from the first by ≤ 3.6e-4 dB and ≤ 1.1e-7 rad. Not restoring the MCMC RNG (a
+    // mutation tried once) gives 0.56 dB and 7.2e-6 rad. Tolerances: 0.02 dB, 1e-6 rad / units.
+    assert!(gap <= 0.02, "held-out PSNR gap {gap} dB after resume");
     assert!(
         gap_r <= 1e-6 && gap_t <= 1e-6,
         "poses differ after resume: {gap_r} rad {gap_t}"
