@@ -360,6 +360,27 @@ fn merged_tracks_are_the_gaussian_means() {
     }
     eprintln!("merged: max track-point motion {moved:.3e}");
     assert!(moved > 0.0);
+
+    // Control: kept apart (the default), the track points do not follow the means.
+    let (views, tracks, gaussians) = lund_mini_inputs(&model);
+    let options = TrainOptions {
+        steps: 6,
+        ..Default::default()
+    };
+    let mut trainer = Trainer::new(&ctx, options, views, tracks, &gaussians).unwrap();
+    for _ in 0..6 {
+        trainer.step().unwrap();
+    }
+    let scene = trainer.gaussians().unwrap();
+    let apart = trainer
+        .state
+        .points_world
+        .iter()
+        .zip(&scene.means)
+        .map(|(x, m)| (x - m).norm())
+        .fold(0.0, f64::max);
+    eprintln!("separate: max |X_k − mean_k| {apart:.3e}");
+    assert!(apart > 1e-3);
 }
 
 /// The model (made pinhole) with every keypoint of a track replaced by the exact projection of
