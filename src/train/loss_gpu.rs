@@ -13,6 +13,7 @@ use wgpu::util::DeviceExt;
 
 use super::loss::{gaussian_window, LossOptions, SSIM_WINDOW};
 use super::{check_buffer, grid_1d, TrainError};
+use crate::gpu::buffer_entry as entry;
 use crate::gpu::GpuContext;
 
 const LOSS_WGSL: &str = include_str!("../../shaders/photometric_loss.wgsl");
@@ -77,13 +78,6 @@ pub struct PhotometricLoss {
     forward_v_group: wgpu::BindGroup,
     backward_h_group: wgpu::BindGroup,
     reduce_levels: Vec<ReduceLevel>,
-}
-
-fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buffer.as_entire_binding(),
-    }
 }
 
 impl PhotometricLoss {

@@ -111,12 +111,5 @@ pub(crate) fn check_buffer(
     Ok(())
 }
 
-/// Workgroup grid covering `groups` workgroups, folding into y beyond the per-dimension limit.
-pub(crate) fn grid_1d(groups: u32, max_per_dimension: u32) -> (u32, u32) {
-    if groups <= max_per_dimension {
-        (groups, 1)
-    } else {
-        let y = groups.div_ceil(max_per_dimension);
-        (groups.div_ceil(y), y)
-    }
-}
+/// The shared workgroup grid (`crate::gpu::workgroup_grid`).
+pub(crate) use crate::gpu::workgroup_grid as grid_1d;

@@ -137,10 +137,7 @@ pub struct CotangentBuffers<'a> {
 
 fn entries<'a>(list: &[(u32, &'a wgpu::Buffer)]) -> Vec<wgpu::BindGroupEntry<'a>> {
     list.iter()
-        .map(|&(binding, buffer)| wgpu::BindGroupEntry {
-            binding,
-            resource: buffer.as_entire_binding(),
-        })
+        .map(|&(binding, buffer)| crate::gpu::buffer_entry(binding, buffer))
         .collect()
 }
 

@@ -155,16 +155,9 @@ impl TileBuffers {
     }
 }
 
-/// Workgroups covering `threads` threads of a 256-wide 1-D kernel, folded into y beyond the
-/// per-dimension limit (the kernels rebuild the flat index).
+/// Workgroups of `WG` threads covering `threads`, folded into y beyond the per-dimension limit.
 pub(crate) fn grid_1d(threads: u32, max_per_dimension: u32) -> (u32, u32) {
-    let groups = threads.div_ceil(WG);
-    if groups <= max_per_dimension {
-        (groups, 1)
-    } else {
-        let y = groups.div_ceil(max_per_dimension);
-        (groups.div_ceil(y), y)
-    }
+    crate::gpu::workgroup_grid(threads.div_ceil(WG), max_per_dimension)
 }
 
 fn grown(needed: u32) -> u32 {
