@@ -179,20 +179,28 @@ fn main() {
         args.frames,
         load_average()
     );
-    // The SH block (48 f32 per Gaussian) is the largest scene buffer and is bound whole: past
-    // the adapter's storage-binding limit wgpu's validation would abort mid-frame.
+    // The SH block (48 f32 per Gaussian) is the largest scene buffer; the projection binds it
+    // as two ranges, each within the adapter's storage-binding limit (up to ~2× the limit in
+    // all). Checked here so that a too-large scene stops with the renderer's own message.
     let sh_bytes = (gaussians.len() * glomesh::splat::gpu::layout::SH_STRIDE * 4) as u64;
     let binding_limit = ctx.limits().max_storage_buffer_binding_size;
-    if sh_bytes > binding_limit {
-        eprintln!(
-            "error: {} Gaussians need a {:.0} MiB SH buffer, over this adapter's {:.0} MiB \
-             storage-binding limit (at most {} Gaussians)",
-            gaussians.len(),
+    match glomesh::splat::gpu::project::choose_sh_split(
+        gaussians.len(),
+        None,
+        ctx.limits().min_storage_buffer_offset_alignment,
+        binding_limit,
+    ) {
+        Ok(split) => println!(
+            "SH buffer {:.0} MiB (storage-binding limit {:.0} MiB): bound as Gaussians [0, {split}) \
+             and [{split}, {})",
             mib(sh_bytes),
             mib(binding_limit),
-            binding_limit / (glomesh::splat::gpu::layout::SH_STRIDE as u64 * 4)
-        );
-        std::process::exit(2);
+            gaussians.len()
+        ),
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
     }
     let rss_before = peak_rss_mib();
     let mut renderer = GpuRenderer::new(&ctx).expect("renderer");

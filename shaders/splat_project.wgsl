@@ -1,6 +1,6 @@
 // Projection forward: one thread per Gaussian, scene + uniforms → one `Projected` record
 // (layout::ProjectedGpu), all zeros when culled. Compiled after splat_project_common.wgsl, which
-// holds the model (`project_gaussian`) and the scene/uniform bindings 0..=5.
+// holds the model (`project_gaussian`) and the scene/uniform bindings 0..=5, 15, 16.
 
 @group(0) @binding(6) var<storage, read_write> projected: array<Projected>;
 

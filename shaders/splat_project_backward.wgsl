@@ -3,7 +3,7 @@
 // overwritten; culled Gaussians get zeros), as splat::reference::project::project_backward, and
 // its share of the pose gradient, reduced deterministically: a tree per workgroup into
 // `partials` (6 f32 per workgroup), then `reduce_pose` (one workgroup) into `pose_grad`.
-// Compiled after splat_project_common.wgsl (model, scene/uniform bindings 0..=5); the forward
+// Compiled after splat_project_common.wgsl (model, scene/uniform bindings 0..=5, 15, 16); the forward
 // intermediates are recomputed by `project_gaussian`, the forward record only says "culled".
 //
 // Pose gradient: the se(3) tangent [ρ, φ] of the left perturbation cam_from_world ←
@@ -22,7 +22,10 @@
 @group(0) @binding(9) var<storage, read_write> grad_log_scales: array<f32>;
 @group(0) @binding(10) var<storage, read_write> grad_quats: array<f32>;
 @group(0) @binding(11) var<storage, read_write> grad_opacity_logits: array<f32>;
+// Split at split.sh_split as the scene's SH (splat_project_common.wgsl): Gaussians
+// [sh_split, n) write `grad_sh_hi`.
 @group(0) @binding(12) var<storage, read_write> grad_sh: array<f32>;
+@group(0) @binding(17) var<storage, read_write> grad_sh_hi: array<f32>;
 // 6 f32 per workgroup of the backward pass: [ρ, φ] partial sums.
 @group(0) @binding(13) var<storage, read_write> partials: array<f32>;
 // [ρx, ρy, ρz, φx, φy, φz].
@@ -63,7 +66,16 @@ fn write_grads(i: u32, mean: vec3f, log_scale: vec3f, quat: vec4f, logit: f32) {
 fn write_zero_grads(i: u32) {
     write_grads(i, vec3f(0.0), vec3f(0.0), vec4f(0.0), 0.0);
     for (var j = 0u; j < SH_STRIDE; j++) {
-        grad_sh[i * SH_STRIDE + j] = 0.0;
+        write_grad_sh(i, j, 0.0);
+    }
+}
+
+// Entry j (of SH_STRIDE) of Gaussian i's SH gradient, in whichever half holds i.
+fn write_grad_sh(i: u32, j: u32, value: f32) {
+    if i < split.sh_split {
+        grad_sh[i * SH_STRIDE + j] = value;
+    } else {
+        grad_sh_hi[(i - split.sh_split) * SH_STRIDE + j] = value;
     }
 }
 
@@ -240,10 +252,9 @@ fn backward_one(i: u32) -> PoseTangent {
             g_coeff = g_color_pass * basis[k];
             sh_weight[k] = dot(g_color_pass, sh_coeff(i, k));
         }
-        let at = i * SH_STRIDE + 3u * k;
-        grad_sh[at] = g_coeff.x;
-        grad_sh[at + 1u] = g_coeff.y;
-        grad_sh[at + 2u] = g_coeff.z;
+        write_grad_sh(i, 3u * k, g_coeff.x);
+        write_grad_sh(i, 3u * k + 1u, g_coeff.y);
+        write_grad_sh(i, 3u * k + 2u, g_coeff.z);
     }
     // dir = v/|v| with v = μ − centre (world): ∂L/∂v = (g − dir(dir·g)) / |v|.
     let g_dir = sh_basis_vjp(v.dir_world, sh_weight);

@@ -80,8 +80,22 @@ struct Projected {
 @group(0) @binding(1) var<storage, read> log_scales: array<f32>;
 @group(0) @binding(2) var<storage, read> quats: array<f32>;
 @group(0) @binding(3) var<storage, read> opacity_logits: array<f32>;
+// The SH coefficients come in two bindings, Gaussians [0, sh_split) in `sh` and [sh_split, n) in
+// `sh_hi` (re-indexed from 0), so that scenes whose SH buffer exceeds one storage binding's size
+// limit still bind (project.rs: `ShSplit`). When the buffer fits, sh_split = n and `sh_hi` is
+// bound but never read.
 @group(0) @binding(4) var<storage, read> sh: array<f32>;
 @group(0) @binding(5) var<uniform> u: RenderUniforms;
+@group(0) @binding(15) var<storage, read> sh_hi: array<f32>;
+
+// project.rs: ShSplitUniforms (16 bytes).
+struct ShSplit {
+    sh_split: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+@group(0) @binding(16) var<uniform> split: ShSplit;
 
 fn is_finite(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
@@ -112,8 +126,12 @@ fn load_log_scale(i: u32) -> vec3f {
 
 // SH coefficient k of Gaussian i, one value per channel.
 fn sh_coeff(i: u32, k: u32) -> vec3f {
-    let base = i * SH_STRIDE + 3u * k;
-    return vec3f(sh[base], sh[base + 1u], sh[base + 2u]);
+    if i < split.sh_split {
+        let base = i * SH_STRIDE + 3u * k;
+        return vec3f(sh[base], sh[base + 1u], sh[base + 2u]);
+    }
+    let base = (i - split.sh_split) * SH_STRIDE + 3u * k;
+    return vec3f(sh_hi[base], sh_hi[base + 1u], sh_hi[base + 2u]);
 }
 
 // 1 / (1 + e^−x) without overflowing e^−x (compilers may not honour IEEE infinities).

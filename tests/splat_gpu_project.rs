@@ -20,7 +20,7 @@
 use glomesh::gpu::{GpuContext, GpuOptions};
 use glomesh::splat::gpu::layout::{proj_grad, ProjectedGpu, SceneArrays, SH_STRIDE};
 use glomesh::splat::gpu::project::{
-    project_backward_on_gpu, project_on_gpu, ProjectKernels, POSE_GRAD_LEN,
+    project_backward_on_gpu, project_on_gpu, sh_split_granularity, ProjectKernels, POSE_GRAD_LEN,
 };
 use glomesh::splat::gpu::SplatGpuError;
 use glomesh::splat::reference::project::{
@@ -964,4 +964,42 @@ fn folded_grid_and_reused_buffers_give_identical_bits() {
         .read_buffer::<ProjectedGpu>(&projected, n as u64)
         .unwrap();
     assert_eq!(records, plain);
+}
+
+/// The SH buffers cut into two bindings (forced on a small scene, at several places: inside the
+/// first workgroup, mid-scene off a workgroup boundary, at 0 and at the end) give bit-identical
+/// records and gradients to the uncut binding, for a degree-3 scene whose every coefficient is
+/// in use.
+#[test]
+fn split_sh_bindings_give_identical_bits() {
+    let ctx = context();
+    let kernels = ProjectKernels::new(&ctx).expect("pipelines");
+    let (cam, opts) = (camera(), RenderOptions::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(47);
+    let g = random_scene(&mut rng, 1100, 3, 3);
+    let reference = reference_records(&g, &pose(), &cam, &opts);
+    let flat = random_cotangents(&mut rng, &g, &reference, &pose(), &cam, &opts);
+    let plain = kernels.project(&ctx, &g, &pose(), &cam, &opts).unwrap();
+    let expected = kernels
+        .project_backward(&ctx, &g, &pose(), &cam, &opts, &flat)
+        .unwrap();
+    assert!(plain.iter().filter(|r| r.opacity > 0.0).count() > 100);
+    assert!(expected.0.sh.iter().any(|&v| v != 0.0));
+
+    let granularity = sh_split_granularity(ctx.limits().min_storage_buffer_offset_alignment);
+    for wanted in [granularity, 550, 0, g.len()] {
+        let split = wanted / granularity * granularity;
+        let cut = ProjectKernels::new(&ctx)
+            .expect("pipelines")
+            .with_sh_split_for_tests(wanted);
+        assert_eq!(
+            cut.project(&ctx, &g, &pose(), &cam, &opts).unwrap(),
+            plain,
+            "forward, split at {split}"
+        );
+        let got = cut
+            .project_backward(&ctx, &g, &pose(), &cam, &opts, &flat)
+            .unwrap();
+        assert_eq!(got, expected, "backward, split at {split}");
+    }
 }

@@ -20,6 +20,12 @@
 //! intermediates overflow (log-scales above ~40, coordinates near 1e38) is culled on the GPU
 //! where the f64 reference may still project it.
 //!
+//! SH in two bindings: the SH buffer (and its gradient) is 192 bytes per Gaussian, over one
+//! storage binding's size limit from ~700k Gaussians on lavapipe (128 MiB). Both kernels bind it
+//! as two ranges, Gaussians `[0, split)` and `[split, n)`, the split passed in a small uniform of
+//! their own ([`ShSplitUniforms`]); `split = n` (the second binding unused) while the whole buffer
+//! fits, so up to twice the limit binds ([`choose_sh_split`]).
+//!
 //! Every `encode_*` only records work into the caller's encoder (no sync); the `project*`
 //! conveniences upload, encode, submit and read back with one sync.
 
@@ -27,7 +33,9 @@ use nalgebra::Isometry3;
 use wgpu::util::DeviceExt;
 
 use super::error::SplatGpuError;
-use super::layout::{proj_grad, ProjectedGpu, RenderUniforms, SceneArrays, SceneBuffers};
+use super::layout::{
+    proj_grad, ProjectedGpu, RenderUniforms, SceneArrays, SceneBuffers, SH_STRIDE,
+};
 use crate::gpu::GpuContext;
 use crate::splat::gaussians::Gaussians;
 use crate::splat::reference::{Pinhole, RenderOptions};
@@ -40,10 +48,83 @@ const BACKWARD_WGSL: &str = include_str!("../../../shaders/splat_project_backwar
 pub const WORKGROUP_SIZE: u32 = 256;
 /// f32 in the pose gradient: `[ρx, ρy, ρz, φx, φy, φz]`.
 pub const POSE_GRAD_LEN: usize = 6;
-/// Storage buffers the backward entry point binds (5 scene, projected, projected grads,
-/// 5 scene grads, partial sums).
-const BACKWARD_STORAGE_BUFFERS: u32 = 13;
+/// Storage buffers the backward entry point binds (5 scene + the second SH half, projected,
+/// projected grads, 5 scene grads + the second SH-gradient half, partial sums).
+const BACKWARD_STORAGE_BUFFERS: u32 = 15;
 const PROJECTED_BYTES: u64 = std::mem::size_of::<ProjectedGpu>() as u64;
+/// Bytes of SH (and SH gradient) per Gaussian.
+const SH_BYTES: u64 = (SH_STRIDE * 4) as u64;
+
+/// The projection kernels' own uniform block (WGSL `ShSplit` in
+/// shaders/splat_project_common.wgsl): Gaussians below `sh_split` read their SH (and write
+/// their SH gradient) in the first binding, the others in the second, re-indexed from 0.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ShSplitUniforms {
+    pub sh_split: u32,
+    pub _pad: [u32; 3],
+}
+
+/// The Gaussian index at which the SH buffers of `n` Gaussians are cut into two storage
+/// bindings: `n` when `n · 192` bytes fit one binding of `max_binding_bytes`, else the largest
+/// multiple of the offset granularity (the smallest Gaussian count whose byte offset is a
+/// multiple of `offset_alignment`) whose first half fits. `forced` (tests) asks for a cut there,
+/// rounded down to the granularity and clamped to `n`. Errors with
+/// [`SplatGpuError::TooLarge`] when either half exceeds the limit.
+pub fn choose_sh_split(
+    n: usize,
+    forced: Option<usize>,
+    offset_alignment: u32,
+    max_binding_bytes: u64,
+) -> Result<usize, SplatGpuError> {
+    let granularity = sh_split_granularity(offset_alignment);
+    let max_count = usize::try_from(max_binding_bytes / SH_BYTES).unwrap_or(usize::MAX);
+    let split = match forced {
+        Some(k) => k.min(n) / granularity * granularity,
+        None if n <= max_count => n,
+        None => (max_count / granularity * granularity).min(n),
+    };
+    if split > max_count || n - split > max_count {
+        return Err(SplatGpuError::TooLarge {
+            what:
+                "scene SH buffer bytes (two storage bindings, each within the binding size limit)",
+            got: n as u64 * SH_BYTES,
+            limit: (max_count / granularity * granularity + max_count) as u64 * SH_BYTES,
+        });
+    }
+    Ok(split)
+}
+
+/// Gaussians per step of a legal SH split: `split · 192` must be a multiple of the device's
+/// `min_storage_buffer_offset_alignment` (a power of two).
+pub fn sh_split_granularity(offset_alignment: u32) -> usize {
+    let alignment = u64::from(offset_alignment.max(1));
+    let mut a = alignment;
+    let mut b = SH_BYTES;
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    (alignment / a) as usize
+}
+
+/// The two bindings of an SH buffer of `n` Gaussians cut at `split`; an empty half binds the
+/// other half's range again (a binding cannot be empty; the shader never reads it).
+fn sh_halves(
+    buffer: &wgpu::Buffer,
+    n: usize,
+    split: usize,
+) -> (wgpu::BindingResource<'_>, wgpu::BindingResource<'_>) {
+    let range = |from: usize, to: usize| {
+        wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            buffer,
+            offset: from as u64 * SH_BYTES,
+            size: std::num::NonZeroU64::new((to - from) as u64 * SH_BYTES),
+        })
+    };
+    let lo = if split > 0 { (0, split) } else { (split, n) };
+    let hi = if split < n { (split, n) } else { (0, split) };
+    (range(lo.0, lo.1), range(hi.0, hi.1))
+}
 
 /// The projection pipelines, created once per context.
 pub struct ProjectKernels {
@@ -51,6 +132,9 @@ pub struct ProjectKernels {
     backward: wgpu::ComputePipeline,
     reduce_pose: wgpu::ComputePipeline,
     max_workgroups_per_dimension: u32,
+    offset_alignment: u32,
+    max_binding_bytes: u64,
+    forced_sh_split: Option<usize>,
 }
 
 /// Per-workgroup pose partial sums of the backward pass, for scenes of up to `capacity`
@@ -91,14 +175,25 @@ fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
 fn scene_entries<'a>(
     scene: &'a SceneBuffers,
     uniforms: &'a wgpu::Buffer,
+    split: usize,
+    split_uniforms: &'a wgpu::Buffer,
 ) -> Vec<wgpu::BindGroupEntry<'a>> {
+    let (sh_lo, sh_hi) = sh_halves(&scene.sh, scene.num_gaussians, split);
     vec![
         entry(0, &scene.means),
         entry(1, &scene.log_scales),
         entry(2, &scene.quats),
         entry(3, &scene.opacity_logits),
-        entry(4, &scene.sh),
+        wgpu::BindGroupEntry {
+            binding: 4,
+            resource: sh_lo,
+        },
         entry(5, uniforms),
+        wgpu::BindGroupEntry {
+            binding: 15,
+            resource: sh_hi,
+        },
+        entry(16, split_uniforms),
     ]
 }
 
@@ -164,7 +259,43 @@ impl ProjectKernels {
             backward,
             reduce_pose,
             max_workgroups_per_dimension: ctx.limits().max_compute_workgroups_per_dimension,
+            offset_alignment: ctx.limits().min_storage_buffer_offset_alignment,
+            max_binding_bytes: ctx.limits().max_storage_buffer_binding_size,
+            forced_sh_split: None,
         })
+    }
+
+    /// The same kernels with the SH buffers cut into their two bindings at Gaussian `split`
+    /// (rounded down to [`sh_split_granularity`], clamped to the scene) whatever their size:
+    /// tests of the split use it on small scenes.
+    pub fn with_sh_split_for_tests(mut self, split: usize) -> Self {
+        self.forced_sh_split = Some(split);
+        self
+    }
+
+    /// Where the SH buffers of `scene` are cut, checked against their size.
+    fn sh_split(&self, scene: &SceneBuffers, which: &'static str) -> Result<usize, SplatGpuError> {
+        let n = scene.num_gaussians;
+        check_size(which, &scene.sh, n as u64 * SH_BYTES, n)?;
+        choose_sh_split(
+            n,
+            self.forced_sh_split,
+            self.offset_alignment,
+            self.max_binding_bytes,
+        )
+    }
+
+    fn split_uniforms(&self, ctx: &GpuContext, split: usize) -> wgpu::Buffer {
+        let block = ShSplitUniforms {
+            sh_split: split as u32,
+            _pad: [0; 3],
+        };
+        ctx.device()
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("splat_project sh split"),
+                contents: bytemuck::bytes_of(&block),
+                usage: wgpu::BufferUsages::UNIFORM,
+            })
     }
 
     /// The same kernels dispatched as if the device allowed at most `max` workgroups per grid
@@ -217,7 +348,9 @@ impl ProjectKernels {
             return Ok(());
         }
         check_size("projected", projected, n as u64 * PROJECTED_BYTES, n)?;
-        let mut entries = scene_entries(scene, uniforms);
+        let split = self.sh_split(scene, "scene SH")?;
+        let split_uniforms = self.split_uniforms(ctx, split);
+        let mut entries = scene_entries(scene, uniforms, split, &split_uniforms);
         entries.push(entry(6, projected));
         let bind_group = ctx.device().create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("splat_project"),
@@ -276,8 +409,12 @@ impl ProjectKernels {
             return Ok(());
         }
 
+        let split = self.sh_split(scene, "scene SH")?;
+        check_size("scene SH gradient", &scene_grads.sh, n as u64 * SH_BYTES, n)?;
+        let split_uniforms = self.split_uniforms(ctx, split);
+        let (grad_sh_lo, grad_sh_hi) = sh_halves(&scene_grads.sh, n, split);
         let device = ctx.device();
-        let mut entries = scene_entries(scene, uniforms);
+        let mut entries = scene_entries(scene, uniforms, split, &split_uniforms);
         entries.extend([
             entry(6, projected),
             entry(7, projected_grads),
@@ -285,8 +422,15 @@ impl ProjectKernels {
             entry(9, &scene_grads.log_scales),
             entry(10, &scene_grads.quats),
             entry(11, &scene_grads.opacity_logits),
-            entry(12, &scene_grads.sh),
+            wgpu::BindGroupEntry {
+                binding: 12,
+                resource: grad_sh_lo,
+            },
             entry(13, &scratch.partials),
+            wgpu::BindGroupEntry {
+                binding: 17,
+                resource: grad_sh_hi,
+            },
         ]);
         let backward_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("splat_project_backward"),
@@ -393,9 +537,7 @@ impl ProjectKernels {
             &pose_grad,
             &scratch,
         )?;
-        use super::layout::{
-            LOG_SCALE_STRIDE, MEAN_STRIDE, OPACITY_STRIDE, QUAT_STRIDE, SH_STRIDE,
-        };
+        use super::layout::{LOG_SCALE_STRIDE, MEAN_STRIDE, OPACITY_STRIDE, QUAT_STRIDE};
         let count = |stride: usize| (n * stride) as u64;
         let reads = ctx.submit_and_read::<f32>(
             encoder,
@@ -502,6 +644,44 @@ mod tests {
             assert!(x <= 65535 && y <= 65535);
             assert!(u64::from(x) * u64::from(y) >= u64::from(blocks));
         }
+    }
+
+    #[test]
+    fn sh_split_fits_both_halves_in_the_limit() {
+        // 192 B per Gaussian, 256 B alignment: steps of 4 Gaussians.
+        assert_eq!(sh_split_granularity(256), 4);
+        assert_eq!(sh_split_granularity(64), 1);
+        assert_eq!(sh_split_granularity(1), 1);
+        let lavapipe = 128 << 20;
+        // Fits one binding: no cut.
+        assert_eq!(
+            choose_sh_split(699_050, None, 256, lavapipe).unwrap(),
+            699_050
+        );
+        assert_eq!(choose_sh_split(0, None, 256, lavapipe).unwrap(), 0);
+        // 1M: the first binding as full as the granularity allows, the rest in the second.
+        let split = choose_sh_split(1_000_000, None, 256, lavapipe).unwrap();
+        assert_eq!(split, 699_048);
+        assert_eq!(split as u64 * SH_BYTES % 256, 0);
+        assert!(split as u64 * SH_BYTES <= lavapipe);
+        assert!((1_000_000 - split) as u64 * SH_BYTES <= lavapipe);
+        assert!(choose_sh_split(1_398_098, None, 256, lavapipe).is_ok());
+        assert!(matches!(
+            choose_sh_split(1_398_099, None, 256, lavapipe),
+            Err(SplatGpuError::TooLarge { .. })
+        ));
+        // Forced cuts round down and clamp.
+        assert_eq!(
+            choose_sh_split(1100, Some(551), 256, lavapipe).unwrap(),
+            548
+        );
+        assert_eq!(
+            choose_sh_split(1100, Some(5000), 256, lavapipe).unwrap(),
+            1100
+        );
+        assert_eq!(choose_sh_split(1100, Some(0), 256, lavapipe).unwrap(), 0);
+        // A forced cut still has to fit.
+        assert!(choose_sh_split(1100, Some(10), 256, 1000 * SH_BYTES).is_err());
     }
 
     #[test]
