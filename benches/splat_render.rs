@@ -25,7 +25,7 @@ use glomesh::io::colmap_model::read_model;
 use glomesh::splat::gaussians::Gaussians;
 use glomesh::splat::gpu::layout::{SceneArrays, SceneBuffers};
 use glomesh::splat::gpu::renderer::GpuRenderer;
-use glomesh::splat::init::{gaussians_from_points, InitOptions};
+use glomesh::splat::init::InitOptions;
 use glomesh::splat::reference::{self, project, rasterize, OutputGrads, Pinhole, RenderOptions};
 use glomesh::splat::render_views::pinhole_from_camera;
 use nalgebra::{Isometry3, Vector3};
@@ -151,15 +151,8 @@ fn main() {
     let pose = image.cam_from_world;
     let gaussians = match args.synthetic {
         Some(n) => synthetic_scene(n, &pose, &camera),
-        None => {
-            let points: Vec<Vector3<f64>> = model.points.values().map(|p| p.xyz).collect();
-            let colors: Vec<[f64; 3]> = model
-                .points
-                .values()
-                .map(|p| p.rgb.map(|c| c as f64 / 255.0))
-                .collect();
-            gaussians_from_points(&points, &colors, &InitOptions::default()).expect("init")
-        }
+        None => glomesh::train::run::initial_gaussians(&model, &InitOptions::default())
+            .expect("initial Gaussians from the model's points"),
     };
     let options = RenderOptions {
         near: args.near,

@@ -37,6 +37,7 @@ use super::layout::{
     proj_grad, ProjectedGpu, RenderUniforms, SceneArrays, SceneBuffers, SH_STRIDE,
 };
 use crate::gpu::GpuContext;
+use crate::gpu::{buffer_entry as entry, workgroup_grid as dispatch_grid};
 use crate::splat::gaussians::Gaussians;
 use crate::splat::reference::{Pinhole, RenderOptions};
 
@@ -152,23 +153,6 @@ impl ProjectScratch {
     /// Bytes of GPU buffers held.
     pub fn allocated_bytes(&self) -> u64 {
         self.partials.size()
-    }
-}
-
-/// Workgroup grid covering `blocks`, folding into y beyond the per-dimension limit.
-fn dispatch_grid(blocks: u32, max_per_dimension: u32) -> (u32, u32) {
-    if blocks <= max_per_dimension {
-        (blocks, 1)
-    } else {
-        let y = blocks.div_ceil(max_per_dimension);
-        (blocks.div_ceil(y), y)
-    }
-}
-
-fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buffer.as_entire_binding(),
     }
 }
 
