@@ -1,0 +1,84 @@
+#!/usr/bin/env python3
+"""A NeRF-synthetic `transforms_*.json` (Blender camera-to-world, OpenGL axes) as a COLMAP text
+model with ground-truth poses and a random point cloud (the 3DGS Blender init: points uniform in
+a cube, random colours), for training with GT poses.
+
+Usage: nerf_to_colmap.py TRANSFORMS.json OUT_DIR [--width W] [--height H] [--points N]
+       [--extent E] [--seed K]
+
+Image names are the frames' file names with .png (as in the dataset's folder). PINHOLE
+intrinsics from camera_angle_x at the image size given (default 800×800). Standard library only.
+"""
+import argparse
+import json
+import math
+import os
+import random
+
+
+def qvec_from_rotation(r):
+    trace = r[0][0] + r[1][1] + r[2][2]
+    if trace > 0:
+        s = 0.5 / math.sqrt(trace + 1.0)
+        q = [0.25 / s, (r[2][1] - r[1][2]) * s, (r[0][2] - r[2][0]) * s, (r[1][0] - r[0][1]) * s]
+    elif r[0][0] > r[1][1] and r[0][0] > r[2][2]:
+        s = 2.0 * math.sqrt(1.0 + r[0][0] - r[1][1] - r[2][2])
+        q = [(r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s]
+    elif r[1][1] > r[2][2]:
+        s = 2.0 * math.sqrt(1.0 + r[1][1] - r[0][0] - r[2][2])
+        q = [(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + r[2][2] - r[0][0] - r[1][1])
+        q = [(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s]
+    n = math.sqrt(sum(v * v for v in q))
+    q = [v / n for v in q]
+    return q if q[0] >= 0 else [-v for v in q]
+
+
+def write_atomic(path, text):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("transforms")
+    p.add_argument("out_dir")
+    p.add_argument("--width", type=int, default=800)
+    p.add_argument("--height", type=int, default=800)
+    p.add_argument("--points", type=int, default=100_000)
+    p.add_argument("--extent", type=float, default=1.3)
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args()
+    d = json.load(open(a.transforms))
+    f = 0.5 * a.width / math.tan(0.5 * d["camera_angle_x"])
+    cameras = [f"1 PINHOLE {a.width} {a.height} {f!r} {f!r} {a.width / 2!r} {a.height / 2!r}"]
+    images = []
+    for k, frame in enumerate(d["frames"]):
+        c2w = frame["transform_matrix"]
+        # OpenGL (x right, y up, z back) → OpenCV (x right, y down, z forward).
+        r_c2w = [[c2w[i][0], -c2w[i][1], -c2w[i][2]] for i in range(3)]
+        t_c2w = [c2w[i][3] for i in range(3)]
+        r = [[r_c2w[j][i] for j in range(3)] for i in range(3)]  # transpose
+        t = [-sum(r[i][j] * t_c2w[j] for j in range(3)) for i in range(3)]
+        q = qvec_from_rotation(r)
+        name = os.path.basename(frame["file_path"]) + ".png"
+        images.append(f"{k + 1} {q[0]!r} {q[1]!r} {q[2]!r} {q[3]!r} {t[0]!r} {t[1]!r} {t[2]!r} 1 {name}")
+        images.append("")
+    rng = random.Random(a.seed)
+    points = []
+    for n in range(a.points):
+        x, y, z = (rng.uniform(-a.extent, a.extent) for _ in range(3))
+        r, g, b = (rng.randrange(256) for _ in range(3))
+        points.append(f"{n + 1} {x!r} {y!r} {z!r} {r} {g} {b} 0")
+    os.makedirs(a.out_dir, exist_ok=True)
+    write_atomic(os.path.join(a.out_dir, "cameras.txt"), "\n".join(cameras) + "\n")
+    write_atomic(os.path.join(a.out_dir, "images.txt"), "\n".join(images) + "\n")
+    write_atomic(os.path.join(a.out_dir, "points3D.txt"), "\n".join(points) + "\n")
+    print(f"{len(d['frames'])} images, {a.points} points -> {a.out_dir}")
+
+
+if __name__ == "__main__":
+    main()
