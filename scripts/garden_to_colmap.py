@@ -10,12 +10,13 @@ Standard library only (the .npy arrays are little-endian f4 / u1 / i8, read by h
 """
 import argparse
 import ast
-import math
 import os
 import random
 import struct
 import sys
 import zipfile
+
+from colmap_text import rotation_to_qvec, write_text_model
 
 
 def read_npy(archive, name):
@@ -36,33 +37,6 @@ def read_npy(archive, name):
     count = len(data) // struct.calcsize(code)
     values = struct.unpack(f"<{count}{code}", data)
     return values, header["shape"]
-
-
-def rotation_to_qvec(r):
-    """Rotation matrix (rows) to a unit quaternion [w, x, y, z], w >= 0."""
-    trace = r[0][0] + r[1][1] + r[2][2]
-    if trace > 0:
-        s = 0.5 / math.sqrt(trace + 1.0)
-        q = [0.25 / s, (r[2][1] - r[1][2]) * s, (r[0][2] - r[2][0]) * s, (r[1][0] - r[0][1]) * s]
-    elif r[0][0] > r[1][1] and r[0][0] > r[2][2]:
-        s = 2.0 * math.sqrt(1.0 + r[0][0] - r[1][1] - r[2][2])
-        q = [(r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s]
-    elif r[1][1] > r[2][2]:
-        s = 2.0 * math.sqrt(1.0 + r[1][1] - r[0][0] - r[2][2])
-        q = [(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + r[2][2] - r[0][0] - r[1][1])
-        q = [(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s]
-    norm = math.sqrt(sum(v * v for v in q))
-    q = [v / norm for v in q]
-    return q if q[0] >= 0 else [-v for v in q]
-
-
-def write_atomic(path, text):
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def main():
@@ -90,11 +64,8 @@ def main():
 
     w = max(1, round(width * args.scale))
     h = max(1, round(height * args.scale))
-    cameras = ["# Camera list with one line of data per camera:",
-               "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]"]
-    images = ["# Image list with two lines of data per image:",
-              "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
-              "#   POINTS2D[] as (X, Y, POINT3D_ID)"]
+    cameras = []
+    images = []
     for c in range(num_cams):
         k = ks[9 * c : 9 * c + 9]
         fx, cx, fy, cy = k[0] * w / width, k[2] * w / width, k[4] * h / height, k[5] * h / height
@@ -106,17 +77,13 @@ def main():
         images.append(f"{c + 1} {q[0]!r} {q[1]!r} {q[2]!r} {q[3]!r} {t[0]!r} {t[1]!r} {t[2]!r} "
                       f"{c + 1} garden_{c:02d}.png")
         images.append("")
-    points = ["# 3D point list with one line of data per point:",
-              "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)"]
+    points = []
     for n, i in enumerate(indices):
         x, y, z = means[3 * i : 3 * i + 3]
         r, g, b = colors[3 * i : 3 * i + 3]
         points.append(f"{n + 1} {x!r} {y!r} {z!r} {r} {g} {b} 0")
 
-    os.makedirs(args.out_dir, exist_ok=True)
-    write_atomic(os.path.join(args.out_dir, "cameras.txt"), "\n".join(cameras) + "\n")
-    write_atomic(os.path.join(args.out_dir, "images.txt"), "\n".join(images) + "\n")
-    write_atomic(os.path.join(args.out_dir, "points3D.txt"), "\n".join(points) + "\n")
+    write_text_model(args.out_dir, cameras, images, points)
     print(f"{len(indices)} points, {num_cams} cameras {w}x{h} -> {args.out_dir}")
 
 

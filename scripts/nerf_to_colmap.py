@@ -15,31 +15,7 @@ import math
 import os
 import random
 
-
-def qvec_from_rotation(r):
-    trace = r[0][0] + r[1][1] + r[2][2]
-    if trace > 0:
-        s = 0.5 / math.sqrt(trace + 1.0)
-        q = [0.25 / s, (r[2][1] - r[1][2]) * s, (r[0][2] - r[2][0]) * s, (r[1][0] - r[0][1]) * s]
-    elif r[0][0] > r[1][1] and r[0][0] > r[2][2]:
-        s = 2.0 * math.sqrt(1.0 + r[0][0] - r[1][1] - r[2][2])
-        q = [(r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s]
-    elif r[1][1] > r[2][2]:
-        s = 2.0 * math.sqrt(1.0 + r[1][1] - r[0][0] - r[2][2])
-        q = [(r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + r[2][2] - r[0][0] - r[1][1])
-        q = [(r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s]
-    n = math.sqrt(sum(v * v for v in q))
-    q = [v / n for v in q]
-    return q if q[0] >= 0 else [-v for v in q]
-
-
-def write_atomic(path, text):
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+from colmap_text import rotation_to_qvec, write_text_model
 
 
 def main():
@@ -63,7 +39,7 @@ def main():
         t_c2w = [c2w[i][3] for i in range(3)]
         r = [[r_c2w[j][i] for j in range(3)] for i in range(3)]  # transpose
         t = [-sum(r[i][j] * t_c2w[j] for j in range(3)) for i in range(3)]
-        q = qvec_from_rotation(r)
+        q = rotation_to_qvec(r)
         name = os.path.basename(frame["file_path"]) + ".png"
         images.append(f"{k + 1} {q[0]!r} {q[1]!r} {q[2]!r} {q[3]!r} {t[0]!r} {t[1]!r} {t[2]!r} 1 {name}")
         images.append("")
@@ -73,10 +49,7 @@ def main():
         x, y, z = (rng.uniform(-a.extent, a.extent) for _ in range(3))
         r, g, b = (rng.randrange(256) for _ in range(3))
         points.append(f"{n + 1} {x!r} {y!r} {z!r} {r} {g} {b} 0")
-    os.makedirs(a.out_dir, exist_ok=True)
-    write_atomic(os.path.join(a.out_dir, "cameras.txt"), "\n".join(cameras) + "\n")
-    write_atomic(os.path.join(a.out_dir, "images.txt"), "\n".join(images) + "\n")
-    write_atomic(os.path.join(a.out_dir, "points3D.txt"), "\n".join(points) + "\n")
+    write_text_model(a.out_dir, cameras, images, points)
     print(f"{len(d['frames'])} images, {a.points} points -> {a.out_dir}")
 
 

@@ -351,9 +351,7 @@ impl<'a> Trainer<'a> {
         }
         let arrays = SceneArrays::from_gaussians(gaussians);
         let n = gaussians.len();
-        let mut pose_options = options.pose.clone();
-        pose_options.freeze_all |= !options.pose_updates_enabled();
-        let mut pose_adam = PoseAdam::new(views.len(), pose_options);
+        let mut pose_adam = PoseAdam::new(views.len(), options.pose.clone());
         for (frozen, held) in pose_adam
             .frozen
             .iter_mut()
@@ -854,12 +852,5 @@ impl<'a> Trainer<'a> {
         self.state.point_adam.adam = ckpt.point_adam.restore(self.state.point_adam.adam.params);
         self.state.rng = ckpt.rng.restore();
         Ok(())
-    }
-}
-
-impl TrainOptions {
-    /// `--freeze-poses` is `pose.freeze_all`.
-    fn pose_updates_enabled(&self) -> bool {
-        !self.pose.freeze_all
     }
 }
