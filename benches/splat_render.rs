@@ -2,7 +2,7 @@
 //! memory, beside the f64 CPU reference on the same scene.
 //!
 //! `cargo bench --bench splat_render -- [--model DIR] [--camera K] [--synthetic N] [--frames F]
-//! [--near Z] [--cpu-scale S]`
+//! [--near Z] [--cpu-scale S] [--sums direct|workgroup|subgroup] [--gpu-only]`
 //!
 //! Scenes: a COLMAP model's points as initial Gaussians (3DGS nearest-neighbour scales; default
 //! `fixtures/garden-mini/sparse`; the full garden from `scripts/garden_to_colmap.py`), and, with
@@ -24,6 +24,7 @@ use glomesh::gpu::GpuContext;
 use glomesh::io::colmap_model::read_model;
 use glomesh::splat::gaussians::Gaussians;
 use glomesh::splat::gpu::layout::{SceneArrays, SceneBuffers};
+use glomesh::splat::gpu::raster::{AtomicsMode, BackwardSums};
 use glomesh::splat::gpu::renderer::GpuRenderer;
 use glomesh::splat::init::InitOptions;
 use glomesh::splat::reference::{self, project, rasterize, OutputGrads, Pinhole, RenderOptions};
@@ -39,6 +40,10 @@ struct Args {
     frames: usize,
     near: f64,
     cpu_scale: usize,
+    /// Backward sums (`BackwardSums`); `None`: the adapter's best.
+    sums: Option<String>,
+    /// Skip the CPU reference.
+    gpu_only: bool,
 }
 
 fn parse_args() -> Args {
@@ -49,6 +54,8 @@ fn parse_args() -> Args {
         frames: 5,
         near: 0.01,
         cpu_scale: 8,
+        sums: None,
+        gpu_only: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -60,6 +67,8 @@ fn parse_args() -> Args {
             "--frames" => args.frames = value().parse().unwrap_or(5).max(1),
             "--near" => args.near = value().parse().unwrap_or(0.01),
             "--cpu-scale" => args.cpu_scale = value().parse().unwrap_or(8).max(1),
+            "--sums" => args.sums = Some(value()),
+            "--gpu-only" => args.gpu_only = true,
             _ => {} // cargo passes --bench
         }
     }
@@ -196,7 +205,22 @@ fn main() {
         }
     }
     let rss_before = peak_rss_mib();
-    let mut renderer = GpuRenderer::new(&ctx).expect("renderer");
+    let sums = match args.sums.as_deref() {
+        None => BackwardSums::best_for(&ctx),
+        Some("direct") => BackwardSums::Direct,
+        Some("workgroup") => BackwardSums::Workgroup,
+        Some("subgroup") => BackwardSums::Subgroup,
+        Some(other) => {
+            eprintln!("error: --sums {other:?}: expected direct, workgroup or subgroup");
+            std::process::exit(2);
+        }
+    };
+    let atomics = AtomicsMode::best_for(&ctx);
+    println!("backward: {atomics:?} atomics, {sums:?} sums");
+    let mut renderer = GpuRenderer::with_modes(&ctx, atomics, sums).unwrap_or_else(|e| {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    });
     let scene = SceneBuffers::upload(
         &ctx,
         "bench scene",
@@ -277,6 +301,22 @@ fn main() {
     // The projected records alone are 80 bytes per Gaussian, the images 40 bytes per pixel.
     assert!(renderer_bytes >= (gaussians.len() * 80 + pixels * 40) as u64);
 
+    if args.gpu_only {
+        println!(
+            "| pass | GPU ms/frame | syncs/frame |\n|---|---:|---:|\n| forward | {:.1} | {:.0} |\n\
+             | forward + backward | {:.1} | {:.0} |",
+            forward_s * 1e3,
+            forward_syncs,
+            backward_s * 1e3,
+            backward_syncs
+        );
+        println!(
+            "tile–Gaussian intersections: {}; peak RSS {rss_gpu:.0} MiB; load average after: \
+             {load_gpu}",
+            renderer.num_intersections()
+        );
+        return;
+    }
     // CPU reference at 1/S size: per-Gaussian stages as measured, per-pixel stages scaled.
     let k = args.cpu_scale as f64;
     let small = Pinhole {

@@ -4,10 +4,11 @@
 // workgroup per tile, one thread per pixel, back to front from the pixel's last contributor
 // (stored by the forward), gradients as src/splat/reference/backward.rs.
 //
-// Sums: `acc_add(j·13 + field, v)` takes the term of batch Gaussian j. The direct variant adds
-// it to the global accumulator at once; the workgroup variant sums it in workgroup memory and
-// the flush after each batch (`acc_take`, which also zeroes) adds each nonzero sum with one
-// global atomic.
+// Sums: `acc_terms(j, live, terms)` takes one pixel's terms of batch Gaussian j (every lane
+// calls it for every j). The direct variant adds each nonzero term to the global accumulator at
+// once; the subgroup variant first sums the terms over the subgroup's lanes; the workgroup
+// variant sums them in workgroup memory (`acc_add`) and the flush after each batch
+// (`acc_take`, which also zeroes) adds each nonzero sum with one global atomic.
 //
 // Transmittance is reconstructed by division, T_i = T_{i+1} / (1 − α_i), with (1 − α_i) computed
 // by the same code and from the same f32 inputs as the forward's multiplier, so each step
@@ -28,13 +29,7 @@
 const BATCH: u32 = 128u;
 const ACC_FIELDS: u32 = 13u;
 const ACC_LEN: u32 = 1664u; // BATCH * ACC_FIELDS
-// Offsets of layout::proj_grad.
-const G_MEAN2D: u32 = 0u;
-const G_CONIC: u32 = 2u;
-const G_OPACITY: u32 = 5u;
-const G_COLOR: u32 = 6u;
-const G_NORMAL: u32 = 9u;
-const G_DEPTH: u32 = 12u;
+// layout::proj_grad::STRIDE; the field order is `Terms`'.
 const G_STRIDE: u32 = 16u;
 
 var<workgroup> batch_a: array<vec4f, BATCH>;
@@ -46,10 +41,39 @@ var<workgroup> tile_range: vec2u;
 var<workgroup> max_last: atomic<u32>;
 var<workgroup> tile_end: u32;
 
-// Adds a term of batch Gaussian `j` (field `offset` of layout::proj_grad) to the workgroup sum.
-fn add_nonzero(j: u32, offset: u32, v: f32) {
-    if v != 0.0 {
-        acc_add(j * ACC_FIELDS + offset, v);
+// The 13 terms of one (pixel, Gaussian) pair in layout::proj_grad order: a = mean2d.xy,
+// conic.xy; b = conic.z, opacity, colour.xy; c = colour.z, normal.xyz; d = depth.
+struct Terms {
+    a: vec4f,
+    b: vec4f,
+    c: vec4f,
+    d: f32,
+}
+
+fn term(t: Terms, field: u32) -> f32 {
+    switch field / 4u {
+        case 0u: {
+            return t.a[field % 4u];
+        }
+        case 1u: {
+            return t.b[field % 4u];
+        }
+        case 2u: {
+            return t.c[field % 4u];
+        }
+        default: {
+            return t.d;
+        }
+    }
+}
+
+// Adds the nonzero terms of batch Gaussian `j` with `acc_add` (field index j·13 + field).
+fn add_nonzero_terms(j: u32, t: Terms) {
+    for (var field = 0u; field < ACC_FIELDS; field++) {
+        let v = term(t, field);
+        if v != 0.0 {
+            acc_add(j * ACC_FIELDS + field, v);
+        }
     }
 }
 
@@ -123,47 +147,47 @@ fn rasterize_backward(
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             let k = start + j;
-            if k >= last {
-                continue;
+            // No `continue` before `acc_terms`: the subgroup variant sums across lanes there,
+            // so every lane reaches it on every j (control flow stays uniform).
+            var terms = Terms(vec4f(0.0), vec4f(0.0), vec4f(0.0), 0.0);
+            var live = false;
+            if k < last {
+                let a = batch_a[j];
+                let bb = batch_b[j];
+                let e = evaluate(pixel, a.xy, bb.xyz, a.z, u);
+                if e.hit {
+                    live = true;
+                    let one_minus = 1.0 - e.alpha;
+                    t = t / one_minus; // transmittance before this Gaussian
+                    let c = batch_c[j];
+                    let n = vec3f(bb.w, c.w, batch_nz[j]);
+                    let w = e.alpha * t;
+                    let f = dot(g_rgb, c.xyz) + g_alpha + g_depth_sum * a.w + dot(g_normal, n);
+                    let g_a = t * f - suffix / one_minus;
+                    suffix += w * f;
+                    let g_color = w * g_rgb;
+                    let g_n = w * g_normal;
+                    terms.c = vec4f(g_color.z, g_n);
+                    terms.d = w * g_depth_sum + select(0.0, g_median, k == median);
+                    // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d; a clamped α has
+                    // no gradient to opacity, mean or conic.
+                    if !e.clamped {
+                        let g_power = g_a * e.alpha;
+                        let d = e.d;
+                        let q = bb.xyz;
+                        terms.a = vec4f(
+                            (q.x * d.x + q.y * d.y) * g_power,
+                            (q.y * d.x + q.z * d.y) * g_power,
+                            -0.5 * g_power * d.x * d.x,
+                            -g_power * d.x * d.y, // G01 + G10
+                        );
+                        terms.b = vec4f(-0.5 * g_power * d.y * d.y, g_a * e.gauss, g_color.xy);
+                    } else {
+                        terms.b = vec4f(0.0, 0.0, g_color.xy);
+                    }
+                }
             }
-            let a = batch_a[j];
-            let bb = batch_b[j];
-            let e = evaluate(pixel, a.xy, bb.xyz, a.z, u);
-            if !e.hit {
-                continue;
-            }
-            let one_minus = 1.0 - e.alpha;
-            t = t / one_minus; // transmittance before this Gaussian
-            let c = batch_c[j];
-            let n = vec3f(bb.w, c.w, batch_nz[j]);
-            let w = e.alpha * t;
-            let f = dot(g_rgb, c.xyz) + g_alpha + g_depth_sum * a.w + dot(g_normal, n);
-            let g_a = t * f - suffix / one_minus;
-            suffix += w * f;
-
-            let base = j;
-            let g_color = w * g_rgb;
-            add_nonzero(base, G_COLOR, g_color.x);
-            add_nonzero(base, G_COLOR + 1u, g_color.y);
-            add_nonzero(base, G_COLOR + 2u, g_color.z);
-            let g_n = w * g_normal;
-            add_nonzero(base, G_NORMAL, g_n.x);
-            add_nonzero(base, G_NORMAL + 1u, g_n.y);
-            add_nonzero(base, G_NORMAL + 2u, g_n.z);
-            add_nonzero(base, G_DEPTH, w * g_depth_sum + select(0.0, g_median, k == median));
-            if e.clamped {
-                continue;
-            }
-            // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d.
-            add_nonzero(base, G_OPACITY, g_a * e.gauss);
-            let g_power = g_a * e.alpha;
-            let d = e.d;
-            let q = bb.xyz;
-            add_nonzero(base, G_MEAN2D, (q.x * d.x + q.y * d.y) * g_power);
-            add_nonzero(base, G_MEAN2D + 1u, (q.y * d.x + q.z * d.y) * g_power);
-            add_nonzero(base, G_CONIC, -0.5 * g_power * d.x * d.x);
-            add_nonzero(base, G_CONIC + 1u, -g_power * d.x * d.y); // G01 + G10
-            add_nonzero(base, G_CONIC + 2u, -0.5 * g_power * d.y * d.y);
+            acc_terms(j, live, terms);
         }
         // Flush the batch's sums (and zero them for the next batch) with one global add each.
         workgroupBarrier();

@@ -164,7 +164,8 @@ enum Command {
         /// Ground-truth poses (COLMAP model or NeRF transforms JSON) for pose metrics.
         #[arg(long, value_name = "MODEL|JSON")]
         gt: Option<PathBuf>,
-        /// Print steps/s and the time split per phase.
+        /// Print steps/s and the time split per phase (waits for the GPU after each phase:
+        /// three more syncs per step).
         #[arg(long)]
         bench: bool,
         /// Print metrics.json instead of the summary.
@@ -367,6 +368,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 joint_ba_enabled: !no_joint_ba,
                 merge_tracks,
                 checkpoint_every,
+                phase_syncs: bench,
                 ..Default::default()
             };
             options.render.background = background.map(f64::from);
@@ -417,13 +419,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     println!("| phase | seconds | share |");
                     println!("|---|---:|---:|");
                     let total = report.wall_seconds.max(1e-9);
-                    for (name, s) in [
+                    let split = match (p.loss, p.backward, p.adam) {
+                        (Some(l), Some(b), Some(a)) => vec![
+                            ("  loss + image gradient", l),
+                            ("  render backward", b),
+                            ("  regularizers + Adam + noise", a),
+                        ],
+                        _ => Vec::new(),
+                    };
+                    let rows = [
                         ("render forward", p.render_forward),
                         ("loss + backward + Adam", p.loss_backward_adam),
+                    ]
+                    .into_iter()
+                    .chain(split)
+                    .chain([
                         ("joint BA (CPU)", p.bundle_adjustment),
                         ("densification", p.densification),
                         ("checkpoints", p.checkpoints),
-                    ] {
+                    ]);
+                    for (name, s) in rows {
                         println!("| {name} | {s:.2} | {:.0}% |", 100.0 * s / total);
                     }
                 }

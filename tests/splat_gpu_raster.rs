@@ -396,13 +396,29 @@ fn atomics_modes(ctx: &GpuContext) -> Vec<AtomicsMode> {
     modes
 }
 
+/// Every backward-sum variant the adapter can run (Mesa's lavapipe has subgroups).
+fn sum_variants(ctx: &GpuContext) -> Vec<(BackwardSums, RasterKernels)> {
+    let mut variants = vec![BackwardSums::Direct, BackwardSums::Workgroup];
+    if ctx.features().subgroups {
+        variants.push(BackwardSums::Subgroup);
+    } else {
+        eprintln!("no subgroups on this adapter: BackwardSums::Subgroup untested");
+    }
+    variants
+        .into_iter()
+        .map(|sums| {
+            let kernels = RasterKernels::with_backward_sums(ctx, sums).expect("pipelines");
+            (sums, kernels)
+        })
+        .collect()
+}
+
 #[test]
 fn random_scenes_match_reference_forward_tiles_and_backward() {
     let ctx = context();
     let kernels = RasterKernels::new(&ctx).expect("pipelines");
     let modes = atomics_modes(&ctx);
-    let workgroup_sums =
-        RasterKernels::with_backward_sums(&ctx, BackwardSums::Workgroup).expect("pipelines");
+    let sum_variants = sum_variants(&ctx);
     for &(width, height, n, seed) in &SCENES {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let case = random_scene(&mut rng, n, width, height);
@@ -430,10 +446,7 @@ fn random_scenes_match_reference_forward_tiles_and_backward() {
 
         let cot = random_cotangents(&mut rng, width * height, &mask);
         let cot_gpu = ImagesGpu::from_output_grads(&cot);
-        for (sums, k) in [
-            (BackwardSums::Direct, &kernels),
-            (BackwardSums::Workgroup, &workgroup_sums),
-        ] {
+        for (sums, k) in &sum_variants {
             for &mode in &modes {
                 let grads = k
                     .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)
@@ -451,8 +464,7 @@ fn dense_tiles_span_several_batches() {
     let ctx = context();
     let kernels = RasterKernels::new(&ctx).expect("pipelines");
     let modes = atomics_modes(&ctx);
-    let workgroup_sums =
-        RasterKernels::with_backward_sums(&ctx, BackwardSums::Workgroup).expect("pipelines");
+    let sum_variants = sum_variants(&ctx);
     for (seed, logits, expect_stops) in [(21u64, -1.0f32..6.0, true), (22, -4.5..-2.5, false)] {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (width, height, n) = (40, 35, 1500);
@@ -496,10 +508,7 @@ fn dense_tiles_span_several_batches() {
 
         let cot = random_cotangents(&mut rng, width * height, &mask);
         let cot_gpu = ImagesGpu::from_output_grads(&cot);
-        for (sums, k) in [
-            (BackwardSums::Direct, &kernels),
-            (BackwardSums::Workgroup, &workgroup_sums),
-        ] {
+        for (sums, k) in &sum_variants {
             for &mode in &modes {
                 let grads = k
                     .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)

@@ -84,6 +84,9 @@ pub struct TrainOptions {
     /// Log the loss every this many steps (each log costs nothing extra: it rides the step's
     /// sync).
     pub log_every: u32,
+    /// `--bench`: wait for the GPU after the forward, the loss and the backward, so that
+    /// [`PhaseTimes`] splits them (three more syncs per step; off for real runs).
+    pub phase_syncs: bool,
 }
 
 impl Default for TrainOptions {
@@ -104,6 +107,7 @@ impl Default for TrainOptions {
             sh_degree_interval: 1000,
             checkpoint_every: 1000,
             log_every: 10,
+            phase_syncs: false,
         }
     }
 }
@@ -200,14 +204,60 @@ pub struct HeldOutMetrics {
 /// Wall time per phase, seconds, summed over the steps.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct PhaseTimes {
-    /// Projection, binning (its sync) and rasterization submit.
+    /// Projection, binning (its sync) and rasterization submit; with
+    /// [`TrainOptions::phase_syncs`] also the rasterization itself.
     pub render_forward: f64,
-    /// Loss, backward, regularizers, Adam, noise: encoded together, timed to their sync.
+    /// Loss, backward, regularizers, Adam, noise: encoded together, timed to their sync (without
+    /// phase syncs this also holds the forward's rasterization, which runs in the same wait).
     pub loss_backward_adam: f64,
+    /// With phase syncs only: the split of `loss_backward_adam` into the photometric loss and
+    /// its image gradient, the renderer backward, and the regularizers + Adam + noise + reads.
+    pub loss: Option<f64>,
+    pub backward: Option<f64>,
+    pub adam: Option<f64>,
     /// L_BA and the pose and track-point updates (CPU).
     pub bundle_adjustment: f64,
     pub densification: f64,
     pub checkpoints: f64,
+}
+
+/// Phase timing for [`TrainOptions::phase_syncs`]: each lap submits the phase's encoder and
+/// waits for it; off, it does nothing (the phases share the step's one submit).
+struct PhaseClock {
+    on: bool,
+    start: Instant,
+}
+
+impl PhaseClock {
+    fn new(on: bool) -> Self {
+        Self {
+            on,
+            start: Instant::now(),
+        }
+    }
+
+    /// Ends the phase encoded so far in `encoder` (replaced by a fresh one), adding its time.
+    fn lap(
+        &mut self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        total: &mut Option<f64>,
+    ) -> Result<(), crate::gpu::GpuError> {
+        if self.on {
+            let done = std::mem::replace(encoder, ctx.encoder("train step"));
+            ctx.submit_and_wait(done)?;
+            self.stop(total);
+            self.start = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// Adds the time since the last lap (the caller has waited for the phase).
+    fn stop(&self, total: &mut Option<f64>) {
+        if self.on {
+            *total = Some(total.unwrap_or(0.0) + self.start.elapsed().as_secs_f64());
+        }
+    }
 }
 
 /// One training run over fixed views.
@@ -444,6 +494,10 @@ impl<'a> Trainer<'a> {
             &camera,
             &render,
         )?;
+        let phase_syncs = self.options.phase_syncs;
+        if phase_syncs {
+            ctx.submit_and_wait(ctx.encoder("phase sync: rasterization"))?;
+        }
         self.times.render_forward += start.elapsed().as_secs_f64();
 
         let start = Instant::now();
@@ -462,6 +516,8 @@ impl<'a> Trainer<'a> {
             grad_image,
             want_loss,
         )?;
+        let mut clock = PhaseClock::new(phase_syncs);
+        clock.lap(ctx, &mut encoder, &mut self.times.loss)?;
         self.renderer.encode_backward(
             ctx,
             &mut encoder,
@@ -473,6 +529,7 @@ impl<'a> Trainer<'a> {
             },
             &self.state.grads,
         )?;
+        clock.lap(ctx, &mut encoder, &mut self.times.backward)?;
         self.mcmc_kernels.encode_regularizer_grads(
             ctx,
             &mut encoder,
@@ -553,6 +610,7 @@ impl<'a> Trainer<'a> {
         } else {
             Vec::new()
         };
+        clock.stop(&mut self.times.adam);
         self.times.loss_backward_adam += start.elapsed().as_secs_f64();
         for (g, flags) in raw[1..1 + GROUPS.len()].iter().enumerate() {
             if let Some(NonFinite { first_index, .. }) = AdamState::decode_flags(flags) {

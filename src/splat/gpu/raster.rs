@@ -17,6 +17,11 @@
 //! Measured on lavapipe in one run (256×192, 5000 Gaussians, 23k tile intersections, dev
 //! profile, a shared 2-core machine so ±20%): forward 0.11 s (binning up to the count readback
 //! 5 ms); backward direct 0.45 s native / 1.11 s CAS, workgroup sums 0.90 s / 0.85 s.
+//! Subgroup sums (lavapipe: 8 lanes), `cargo bench --bench splat_render -- --model M
+//! --gpu-only --sums S` on nerf-chair's 20k-point random init (native atomics, load 4–5 on 2
+//! cores): at 800×800 (1.07M intersections) forward + backward 45.6 s direct → 16.3 s subgroup;
+//! at 200×200 (130k) 5.4 s → 4.2 s, of which the atomics are still about half (3.6 s → 2.3 s
+//! with them replaced by a dead store).
 
 use super::error::SplatGpuError;
 use super::layout::{proj_grad, ImagesGpu, ProjectedGpu, RenderUniforms};
@@ -55,6 +60,37 @@ fn acc_add(i: u32, v: f32) {
 fn acc_take(i: u32) -> f32 {
     return 0.0;
 }
+fn acc_terms(j: u32, live: bool, t: Terms) {
+    if live {
+        add_nonzero_terms(j, t);
+    }
+}
+";
+
+/// Terms summed over the subgroup's lanes (`subgroupAdd`), then one global add per nonzero
+/// field, the fields spread over the lanes (lane l adds fields l, l + size, …). Every lane
+/// calls `acc_terms` on every j (the shader's loop keeps that uniform), so the lane index is the
+/// exclusive count of the lanes before it.
+const SUBGROUP_SUMS_WGSL: &str = "
+fn acc_add(i: u32, v: f32) {
+    grad_add(batch_id[i / ACC_FIELDS] * G_STRIDE + i % ACC_FIELDS, v);
+}
+fn acc_take(i: u32) -> f32 {
+    return 0.0;
+}
+fn acc_terms(j: u32, live: bool, t: Terms) {
+    if !subgroupAny(live) {
+        return;
+    }
+    let sums = Terms(subgroupAdd(t.a), subgroupAdd(t.b), subgroupAdd(t.c), subgroupAdd(t.d));
+    let size = subgroupAdd(1u);
+    for (var field = subgroupExclusiveAdd(1u); field < ACC_FIELDS; field += size) {
+        let v = term(sums, field);
+        if v != 0.0 {
+            acc_add(j * ACC_FIELDS + field, v);
+        }
+    }
+}
 ";
 
 /// Workgroup sums per batch Gaussian: naga has no f32 atomics in workgroup memory, so they are
@@ -73,6 +109,11 @@ fn acc_add(i: u32, v: f32) {
 }
 fn acc_take(i: u32) -> f32 {
     return bitcast<f32>(atomicExchange(&acc[i], 0u));
+}
+fn acc_terms(j: u32, live: bool, t: Terms) {
+    if live {
+        add_nonzero_terms(j, t);
+    }
 }
 ";
 
@@ -219,28 +260,49 @@ impl RasterFrame {
 /// Where the backward sums a tile's pixel terms before the global atomics.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BackwardSums {
-    /// One global atomic per (pixel, Gaussian, field) term. The default: on Mesa's software
-    /// adapters the workgroup compare-exchange loops cost more than the global atomics they
-    /// save (lavapipe native: 0.45 s → 0.90 s, module docs; llvmpipe GL: this crate's raster
-    /// tests 2.8 s → 97 s).
+    /// One global atomic per (pixel, Gaussian, field) term. The default without subgroups
+    /// ([`BackwardSums::best_for`]): on Mesa's software adapters the workgroup compare-exchange
+    /// loops cost more than the global atomics they save (lavapipe native: 0.45 s → 0.90 s,
+    /// module docs; llvmpipe GL: this crate's raster tests 2.8 s → 97 s).
     #[default]
     Direct,
     /// Per 128-Gaussian batch, summed per Gaussian in workgroup memory, then one global atomic
     /// per (tile, Gaussian, field). Lavapipe with CAS global atomics: 1.11 s → 0.85 s. Untried
     /// on hardware GPUs, where contended global atomics are the usual bottleneck.
     Workgroup,
+    /// Summed per Gaussian over each subgroup's lanes (`subgroupAdd`), then one global atomic
+    /// per (subgroup, Gaussian, nonzero field): a subgroup-size fold fewer atomics with no
+    /// barrier. Needs `Features::SUBGROUP`.
+    Subgroup,
+}
+
+impl BackwardSums {
+    /// `Subgroup` where the device has subgroups, else `Direct`.
+    pub fn best_for(ctx: &GpuContext) -> Self {
+        if ctx.features().subgroups {
+            Self::Subgroup
+        } else {
+            Self::Direct
+        }
+    }
 }
 
 impl RasterKernels {
-    /// Kernels with [`BackwardSums::Direct`].
+    /// Kernels with the adapter's best [`BackwardSums`].
     pub fn new(ctx: &GpuContext) -> Result<Self, SplatGpuError> {
-        Self::with_backward_sums(ctx, BackwardSums::default())
+        Self::with_backward_sums(ctx, BackwardSums::best_for(ctx))
     }
 
     pub fn with_backward_sums(ctx: &GpuContext, sums: BackwardSums) -> Result<Self, SplatGpuError> {
         let sums_wgsl = match sums {
             BackwardSums::Direct => DIRECT_SUMS_WGSL,
             BackwardSums::Workgroup => WORKGROUP_SUMS_WGSL,
+            BackwardSums::Subgroup if !ctx.features().subgroups => {
+                return Err(SplatGpuError::SubgroupsUnavailable {
+                    adapter: ctx.adapter_info().name.clone(),
+                })
+            }
+            BackwardSums::Subgroup => SUBGROUP_SUMS_WGSL,
         };
         let forward = ctx.compute_pipeline(
             "splat_rasterize",

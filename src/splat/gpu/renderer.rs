@@ -12,7 +12,7 @@ use super::layout::{
     proj_grad, ImagesGpu, ProjectedGpu, RenderUniforms, SceneArrays, SceneBuffers,
 };
 use super::project::{ProjectKernels, ProjectScratch, POSE_GRAD_LEN};
-use super::raster::{AtomicsMode, CotangentBuffers, RasterFrame, RasterKernels};
+use super::raster::{AtomicsMode, BackwardSums, CotangentBuffers, RasterFrame, RasterKernels};
 use crate::gpu::GpuContext;
 use crate::splat::gaussians::Gaussians;
 use crate::splat::reference::{OutputGrads, Pinhole, RenderOptions, RenderOutput, SceneGrads};
@@ -37,15 +37,24 @@ pub struct GpuRenderer {
 }
 
 impl GpuRenderer {
-    /// Pipelines for `ctx`, float atomics chosen by the adapter.
+    /// Pipelines for `ctx`, float atomics and backward sums chosen by the adapter.
     pub fn new(ctx: &GpuContext) -> Result<Self, SplatGpuError> {
         Self::with_atomics(ctx, AtomicsMode::best_for(ctx))
     }
 
     /// As [`Self::new`] with an explicit accumulation mode (tests force the CAS fallback).
     pub fn with_atomics(ctx: &GpuContext, atomics: AtomicsMode) -> Result<Self, SplatGpuError> {
+        Self::with_modes(ctx, atomics, BackwardSums::best_for(ctx))
+    }
+
+    /// As [`Self::new`] with explicit float atomics and backward sums (tests, benchmarks).
+    pub fn with_modes(
+        ctx: &GpuContext,
+        atomics: AtomicsMode,
+        sums: BackwardSums,
+    ) -> Result<Self, SplatGpuError> {
         let project = ProjectKernels::new(ctx)?;
-        let raster = RasterKernels::new(ctx)?;
+        let raster = RasterKernels::with_backward_sums(ctx, sums)?;
         let frame = raster.frame(ctx);
         let scratch = project.scratch(ctx, 1);
         let uniforms_buffer = ctx.device().create_buffer(&wgpu::BufferDescriptor {
