@@ -1,14 +1,15 @@
 // Rasterize backward (compiled after splat_common.wgsl and two snippets from
 // src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
-// accumulator, and `grad_add`; a sums variant defining `acc_add` / `acc_take`): one 16×16
-// workgroup per tile, one thread per pixel, back to front from the pixel's last contributor
-// (stored by the forward), gradients as src/splat/reference/backward.rs.
+// accumulator, and `grad_add`; a sums variant, below): one 16×16 workgroup per tile, one thread
+// per pixel, back to front from the pixel's last contributor (stored by the forward), gradients
+// as src/splat/reference/backward.rs.
 //
-// Sums: `acc_terms(j, live, terms)` takes one pixel's terms of batch Gaussian j (every lane
-// calls it for every j). The direct variant adds each nonzero term to the global accumulator at
-// once; the subgroup variant first sums the terms over the subgroup's lanes; the workgroup
-// variant sums them in workgroup memory (`acc_add`) and the flush after each batch
-// (`acc_take`, which also zeroes) adds each nonzero sum with one global atomic.
+// Sums (`BackwardSums`): `acc_init()` once at the start, `acc_terms(j, live, terms)` with one
+// pixel's terms of batch Gaussian j (every invocation calls it for every j, in uniform control
+// flow), `acc_flush(li, count)` at the end of each batch of `count` Gaussians. Direct adds each
+// nonzero term to the global accumulator at once; Subgroup first sums over the subgroup's
+// lanes; Workgroup sums in workgroup memory (`acc_add`) and its flush adds each nonzero sum
+// with one global atomic.
 //
 // Transmittance is reconstructed by division, T_i = T_{i+1} / (1 − α_i), with (1 − α_i) computed
 // by the same code and from the same f32 inputs as the forward's multiplier, so each step
@@ -91,6 +92,7 @@ fn rasterize_backward(
         atomicStore(&max_last, 0u);
     }
     let range = workgroupUniformLoad(&tile_range);
+    acc_init();
     let pixel = pixel_centre(px);
     let idx = px.y * u.image_size.x + px.x;
 
@@ -189,13 +191,6 @@ fn rasterize_backward(
             }
             acc_terms(j, live, terms);
         }
-        // Flush the batch's sums (and zero them for the next batch) with one global add each.
-        workgroupBarrier();
-        for (var e = li; e < count * ACC_FIELDS; e += TILE * TILE) {
-            let v = acc_take(e);
-            if v != 0.0 {
-                grad_add(batch_id[e / ACC_FIELDS] * G_STRIDE + e % ACC_FIELDS, v);
-            }
-        }
+        acc_flush(li, count);
     }
 }

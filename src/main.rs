@@ -164,6 +164,10 @@ enum Command {
         /// Ground-truth poses (COLMAP model or NeRF transforms JSON) for pose metrics.
         #[arg(long, value_name = "MODEL|JSON")]
         gt: Option<PathBuf>,
+        /// Evaluate the held-out views every N steps (0: only at the end); the curve goes to
+        /// metrics.json.
+        #[arg(long, default_value_t = 0, value_name = "N")]
+        eval_every: u32,
         /// Print steps/s and the time split per phase (waits for the GPU after each phase:
         /// three more syncs per step).
         #[arg(long)]
@@ -358,6 +362,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             checkpoint_every,
             resume,
             gt,
+            eval_every,
             bench,
             json,
         } => {
@@ -369,6 +374,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 merge_tracks,
                 checkpoint_every,
                 phase_syncs: bench,
+                eval_every,
                 ..Default::default()
             };
             options.render.background = background.map(f64::from);

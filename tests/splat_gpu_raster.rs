@@ -396,16 +396,20 @@ fn atomics_modes(ctx: &GpuContext) -> Vec<AtomicsMode> {
     modes
 }
 
-/// Every backward-sum variant the adapter can run (Mesa's lavapipe has subgroups).
+/// Every backward-sum variant the adapter can run (Mesa's lavapipe runs all three).
 fn sum_variants(ctx: &GpuContext) -> Vec<(BackwardSums, RasterKernels)> {
-    let mut variants = vec![BackwardSums::Direct, BackwardSums::Workgroup];
-    if ctx.features().subgroups {
-        variants.push(BackwardSums::Subgroup);
-    } else {
-        eprintln!("no subgroups on this adapter: BackwardSums::Subgroup untested");
-    }
-    variants
-        .into_iter()
+    [
+        BackwardSums::Direct,
+        BackwardSums::Workgroup,
+        BackwardSums::Subgroup,
+    ]
+    .into_iter()
+    .filter(|s| {
+        s.available(ctx) || {
+            eprintln!("{s:?} backward sums untested: the adapter lacks what they need");
+            false
+        }
+    })
         .map(|sums| {
             let kernels = RasterKernels::with_backward_sums(ctx, sums).expect("pipelines");
             (sums, kernels)

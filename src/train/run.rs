@@ -44,12 +44,26 @@ pub struct TrainReport {
     pub num_gaussians: usize,
     pub num_train_views: usize,
     pub held_out: HeldOutMetrics,
+    /// Mean held-out PSNR and SSIM every `eval_every` steps (and at the end).
+    pub held_out_curve: Vec<HeldOutPoint>,
+    /// Wall time of the evaluations inside the loop (not in `wall_seconds`).
+    pub evaluation_seconds: f64,
     pub final_loss: Option<f32>,
     pub poses_vs_ground_truth: Option<PoseComparison>,
     /// Peak resident memory of the process (lavapipe's buffers live there too), MiB.
     pub peak_rss_mib: f64,
     pub peak_rss_mib_per_million_gaussians: f64,
     pub adapter: String,
+}
+
+/// One point of the held-out curve.
+#[derive(Clone, Debug, Serialize)]
+pub struct HeldOutPoint {
+    pub step: u32,
+    /// Training wall time up to this step, seconds (evaluations excluded).
+    pub wall_seconds: f64,
+    pub mean_psnr: f64,
+    pub mean_ssim: f64,
 }
 
 /// Failures of `glomesh train` around the training loop itself.
@@ -155,6 +169,9 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
     bar.set_position(u64::from(trainer.state.step));
     let start = Instant::now();
     let first_step = trainer.state.step;
+    let mut curve = Vec::new();
+    let mut evaluation_seconds = 0.0;
+    let mut psnr_text = String::new();
     while trainer.state.step < steps {
         if let Err(error) = trainer.step() {
             bar.abandon();
@@ -165,9 +182,22 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
             // L1-dominated loss ≈ mean |error|; PSNR of the training view needs the MSE, so the
             // bar shows the loss and the Gaussian count.
             bar.set_message(format!(
-                "loss {loss:.4} gaussians {}",
+                "loss {loss:.4}{psnr_text} gaussians {}",
                 trainer.num_gaussians()
             ));
+        }
+        let every = run.options.eval_every;
+        if every > 0 && t % every == 0 && t < steps {
+            let eval_start = Instant::now();
+            let metrics = trainer.evaluate_held_out()?;
+            evaluation_seconds += eval_start.elapsed().as_secs_f64();
+            psnr_text = format!(" held-out PSNR {:.2} dB @{t}", metrics.mean_psnr);
+            curve.push(HeldOutPoint {
+                step: t,
+                wall_seconds: start.elapsed().as_secs_f64() - evaluation_seconds,
+                mean_psnr: metrics.mean_psnr,
+                mean_ssim: metrics.mean_ssim,
+            });
         }
         bar.set_position(u64::from(t));
         let every = run.options.checkpoint_every;
@@ -176,10 +206,16 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
         }
     }
     bar.finish_and_clear();
-    let wall_seconds = start.elapsed().as_secs_f64();
+    let wall_seconds = start.elapsed().as_secs_f64() - evaluation_seconds;
     trainer.save_checkpoint(&checkpoint_path)?;
 
     let held_out = trainer.evaluate_held_out()?;
+    curve.push(HeldOutPoint {
+        step: trainer.state.step,
+        wall_seconds,
+        mean_psnr: held_out.mean_psnr,
+        mean_ssim: held_out.mean_ssim,
+    });
     let gaussians = trainer.gaussians()?;
     crate::splat::ply::write_ply(&run.output.join("splats.ply"), &gaussians)?;
     let refined = refined_model(&model, &trainer);
@@ -217,6 +253,8 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
         num_gaussians: n,
         num_train_views: trainer.split.train.len(),
         held_out,
+        held_out_curve: curve,
+        evaluation_seconds,
         final_loss: trainer.last_loss,
         poses_vs_ground_truth,
         peak_rss_mib: peak,

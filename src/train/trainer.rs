@@ -84,6 +84,10 @@ pub struct TrainOptions {
     /// Log the loss every this many steps (each log costs nothing extra: it rides the step's
     /// sync).
     pub log_every: u32,
+    /// `--eval-every`: evaluate the held-out views every this many steps (0: only at the end);
+    /// the bar shows the last held-out PSNR and `metrics.json` the curve. Evaluation time is
+    /// not training time (reported apart).
+    pub eval_every: u32,
     /// `--bench`: wait for the GPU after the forward, the loss and the backward, so that
     /// [`PhaseTimes`] splits them (three more syncs per step; off for real runs).
     pub phase_syncs: bool,
@@ -108,6 +112,7 @@ impl Default for TrainOptions {
             checkpoint_every: 1000,
             log_every: 10,
             phase_syncs: false,
+            eval_every: 0,
         }
     }
 }
@@ -833,8 +838,9 @@ impl<'a> Trainer<'a> {
             .to_gaussians(self.state.sh_degree))
     }
 
-    /// Hash of the options that shape the trajectory: the step count, checkpoint, log and
-    /// finite-check intervals are left out, so a run of N/2 steps resumes to N.
+    /// Hash of the options that shape the trajectory: the step count, checkpoint, log,
+    /// evaluation and finite-check intervals and the phase syncs are left out, so a run of N/2
+    /// steps resumes to N.
     fn options_hash(&self) -> u64 {
         let defaults = TrainOptions::default();
         let trajectory = TrainOptions {
@@ -842,6 +848,8 @@ impl<'a> Trainer<'a> {
             checkpoint_every: defaults.checkpoint_every,
             log_every: defaults.log_every,
             finite_check_every: defaults.finite_check_every,
+            eval_every: defaults.eval_every,
+            phase_syncs: defaults.phase_syncs,
             ..self.options.clone()
         };
         let canonical = serde_json::to_vec(&trajectory).unwrap_or_default();

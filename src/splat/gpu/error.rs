@@ -49,8 +49,10 @@ pub enum SplatGpuError {
         "native f32 atomics requested, but the adapter {adapter:?} lacks SHADER_FLOAT32_ATOMIC"
     )]
     F32AtomicsUnavailable { adapter: String },
-    #[error("subgroup backward sums requested, but the adapter {adapter:?} has no SUBGROUP feature")]
-    SubgroupsUnavailable { adapter: String },
+    #[error(
+        "{sums} backward sums need subgroups, which the adapter {adapter:?} lacks"
+    )]
+    BackwardSumsUnavailable { sums: String, adapter: String },
     #[error("{what}: {got} exceeds the limit of {limit}")]
     TooLarge {
         what: &'static str,

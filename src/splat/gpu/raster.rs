@@ -52,51 +52,67 @@ fn grad_add(i: u32, v: f32) {
 }
 ";
 
-/// Each pixel term straight to the global accumulator (`acc_take` has nothing left to flush).
-const DIRECT_SUMS_WGSL: &str = "
+/// `acc_add` of the variants that add to the global accumulator at once: field `i % 13` of
+/// batch Gaussian `i / 13`.
+const GLOBAL_ADD_WGSL: &str = "
 fn acc_add(i: u32, v: f32) {
     grad_add(batch_id[i / ACC_FIELDS] * G_STRIDE + i % ACC_FIELDS, v);
 }
-fn acc_take(i: u32) -> f32 {
-    return 0.0;
-}
+";
+
+/// Each pixel term straight to the global accumulator (nothing left to flush).
+const DIRECT_SUMS_WGSL: &str = "
+fn acc_init() {}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     if live {
         add_nonzero_terms(j, t);
     }
 }
+fn acc_flush(li: u32, count: u32) {}
 ";
 
-/// Terms summed over the subgroup's lanes (`subgroupAdd`), then one global add per nonzero
-/// field, the fields spread over the lanes (lane l adds fields l, l + size, …). Every lane
-/// calls `acc_terms` on every j (the shader's loop keeps that uniform), so the lane index is the
-/// exclusive count of the lanes before it.
-const SUBGROUP_SUMS_WGSL: &str = "
-fn acc_add(i: u32, v: f32) {
-    grad_add(batch_id[i / ACC_FIELDS] * G_STRIDE + i % ACC_FIELDS, v);
+/// Lane index and size of the invocation's subgroup (`acc_init`; every invocation is active
+/// there, so the lane index is the exclusive count of the lanes before it) and the subgroup sum
+/// of one Gaussian's terms.
+const SUBGROUP_COMMON_WGSL: &str = "
+var<private> acc_lane: u32;
+var<private> acc_size: u32;
+fn subgroup_init() {
+    acc_size = subgroupAdd(1u);
+    acc_lane = subgroupExclusiveAdd(1u);
 }
-fn acc_take(i: u32) -> f32 {
-    return 0.0;
+fn subgroup_terms(live: bool, t: Terms) -> Terms {
+    if !subgroupAny(live) {
+        return Terms(vec4f(0.0), vec4f(0.0), vec4f(0.0), 0.0);
+    }
+    return Terms(subgroupAdd(t.a), subgroupAdd(t.b), subgroupAdd(t.c), subgroupAdd(t.d));
+}
+";
+
+/// Terms summed over the subgroup's lanes, then one global add per nonzero field, the fields
+/// spread over the lanes (lane l adds fields l, l + size, …).
+const SUBGROUP_SUMS_WGSL: &str = "
+fn acc_init() {
+    subgroup_init();
 }
 fn acc_terms(j: u32, live: bool, t: Terms) {
-    if !subgroupAny(live) {
-        return;
-    }
-    let sums = Terms(subgroupAdd(t.a), subgroupAdd(t.b), subgroupAdd(t.c), subgroupAdd(t.d));
-    let size = subgroupAdd(1u);
-    for (var field = subgroupExclusiveAdd(1u); field < ACC_FIELDS; field += size) {
+    let sums = subgroup_terms(live, t);
+    for (var field = acc_lane; field < ACC_FIELDS; field += acc_size) {
         let v = term(sums, field);
         if v != 0.0 {
             acc_add(j * ACC_FIELDS + field, v);
         }
     }
 }
+fn acc_flush(li: u32, count: u32) {}
 ";
 
 /// Workgroup sums per batch Gaussian: naga has no f32 atomics in workgroup memory, so they are
-/// compare-exchange loops on `atomic<u32>`.
+/// compare-exchange loops on `atomic<u32>`; the flush at the end of the batch adds (and zeroes)
+/// each nonzero sum.
 const WORKGROUP_SUMS_WGSL: &str = "
 var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
+fn acc_init() {}
 fn acc_add(i: u32, v: f32) {
     var old = atomicLoad(&acc[i]);
     loop {
@@ -107,12 +123,18 @@ fn acc_add(i: u32, v: f32) {
         old = r.old_value;
     }
 }
-fn acc_take(i: u32) -> f32 {
-    return bitcast<f32>(atomicExchange(&acc[i], 0u));
-}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     if live {
         add_nonzero_terms(j, t);
+    }
+}
+fn acc_flush(li: u32, count: u32) {
+    workgroupBarrier();
+    for (var e = li; e < count * ACC_FIELDS; e += TILE * TILE) {
+        let v = bitcast<f32>(atomicExchange(&acc[e], 0u));
+        if v != 0.0 {
+            grad_add(batch_id[e / ACC_FIELDS] * G_STRIDE + e % ACC_FIELDS, v);
+        }
     }
 }
 ";
@@ -277,12 +299,26 @@ pub enum BackwardSums {
 }
 
 impl BackwardSums {
-    /// `Subgroup` where the device has subgroups, else `Direct`.
+    /// `Subgroup` where the adapter has subgroups, else `Direct`.
+    ///
+    /// (Summing the subgroup sums further over the tile's subgroups in workgroup memory — a
+    /// slot per subgroup, flushed every 8 Gaussians behind two barriers — was tried: correct,
+    /// but 1.2–1.9× slower on lavapipe, where most subgroups miss most of a tile's Gaussians and
+    /// barriers switch between all 32 subgroups of the workgroup.)
     pub fn best_for(ctx: &GpuContext) -> Self {
-        if ctx.features().subgroups {
+        if Self::Subgroup.available(ctx) {
             Self::Subgroup
         } else {
             Self::Direct
+        }
+    }
+
+    /// Whether `ctx`'s adapter has what this variant needs.
+    pub fn available(self, ctx: &GpuContext) -> bool {
+        let f = ctx.features();
+        match self {
+            Self::Direct | Self::Workgroup => true,
+            Self::Subgroup => f.subgroups,
         }
     }
 }
@@ -294,16 +330,18 @@ impl RasterKernels {
     }
 
     pub fn with_backward_sums(ctx: &GpuContext, sums: BackwardSums) -> Result<Self, SplatGpuError> {
-        let sums_wgsl = match sums {
-            BackwardSums::Direct => DIRECT_SUMS_WGSL,
-            BackwardSums::Workgroup => WORKGROUP_SUMS_WGSL,
-            BackwardSums::Subgroup if !ctx.features().subgroups => {
-                return Err(SplatGpuError::SubgroupsUnavailable {
+        let parts: &[&str] = match sums {
+            BackwardSums::Direct => &[GLOBAL_ADD_WGSL, DIRECT_SUMS_WGSL],
+            BackwardSums::Workgroup => &[WORKGROUP_SUMS_WGSL],
+            BackwardSums::Subgroup if !sums.available(ctx) => {
+                return Err(SplatGpuError::BackwardSumsUnavailable {
+                    sums: format!("{sums:?}"),
                     adapter: ctx.adapter_info().name.clone(),
                 })
             }
-            BackwardSums::Subgroup => SUBGROUP_SUMS_WGSL,
+            BackwardSums::Subgroup => &[GLOBAL_ADD_WGSL, SUBGROUP_COMMON_WGSL, SUBGROUP_SUMS_WGSL],
         };
+        let sums_wgsl = parts.join("\n");
         let forward = ctx.compute_pipeline(
             "splat_rasterize",
             &format!("{COMMON_WGSL}\n{FORWARD_WGSL}"),
