@@ -410,11 +410,11 @@ fn sum_variants(ctx: &GpuContext) -> Vec<(BackwardSums, RasterKernels)> {
             false
         }
     })
-        .map(|sums| {
-            let kernels = RasterKernels::with_backward_sums(ctx, sums).expect("pipelines");
-            (sums, kernels)
-        })
-        .collect()
+    .map(|sums| {
+        let kernels = RasterKernels::with_backward_sums(ctx, sums).expect("pipelines");
+        (sums, kernels)
+    })
+    .collect()
 }
 
 #[test]

@@ -49,9 +49,7 @@ pub enum SplatGpuError {
         "native f32 atomics requested, but the adapter {adapter:?} lacks SHADER_FLOAT32_ATOMIC"
     )]
     F32AtomicsUnavailable { adapter: String },
-    #[error(
-        "{sums} backward sums need subgroups, which the adapter {adapter:?} lacks"
-    )]
+    #[error("{sums} backward sums need subgroups, which the adapter {adapter:?} lacks")]
     BackwardSumsUnavailable { sums: String, adapter: String },
     #[error("{what}: {got} exceeds the limit of {limit}")]
     TooLarge {
