@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <mutex>
 #include <stdexcept>
 #include <string>
@@ -95,10 +97,246 @@ struct ReprojectionCost {
   }
 };
 
+// Pixel of a camera-frame point and its analytic Jacobians, the same function as
+// `ReprojectionCost` (which stays as the reference the bridge's self-check compares against):
+// the autodiff version spends most of a bundle-adjustment iteration propagating 14-wide dual
+// numbers. Any Jacobian pointer may be null (a constant block).
+template <int Model>
+struct Projection {
+  static constexpr int kNumParams = Model == kSimplePinhole ? 3
+                                    : Model == kPinhole    ? 4
+                                    : Model == kSimpleRadial ? 4
+                                    : Model == kRadial       ? 5
+                                                             : 8;
+
+  // Normalized (u, v) → pixel, with d pixel / d(u, v) (row-major 2×2) and d pixel / d params
+  // (row-major 2×kNumParams).
+  static void pixel(const double* params, double u, double v, double* pix, double* d_uv,
+                    double* d_params) {
+    const bool one_focal = Model == kSimplePinhole || Model == kSimpleRadial || Model == kRadial;
+    const double fx = params[0];
+    const double fy = one_focal ? params[0] : params[1];
+    const int pp = one_focal ? 1 : 2;
+    const double cx = params[pp], cy = params[pp + 1];
+    const double u2 = u * u, v2 = v * v, uv = u * v, r2 = u2 + v2;
+    // Distorted (xd, yd), d(xd, yd)/d(u, v) = [a b; c e], and the extra-parameter columns.
+    double xd = u, yd = v, a = 1.0, b = 0.0, c = 0.0, e = 1.0;
+    double extra_x[4] = {0, 0, 0, 0}, extra_y[4] = {0, 0, 0, 0};
+    int num_extra = 0;
+    if constexpr (Model == kSimpleRadial || Model == kRadial || Model == kOpenCv) {
+      const int k = Model == kOpenCv ? 4 : 3;
+      const double k1 = params[k];
+      const double k2 = Model == kSimpleRadial ? 0.0 : params[k + 1];
+      const double radial = k1 * r2 + k2 * r2 * r2;
+      const double radial_d = k1 + 2.0 * k2 * r2;  // d radial / d r2
+      xd = u + u * radial;
+      yd = v + v * radial;
+      a = 1.0 + radial + 2.0 * u2 * radial_d;
+      b = 2.0 * uv * radial_d;
+      c = b;
+      e = 1.0 + radial + 2.0 * v2 * radial_d;
+      extra_x[0] = u * r2;
+      extra_y[0] = v * r2;
+      num_extra = 1;
+      if constexpr (Model != kSimpleRadial) {
+        extra_x[1] = u * r2 * r2;
+        extra_y[1] = v * r2 * r2;
+        num_extra = 2;
+      }
+      if constexpr (Model == kOpenCv) {
+        const double p1 = params[6], p2 = params[7];
+        xd += 2.0 * p1 * uv + p2 * (r2 + 2.0 * u2);
+        yd += 2.0 * p2 * uv + p1 * (r2 + 2.0 * v2);
+        a += 2.0 * p1 * v + 6.0 * p2 * u;
+        b += 2.0 * p1 * u + 2.0 * p2 * v;
+        c += 2.0 * p2 * v + 2.0 * p1 * u;
+        e += 2.0 * p2 * u + 6.0 * p1 * v;
+        extra_x[2] = 2.0 * uv;
+        extra_y[2] = r2 + 2.0 * v2;
+        extra_x[3] = r2 + 2.0 * u2;
+        extra_y[3] = 2.0 * uv;
+        num_extra = 4;
+      }
+    }
+    pix[0] = fx * xd + cx;
+    pix[1] = fy * yd + cy;
+    if (d_uv != nullptr) {
+      d_uv[0] = fx * a;
+      d_uv[1] = fx * b;
+      d_uv[2] = fy * c;
+      d_uv[3] = fy * e;
+    }
+    if (d_params != nullptr) {
+      double* row_x = d_params;
+      double* row_y = d_params + kNumParams;
+      for (int i = 0; i < kNumParams; ++i) row_x[i] = row_y[i] = 0.0;
+      if (one_focal) {
+        row_x[0] = xd;
+        row_y[0] = yd;
+      } else {
+        row_x[0] = xd;
+        row_y[1] = yd;
+      }
+      row_x[pp] = 1.0;
+      row_y[pp + 1] = 1.0;
+      const int first_extra = pp + 2;
+      for (int i = 0; i < num_extra; ++i) {
+        row_x[first_extra + i] = fx * extra_x[i];
+        row_y[first_extra + i] = fy * extra_y[i];
+      }
+    }
+  }
+};
+
+// The analytic twin of `ReprojectionCost<Model>`: same residual, exact Jacobians. The rotation is
+// q/|q| (as `QuaternionRotatePoint`), so the Jacobian wrt q is that of the unit quaternion times
+// the projection (I − q̂q̂ᵀ)/|q|. The intrinsics block may hold `Padding` trailing values that the
+// residual ignores (zero Jacobian columns): see `CeresProblem::add_reprojection_residual`.
+template <int Model, int Padding>
+class AnalyticReprojectionCost
+    : public ceres::SizedCostFunction<2, 4, 3, 3, Projection<Model>::kNumParams + Padding> {
+ public:
+  AnalyticReprojectionCost(double x, double y) : observed_x_(x), observed_y_(y) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    constexpr int N = Projection<Model>::kNumParams;
+    const double* q = parameters[0];
+    const double* t = parameters[1];
+    const double* X = parameters[2];
+    const double* params = parameters[3];
+    const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    const double w = q[0] / norm, x = q[1] / norm, y = q[2] / norm, z = q[3] / norm;
+    // R from the unit quaternion (w, x, y, z).
+    const double R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+                         2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                         2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+    double pc[3];
+    for (int r = 0; r < 3; ++r) pc[r] = R[3 * r] * X[0] + R[3 * r + 1] * X[1] + R[3 * r + 2] * X[2] + t[r];
+    const double inv_z = 1.0 / pc[2];
+    const double u = pc[0] * inv_z, v = pc[1] * inv_z;
+    double pix[2], d_uv[4];
+    double d_params[2 * N];
+    const bool want_params = jacobians != nullptr && jacobians[3] != nullptr;
+    Projection<Model>::pixel(params, u, v, pix, jacobians != nullptr ? d_uv : nullptr,
+                             want_params ? d_params : nullptr);
+    residuals[0] = pix[0] - observed_x_;
+    residuals[1] = pix[1] - observed_y_;
+    if (jacobians == nullptr) return true;
+    // d pixel / d point_cam = d_uv · [1/z 0 −u/z; 0 1/z −v/z].
+    double d_pc[6];
+    for (int r = 0; r < 2; ++r) {
+      const double du = d_uv[2 * r], dv = d_uv[2 * r + 1];
+      d_pc[3 * r] = du * inv_z;
+      d_pc[3 * r + 1] = dv * inv_z;
+      d_pc[3 * r + 2] = -(du * u + dv * v) * inv_z;
+    }
+    if (want_params) {
+      constexpr int width = N + Padding;
+      for (int r = 0; r < 2; ++r) {
+        for (int i = 0; i < N; ++i) jacobians[3][width * r + i] = d_params[N * r + i];
+        for (int i = N; i < width; ++i) jacobians[3][width * r + i] = 0.0;
+      }
+    }
+    if (jacobians[1] != nullptr) {
+      for (int i = 0; i < 6; ++i) jacobians[1][i] = d_pc[i];
+    }
+    if (jacobians[2] != nullptr) {
+      for (int r = 0; r < 2; ++r) {
+        for (int col = 0; col < 3; ++col) {
+          jacobians[2][3 * r + col] = d_pc[3 * r] * R[col] + d_pc[3 * r + 1] * R[3 + col] +
+                                      d_pc[3 * r + 2] * R[6 + col];
+        }
+      }
+    }
+    if (jacobians[0] != nullptr) {
+      // R(u)X = X + 2w (v×X) + 2 v×(v×X) for the unit u = (w, v): its derivative, 3×4.
+      const double vx = x, vy = y, vz = z;
+      const double cross[3] = {vy * X[2] - vz * X[1], vz * X[0] - vx * X[2], vx * X[1] - vy * X[0]};
+      const double vdotx = vx * X[0] + vy * X[1] + vz * X[2];
+      const double vv[3] = {vx, vy, vz};
+      double J_unit[12];  // row-major 3×4: columns w, x, y, z
+      for (int r = 0; r < 3; ++r) {
+        J_unit[4 * r] = 2.0 * cross[r];
+        for (int col = 0; col < 3; ++col) {
+          // −2w [X]× (d(v×X)/dv = −[X]×) + 2((v·X) I + v Xᵀ − 2 X vᵀ).
+          double skew = 0.0;  // [X]×[r][col]
+          if (r == 0 && col == 1) skew = -X[2];
+          if (r == 0 && col == 2) skew = X[1];
+          if (r == 1 && col == 0) skew = X[2];
+          if (r == 1 && col == 2) skew = -X[0];
+          if (r == 2 && col == 0) skew = -X[1];
+          if (r == 2 && col == 1) skew = X[0];
+          J_unit[4 * r + 1 + col] = -2.0 * w * skew +
+                                    2.0 * ((r == col ? vdotx : 0.0) + vv[r] * X[col] - 2.0 * X[r] * vv[col]);
+        }
+      }
+      // Chain with the normalization: d q̂ / d q = (I − q̂ q̂ᵀ)/|q|.
+      const double qh[4] = {w, x, y, z};
+      double J_q[12];
+      for (int r = 0; r < 3; ++r) {
+        double dot = 0.0;
+        for (int k = 0; k < 4; ++k) dot += J_unit[4 * r + k] * qh[k];
+        for (int k = 0; k < 4; ++k) J_q[4 * r + k] = (J_unit[4 * r + k] - dot * qh[k]) / norm;
+      }
+      for (int r = 0; r < 2; ++r) {
+        for (int k = 0; k < 4; ++k) {
+          jacobians[0][4 * r + k] = d_pc[3 * r] * J_q[k] + d_pc[3 * r + 1] * J_q[4 + k] +
+                                    d_pc[3 * r + 2] * J_q[8 + k];
+        }
+      }
+    }
+    return true;
+  }
+
+ private:
+  double observed_x_;
+  double observed_y_;
+};
+
 template <int Model, int NumParams>
-ceres::CostFunction* make_reprojection(double x, double y) {
+ceres::CostFunction* make_reprojection_autodiff(double x, double y) {
   return new ceres::AutoDiffCostFunction<ReprojectionCost<Model>, 2, 4, 3, 3, NumParams>(
       new ReprojectionCost<Model>{x, y});
+}
+
+template <int Model>
+ceres::CostFunction* make_reprojection(double x, double y, int padding = 0) {
+  switch (padding) {
+    case 0: return new AnalyticReprojectionCost<Model, 0>(x, y);
+    case 1: return new AnalyticReprojectionCost<Model, 1>(x, y);
+    case 2: return new AnalyticReprojectionCost<Model, 2>(x, y);
+    default: throw std::invalid_argument("intrinsics padding " + std::to_string(padding) + " > 2");
+  }
+}
+
+ceres::CostFunction* make_padded_reprojection(int model_id, double x, double y, int padding) {
+  switch (model_id) {
+    case kSimplePinhole: return make_reprojection<kSimplePinhole>(x, y, padding);
+    case kPinhole: return make_reprojection<kPinhole>(x, y, padding);
+    case kSimpleRadial: return make_reprojection<kSimpleRadial>(x, y, padding);
+    case kRadial: return make_reprojection<kRadial>(x, y, padding);
+    case kOpenCv: return make_reprojection<kOpenCv>(x, y, padding);
+    default: throw std::invalid_argument("unknown camera model id " + std::to_string(model_id));
+  }
+}
+
+ceres::CostFunction* make_reprojection_for(int model_id, double x, double y, bool analytic) {
+  switch (model_id) {
+    case kSimplePinhole:
+      return analytic ? make_reprojection<kSimplePinhole>(x, y)
+                      : make_reprojection_autodiff<kSimplePinhole, 3>(x, y);
+    case kPinhole:
+      return analytic ? make_reprojection<kPinhole>(x, y) : make_reprojection_autodiff<kPinhole, 4>(x, y);
+    case kSimpleRadial:
+      return analytic ? make_reprojection<kSimpleRadial>(x, y)
+                      : make_reprojection_autodiff<kSimpleRadial, 4>(x, y);
+    case kRadial:
+      return analytic ? make_reprojection<kRadial>(x, y) : make_reprojection_autodiff<kRadial, 5>(x, y);
+    case kOpenCv:
+      return analytic ? make_reprojection<kOpenCv>(x, y) : make_reprojection_autodiff<kOpenCv, 8>(x, y);
+    default: throw std::invalid_argument("unknown camera model id " + std::to_string(model_id));
+  }
 }
 
 // GLOMAP's global positioning term (SPEC §2.4): r = v − s·(X − c), v the fixed world bearing.
@@ -112,6 +350,33 @@ struct BearingCost {
     }
     return true;
   }
+};
+
+// `BearingCost` with its (linear) Jacobians written out.
+class AnalyticBearingCost : public ceres::SizedCostFunction<3, 3, 3, 1> {
+ public:
+  AnalyticBearingCost(double x, double y, double z) : bearing_{x, y, z} {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const double* c = parameters[0];
+    const double* X = parameters[1];
+    const double s = parameters[2][0];
+    for (int k = 0; k < 3; ++k) residuals[k] = bearing_[k] - s * (X[k] - c[k]);
+    if (jacobians == nullptr) return true;
+    for (int r = 0; r < 3; ++r) {
+      for (int col = 0; col < 3; ++col) {
+        const double d = r == col ? s : 0.0;
+        if (jacobians[0] != nullptr) jacobians[0][3 * r + col] = d;
+        if (jacobians[1] != nullptr) jacobians[1][3 * r + col] = -d;
+      }
+      if (jacobians[2] != nullptr) jacobians[2][r] = -(X[r] - c[r]);
+    }
+    return true;
+  }
+
+ private:
+  double bearing_[3];
 };
 
 ceres::LossFunction* make_loss(uint8_t kind, double scale) {
@@ -138,6 +403,60 @@ void quiet_glog_once() {
 }
 
 }  // namespace
+
+// Largest |analytic − autodiff| / max(1, |autodiff|) over the residual and every Jacobian entry of one reprojection
+// (model `model_id`) or, for model_id −1, one bearing term; the parameter blocks are given flat
+// in the cost's order. Lets the Rust tests hold the hand-written Jacobians to Ceres' autodiff.
+double analytic_jacobian_discrepancy(int32_t model_id, rust::Slice<const double> values,
+                                     double observed_x, double observed_y, double observed_z) {
+  std::unique_ptr<ceres::CostFunction> analytic, autodiff;
+  if (model_id == -1) {
+    analytic.reset(new AnalyticBearingCost(observed_x, observed_y, observed_z));
+    autodiff.reset(new ceres::AutoDiffCostFunction<BearingCost, 3, 3, 3, 1>(
+        new BearingCost{{observed_x, observed_y, observed_z}}));
+  } else {
+    analytic.reset(make_reprojection_for(model_id, observed_x, observed_y, true));
+    autodiff.reset(make_reprojection_for(model_id, observed_x, observed_y, false));
+  }
+  const std::vector<int32_t>& sizes = analytic->parameter_block_sizes();
+  size_t total = 0;
+  for (int32_t size : sizes) total += static_cast<size_t>(size);
+  if (values.size() != total) {
+    throw std::invalid_argument("expected " + std::to_string(total) + " parameter values, got " +
+                                std::to_string(values.size()));
+  }
+  std::vector<const double*> blocks;
+  size_t offset = 0;
+  for (int32_t size : sizes) {
+    blocks.push_back(values.data() + offset);
+    offset += static_cast<size_t>(size);
+  }
+  const int num_residuals = analytic->num_residuals();
+  std::vector<double> res_a(num_residuals), res_b(num_residuals);
+  std::vector<std::vector<double>> jac_a, jac_b;
+  std::vector<double*> ptr_a, ptr_b;
+  for (int32_t size : sizes) {
+    jac_a.emplace_back(num_residuals * size);
+    jac_b.emplace_back(num_residuals * size);
+  }
+  for (size_t k = 0; k < sizes.size(); ++k) {
+    ptr_a.push_back(jac_a[k].data());
+    ptr_b.push_back(jac_b[k].data());
+  }
+  if (!analytic->Evaluate(blocks.data(), res_a.data(), ptr_a.data()) ||
+      !autodiff->Evaluate(blocks.data(), res_b.data(), ptr_b.data())) {
+    throw std::runtime_error("a cost function failed to evaluate");
+  }
+  double worst = 0.0;
+  auto compare = [&worst](double a, double b) {
+    worst = std::max(worst, std::abs(a - b) / std::max(1.0, std::abs(b)));
+  };
+  for (int i = 0; i < num_residuals; ++i) compare(res_a[i], res_b[i]);
+  for (size_t k = 0; k < sizes.size(); ++k) {
+    for (size_t i = 0; i < jac_a[k].size(); ++i) compare(jac_a[k][i], jac_b[k][i]);
+  }
+  return worst;
+}
 
 rust::String ceres_version() { return rust::String(CERES_VERSION_STRING); }
 
@@ -243,16 +562,16 @@ size_t CeresProblem::add_reprojection_residual(size_t rotation, size_t translati
   expect_size(rotation, 4, "rotation");
   expect_size(translation, 3, "translation");
   expect_size(point, 3, "point");
-  expect_size(intrinsics, static_cast<size_t>(num_params), "intrinsics");
-  expect_distinct({rotation, translation, point, intrinsics});
-  ceres::CostFunction* cost = nullptr;
-  switch (model_id) {
-    case kSimplePinhole: cost = make_reprojection<kSimplePinhole, 3>(observed_x, observed_y); break;
-    case kPinhole: cost = make_reprojection<kPinhole, 4>(observed_x, observed_y); break;
-    case kSimpleRadial: cost = make_reprojection<kSimpleRadial, 4>(observed_x, observed_y); break;
-    case kRadial: cost = make_reprojection<kRadial, 5>(observed_x, observed_y); break;
-    case kOpenCv: cost = make_reprojection<kOpenCv, 8>(observed_x, observed_y); break;
+  const size_t intrinsics_size = block_size(intrinsics);
+  if (intrinsics_size < static_cast<size_t>(num_params) ||
+      intrinsics_size > static_cast<size_t>(num_params) + 2) {
+    throw std::invalid_argument("intrinsics block " + std::to_string(intrinsics) + " has " +
+                                std::to_string(intrinsics_size) + " values, expected " +
+                                std::to_string(num_params) + " (+ at most 2 padding)");
   }
+  expect_distinct({rotation, translation, point, intrinsics});
+  ceres::CostFunction* cost = make_padded_reprojection(
+      model_id, observed_x, observed_y, static_cast<int>(intrinsics_size) - num_params);
   ceres::LossFunction* loss = nullptr;
   try {
     loss = make_loss(loss_kind, loss_scale);
@@ -273,8 +592,7 @@ size_t CeresProblem::add_bearing_residual(size_t centre, size_t point, size_t sc
   expect_size(scale, 1, "scale");
   expect_distinct({centre, point, scale});
   ceres::LossFunction* loss = make_loss(loss_kind, loss_scale);
-  auto* cost = new ceres::AutoDiffCostFunction<BearingCost, 3, 3, 3, 1>(
-      new BearingCost{{bearing_x, bearing_y, bearing_z}});
+  auto* cost = new AnalyticBearingCost(bearing_x, bearing_y, bearing_z);
   problem_->AddResidualBlock(cost, loss, block_ptr(centre), block_ptr(point), block_ptr(scale));
   return num_residual_blocks_++;
 }
@@ -305,7 +623,13 @@ SolveSummaryFfi CeresProblem::solve(const SolveOptionsFfi& in) {
   if (!options.IsValid(&error)) throw std::invalid_argument("invalid solver options: " + error);
 
   ceres::Solver::Summary summary;
+  static const bool verbose = std::getenv("GLOMESH_CERES_DEBUG") != nullptr;
+  if (verbose) {
+    options.minimizer_progress_to_stdout = true;
+    options.logging_type = ceres::PER_MINIMIZER_ITERATION;
+  }
   ceres::Solve(options, problem_.get(), &summary);
+  if (verbose) std::fprintf(stderr, "%s\n", summary.FullReport().c_str());
 
   SolveSummaryFfi out;
   out.initial_cost = summary.initial_cost;

@@ -51,6 +51,8 @@ class CeresProblem {
 };
 
 rust::String ceres_version();
+double analytic_jacobian_discrepancy(int32_t model_id, rust::Slice<const double> values,
+                                     double observed_x, double observed_y, double observed_z);
 std::unique_ptr<CeresProblem> new_problem();
 
 }  // namespace glomesh

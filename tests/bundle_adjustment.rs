@@ -571,3 +571,101 @@ fn bounds_constants_and_linear_solvers() {
         Err(err) => println!("NaN start: {err}"),
     }
 }
+
+#[test]
+fn analytic_jacobians_match_autodiff() {
+    use glomesh::bridge::solver::{analytic_jacobian_discrepancy, CostKind};
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    for camera in test_cameras() {
+        for trial in 0..20 {
+            // Unit quaternions and (trial ≥ 10) non-unit ones: the residual rotates by q/|q|.
+            let scale = if trial < 10 {
+                1.0
+            } else {
+                rng.gen_range(0.5..2.0)
+            };
+            let q =
+                UnitQuaternion::from_scaled_axis(random_unit(&mut rng) * rng.gen_range(0.0..3.0));
+            let t = Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(3.0..6.0),
+            );
+            let x = Vector3::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+            let point_world = q.inverse() * (x - t);
+            let mut values = vec![q.w * scale, q.i * scale, q.j * scale, q.k * scale];
+            values.extend(t.iter());
+            values.extend(point_world.iter());
+            values.extend(camera.params.iter());
+            let observed = Vector3::new(rng.gen_range(0.0..640.0), rng.gen_range(0.0..480.0), 0.0);
+            let worst = analytic_jacobian_discrepancy(
+                CostKind::Reprojection(camera.model),
+                &values,
+                observed,
+            )
+            .unwrap();
+            assert!(worst < 1e-10, "{:?} trial {trial}: {worst}", camera.model);
+        }
+    }
+    for _ in 0..20 {
+        let mut values: Vec<f64> = (0..6).map(|_| rng.gen_range(-5.0..5.0)).collect();
+        values.push(rng.gen_range(0.01..3.0));
+        let worst =
+            analytic_jacobian_discrepancy(CostKind::Bearing, &values, random_unit(&mut rng))
+                .unwrap();
+        assert!(worst < 1e-12, "bearing: {worst}");
+    }
+    assert!(analytic_jacobian_discrepancy(CostKind::Bearing, &[0.0; 3], Vector3::x()).is_err());
+}
+
+#[test]
+fn intrinsics_padding_changes_nothing_but_the_schur_path() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let scene = ring_scene(
+        &mut rng,
+        CameraModel::SimpleRadial,
+        vec![500.0, 500.0, 500.0, -0.05],
+    );
+    let (observations, _) = observe(&mut rng, &scene, 0.5, 0.02);
+    let (init_poses, init_points) = perturb(&mut rng, &scene.poses, &scene.points);
+    let mut results = Vec::new();
+    for pad_intrinsics in [true, false] {
+        let mut cameras = vec![scene.camera.clone()];
+        cameras[0].params[0] = 515.0;
+        let mut poses = init_poses.clone();
+        let mut points = init_points.clone();
+        let options = BundleAdjustmentOptions {
+            pad_intrinsics,
+            solver: SolverOptions {
+                linear_solver: LinearSolver::DenseSchur,
+                ..SolverOptions::default()
+            },
+            ..BundleAdjustmentOptions::default()
+        };
+        let summary = bundle_adjust(
+            &mut cameras,
+            &vec![0; poses.len()],
+            &mut poses,
+            &mut points,
+            &observations,
+            &options,
+        )
+        .unwrap();
+        assert!(summary.usable, "{summary:?}");
+        assert_eq!(cameras[0].params.len(), 4, "the padding is not returned");
+        results.push((cameras, poses, summary));
+    }
+    let (padded, plain) = (&results[0], &results[1]);
+    println!(
+        "padded: {} iterations cost {:.6}; plain: {} iterations cost {:.6}",
+        padded.2.iterations, padded.2.final_cost, plain.2.iterations, plain.2.final_cost
+    );
+    assert!((padded.2.final_cost - plain.2.final_cost).abs() <= 1e-6 * plain.2.final_cost);
+    for (a, b) in padded.0[0].params.iter().zip(&plain.0[0].params) {
+        assert!((a - b).abs() <= 1e-6 * b.abs().max(1.0), "{a} vs {b}");
+    }
+    for (a, b) in padded.1.iter().zip(&plain.1) {
+        assert!(a.rotation.angle_to(&b.rotation) < 1e-8);
+        assert!((a.translation.vector - b.translation.vector).norm() < 1e-6);
+    }
+}

@@ -38,6 +38,9 @@ pub enum Gauge {
 pub struct BundleAdjustmentOptions {
     /// Loss on the pixel residual; default Huber δ = 1 px, Ceres `HuberLoss(1.0)` (SPEC §2.5, GLOMAP).
     pub loss: Loss,
+    /// Refine the rotations (all but the gauge's); default true. GLOMAP's staged bundle
+    /// adjustment first solves with rotations held (`optimize_rotations = false`), then frees them.
+    pub refine_rotations: bool,
     /// Refine focal length(s); default true (COLMAP `refine_focal_length`, GLOMAP
     /// `optimize_intrinsics`).
     pub refine_focal: bool,
@@ -51,6 +54,13 @@ pub struct BundleAdjustmentOptions {
     pub constant_poses: Vec<usize>,
     /// Point indices held constant; default none.
     pub constant_points: Vec<usize>,
+    /// Pad each intrinsics block whose refined coordinates number 1 or 2 with free values the
+    /// residual ignores, so that every camera-side block has tangent size 3 like rotations and
+    /// translations. *Chosen* (not in COLMAP/GLOMAP): true. It changes no residual, gradient or
+    /// step (the padding's Jacobian columns are zero), but lets Ceres use its fixed-size
+    /// `SchurEliminator<2, 3, 3>` instead of `<2, 3, Dynamic>`: the linear solve of one
+    /// iteration on sacre-coeur (10 cameras with focal + k1 free) went from 6.3 to ≈ 1.8 ms.
+    pub pad_intrinsics: bool,
     /// Default [`Gauge::FirstPose`] (SPEC §2.5).
     pub gauge: Gauge,
     /// Default: [`SolverOptions::default`] with 200 iterations and function tolerance 1e-5
@@ -62,12 +72,14 @@ impl Default for BundleAdjustmentOptions {
     fn default() -> Self {
         BundleAdjustmentOptions {
             loss: Loss::Huber(1.0),
+            refine_rotations: true,
             refine_focal: true,
             refine_principal_point: false,
             refine_extra: true,
             refine_points: true,
             constant_poses: Vec::new(),
             constant_points: Vec::new(),
+            pad_intrinsics: true,
             gauge: Gauge::FirstPose,
             solver: SolverOptions {
                 max_iterations: 200,
@@ -128,10 +140,12 @@ pub fn bundle_adjust(
     }
 
     let mut problem = Problem::new();
-    let camera_blocks = cameras
-        .iter()
-        .map(|c| problem.add_block(&c.params))
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut camera_blocks = Vec::with_capacity(cameras.len());
+    for camera in cameras.iter() {
+        let mut values = camera.params.clone();
+        values.resize(values.len() + intrinsics_padding(camera, options), 0.0);
+        camera_blocks.push(problem.add_block(&values)?);
+    }
     let mut pose_blocks = Vec::with_capacity(cams_from_world.len());
     for pose in cams_from_world.iter() {
         let rotation = problem.add_block(&quaternion_wxyz(&pose.rotation))?;
@@ -195,6 +209,11 @@ pub fn bundle_adjust(
         let k = baseline_cam2.iamax();
         problem.set_constant_coordinates(pose_blocks[1].1, &[k])?;
     }
+    if !options.refine_rotations {
+        for &(rotation, _) in &pose_blocks {
+            problem.set_constant(rotation, true)?;
+        }
+    }
     if !options.refine_points {
         for &block in &point_blocks {
             problem.set_constant(block, true)?;
@@ -215,7 +234,9 @@ pub fn bundle_adjust(
         return Ok(summary);
     }
     for (camera, &block) in cameras.iter_mut().zip(&camera_blocks) {
-        camera.params = problem.values(block)?;
+        let mut values = problem.values(block)?;
+        values.truncate(camera.model.num_params());
+        camera.params = values;
     }
     for (pose, &(rotation, translation)) in cams_from_world.iter_mut().zip(&pose_blocks) {
         let q = problem.values(rotation)?;
@@ -228,6 +249,32 @@ pub fn bundle_adjust(
         *point = Vector3::new(p[0], p[1], p[2]);
     }
     Ok(summary)
+}
+
+/// Coordinates of `camera`'s intrinsics that `options` refine.
+fn refined_intrinsics(camera: &Camera, options: &BundleAdjustmentOptions) -> usize {
+    let model = camera.model;
+    let mut refined = 0;
+    if options.refine_focal {
+        refined += model.num_focal_params();
+    }
+    if options.refine_principal_point {
+        refined += 2;
+    }
+    if options.refine_extra {
+        refined += model.extra_param_range().len();
+    }
+    refined
+}
+
+/// Padding values for `camera`'s block (see [`BundleAdjustmentOptions::pad_intrinsics`]).
+fn intrinsics_padding(camera: &Camera, options: &BundleAdjustmentOptions) -> usize {
+    let refined = refined_intrinsics(camera, options);
+    if options.pad_intrinsics && (1..3).contains(&refined) {
+        3 - refined
+    } else {
+        0
+    }
 }
 
 /// Focal, principal point and distortion coordinates that the options keep fixed.

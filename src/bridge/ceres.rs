@@ -33,6 +33,13 @@ pub(crate) mod ffi {
         type CeresProblem;
 
         fn ceres_version() -> String;
+        fn analytic_jacobian_discrepancy(
+            model_id: i32,
+            values: &[f64],
+            observed_x: f64,
+            observed_y: f64,
+            observed_z: f64,
+        ) -> Result<f64>;
         fn new_problem() -> UniquePtr<CeresProblem>;
 
         fn add_block(self: Pin<&mut CeresProblem>, values: &[f64]) -> Result<usize>;

@@ -13,6 +13,11 @@ use super::ceres::ffi;
 use super::BridgeError;
 use crate::camera::CameraModel;
 
+/// Most trailing values an intrinsics block may carry beyond its model's parameters. Padding
+/// lets every camera-side block of a bundle adjustment have the same tangent size (3), which is
+/// what Ceres needs to pick its fixed-size Schur eliminator instead of the dynamic one.
+pub const MAX_INTRINSICS_PADDING: usize = 2;
+
 /// A parameter block of a [`Problem`] (index in insertion order).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct BlockId(pub usize);
@@ -341,7 +346,9 @@ impl Problem {
 
     /// Pixel reprojection residual `project(model, intrinsics, R·X + t) − observed` (2 values),
     /// with R from the w,x,y,z quaternion in `rotation`, t = `translation` (cam_from_world), X =
-    /// `point_world`, and the projection of [`crate::camera::Camera::project`].
+    /// `point_world`, and the projection of [`crate::camera::Camera::project`]. The intrinsics
+    /// block holds `model.num_params()` values, optionally followed by up to
+    /// [`MAX_INTRINSICS_PADDING`] padding values that the residual ignores (zero Jacobian).
     #[allow(clippy::too_many_arguments)]
     pub fn add_reprojection(
         &mut self,
@@ -356,7 +363,17 @@ impl Problem {
         self.check_size(rotation, 4, "rotation")?;
         self.check_size(translation, 3, "translation")?;
         self.check_size(point_world, 3, "point")?;
-        self.check_size(intrinsics, model.num_params(), "intrinsics")?;
+        let intrinsics_size = self.check(intrinsics)?;
+        if !(model.num_params()..=model.num_params() + MAX_INTRINSICS_PADDING)
+            .contains(&intrinsics_size)
+        {
+            return Err(SolverError::BlockSize {
+                role: "intrinsics",
+                index: intrinsics.0,
+                got: intrinsics_size,
+                expected: model.num_params(),
+            });
+        }
         Self::check_distinct(&[rotation, translation, point_world, intrinsics])?;
         let (kind, scale) = loss.ffi()?;
         let index = self
@@ -482,4 +499,32 @@ impl Problem {
 /// The Ceres version the crate links (e.g. "2.1.0").
 pub fn ceres_version() -> String {
     ffi::ceres_version()
+}
+
+/// Which cost [`analytic_jacobian_discrepancy`] checks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CostKind {
+    /// [`Problem::add_reprojection`]'s residual; values = quaternion w,x,y,z (4), translation (3),
+    /// point (3), intrinsics (`model.num_params()`); `observed` = (pixel x, pixel y, unused).
+    Reprojection(CameraModel),
+    /// [`Problem::add_bearing`]'s residual; values = centre (3), point (3), scale (1);
+    /// `observed` = the bearing.
+    Bearing,
+}
+
+/// The largest difference |analytic − autodiff| / max(1, |autodiff|) between the hand-written
+/// Jacobians (and residual) the solver uses and Ceres' automatic differentiation of the same
+/// residual, at `values`. A check for the
+/// tests: the analytic Jacobians are what makes an iteration cheap, autodiff is the reference.
+pub fn analytic_jacobian_discrepancy(
+    kind: CostKind,
+    values: &[f64],
+    observed: Vector3<f64>,
+) -> Result<f64, SolverError> {
+    let model_id = match kind {
+        CostKind::Reprojection(model) => model.id(),
+        CostKind::Bearing => -1,
+    };
+    ffi::analytic_jacobian_discrepancy(model_id, values, observed.x, observed.y, observed.z)
+        .map_err(cpp("comparing Jacobians"))
 }

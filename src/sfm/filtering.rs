@@ -109,12 +109,14 @@ impl Reconstruction {
         dropped
     }
 
-    /// One BA over the registered images, the cameras they use and the points with ≥ 2
-    /// observations. The first registered image holds the gauge.
+    /// One BA over the registered images, the cameras they use and the points with at least
+    /// `min_track_length` (and ≥ 2) observations; shorter points keep their position. The first
+    /// registered image holds the gauge.
     pub fn bundle_adjust(
         &mut self,
         options: &BundleAdjustmentOptions,
         min_observations_per_image: usize,
+        min_track_length: usize,
     ) -> Result<Option<SolverSummary>, SolverError> {
         self.drop_weak_images(min_observations_per_image);
         let images: Vec<usize> = (0..self.images.len())
@@ -144,6 +146,9 @@ impl Reconstruction {
         let mut observations = Vec::new();
         for (t, slot) in self.points.iter().enumerate() {
             let Some(point) = slot else { continue };
+            if point.observations.len() < min_track_length {
+                continue;
+            }
             let index = points_world.len();
             let mut added = 0;
             for &(image, k) in &point.observations {

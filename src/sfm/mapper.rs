@@ -55,6 +55,15 @@ pub struct SfmOptions {
     /// mapper then gives the same model (lund, 29 images: identical poses) in 0.7× the BA time.
     /// 0 never switches.
     pub dense_schur_max_images: usize,
+    /// Each BA round first solves with the rotations held, then with everything free (GLOMAP's
+    /// staged bundle adjustment, `GlobalMapper::Solve` 6.1/6.2).
+    pub staged_bundle_adjustment: bool,
+    /// Points observed by fewer images stay out of bundle adjustment (GLOMAP
+    /// `BundleAdjusterOptions::min_num_view_per_track`: 3).
+    pub bundle_adjustment_min_track_length: usize,
+    /// Iteration cap of the BA rounds before retriangulation (the final BA keeps
+    /// `bundle_adjustment.solver.max_iterations`).
+    pub early_round_max_iterations: usize,
     /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
     pub bundle_adjustment_rounds: usize,
     /// The rounds stop early when a filter pass removes at most this fraction of the
@@ -96,6 +105,9 @@ impl Default for SfmOptions {
             max_angular_error_deg: 1.0,
             bundle_adjustment: BundleAdjustmentOptions::default(),
             dense_schur_max_images: 100,
+            staged_bundle_adjustment: false,
+            bundle_adjustment_min_track_length: 2,
+            early_round_max_iterations: 200,
             bundle_adjustment_rounds: 3,
             min_filtered_fraction_for_next_round: 1e-3,
             max_reprojection_error_px: 4.0,
@@ -567,11 +579,39 @@ pub fn run_global_sfm(
         stage: "bundle adjustment",
         source,
     };
-    for _ in 0..options.bundle_adjustment_rounds {
-        let summary = reconstruction
-            .bundle_adjust(&ba_options, options.min_observations_per_image)
-            .map_err(ba_error)?;
+    let run_ba = |reconstruction: &mut Reconstruction,
+                  ba_iterations: &mut Vec<usize>,
+                  staged: bool,
+                  max_iterations: usize|
+     -> Result<(), SolverError> {
+        let mut stage_options = ba_options.clone();
+        stage_options.solver.max_iterations = max_iterations;
+        if staged {
+            stage_options.refine_rotations = false;
+            let summary = reconstruction.bundle_adjust(
+                &stage_options,
+                options.min_observations_per_image,
+                options.bundle_adjustment_min_track_length,
+            )?;
+            ba_iterations.extend(summary.map(|s| s.iterations));
+            stage_options.refine_rotations = ba_options.refine_rotations;
+        }
+        let summary = reconstruction.bundle_adjust(
+            &stage_options,
+            options.min_observations_per_image,
+            options.bundle_adjustment_min_track_length,
+        )?;
         ba_iterations.extend(summary.map(|s| s.iterations));
+        Ok(())
+    };
+    for _ in 0..options.bundle_adjustment_rounds {
+        run_ba(
+            &mut reconstruction,
+            &mut ba_iterations,
+            options.staged_bundle_adjustment,
+            options.early_round_max_iterations,
+        )
+        .map_err(ba_error)?;
         let observations_before = reconstruction.num_observations();
         let counts = reconstruction.filter(options);
         // GLOMAP stops the rounds once the reprojection filter removes almost nothing: the next
@@ -589,10 +629,13 @@ pub fn run_global_sfm(
         stages.start("retriangulation");
         retriangulated = reconstruction.retriangulate(options);
         stages.start("bundle adjustment (final)");
-        let summary = reconstruction
-            .bundle_adjust(&ba_options, options.min_observations_per_image)
-            .map_err(ba_error)?;
-        ba_iterations.extend(summary.map(|s| s.iterations));
+        run_ba(
+            &mut reconstruction,
+            &mut ba_iterations,
+            false,
+            ba_options.solver.max_iterations,
+        )
+        .map_err(ba_error)?;
         filters.push(reconstruction.filter(options));
     }
     reconstruction.drop_weak_images(options.min_observations_per_image);
