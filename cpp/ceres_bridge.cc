@@ -379,6 +379,69 @@ class AnalyticBearingCost : public ceres::SizedCostFunction<3, 3, 3, 1> {
   double bearing_[3];
 };
 
+// `BearingCost` with its scale s minimized out: r(c, X) = v − s*·(X − c), s* = max(s_min,
+// vᵀd/‖d‖²), d = X − c. ‖v − s·d‖² is a convex quadratic in s, so s* is the minimizer over
+// s ≥ s_min, and ρ is increasing: min_s ρ(‖r‖²) is this residual's ρ(‖r‖²) (variable projection).
+// The Jacobian is the total derivative (s* moves with d; where it is clipped it is constant).
+class ProjectedBearingCost : public ceres::SizedCostFunction<3, 3, 3> {
+ public:
+  ProjectedBearingCost(double x, double y, double z, double min_scale)
+      : bearing_{x, y, z}, min_scale_(min_scale) {}
+
+  static double optimal_scale(const double* v, const double* d, double min_scale) {
+    const double n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    if (!(n2 > 0.0)) return min_scale;
+    return std::max(min_scale, (v[0] * d[0] + v[1] * d[1] + v[2] * d[2]) / n2);
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const double* c = parameters[0];
+    const double* X = parameters[1];
+    const double d[3] = {X[0] - c[0], X[1] - c[1], X[2] - c[2]};
+    const double n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    const double a = bearing_[0] * d[0] + bearing_[1] * d[1] + bearing_[2] * d[2];
+    const bool clipped = !(n2 > 0.0) || a / n2 <= min_scale_;
+    const double s = clipped ? min_scale_ : a / n2;
+    for (int k = 0; k < 3; ++k) residuals[k] = bearing_[k] - s * d[k];
+    if (jacobians == nullptr) return true;
+    // dr/dd = −s I − d (ds/dd)ᵀ, ds/dd = v/‖d‖² − 2a d/‖d‖⁴ (0 where clipped).
+    double J[9];
+    for (int r = 0; r < 3; ++r) {
+      for (int col = 0; col < 3; ++col) {
+        double ds = 0.0;
+        if (!clipped) ds = bearing_[col] / n2 - 2.0 * a * d[col] / (n2 * n2);
+        J[3 * r + col] = -(r == col ? s : 0.0) - d[r] * ds;
+      }
+    }
+    for (int i = 0; i < 9; ++i) {
+      if (jacobians[0] != nullptr) jacobians[0][i] = -J[i];
+      if (jacobians[1] != nullptr) jacobians[1][i] = J[i];
+    }
+    return true;
+  }
+
+ private:
+  double bearing_[3];
+  double min_scale_;
+};
+
+// Autodiff reference for `ProjectedBearingCost` (the self-check).
+struct ProjectedBearingReference {
+  double bearing[3];
+  double min_scale;
+
+  template <typename T>
+  bool operator()(const T* centre, const T* point, T* residual) const {
+    T d[3] = {point[0] - centre[0], point[1] - centre[1], point[2] - centre[2]};
+    const T n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    T s = (T(bearing[0]) * d[0] + T(bearing[1]) * d[1] + T(bearing[2]) * d[2]) / n2;
+    if (s < T(min_scale)) s = T(min_scale);
+    for (int k = 0; k < 3; ++k) residual[k] = T(bearing[k]) - s * d[k];
+    return true;
+  }
+};
+
 ceres::LossFunction* make_loss(uint8_t kind, double scale) {
   if (kind != 0 && !(std::isfinite(scale) && scale > 0.0)) {
     throw std::invalid_argument("loss scale must be finite and > 0, got " + std::to_string(scale));
@@ -410,7 +473,11 @@ void quiet_glog_once() {
 double analytic_jacobian_discrepancy(int32_t model_id, rust::Slice<const double> values,
                                      double observed_x, double observed_y, double observed_z) {
   std::unique_ptr<ceres::CostFunction> analytic, autodiff;
-  if (model_id == -1) {
+  if (model_id == -2) {
+    analytic.reset(new ProjectedBearingCost(observed_x, observed_y, observed_z, 1e-5));
+    autodiff.reset(new ceres::AutoDiffCostFunction<ProjectedBearingReference, 3, 3, 3>(
+        new ProjectedBearingReference{{observed_x, observed_y, observed_z}, 1e-5}));
+  } else if (model_id == -1) {
     analytic.reset(new AnalyticBearingCost(observed_x, observed_y, observed_z));
     autodiff.reset(new ceres::AutoDiffCostFunction<BearingCost, 3, 3, 3, 1>(
         new BearingCost{{observed_x, observed_y, observed_z}}));
@@ -597,6 +664,31 @@ size_t CeresProblem::add_bearing_residual(size_t centre, size_t point, size_t sc
   return num_residual_blocks_++;
 }
 
+size_t CeresProblem::add_projected_bearing_residual(size_t centre, size_t point, double bearing_x,
+                                                    double bearing_y, double bearing_z,
+                                                    double min_scale, uint8_t loss_kind,
+                                                    double loss_scale) {
+  expect_size(centre, 3, "centre");
+  expect_size(point, 3, "point");
+  expect_distinct({centre, point});
+  if (!(std::isfinite(min_scale) && min_scale >= 0.0)) {
+    throw std::invalid_argument("min_scale must be finite and >= 0");
+  }
+  ceres::LossFunction* loss = make_loss(loss_kind, loss_scale);
+  auto* cost = new ProjectedBearingCost(bearing_x, bearing_y, bearing_z, min_scale);
+  problem_->AddResidualBlock(cost, loss, block_ptr(centre), block_ptr(point));
+  return num_residual_blocks_++;
+}
+
+double projected_bearing_scale(rust::Slice<const double> centre, rust::Slice<const double> point,
+                               double bearing_x, double bearing_y, double bearing_z,
+                               double min_scale) {
+  if (centre.size() != 3 || point.size() != 3) throw std::invalid_argument("need 3-vectors");
+  const double v[3] = {bearing_x, bearing_y, bearing_z};
+  const double d[3] = {point[0] - centre[0], point[1] - centre[1], point[2] - centre[2]};
+  return ProjectedBearingCost::optimal_scale(v, d, min_scale);
+}
+
 SolveSummaryFfi CeresProblem::solve(const SolveOptionsFfi& in) {
   ceres::Solver::Options options;
   options.minimizer_type = ceres::TRUST_REGION;
@@ -617,6 +709,8 @@ SolveSummaryFfi CeresProblem::solve(const SolveOptionsFfi& in) {
   options.gradient_tolerance = in.gradient_tolerance;
   options.parameter_tolerance = in.parameter_tolerance;
   options.num_threads = in.num_threads;
+  options.use_inner_iterations = in.use_inner_iterations;
+  options.use_nonmonotonic_steps = in.use_nonmonotonic_steps;
   options.minimizer_progress_to_stdout = false;
   options.logging_type = ceres::SILENT;
   std::string error;

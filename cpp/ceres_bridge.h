@@ -34,6 +34,9 @@ class CeresProblem {
   size_t add_bearing_residual(size_t centre, size_t point, size_t scale, double bearing_x,
                               double bearing_y, double bearing_z, uint8_t loss_kind,
                               double loss_scale);
+  size_t add_projected_bearing_residual(size_t centre, size_t point, double bearing_x,
+                                        double bearing_y, double bearing_z, double min_scale,
+                                        uint8_t loss_kind, double loss_scale);
   SolveSummaryFfi solve(const SolveOptionsFfi& options);
   rust::Vec<double> block_values(size_t block) const;
   void set_block_values(size_t block, rust::Slice<const double> values);
@@ -51,6 +54,9 @@ class CeresProblem {
 };
 
 rust::String ceres_version();
+double projected_bearing_scale(rust::Slice<const double> centre, rust::Slice<const double> point,
+                               double bearing_x, double bearing_y, double bearing_z,
+                               double min_scale);
 double analytic_jacobian_discrepancy(int32_t model_id, rust::Slice<const double> values,
                                      double observed_x, double observed_y, double observed_z);
 std::unique_ptr<CeresProblem> new_problem();

@@ -33,9 +33,23 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
                 o.bundle_adjustment.solver.linear_solver = LinearSolver::SparseSchur;
             }
             "gpschur" => o.positioning.solver.linear_solver = LinearSolver::SparseSchur,
+            "inner" => o.bundle_adjustment.solver.use_inner_iterations = true,
+            "nonmono" => o.bundle_adjustment.solver.use_nonmonotonic_steps = true,
+            "gpinner" => o.positioning.solver.use_inner_iterations = true,
+            "gpnonmono" => o.positioning.solver.use_nonmonotonic_steps = true,
+            "gpscales" => o.positioning.eliminate_scales = false,
+            "gpvarpro" => o.positioning.eliminate_scales = true,
             "track2" => o.bundle_adjustment_min_track_length = 2,
             p if p.starts_with("early") => match p[5..].parse() {
                 Ok(n) => o.early_round_max_iterations = n,
+                Err(_) => return false,
+            },
+            p if p.starts_with("gpiter") => match p[6..].parse() {
+                Ok(n) => o.positioning.solver.max_iterations = n,
+                Err(_) => return false,
+            },
+            p if p.starts_with("gpftol") => match p[6..].parse() {
+                Ok(v) => o.positioning.solver.function_tolerance = v,
                 Err(_) => return false,
             },
             p if p.starts_with("ftol") => match p[4..].parse() {

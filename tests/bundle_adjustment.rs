@@ -615,6 +615,16 @@ fn analytic_jacobians_match_autodiff() {
                 .unwrap();
         assert!(worst < 1e-12, "bearing: {worst}");
     }
+    for _ in 0..40 {
+        let values: Vec<f64> = (0..6).map(|_| rng.gen_range(-5.0..5.0)).collect();
+        let worst = analytic_jacobian_discrepancy(
+            CostKind::ProjectedBearing,
+            &values,
+            random_unit(&mut rng),
+        )
+        .unwrap();
+        assert!(worst < 1e-12, "projected bearing: {worst}");
+    }
     assert!(analytic_jacobian_discrepancy(CostKind::Bearing, &[0.0; 3], Vector3::x()).is_err());
 }
 

@@ -44,6 +44,15 @@ fn similarity(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> (f64, Matrix3<f64>,
 
 #[test]
 fn centres_recovered_up_to_similarity_from_random_start() {
+    recover_centres(false);
+}
+
+#[test]
+fn centres_recovered_with_the_scales_eliminated() {
+    recover_centres(true);
+}
+
+fn recover_centres(eliminate_scales: bool) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let num_images = 20;
     let centres_gt: Vec<Vector3<f64>> = (0..num_images)
@@ -85,6 +94,7 @@ fn centres_recovered_up_to_similarity_from_random_start() {
             num_threads: 2,
             ..GlobalPositioningOptions::default().solver
         },
+        eliminate_scales,
         ..GlobalPositioningOptions::default()
     };
     let start = Instant::now();
@@ -110,8 +120,17 @@ fn centres_recovered_up_to_similarity_from_random_start() {
         .zip(&points_gt)
         .map(|(p, g)| (s * r * p + t - g).norm())
         .fold(0.0, f64::max);
+    // Each scale is the best one for the final centre and point (explicit, or minimized out).
+    for (obs, &scale) in observations.iter().zip(&out.scales).skip(1) {
+        let d = points[obs.point] - centres[obs.image];
+        let best = (obs.bearing_world.normalize().dot(&d) / d.norm_squared()).max(1e-5);
+        assert!(
+            (scale - best).abs() <= 1e-3 * best.max(1e-3),
+            "scale {scale} vs best {best}"
+        );
+    }
     println!(
-        "centre error max {max_error:.4} (scene ±5), point error max {point_error:.4}, \
+        "eliminate_scales {eliminate_scales}: centre error max {max_error:.4} (scene ±5), point error max {point_error:.4}, \
          alignment rotation {residual_rotation:.4}°, scale {s:.4}, {} iterations, {:?}, \
          cost {:.3e} -> {:.3e}, solve {:.3} s, wall {wall:.3} s",
         summary.iterations,

@@ -11,6 +11,8 @@ pub(crate) mod ffi {
         gradient_tolerance: f64,
         parameter_tolerance: f64,
         num_threads: i32,
+        use_inner_iterations: bool,
+        use_nonmonotonic_steps: bool,
     }
 
     /// The fields of `ceres::Solver::Summary` that glomesh reads.
@@ -91,6 +93,26 @@ pub(crate) mod ffi {
             loss_kind: u8,
             loss_scale: f64,
         ) -> Result<usize>;
+        #[allow(clippy::too_many_arguments)]
+        fn add_projected_bearing_residual(
+            self: Pin<&mut CeresProblem>,
+            centre: usize,
+            point: usize,
+            bearing_x: f64,
+            bearing_y: f64,
+            bearing_z: f64,
+            min_scale: f64,
+            loss_kind: u8,
+            loss_scale: f64,
+        ) -> Result<usize>;
+        fn projected_bearing_scale(
+            centre: &[f64],
+            point: &[f64],
+            bearing_x: f64,
+            bearing_y: f64,
+            bearing_z: f64,
+            min_scale: f64,
+        ) -> Result<f64>;
         fn solve(
             self: Pin<&mut CeresProblem>,
             options: &SolveOptionsFfi,

@@ -6,7 +6,9 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::solver::{LinearSolver, Loss, Problem, SolverError, SolverOptions, SolverSummary};
+use super::solver::{
+    projected_bearing_scale, LinearSolver, Loss, Problem, SolverError, SolverOptions, SolverSummary,
+};
 
 /// One observation: image `image` sees point `point` along the unit world bearing `bearing_world`
 /// (v = Rᵀ·normalize(K⁻¹x); normalized again here).
@@ -33,6 +35,21 @@ pub struct GlobalPositioningOptions {
     /// CHOLMOD on the whole normal equations gave identical poses on lund, chair and (within
     /// 0.03°) sacre-coeur in about 0.75× the time).
     pub solver: SolverOptions,
+    /// Minimize the scales out of the problem instead of carrying one parameter per observation
+    /// (variable projection: each term becomes ρ(‖v − s*·(X − c)‖²) with s* its best scale ≥
+    /// `min_scale`, [`Problem::add_projected_bearing`]; the first observation keeps its fixed
+    /// scale 1 as the gauge). The objective over centres and points is the same function as
+    /// GLOMAP's, so are its minima; the problem loses its bounds (Ceres' bounded trust region
+    /// adds a line search with 1–2 extra Jacobian evaluations per iteration) and its thousands of
+    /// one-value blocks (points and centres are all 3-blocks: a fixed-size Schur eliminator on a
+    /// camera-sized reduced system). *Chosen*: false, as GLOMAP. Measured (release, 2026-12-13):
+    /// an iteration costs half (lund 17 → 7.7 ms), but from the random start the trajectory is
+    /// another: on lund it stalled at cost 7.5 (GLOMAP's form reaches 0.057) and the model moved
+    /// 1.4° with 1,290 instead of 1,415 points; on sacre-coeur 8° from COLMAP instead of 7°.
+    pub eliminate_scales: bool,
+    /// Linear solver with `eliminate_scales` (replaces `solver.linear_solver`); default
+    /// SPARSE_SCHUR (the mapper uses DENSE_SCHUR up to `SfmOptions::dense_schur_max_images`).
+    pub eliminated_linear_solver: LinearSolver,
 }
 
 impl Default for GlobalPositioningOptions {
@@ -46,6 +63,8 @@ impl Default for GlobalPositioningOptions {
                 function_tolerance: 1e-5,
                 ..SolverOptions::default()
             },
+            eliminate_scales: false,
+            eliminated_linear_solver: LinearSolver::SparseSchur,
         }
     }
 }
@@ -90,6 +109,7 @@ pub fn global_positioning(
         .map(|p| problem.add_block(p.as_slice()))
         .collect::<Result<Vec<_>, _>>()?;
     let mut scale_blocks = Vec::with_capacity(observations.len());
+    let mut unit_bearings = Vec::with_capacity(observations.len());
     for (k, obs) in observations.iter().enumerate() {
         let centre = *centre_blocks.get(obs.image).ok_or_else(|| {
             SolverError::InvalidInput(format!(
@@ -112,21 +132,46 @@ pub fn global_positioning(
                 obs.bearing_world
             )));
         }
-        let scale = problem.add_block(&[1.0])?;
-        problem.set_lower_bound(scale, 0, options.min_scale)?;
-        problem.add_bearing(centre, point, scale, obs.bearing_world / norm, options.loss)?;
-        scale_blocks.push(scale);
-    }
-    if options.fix_first_scale {
-        if let Some(&first) = scale_blocks.first() {
-            problem.set_constant(first, true)?;
+        let bearing = obs.bearing_world / norm;
+        unit_bearings.push(bearing);
+        let gauge = k == 0 && options.fix_first_scale;
+        if options.eliminate_scales && !gauge {
+            problem.add_projected_bearing(
+                centre,
+                point,
+                bearing,
+                options.min_scale,
+                options.loss,
+            )?;
+            continue;
         }
+        let scale = problem.add_block(&[1.0])?;
+        if gauge {
+            problem.set_constant(scale, true)?;
+        } else {
+            problem.set_lower_bound(scale, 0, options.min_scale)?;
+        }
+        problem.add_bearing(centre, point, scale, bearing, options.loss)?;
+        scale_blocks.push((k, scale));
     }
 
-    let summary = problem.solve(&options.solver)?;
-    let mut scales = Vec::with_capacity(scale_blocks.len());
-    for &block in &scale_blocks {
-        scales.push(problem.values(block)?[0]);
+    let mut solver = options.solver.clone();
+    if options.eliminate_scales {
+        solver.linear_solver = options.eliminated_linear_solver;
+    }
+    let summary = problem.solve(&solver)?;
+    let mut scales = vec![f64::NAN; observations.len()];
+    for &(k, block) in &scale_blocks {
+        scales[k] = problem.values(block)?[0];
+    }
+    if options.eliminate_scales {
+        for (k, obs) in observations.iter().enumerate() {
+            if scales[k].is_nan() {
+                let c = Vector3::from_column_slice(&problem.values(centre_blocks[obs.image])?);
+                let x = Vector3::from_column_slice(&problem.values(point_blocks[obs.point])?);
+                scales[k] = projected_bearing_scale(&c, &x, &unit_bearings[k], options.min_scale)?;
+            }
+        }
     }
     if summary.usable {
         for (c, &block) in centres_world.iter_mut().zip(&centre_blocks) {

@@ -3,6 +3,10 @@
 //! Levenberg–Marquardt solving and read-back. Indices are checked here before they cross the bridge
 //! so that no Ceres `CHECK` can abort the process; anything the C++ side still throws comes back as
 //! [`SolverError::Cpp`].
+//!
+//! With the environment variable `GLOMESH_CERES_DEBUG` set, every solve prints Ceres'
+//! per-iteration progress (stdout) and its full report (stderr): where the time goes (Jacobian,
+//! linear solver), which Schur eliminator was picked, why the minimizer stopped.
 
 use std::ops::Range;
 
@@ -86,6 +90,12 @@ pub struct SolverOptions {
     /// reproducible bit for bit, and a fragile case (tests/sfm_synthetic.rs, no focal prior) was
     /// seen to flip between success and failure from run to run. Raise it for speed.
     pub num_threads: usize,
+    /// Ceres `use_inner_iterations`: after each step, refine each independent group of blocks
+    /// (in bundle adjustment: every point) with the others held (Ruhe–Wedin variable
+    /// projection). Default false (Ceres' default).
+    pub use_inner_iterations: bool,
+    /// Ceres `use_nonmonotonic_steps`; default false (Ceres' default).
+    pub use_nonmonotonic_steps: bool,
 }
 
 impl Default for SolverOptions {
@@ -97,6 +107,8 @@ impl Default for SolverOptions {
             gradient_tolerance: 1e-10,
             parameter_tolerance: 1e-8,
             num_threads: 1,
+            use_inner_iterations: false,
+            use_nonmonotonic_steps: false,
         }
     }
 }
@@ -424,6 +436,43 @@ impl Problem {
         Ok(self.push_residual(index, 3))
     }
 
+    /// [`Problem::add_bearing`]'s residual with its scale minimized out (3 values):
+    /// `v − s*·(X − c)` with `s* = max(min_scale, vᵀ(X − c)/‖X − c‖²)`, the best scale ≥
+    /// `min_scale` for the current c and X (see [`projected_bearing_scale`]). Since ρ is
+    /// increasing, ρ of this residual is the bearing term's minimum over its scale.
+    pub fn add_projected_bearing(
+        &mut self,
+        centre: BlockId,
+        point: BlockId,
+        bearing_world: Vector3<f64>,
+        min_scale: f64,
+        loss: Loss,
+    ) -> Result<ResidualId, SolverError> {
+        self.check_size(centre, 3, "centre")?;
+        self.check_size(point, 3, "point")?;
+        Self::check_distinct(&[centre, point])?;
+        if !(min_scale.is_finite() && min_scale >= 0.0) {
+            return Err(SolverError::InvalidInput(format!(
+                "min_scale must be finite and ≥ 0, got {min_scale}"
+            )));
+        }
+        let (kind, loss_scale) = loss.ffi()?;
+        let index = self
+            .inner()
+            .add_projected_bearing_residual(
+                centre.0,
+                point.0,
+                bearing_world.x,
+                bearing_world.y,
+                bearing_world.z,
+                min_scale,
+                kind,
+                loss_scale,
+            )
+            .map_err(cpp("adding a projected bearing residual"))?;
+        Ok(self.push_residual(index, 3))
+    }
+
     /// Runs Levenberg–Marquardt; the blocks hold the result afterwards.
     pub fn solve(&mut self, options: &SolverOptions) -> Result<SolverSummary, SolverError> {
         let max_iterations = i32::try_from(options.max_iterations)
@@ -443,6 +492,8 @@ impl Problem {
             gradient_tolerance: options.gradient_tolerance,
             parameter_tolerance: options.parameter_tolerance,
             num_threads,
+            use_inner_iterations: options.use_inner_iterations,
+            use_nonmonotonic_steps: options.use_nonmonotonic_steps,
         };
         let s = self.inner().solve(&ffi_options).map_err(cpp("solving"))?;
         Ok(SolverSummary {
@@ -501,6 +552,25 @@ pub fn ceres_version() -> String {
     ffi::ceres_version()
 }
 
+/// The scale [`Problem::add_projected_bearing`] uses: `max(min_scale, vᵀd/‖d‖²)`, d = X − c
+/// (`min_scale` when d = 0).
+pub fn projected_bearing_scale(
+    centre: &Vector3<f64>,
+    point: &Vector3<f64>,
+    bearing_world: &Vector3<f64>,
+    min_scale: f64,
+) -> Result<f64, SolverError> {
+    ffi::projected_bearing_scale(
+        centre.as_slice(),
+        point.as_slice(),
+        bearing_world.x,
+        bearing_world.y,
+        bearing_world.z,
+        min_scale,
+    )
+    .map_err(cpp("computing a projected bearing scale"))
+}
+
 /// Which cost [`analytic_jacobian_discrepancy`] checks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CostKind {
@@ -510,6 +580,9 @@ pub enum CostKind {
     /// [`Problem::add_bearing`]'s residual; values = centre (3), point (3), scale (1);
     /// `observed` = the bearing.
     Bearing,
+    /// [`Problem::add_projected_bearing`]'s residual with min_scale 1e-5; values = centre (3),
+    /// point (3); `observed` = the bearing.
+    ProjectedBearing,
 }
 
 /// The largest difference |analytic − autodiff| / max(1, |autodiff|) between the hand-written
@@ -524,6 +597,7 @@ pub fn analytic_jacobian_discrepancy(
     let model_id = match kind {
         CostKind::Reprojection(model) => model.id(),
         CostKind::Bearing => -1,
+        CostKind::ProjectedBearing => -2,
     };
     ffi::analytic_jacobian_discrepancy(model_id, values, observed.x, observed.y, observed.z)
         .map_err(cpp("comparing Jacobians"))

@@ -50,19 +50,34 @@ pub struct SfmOptions {
     /// point fixed, ≤ 200 iterations (GLOMAP).
     pub bundle_adjustment: BundleAdjustmentOptions,
     /// Bundle adjustment solves its reduced camera system densely (Ceres DENSE_SCHUR) instead of
-    /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered.
+    /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered;
+    /// so does global positioning with eliminated scales (instead of
+    /// `positioning.eliminated_linear_solver`).
     /// *Chosen*: 100, after Ceres' guidance (DENSE_SCHUR for up to about a hundred cameras); the
     /// mapper then gives the same model (lund, 29 images: identical poses) in 0.7× the BA time.
     /// 0 never switches.
     pub dense_schur_max_images: usize,
     /// Each BA round first solves with the rotations held, then with everything free (GLOMAP's
-    /// staged bundle adjustment, `GlobalMapper::Solve` 6.1/6.2).
+    /// staged bundle adjustment, `GlobalMapper::Solve` 6.1/6.2). *Chosen*: false (our
+    /// pre-existing behaviour). Measured on sacre-coeur (release, 2026-12-13): staged took 2× the
+    /// BA time (the second stage ran into the 200-iteration cap) and ended 14° from COLMAP's
+    /// rotations instead of 6°; on the chair and lund it changed nothing that mattered.
     pub staged_bundle_adjustment: bool,
-    /// Points observed by fewer images stay out of bundle adjustment (GLOMAP
-    /// `BundleAdjusterOptions::min_num_view_per_track`: 3).
+    /// Points observed by fewer images stay out of bundle adjustment (they keep their position).
+    /// GLOMAP uses 3 (`BundleAdjusterOptions::min_num_view_per_track`); *chosen*: 2 (every point
+    /// of the model is refined). 3 gave the same poses on sacre-coeur (0.14°) at a higher
+    /// reprojection error (0.59 vs 0.54 px) and no speed-up.
     pub bundle_adjustment_min_track_length: usize,
-    /// Iteration cap of the BA rounds before retriangulation (the final BA keeps
-    /// `bundle_adjustment.solver.max_iterations`).
+    /// Iteration cap of each BA round before retriangulation; the final BA keeps
+    /// `bundle_adjustment.solver.max_iterations` (200). GLOMAP caps every BA at 200. *Chosen*: 50.
+    /// The early rounds only prepare the filtering: their outliers (observations in Huber's
+    /// linear zone, which Ceres treats by reweighting, hence linear convergence) make them crawl
+    /// at ≈ 0.01% cost decrease per iteration long before the 1e-5 function tolerance stops
+    /// them. Measured (release, 2026-12-13): sacre-coeur BA iterations 85/109/13/55 → 51/51/51/13,
+    /// mapper 1.98 → 1.10 s, 643 → 645 points, 0.539 → 0.526 px, rotations vs COLMAP 6.35° →
+    /// 6.77° mean (the scene's per-image intrinsics leave a flat valley: other tolerances land
+    /// 6.2–8° from COLMAP too); lund 82/9/7 → 51/38/8, poses within 0.004° (max 0.012°), 1,417 →
+    /// 1,415 points, 0.471 px; nerf-chair unchanged (33 iterations).
     pub early_round_max_iterations: usize,
     /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
     pub bundle_adjustment_rounds: usize,
@@ -107,7 +122,7 @@ impl Default for SfmOptions {
             dense_schur_max_images: 100,
             staged_bundle_adjustment: false,
             bundle_adjustment_min_track_length: 2,
-            early_round_max_iterations: 200,
+            early_round_max_iterations: 50,
             bundle_adjustment_rounds: 3,
             min_filtered_fraction_for_next_round: 1e-3,
             max_reprojection_error_px: 4.0,
@@ -500,11 +515,15 @@ pub fn run_global_sfm(
         options.positioning_init_half_extent,
         options.seed.wrapping_add(1),
     );
+    let mut positioning_options = options.positioning.clone();
+    if registered.len() <= options.dense_schur_max_images {
+        positioning_options.eliminated_linear_solver = LinearSolver::DenseSchur;
+    }
     let positioning = global_positioning(
         &mut centres,
         &mut points,
         &observations,
-        &options.positioning,
+        &positioning_options,
     )
     .map_err(|source| SfmError::Solver {
         database: db_name.clone(),
