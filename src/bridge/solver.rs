@@ -3,6 +3,10 @@
 //! Levenberg–Marquardt solving and read-back. Indices are checked here before they cross the bridge
 //! so that no Ceres `CHECK` can abort the process; anything the C++ side still throws comes back as
 //! [`SolverError::Cpp`].
+//!
+//! With the environment variable `GLOMESH_CERES_DEBUG` set, every solve prints Ceres'
+//! per-iteration progress (stdout) and its full report (stderr): where the time goes (Jacobian,
+//! linear solver), which Schur eliminator was picked, why the minimizer stopped.
 
 use std::ops::Range;
 
@@ -12,6 +16,11 @@ use nalgebra::{Vector2, Vector3};
 use super::ceres::ffi;
 use super::BridgeError;
 use crate::camera::CameraModel;
+
+/// Most trailing values an intrinsics block may carry beyond its model's parameters. Padding
+/// lets every camera-side block of a bundle adjustment have the same tangent size (3), which is
+/// what Ceres needs to pick its fixed-size Schur eliminator instead of the dynamic one.
+pub const MAX_INTRINSICS_PADDING: usize = 2;
 
 /// A parameter block of a [`Problem`] (index in insertion order).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -81,6 +90,12 @@ pub struct SolverOptions {
     /// reproducible bit for bit, and a fragile case (tests/sfm_synthetic.rs, no focal prior) was
     /// seen to flip between success and failure from run to run. Raise it for speed.
     pub num_threads: usize,
+    /// Ceres `use_inner_iterations`: after each step, refine each independent group of blocks
+    /// (in bundle adjustment: every point) with the others held (Ruhe–Wedin variable
+    /// projection). Default false (Ceres' default).
+    pub use_inner_iterations: bool,
+    /// Ceres `use_nonmonotonic_steps`; default false (Ceres' default).
+    pub use_nonmonotonic_steps: bool,
 }
 
 impl Default for SolverOptions {
@@ -92,6 +107,8 @@ impl Default for SolverOptions {
             gradient_tolerance: 1e-10,
             parameter_tolerance: 1e-8,
             num_threads: 1,
+            use_inner_iterations: false,
+            use_nonmonotonic_steps: false,
         }
     }
 }
@@ -341,7 +358,9 @@ impl Problem {
 
     /// Pixel reprojection residual `project(model, intrinsics, R·X + t) − observed` (2 values),
     /// with R from the w,x,y,z quaternion in `rotation`, t = `translation` (cam_from_world), X =
-    /// `point_world`, and the projection of [`crate::camera::Camera::project`].
+    /// `point_world`, and the projection of [`crate::camera::Camera::project`]. The intrinsics
+    /// block holds `model.num_params()` values, optionally followed by up to
+    /// [`MAX_INTRINSICS_PADDING`] padding values that the residual ignores (zero Jacobian).
     #[allow(clippy::too_many_arguments)]
     pub fn add_reprojection(
         &mut self,
@@ -356,7 +375,17 @@ impl Problem {
         self.check_size(rotation, 4, "rotation")?;
         self.check_size(translation, 3, "translation")?;
         self.check_size(point_world, 3, "point")?;
-        self.check_size(intrinsics, model.num_params(), "intrinsics")?;
+        let intrinsics_size = self.check(intrinsics)?;
+        if !(model.num_params()..=model.num_params() + MAX_INTRINSICS_PADDING)
+            .contains(&intrinsics_size)
+        {
+            return Err(SolverError::BlockSize {
+                role: "intrinsics",
+                index: intrinsics.0,
+                got: intrinsics_size,
+                expected: model.num_params(),
+            });
+        }
         Self::check_distinct(&[rotation, translation, point_world, intrinsics])?;
         let (kind, scale) = loss.ffi()?;
         let index = self
@@ -407,6 +436,43 @@ impl Problem {
         Ok(self.push_residual(index, 3))
     }
 
+    /// [`Problem::add_bearing`]'s residual with its scale minimized out (3 values):
+    /// `v − s*·(X − c)` with `s* = max(min_scale, vᵀ(X − c)/‖X − c‖²)`, the best scale ≥
+    /// `min_scale` for the current c and X (see [`projected_bearing_scale`]). Since ρ is
+    /// increasing, ρ of this residual is the bearing term's minimum over its scale.
+    pub fn add_projected_bearing(
+        &mut self,
+        centre: BlockId,
+        point: BlockId,
+        bearing_world: Vector3<f64>,
+        min_scale: f64,
+        loss: Loss,
+    ) -> Result<ResidualId, SolverError> {
+        self.check_size(centre, 3, "centre")?;
+        self.check_size(point, 3, "point")?;
+        Self::check_distinct(&[centre, point])?;
+        if !(min_scale.is_finite() && min_scale >= 0.0) {
+            return Err(SolverError::InvalidInput(format!(
+                "min_scale must be finite and ≥ 0, got {min_scale}"
+            )));
+        }
+        let (kind, loss_scale) = loss.ffi()?;
+        let index = self
+            .inner()
+            .add_projected_bearing_residual(
+                centre.0,
+                point.0,
+                bearing_world.x,
+                bearing_world.y,
+                bearing_world.z,
+                min_scale,
+                kind,
+                loss_scale,
+            )
+            .map_err(cpp("adding a projected bearing residual"))?;
+        Ok(self.push_residual(index, 3))
+    }
+
     /// Runs Levenberg–Marquardt; the blocks hold the result afterwards.
     pub fn solve(&mut self, options: &SolverOptions) -> Result<SolverSummary, SolverError> {
         let max_iterations = i32::try_from(options.max_iterations)
@@ -426,6 +492,8 @@ impl Problem {
             gradient_tolerance: options.gradient_tolerance,
             parameter_tolerance: options.parameter_tolerance,
             num_threads,
+            use_inner_iterations: options.use_inner_iterations,
+            use_nonmonotonic_steps: options.use_nonmonotonic_steps,
         };
         let s = self.inner().solve(&ffi_options).map_err(cpp("solving"))?;
         Ok(SolverSummary {
@@ -482,4 +550,55 @@ impl Problem {
 /// The Ceres version the crate links (e.g. "2.1.0").
 pub fn ceres_version() -> String {
     ffi::ceres_version()
+}
+
+/// The scale [`Problem::add_projected_bearing`] uses: `max(min_scale, vᵀd/‖d‖²)`, d = X − c
+/// (`min_scale` when d = 0).
+pub fn projected_bearing_scale(
+    centre: &Vector3<f64>,
+    point: &Vector3<f64>,
+    bearing_world: &Vector3<f64>,
+    min_scale: f64,
+) -> Result<f64, SolverError> {
+    ffi::projected_bearing_scale(
+        centre.as_slice(),
+        point.as_slice(),
+        bearing_world.x,
+        bearing_world.y,
+        bearing_world.z,
+        min_scale,
+    )
+    .map_err(cpp("computing a projected bearing scale"))
+}
+
+/// Which cost [`analytic_jacobian_discrepancy`] checks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CostKind {
+    /// [`Problem::add_reprojection`]'s residual; values = quaternion w,x,y,z (4), translation (3),
+    /// point (3), intrinsics (`model.num_params()`); `observed` = (pixel x, pixel y, unused).
+    Reprojection(CameraModel),
+    /// [`Problem::add_bearing`]'s residual; values = centre (3), point (3), scale (1);
+    /// `observed` = the bearing.
+    Bearing,
+    /// [`Problem::add_projected_bearing`]'s residual with min_scale 1e-5; values = centre (3),
+    /// point (3); `observed` = the bearing.
+    ProjectedBearing,
+}
+
+/// The largest difference |analytic − autodiff| / max(1, |autodiff|) between the hand-written
+/// Jacobians (and residual) the solver uses and Ceres' automatic differentiation of the same
+/// residual, at `values`. A check for the
+/// tests: the analytic Jacobians are what makes an iteration cheap, autodiff is the reference.
+pub fn analytic_jacobian_discrepancy(
+    kind: CostKind,
+    values: &[f64],
+    observed: Vector3<f64>,
+) -> Result<f64, SolverError> {
+    let model_id = match kind {
+        CostKind::Reprojection(model) => model.id(),
+        CostKind::Bearing => -1,
+        CostKind::ProjectedBearing => -2,
+    };
+    ffi::analytic_jacobian_discrepancy(model_id, values, observed.x, observed.y, observed.z)
+        .map_err(cpp("comparing Jacobians"))
 }
