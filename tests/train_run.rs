@@ -468,8 +468,9 @@ fn perturbed(model: &SparseModel, seed: u64) -> SparseModel {
 }
 
 /// The CI-size acceptance of issue 6: lund-mini with exact tracks ([`consistent`]), every pose
-/// but the first perturbed by 1–2° and 2% of the scene, 40 steps at 64×48; joint training
-/// recovers the poses better than `--no-joint-ba` and `--freeze-poses` on the same seed.
+/// but the first perturbed by 1–2° and 2% of the scene, 80 steps at 64×48; joint training ends
+/// below 0.2° mean rotation error and an ATE of 0.5% of the scene extent, better than
+/// `--no-joint-ba` and `--freeze-poses` on the same seed.
 #[test]
 fn joint_ba_beats_both_ablations_on_perturbed_poses() {
     let ctx = GpuContext::new().expect("GPU");
@@ -479,17 +480,27 @@ fn joint_ba_beats_both_ablations_on_perturbed_poses() {
     let extent = scene_extent(&poses);
     let noisy_dir = dir.path().join("perturbed");
     write_model(&noisy_dir, &perturbed(&model, 3), ModelFormat::Binary).unwrap();
-    let steps = 40;
+    let steps = 80;
     let mut results = Vec::new();
     for variant in ["joint", "no-joint-ba", "freeze-poses"] {
         let mut run = base_run(&dir.path().join(variant), steps);
         run.model = noisy_dir.clone();
         run.ground_truth = Some(fixture().join("sparse/0"));
-        // Rates that let 40 steps move ~2° and 2% of the scene (the 1e-5 defaults are sized for
-        // 30k steps; 1e-3 left the weakly observed images at ~0.3° after 40 BA-only steps, 3e-3
-        // at ~0.15°); documented options only, λ_BA at its default.
-        run.options.pose.lr_rotation = 3e-3;
-        run.options.pose.lr_translation = 3e-3 * extent;
+        // Documented options sized for a short run at 64×48 (the defaults are for full-size
+        // images and thousands of steps):
+        // - Pose rates: Adam moves a coordinate by at most ≈ lr a step, and the weakly observed
+        //   images (13–50 observations of 1,319) have a nearly flat rotation–translation valley,
+        //   so 80 steps need large rates (BA alone, exact gradients: lr 3e-3 leaves the ATE at
+        //   1.0% after 40 steps and 0.67% after 80; a decay to 1% over the run makes it worse).
+        // - λ_BA = 10: the BA pose gradient grows with f², the photometric one with f, so at
+        //   downscale 8 (f ≈ 50 px) the photometric gradient of the still blurry Gaussians
+        //   outweighs BA once the errors are sub-pixel and pushes the weakly observed images away
+        //   (λ_BA = 1 for 120 steps: centre errors grow back to 7% of the extent).
+        run.options.pose.lr_rotation = 2e-2;
+        run.options.pose.lr_translation = 1e-2 * extent;
+        // No decay: in so short a run the rates are what limits the travel.
+        run.options.pose.lr_final_fraction = 1.0;
+        run.options.joint_ba.weight = 10.0;
         match variant {
             "no-joint-ba" => run.options.joint_ba_enabled = false,
             "freeze-poses" => run.options.pose.freeze_all = true,
@@ -515,9 +526,16 @@ fn joint_ba_beats_both_ablations_on_perturbed_poses() {
         assert!(joint.rotation_error_deg.mean < other.rotation_error_deg.mean);
         assert!(joint.ate < other.ate);
     }
+    // Issue 6's thresholds. Measured on lavapipe: 0.110° mean / ATE 0.415% of the extent.
     assert!(
-        joint.rotation_error_deg.mean < 0.5,
+        joint.rotation_error_deg.mean < 0.2,
         "{:?}",
         joint.rotation_error_deg
+    );
+    assert!(
+        joint.ate < 0.005 * extent,
+        "ATE {} = {:.3}% of the extent",
+        joint.ate,
+        100.0 * joint.ate / extent
     );
 }

@@ -178,6 +178,19 @@ pub struct PoseAdamOptions {
     pub lr_translation: f64,
     /// Learning rate of the rotation part `φ`, radians per step (gsplat's 1e-5 likewise).
     pub lr_rotation: f64,
+    /// Both rates decay exponentially from `lr_*` at step 0 to `lr_final_fraction · lr_*` at
+    /// step [`Self::lr_decay_steps`] and stay there ([`Self::lr_scale_at`]). Default 0.01: the
+    /// ratio of 3DGS's means schedule (1.6e-4 → 1.6e-6), and gsplat decays its pose optimizer by
+    /// 0.01 over the run too (`ExponentialLR(gamma = 0.01^(1/max_steps))`). Adam's steps are
+    /// ≈ `lr` in size whatever the gradient's, so late in a long run a constant rate keeps the
+    /// poses jittering by ≈ `lr` per step; the decay lets them settle. In a short run it only
+    /// slows the travel (issue-6 test, 40 steps from 3e-3: 0.43° → 1.13° mean rotation error with
+    /// a decay to 1%), so short runs pass 1 (no decay).
+    pub lr_final_fraction: f64,
+    /// Steps over which the rates decay. Default 30 000 (3DGS `position_lr_max_steps`, the means'
+    /// schedule). A constant rather than the run's step count, so that a run resumed to more
+    /// steps (`--resume` with a larger `--steps`) follows the same schedule as a straight one.
+    pub lr_decay_steps: u32,
     pub adam: AdamParams,
     /// `--freeze-poses`: no pose is ever updated (the SPEC §4 ablation "poses frozen after SfM").
     pub freeze_all: bool,
@@ -190,10 +203,25 @@ impl Default for PoseAdamOptions {
         Self {
             lr_translation: 1e-5,
             lr_rotation: 1e-5,
+            lr_final_fraction: 0.01,
+            lr_decay_steps: 30_000,
             adam: AdamParams::default(),
             freeze_all: false,
             freeze_first: true,
         }
+    }
+}
+
+impl PoseAdamOptions {
+    /// The factor on both rates at (1-based) step `step`: `lr_final_fraction^s`,
+    /// `s = clamp(step / lr_decay_steps, 0, 1)` (the shape of [`super::adam::ExponentialSchedule`]).
+    pub fn lr_scale_at(&self, step: u32) -> f64 {
+        if self.lr_final_fraction <= 0.0 || self.lr_decay_steps == 0 {
+            // No log-interpolation towards 0 (as `ExponentialSchedule`): the final value at once.
+            return self.lr_final_fraction.max(0.0);
+        }
+        let s = (f64::from(step) / f64::from(self.lr_decay_steps)).clamp(0.0, 1.0);
+        self.lr_final_fraction.powf(s)
     }
 }
 
@@ -385,6 +413,34 @@ mod tests {
             opt.step(&mut frozen, &grads[..1], 1.0),
             Err(PoseUpdateError::Length { .. })
         ));
+    }
+
+    #[test]
+    fn learning_rate_decays_exponentially_then_holds() {
+        let options = PoseAdamOptions {
+            lr_decay_steps: 100,
+            ..Default::default()
+        };
+        assert_eq!(options.lr_scale_at(0), 1.0);
+        assert!((options.lr_scale_at(50) - 0.1).abs() < 1e-12);
+        assert!((options.lr_scale_at(100) - 0.01).abs() < 1e-15);
+        assert!((options.lr_scale_at(1000) - 0.01).abs() < 1e-15);
+        let constant = PoseAdamOptions {
+            lr_final_fraction: 1.0,
+            ..Default::default()
+        };
+        assert_eq!(constant.lr_scale_at(12_345), 1.0);
+        // The scale reaches the step: 10 steps at scale 0.1 move a pose 10× less far.
+        let grads = [[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]; 2];
+        let angle_after = |scale: f64| {
+            let mut poses = vec![Isometry3::identity(); 2];
+            let mut opt = PoseAdam::new(2, PoseAdamOptions::default());
+            for _ in 0..10 {
+                opt.step(&mut poses, &grads, scale).unwrap();
+            }
+            poses[1].rotation.angle()
+        };
+        assert!((angle_after(1.0) - 10.0 * angle_after(0.1)).abs() < 1e-12);
     }
 
     /// Camera on a circle of radius 4 around the origin, looking at it (OpenCV axes).
