@@ -526,9 +526,9 @@ fn joint_ba_beats_both_ablations_on_perturbed_poses() {
         assert!(joint.rotation_error_deg.mean < other.rotation_error_deg.mean);
         assert!(joint.ate < other.ate);
     }
-    // Issue 6's thresholds. Measured on lavapipe: joint 0.117° mean (0.196° max) / ATE 0.416% of
-    // the extent (0.110–0.123° over three runs: float atomics); `--no-joint-ba` at these
-    // rates diverges (49.9°, 69%: the photometric pose gradient alone cannot carry them),
+    // Issue 6's thresholds. Measured on lavapipe: joint 0.105° mean (0.185° max) / ATE 0.416% of
+    // the extent (0.105–0.123° over four runs: float atomics); `--no-joint-ba` at these
+    // rates diverges (50–53°, 69%: the photometric pose gradient alone cannot carry them),
     // `--freeze-poses` 1.99° / 1.80%.
     assert!(
         joint.rotation_error_deg.mean < 0.2,
