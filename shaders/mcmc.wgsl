@@ -19,7 +19,7 @@ struct McmcUniforms {
     _pad3: f32,
 }
 
-@group(0) @binding(0) var<uniform> u: McmcUniforms;
+@group(0) @binding(0) var<storage, read> u: McmcUniforms;
 @group(0) @binding(1) var<storage, read_write> means: array<f32>;
 @group(0) @binding(2) var<storage, read> log_scales: array<f32>;
 @group(0) @binding(3) var<storage, read> quats: array<f32>;

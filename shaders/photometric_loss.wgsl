@@ -29,7 +29,7 @@ struct Params {
     weights: array<vec4f, 3>,
 }
 
-@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(0) var<storage, read> params: Params;
 @group(0) @binding(1) var<storage, read> rendered: array<vec4f>;
 @group(0) @binding(2) var<storage, read> target_rgba: array<vec4f>;
 // Horizontal stats: s0 = (w∗x, w∗d².r), s1 = (w∗y, w∗d².g), s2 = (w∗x², w∗d².b),

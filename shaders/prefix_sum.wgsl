@@ -30,7 +30,7 @@ struct Params {
 @group(0) @binding(0) var<storage, read> src: array<u32>;
 @group(0) @binding(1) var<storage, read_write> dst: array<u32>;
 @group(0) @binding(2) var<storage, read_write> block_sums: array<u32>;
-@group(0) @binding(3) var<uniform> params: Params;
+@group(0) @binding(3) var<storage, read> params: Params;
 @group(0) @binding(4) var<storage, read> block_offsets: array<u32>;
 
 // One word of padding per 32 keeps the per-thread runs (stride ITEMS) off a single shared-memory

@@ -30,7 +30,7 @@ struct Params {
 @group(0) @binding(2) var<storage, read_write> keys_out: array<u32>;
 @group(0) @binding(3) var<storage, read_write> values_out: array<u32>;
 @group(0) @binding(4) var<storage, read_write> hist: array<u32>;
-@group(0) @binding(5) var<uniform> params: Params;
+@group(0) @binding(5) var<storage, read> params: Params;
 
 var<workgroup> bins: array<atomic<u32>, RADIX>;
 // counts[digit * WG + thread], then its exclusive scan in that (digit-major) order.

@@ -85,7 +85,7 @@ struct Projected {
 // limit still bind (project.rs: `ShSplit`). When the buffer fits, sh_split = n and `sh_hi` is
 // bound but never read.
 @group(0) @binding(4) var<storage, read> sh: array<f32>;
-@group(0) @binding(5) var<uniform> u: RenderUniforms;
+@group(0) @binding(5) var<storage, read> u: RenderUniforms;
 @group(0) @binding(15) var<storage, read> sh_hi: array<f32>;
 
 // project.rs: ShSplitUniforms (16 bytes).
@@ -95,7 +95,7 @@ struct ShSplit {
     _pad1: u32,
     _pad2: u32,
 }
-@group(0) @binding(16) var<uniform> split: ShSplit;
+@group(0) @binding(16) var<storage, read> split: ShSplit;
 
 fn is_finite(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;

@@ -18,7 +18,7 @@
 // keeps the divisor ≥ 0.01). Replaying the forward would need every T_i stored or O(n²) work.
 
 @group(0) @binding(0) var<storage, read> projected: array<Projected>;
-@group(0) @binding(1) var<uniform> u: RenderUniforms;
+@group(0) @binding(1) var<storage, read> u: RenderUniforms;
 @group(0) @binding(2) var<storage, read> ranges: array<vec2u>;
 @group(0) @binding(3) var<storage, read> tile_gaussians: array<u32>;
 @group(0) @binding(4) var<storage, read> pixel_state: array<vec4u>;

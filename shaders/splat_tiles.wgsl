@@ -14,8 +14,8 @@ struct BinParams {
 }
 
 @group(0) @binding(0) var<storage, read> projected: array<Projected>;
-@group(0) @binding(1) var<uniform> u: RenderUniforms;
-@group(0) @binding(2) var<uniform> bin: BinParams;
+@group(0) @binding(1) var<storage, read> u: RenderUniforms;
+@group(0) @binding(2) var<storage, read> bin: BinParams;
 @group(0) @binding(3) var<storage, read_write> keys: array<u32>;
 @group(0) @binding(4) var<storage, read_write> values: array<u32>;
 @group(0) @binding(5) var<storage, read> sorted_gaussians: array<u32>;

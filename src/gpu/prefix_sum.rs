@@ -238,7 +238,7 @@ impl PrefixSum {
                 device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("prefix_sum params"),
                     contents: bytemuck::cast_slice(&[level_len, level_len.div_ceil(BLOCK_LEN)]),
-                    usage: wgpu::BufferUsages::UNIFORM,
+                    usage: wgpu::BufferUsages::STORAGE,
                 })
             })
             .collect();

@@ -455,7 +455,7 @@ impl AdamGpu {
                     tail_scale: split.map_or(1.0, |s| (s.tail_lr / step.lr) as f32),
                     _pad: [0; 3],
                 }),
-                usage: wgpu::BufferUsages::UNIFORM,
+                usage: wgpu::BufferUsages::STORAGE,
             });
             let (offset, size) = (u64::from(base) * 4, u64::from(len) * 4);
             let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {

@@ -25,8 +25,9 @@ const TILE: u32 = 16;
 const REDUCE_BLOCK: u32 = 512;
 /// Bytes per RGBA pixel.
 const PIXEL_BYTES: u64 = 16;
-/// The largest number of storage buffers one pass binds (forward_v).
-const STORAGE_BINDINGS: u32 = 8;
+/// The largest number of storage buffers one pass binds (forward_v: 8 images and its
+/// parameters, which are storage too: `crate::gpu` module docs).
+const STORAGE_BINDINGS: u32 = 9;
 
 /// WGSL `Params` of photometric_loss.wgsl.
 #[repr(C)]
@@ -152,7 +153,7 @@ impl PhotometricLoss {
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("photometric_loss params"),
             contents: bytemuck::bytes_of(&loss_params),
-            usage: wgpu::BufferUsages::UNIFORM,
+            usage: wgpu::BufferUsages::STORAGE,
         });
         let scratch: Vec<wgpu::Buffer> = ["s0", "s1", "s2", "s3", "pa", "pb", "pc"]
             .iter()
@@ -238,7 +239,7 @@ impl PhotometricLoss {
                         scale,
                         _pad: [0; 2],
                     }),
-                    usage: wgpu::BufferUsages::UNIFORM,
+                    usage: wgpu::BufferUsages::STORAGE,
                 });
                 let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("sum_reduce"),

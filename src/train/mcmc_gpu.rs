@@ -145,7 +145,7 @@ impl McmcKernels {
             &wgpu::util::BufferInitDescriptor {
                 label: Some("mcmc uniforms"),
                 contents: bytemuck::bytes_of(&uniforms),
-                usage: wgpu::BufferUsages::UNIFORM,
+                usage: wgpu::BufferUsages::STORAGE,
             },
         );
         let buffers = [

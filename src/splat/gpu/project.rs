@@ -50,8 +50,9 @@ pub const WORKGROUP_SIZE: u32 = 256;
 /// f32 in the pose gradient: `[ρx, ρy, ρz, φx, φy, φz]`.
 pub const POSE_GRAD_LEN: usize = 6;
 /// Storage buffers the backward entry point binds (5 scene + the second SH half, projected,
-/// projected grads, 5 scene grads + the second SH-gradient half, partial sums).
-const BACKWARD_STORAGE_BUFFERS: u32 = 15;
+/// projected grads, 5 scene grads + the second SH-gradient half, partial sums, and the render
+/// and SH-split parameters, which are storage too: `crate::gpu` module docs).
+const BACKWARD_STORAGE_BUFFERS: u32 = 17;
 const PROJECTED_BYTES: u64 = std::mem::size_of::<ProjectedGpu>() as u64;
 /// Bytes of SH (and SH gradient) per Gaussian.
 const SH_BYTES: u64 = (SH_STRIDE * 4) as u64;
@@ -198,14 +199,14 @@ fn check_size(
     Ok(())
 }
 
-/// A uniform buffer (`UNIFORM | COPY_DST`) holding `uniforms`; rewrite it per frame with
-/// `queue.write_buffer`.
+/// A read-only parameter buffer (`STORAGE | COPY_DST`; not `UNIFORM`: `crate::gpu` module
+/// docs) holding `uniforms`; rewrite it per frame with `queue.write_buffer`.
 pub fn uniform_buffer(ctx: &GpuContext, uniforms: &RenderUniforms) -> wgpu::Buffer {
     ctx.device()
         .create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("splat render uniforms"),
             contents: bytemuck::bytes_of(uniforms),
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
         })
 }
 
@@ -278,7 +279,7 @@ impl ProjectKernels {
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("splat_project sh split"),
                 contents: bytemuck::bytes_of(&block),
-                usage: wgpu::BufferUsages::UNIFORM,
+                usage: wgpu::BufferUsages::STORAGE,
             })
     }
 

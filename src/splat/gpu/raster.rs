@@ -551,7 +551,7 @@ impl RasterKernels {
         let uniforms_buffer = ctx.device().create_buffer(&wgpu::BufferDescriptor {
             label: Some("render uniforms"),
             size: std::mem::size_of::<RenderUniforms>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         ctx.queue()

@@ -60,7 +60,7 @@ impl GpuRenderer {
         let uniforms_buffer = ctx.device().create_buffer(&wgpu::BufferDescriptor {
             label: Some("splat render uniforms"),
             size: std::mem::size_of::<RenderUniforms>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let none = wgpu::BufferUsages::empty();

@@ -123,7 +123,7 @@ impl RadixSort {
             let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("radix params"),
                 contents: bytemuck::cast_slice(&[len, num_blocks, pass * DIGIT_BITS, 0]),
-                usage: wgpu::BufferUsages::UNIFORM,
+                usage: wgpu::BufferUsages::STORAGE,
             });
             let entries = [
                 (0, &buffers.keys[src]),

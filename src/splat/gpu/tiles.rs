@@ -259,7 +259,7 @@ impl TileKernels {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("bin params"),
                 contents: bytemuck::cast_slice(&[len, 0, 0, 0]),
-                usage: wgpu::BufferUsages::UNIFORM,
+                usage: wgpu::BufferUsages::STORAGE,
             })
         };
         let params_n = params(n);
