@@ -16,7 +16,7 @@
 //! Held-out views never enter the photometric loss; their poses follow L_BA only (see
 //! [`super::split`]).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Vector3};
@@ -25,97 +25,29 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::adam::{AdamGpu, AdamOptions, AdamState, AdamStep, LearningRates, LrSplit, NonFinite};
-use super::checkpoint::{self, Checkpoint, RngState, SceneAdamState, VecAdamState};
-use super::joint_ba::{self, JointBaOptions, TrackObservations};
-use super::loss::{psnr, ssim, LossOptions};
+use super::adam::{AdamGpu, AdamState, AdamStep, LearningRates, LrSplit, NonFinite};
+use super::checkpoint;
+use super::joint_ba::{self, TrackObservations};
+use super::loss::{psnr, ssim};
 use super::loss_gpu::PhotometricLoss;
-use super::mcmc::{self, McmcOptions};
+use super::mcmc;
 use super::mcmc_gpu::{McmcKernels, NoiseDraw};
-use super::pose_update::{PointAdam, PoseAdam, PoseAdamOptions};
-use super::split::{Split, SplitOptions};
+use super::pose_update::{PointAdam, PoseAdam};
+use super::split::Split;
 use super::views::TrainingView;
 use crate::gpu::GpuContext;
 use crate::splat::gaussians::Gaussians;
 use crate::splat::gpu::layout::{SceneArrays, SceneBuffers, SH_STRIDE};
 use crate::splat::gpu::raster::CotangentBuffers;
 use crate::splat::gpu::renderer::GpuRenderer;
-use crate::splat::reference::RenderOptions;
 
-/// Options of a training run; defaults are 3DGS / gsplat's unless a field says otherwise.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct TrainOptions {
-    /// Optimizer steps (3DGS trains 30k; a shorter default fits this machine's lavapipe).
-    pub steps: u32,
-    /// Seeds the view order, MCMC sampling and the mean noise.
-    pub seed: u64,
-    #[serde(skip)]
-    pub render: RenderOptions,
-    #[serde(skip)]
-    pub loss: LossOptions,
-    #[serde(skip)]
-    pub adam: AdamOptions,
-    #[serde(skip)]
-    pub mcmc: McmcOptions,
-    #[serde(skip)]
-    pub joint_ba: JointBaOptions,
-    #[serde(skip)]
-    pub pose: PoseAdamOptions,
-    #[serde(skip)]
-    pub split: SplitOptions,
-    /// `--no-joint-ba`: no L_BA; poses follow the photometric gradient alone.
-    pub joint_ba_enabled: bool,
-    /// `--merge-tracks` (SPEC §4 ablation): the track points ARE the centres of the Gaussians
-    /// they were initialized from (track `k` ↔ Gaussian `k`, both in ascending Point3DId order)
-    /// instead of separate parameters X_k. Each step the means are read back after the GPU Adam
-    /// step, L_BA moves them on the CPU and they are written back, so the merged parameter
-    /// follows both gradients. MCMC relocation may put another Gaussian into slot `k`; the
-    /// track then follows that slot (its Huber loss bounds the pull of the jump).
-    pub merge_tracks: bool,
-    /// Scan the scene for non-finite parameters every this many steps (one download each; 0:
-    /// only at checkpoints, which always scan). The renderer culls non-finite Gaussians, so a
-    /// NaN parameter never shows up as a NaN gradient in Adam's flags; this scan finds it.
-    pub finite_check_every: u32,
-    /// The SH degree in use rises by one every this many steps up to the scene's (3DGS
-    /// `oneupSHdegree` every 1000).
-    pub sh_degree_interval: u32,
-    /// Checkpoint every this many steps (0: only at the end).
-    pub checkpoint_every: u32,
-    /// Log the loss every this many steps (each log costs nothing extra: it rides the step's
-    /// sync).
-    pub log_every: u32,
-    /// `--eval-every`: evaluate the held-out views every this many steps (0: only at the end);
-    /// the bar shows the last held-out PSNR and `metrics.json` the curve. Evaluation time is
-    /// not training time (reported apart).
-    pub eval_every: u32,
-    /// `--bench`: wait for the GPU after the forward, the loss and the backward, so that
-    /// [`PhaseTimes`] splits them (three more syncs per step; off for real runs).
-    pub phase_syncs: bool,
-}
+mod options;
+mod phases;
+mod resume;
 
-impl Default for TrainOptions {
-    fn default() -> Self {
-        Self {
-            steps: 3000,
-            seed: 0,
-            render: RenderOptions::default(),
-            loss: LossOptions::default(),
-            adam: AdamOptions::default(),
-            mcmc: McmcOptions::default(),
-            joint_ba: JointBaOptions::default(),
-            pose: PoseAdamOptions::default(),
-            split: SplitOptions::default(),
-            joint_ba_enabled: true,
-            merge_tracks: false,
-            finite_check_every: 100,
-            sh_degree_interval: 1000,
-            checkpoint_every: 1000,
-            log_every: 10,
-            phase_syncs: false,
-            eval_every: 0,
-        }
-    }
-}
+pub use options::TrainOptions;
+use phases::PhaseClock;
+pub use phases::PhaseTimes;
 
 /// Failures of a training run.
 #[derive(Debug, thiserror::Error)]
@@ -204,65 +136,6 @@ pub struct HeldOutMetrics {
     pub ssim: Vec<f64>,
     pub mean_psnr: f64,
     pub mean_ssim: f64,
-}
-
-/// Wall time per phase, seconds, summed over the steps.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct PhaseTimes {
-    /// Projection, binning (its sync) and rasterization submit; with
-    /// [`TrainOptions::phase_syncs`] also the rasterization itself.
-    pub render_forward: f64,
-    /// Loss, backward, regularizers, Adam, noise: encoded together, timed to their sync (without
-    /// phase syncs this also holds the forward's rasterization, which runs in the same wait).
-    pub loss_backward_adam: f64,
-    /// With phase syncs only: the split of `loss_backward_adam` into the photometric loss and
-    /// its image gradient, the renderer backward, and the regularizers + Adam + noise + reads.
-    pub loss: Option<f64>,
-    pub backward: Option<f64>,
-    pub adam: Option<f64>,
-    /// L_BA and the pose and track-point updates (CPU).
-    pub bundle_adjustment: f64,
-    pub densification: f64,
-    pub checkpoints: f64,
-}
-
-/// Phase timing for [`TrainOptions::phase_syncs`]: each lap submits the phase's encoder and
-/// waits for it; off, it does nothing (the phases share the step's one submit).
-struct PhaseClock {
-    on: bool,
-    start: Instant,
-}
-
-impl PhaseClock {
-    fn new(on: bool) -> Self {
-        Self {
-            on,
-            start: Instant::now(),
-        }
-    }
-
-    /// Ends the phase encoded so far in `encoder` (replaced by a fresh one), adding its time.
-    fn lap(
-        &mut self,
-        ctx: &GpuContext,
-        encoder: &mut wgpu::CommandEncoder,
-        total: &mut Option<f64>,
-    ) -> Result<(), crate::gpu::GpuError> {
-        if self.on {
-            let done = std::mem::replace(encoder, ctx.encoder("train step"));
-            ctx.submit_and_wait(done)?;
-            self.stop(total);
-            self.start = Instant::now();
-        }
-        Ok(())
-    }
-
-    /// Adds the time since the last lap (the caller has waited for the phase).
-    fn stop(&self, total: &mut Option<f64>) {
-        if self.on {
-            *total = Some(total.unwrap_or(0.0) + self.start.elapsed().as_secs_f64());
-        }
-    }
 }
 
 /// One training run over fixed views.
@@ -837,87 +710,5 @@ impl<'a> Trainer<'a> {
             .scene
             .download(self.ctx)?
             .to_gaussians(self.state.sh_degree))
-    }
-
-    /// Hash of the options that shape the trajectory: the step count, checkpoint, log,
-    /// evaluation and finite-check intervals and the phase syncs are left out, so a run of N/2
-    /// steps resumes to N.
-    fn options_hash(&self) -> u64 {
-        let defaults = TrainOptions::default();
-        let trajectory = TrainOptions {
-            steps: defaults.steps,
-            checkpoint_every: defaults.checkpoint_every,
-            log_every: defaults.log_every,
-            finite_check_every: defaults.finite_check_every,
-            eval_every: defaults.eval_every,
-            phase_syncs: defaults.phase_syncs,
-            ..self.options.clone()
-        };
-        let canonical = serde_json::to_vec(&trajectory).unwrap_or_default();
-        checkpoint::options_hash(&canonical)
-    }
-
-    /// Everything needed to resume.
-    pub fn checkpoint(&self) -> Result<Checkpoint, TrainingError> {
-        let (scene, m, v) = self.download_scene_and_moments()?;
-        self.check_finite(&scene)?;
-        Ok(Checkpoint {
-            step: u64::from(self.state.step),
-            options_hash: self.options_hash(),
-            sh_degree: self.state.sh_degree as u32,
-            scene,
-            scene_adam: SceneAdamState {
-                step: u64::from(self.state.step),
-                m,
-                v,
-            },
-            image_ids: self.views.iter().map(|v| v.image_id).collect(),
-            cam_from_world: self.state.cam_from_world.clone(),
-            pose_adam: VecAdamState::capture(&self.state.pose_adam.adam),
-            pose_frozen: self.state.pose_adam.frozen.clone(),
-            point_ids: self.tracks.point_ids.clone(),
-            points_world: self.state.points_world.clone(),
-            point_adam: VecAdamState::capture(&self.state.point_adam.adam),
-            rng: RngState::capture(&self.state.rng),
-        })
-    }
-
-    /// Writes a checkpoint atomically.
-    pub fn save_checkpoint(&mut self, path: &Path) -> Result<(), TrainingError> {
-        let start = Instant::now();
-        checkpoint::save(path, &self.checkpoint()?)?;
-        self.times.checkpoints += start.elapsed().as_secs_f64();
-        Ok(())
-    }
-
-    /// Restores the state saved in `path` (made by a run with the same options and views).
-    pub fn resume_from(&mut self, path: &Path) -> Result<(), TrainingError> {
-        let ckpt = checkpoint::load(path)?;
-        let resume_err = |kind| TrainingError::Resume {
-            path: path.to_path_buf(),
-            kind,
-        };
-        ckpt.check_options(self.options_hash())
-            .map_err(resume_err)?;
-        let ids: Vec<_> = self.views.iter().map(|v| v.image_id).collect();
-        if ckpt.image_ids != ids || ckpt.point_ids != self.tracks.point_ids {
-            return Err(resume_err(checkpoint::CheckpointErrorKind::Inconsistent(
-                "images or track points differ from this run's model".to_string(),
-            )));
-        }
-        let ctx = self.ctx;
-        let n = ckpt.scene.opacity_logits.len();
-        self.state.step = ckpt.step as u32;
-        self.state.sh_degree = ckpt.sh_degree as usize;
-        self.state.scene = SceneBuffers::upload(ctx, "train scene", &ckpt.scene);
-        self.state.grads = SceneBuffers::zeroed(ctx, "train grads", n);
-        self.state.adam = adam_states(ctx, n, Some((&ckpt.scene_adam.m, &ckpt.scene_adam.v)));
-        self.state.cam_from_world = ckpt.cam_from_world;
-        self.state.pose_adam.adam = ckpt.pose_adam.restore(self.state.pose_adam.options.adam);
-        self.state.pose_adam.frozen = ckpt.pose_frozen;
-        self.state.points_world = ckpt.points_world;
-        self.state.point_adam.adam = ckpt.point_adam.restore(self.state.point_adam.adam.params);
-        self.state.rng = ckpt.rng.restore();
-        Ok(())
     }
 }
