@@ -9,6 +9,7 @@ use nalgebra::{
     Isometry3, Matrix3, SMatrix, SVector, Translation3, UnitQuaternion, Vector2, Vector3,
 };
 
+use super::polynomial::{characteristic_polynomial_10, real_roots};
 use super::ransac::Estimator;
 use super::triangulation::triangulate_two_view;
 
@@ -235,15 +236,13 @@ pub fn five_point(correspondences: &[Correspondence; 5]) -> Vec<Matrix3<f64>> {
     action[(9, 6)] = 1.0;
 
     let mut solutions = Vec::new();
-    for eigenvalue in action.complex_eigenvalues().iter() {
-        if eigenvalue.im.abs() > 1e-8 * (1.0 + eigenvalue.re.abs()) {
-            continue;
-        }
+    // Only real eigenvalues give essential matrices: the real roots of the characteristic
+    // polynomial (Sturm isolation) instead of a complex Schur decomposition of A.
+    for x in real_roots(&characteristic_polynomial_10(&action)) {
         // The eigenvector is the basis evaluated at the root, v = [x², xy, xz, y², yz, z², x, y,
         // z, 1] with x = λ (rows 6..10 of A say exactly that). Rows 0..6 of (A − λI)·v = 0 are
         // then six linear equations in u = (y², yz, z², y, z): a 6×5 least-squares solve by QR
         // instead of the null vector of the 10×10 A − λI by SVD, several times cheaper.
-        let x = eigenvalue.re;
         let mut lhs = SMatrix::<f64, 6, 5>::zeros();
         let mut rhs = SVector::<f64, 6>::zeros();
         for r in 0..6 {

@@ -5,6 +5,7 @@
 //! similarity transforms are [`Sim3`].
 
 pub mod essential;
+pub mod polynomial;
 pub mod pose;
 pub mod quaternion;
 pub mod ransac;
