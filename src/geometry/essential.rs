@@ -130,27 +130,30 @@ impl Poly {
 
 /// The essential matrices (up to 10) through exactly five correspondences.
 pub fn five_point(correspondences: &[Correspondence; 5]) -> Vec<Matrix3<f64>> {
-    // Each correspondence gives one linear equation in the 9 entries of E (row-major).
-    let mut constraints = SMatrix::<f64, 9, 9>::zeros();
-    for (row, c) in correspondences.iter().enumerate() {
+    // Each correspondence gives one linear equation in the 9 entries of E (row-major): the
+    // columns of the 9×5 matrix Cᵀ.
+    let mut constraints_t = SMatrix::<f64, 9, 5>::zeros();
+    for (column, c) in correspondences.iter().enumerate() {
         let (a, b) = (c.x1.push(1.0), c.x2.push(1.0));
         for i in 0..3 {
             for j in 0..3 {
-                constraints[(row, 3 * i + j)] = b[i] * a[j];
+                constraints_t[(3 * i + j, column)] = b[i] * a[j];
             }
         }
     }
-    // The 4-dimensional null space: the right singular vectors of the 4 smallest singular values.
-    let svd = constraints.svd(false, true);
-    let Some(v_t) = svd.v_t else {
+    // The 4-dimensional null space of C: the last 4 columns of the full Q of Cᵀ = QR (rows 5..9
+    // of Qᵀ), an orthonormal basis as the SVD's right singular vectors are, at a fraction of the
+    // cost. A rank-deficient sample gives a tiny R diagonal and no solutions.
+    let qr = constraints_t.qr();
+    let r_diagonal = qr.r().diagonal();
+    let largest = r_diagonal.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if largest.is_nan() || largest <= 0.0 || r_diagonal.iter().any(|v| v.abs() <= 1e-12 * largest) {
         return Vec::new();
-    };
-    let mut order: Vec<usize> = (0..9).collect();
-    order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
-    let basis: Vec<Matrix3<f64>> = order[5..]
-        .iter()
-        .map(|&k| Matrix3::from_fn(|i, j| v_t[(k, 3 * i + j)]))
-        .collect();
+    }
+    let mut q_t = SMatrix::<f64, 9, 9>::identity();
+    qr.q_tr_mul(&mut q_t);
+    let basis: [Matrix3<f64>; 4] =
+        std::array::from_fn(|k| Matrix3::from_fn(|i, j| q_t[(5 + k, 3 * i + j)]));
     let (bx, by, bz, bw) = (basis[0], basis[1], basis[2], basis[3]);
 
     // E(x, y, z) = x·X + y·Y + z·Z + W, entry by entry.

@@ -8,14 +8,17 @@
 
 use nalgebra::SMatrix;
 
-/// `det(λI − H)` of an upper Hessenberg matrix (entries below the subdiagonal are ignored), by
-/// expanding along the last column of each leading principal block: with `p_k` the polynomial of
-/// the leading k×k block, `p_k = (λ − h_kk)·p_{k−1} − Σ_{i<k} h_ik·(h_{i+1,i}⋯h_{k,k−1})·p_{i−1}`.
-fn hessenberg_characteristic_polynomial<const N: usize>(h: &SMatrix<f64, N, N>) -> Vec<f64> {
-    // p[k] has degree k; stored padded to N + 1 coefficients.
-    let mut p = vec![vec![0.0; N + 1]; N + 1];
+/// Coefficients of a polynomial of degree at most 10, lowest first (the five-point solver's
+/// characteristic polynomial); fixed-size so that the root finder allocates nothing per solve.
+pub type Poly10 = [f64; 11];
+
+/// `det(λI − H)` of a 10×10 upper Hessenberg matrix (entries below the subdiagonal are ignored),
+/// by expanding along the last column of each leading principal block: with `p_k` the polynomial
+/// of the leading k×k block, `p_k = (λ − h_kk)·p_{k−1} − Σ_{i<k} h_ik·(h_{i+1,i}⋯h_{k,k−1})·p_{i−1}`.
+fn hessenberg_characteristic_polynomial(h: &SMatrix<f64, 10, 10>) -> Poly10 {
+    let mut p = [[0.0; 11]; 11];
     p[0][0] = 1.0;
-    for k in 1..=N {
+    for k in 1..=10 {
         let diagonal = h[(k - 1, k - 1)];
         let (done, rest) = p.split_at_mut(k);
         let current = &mut rest[0];
@@ -35,12 +38,12 @@ fn hessenberg_characteristic_polynomial<const N: usize>(h: &SMatrix<f64, N, N>) 
             }
         }
     }
-    p.swap_remove(N)
+    p[10]
 }
 
-/// The characteristic polynomial `det(λI − A)` of a square matrix (monic, degree N), through the
+/// The characteristic polynomial `det(λI − A)` of a 10×10 matrix (monic, degree 10), through the
 /// Householder reduction of A to Hessenberg form (a similarity, so the polynomial is the same).
-pub fn characteristic_polynomial_10(a: &SMatrix<f64, 10, 10>) -> Vec<f64> {
+pub fn characteristic_polynomial_10(a: &SMatrix<f64, 10, 10>) -> Poly10 {
     hessenberg_characteristic_polynomial(&a.hessenberg().h())
 }
 
@@ -49,57 +52,75 @@ fn evaluate(p: &[f64], x: f64) -> f64 {
     p.iter().rev().fold(0.0, |acc, &c| acc * x + c)
 }
 
-/// `p` without leading coefficients that are negligible next to its largest one.
-fn trimmed(p: &[f64]) -> &[f64] {
+/// The number of coefficients of `p` without leading ones negligible next to its largest.
+fn trimmed_len(p: &[f64]) -> usize {
     let scale = p.iter().fold(0.0_f64, |m, c| m.max(c.abs()));
-    let mut degree = p.len();
-    while degree > 0 && p[degree - 1].abs() <= 1e-13 * scale {
-        degree -= 1;
+    let mut len = p.len();
+    while len > 0 && p[len - 1].abs() <= 1e-13 * scale {
+        len -= 1;
     }
-    &p[..degree]
+    len
 }
 
-/// The remainder of `a / b` (`b` trimmed, non-empty).
-fn remainder(a: &[f64], b: &[f64]) -> Vec<f64> {
-    let mut r = a.to_vec();
+/// `−(a mod b)` into `out` (`b` trimmed, degree ≥ 1); returns the remainder's length before
+/// trimming (`deg b` coefficients).
+fn negated_remainder(a: &[f64], b: &[f64], out: &mut Poly10) -> usize {
+    let mut r = [0.0; 11];
+    r[..a.len()].copy_from_slice(a);
     let db = b.len() - 1;
     let lead = b[db];
-    while r.len() > db {
-        let top = r.len() - 1;
+    for top in (db..a.len()).rev() {
         let q = r[top] / lead;
         for (k, &bk) in b.iter().enumerate() {
             r[top - db + k] -= q * bk;
         }
-        r.pop();
     }
-    r
+    *out = [0.0; 11];
+    for (o, &c) in out.iter_mut().zip(&r[..db]) {
+        *o = -c;
+    }
+    db
 }
 
-/// Sign changes of the Sturm sequence at `x` (zeros skipped).
-fn sign_changes(chain: &[Vec<f64>], x: f64) -> usize {
-    let mut changes = 0;
-    let mut last = 0.0;
-    for s in chain {
-        let v = evaluate(s, x);
-        if v != 0.0 {
-            if last * v < 0.0 {
-                changes += 1;
+/// A Sturm sequence p, p′, −rem(p, p′), … (at most 11 polynomials of degree ≤ 10).
+struct SturmChain {
+    polys: [Poly10; 11],
+    lens: [usize; 11],
+    count: usize,
+}
+
+impl SturmChain {
+    fn poly(&self, k: usize) -> &[f64] {
+        &self.polys[k][..self.lens[k]]
+    }
+
+    /// Sign changes at `x` (zeros skipped).
+    fn sign_changes(&self, x: f64) -> usize {
+        let mut changes = 0;
+        let mut last = 0.0;
+        for k in 0..self.count {
+            let v = evaluate(self.poly(k), x);
+            if v != 0.0 {
+                if last * v < 0.0 {
+                    changes += 1;
+                }
+                last = v;
             }
-            last = v;
         }
+        changes
     }
-    changes
 }
 
-/// The real roots of `p` in increasing order (a root of multiplicity m once). Roots are isolated
-/// by counting sign changes of the Sturm sequence p, p′, −rem(p, p′), …, then polished by Newton
+/// The real roots of `p` (degree ≤ 10) in increasing order (a root of multiplicity m once).
+/// Roots are isolated by counting sign changes of the Sturm sequence, then polished by Newton
 /// steps kept inside the isolating interval (bisection when a step leaves it).
-pub fn real_roots(p: &[f64]) -> Vec<f64> {
-    let p = trimmed(p);
-    if p.len() < 2 {
+pub fn real_roots(p: &Poly10) -> Vec<f64> {
+    let len = trimmed_len(p);
+    if len < 2 {
         return Vec::new();
     }
-    let degree = p.len() - 1;
+    let p = &p[..len];
+    let degree = len - 1;
     let lead = p[degree];
     // Fujiwara's bound: every root has |x| ≤ 2·max_i |p_{d−i} / p_d|^{1/i}.
     let bound = 2.0
@@ -107,32 +128,43 @@ pub fn real_roots(p: &[f64]) -> Vec<f64> {
             .map(|i| (p[degree - i] / lead).abs().powf(1.0 / i as f64))
             .fold(0.0_f64, f64::max)
         + f64::MIN_POSITIVE;
-    let derivative: Vec<f64> = (1..=degree).map(|k| k as f64 * p[k]).collect();
-    let mut chain = vec![p.to_vec(), derivative.clone()];
-    loop {
-        let last = &chain[chain.len() - 1];
-        let b = trimmed(last);
-        if b.len() < 2 {
+    let mut chain = SturmChain {
+        polys: [[0.0; 11]; 11],
+        lens: [0; 11],
+        count: 2,
+    };
+    chain.polys[0][..len].copy_from_slice(p);
+    chain.lens[0] = len;
+    for k in 1..=degree {
+        chain.polys[1][k - 1] = k as f64 * p[k];
+    }
+    chain.lens[1] = trimmed_len(&chain.polys[1][..degree]);
+    while chain.count < 11 {
+        let n = chain.count;
+        if chain.lens[n - 1] < 2 {
             break;
         }
-        let r: Vec<f64> = remainder(&chain[chain.len() - 2], b)
-            .iter()
-            .map(|c| -c)
-            .collect();
-        // A remainder that vanishes (relative to its dividend) ends the chain: b is then the
-        // greatest common divisor and roots of p shared with it are multiple roots.
-        let scale = chain[chain.len() - 2]
+        let mut r = [0.0; 11];
+        let r_len = negated_remainder(chain.poly(n - 2), chain.poly(n - 1), &mut r);
+        // A remainder that vanishes (relative to its dividend) ends the chain: the last
+        // polynomial is then the greatest common divisor, and roots shared with it are multiple.
+        let scale = chain
+            .poly(n - 2)
             .iter()
             .fold(0.0_f64, |m, c| m.max(c.abs()));
-        if r.iter().all(|c| c.abs() <= 1e-13 * scale) {
+        if r[..r_len].iter().all(|c| c.abs() <= 1e-13 * scale) {
             break;
         }
-        chain.push(trimmed(&r).to_vec());
+        chain.lens[n] = trimmed_len(&r[..r_len]);
+        chain.polys[n] = r;
+        chain.count += 1;
     }
+    let derivative = chain.polys[1];
+    let derivative = &derivative[..degree];
 
     let mut roots = Vec::new();
     let (lo, hi) = (-bound, bound);
-    let mut stack = vec![(lo, hi, sign_changes(&chain, lo), sign_changes(&chain, hi))];
+    let mut stack = vec![(lo, hi, chain.sign_changes(lo), chain.sign_changes(hi))];
     while let Some((lo, hi, v_lo, v_hi)) = stack.pop() {
         let count = v_lo.saturating_sub(v_hi);
         if count == 0 {
@@ -146,11 +178,11 @@ pub fn real_roots(p: &[f64]) -> Vec<f64> {
         if count == 1 {
             let (f_lo, f_hi) = (evaluate(p, lo), evaluate(p, hi));
             if f_lo * f_hi <= 0.0 {
-                roots.push(polish(p, &derivative, lo, hi, f_lo));
+                roots.push(polish(p, derivative, lo, hi, f_lo));
                 continue;
             }
         }
-        let v_mid = sign_changes(&chain, mid);
+        let v_mid = chain.sign_changes(mid);
         stack.push((mid, hi, v_mid, v_hi));
         stack.push((lo, mid, v_lo, v_mid));
     }
@@ -196,6 +228,7 @@ mod tests {
 
     /// Coefficients of Π (x − r).
     fn from_roots(roots: &[f64]) -> Vec<f64> {
+        assert!(roots.len() <= 10);
         let mut p = vec![1.0];
         for &r in roots {
             let mut next = vec![0.0; p.len() + 1];
@@ -206,6 +239,12 @@ mod tests {
             p = next;
         }
         p
+    }
+
+    fn padded(p: &[f64]) -> Poly10 {
+        let mut out = [0.0; 11];
+        out[..p.len()].copy_from_slice(p);
+        out
     }
 
     #[test]
@@ -222,7 +261,7 @@ mod tests {
             }
             p = next;
         }
-        let found = real_roots(&p);
+        let found = real_roots(&padded(&p));
         assert_eq!(found.len(), roots.len(), "{found:?}");
         for (f, r) in found.iter().zip(&roots) {
             assert!((f - r).abs() < 1e-10 * (1.0 + r.abs()), "{f} vs {r}");
@@ -231,7 +270,7 @@ mod tests {
 
     #[test]
     fn a_double_root_is_reported() {
-        let found = real_roots(&from_roots(&[2.0, 2.0, -1.0]));
+        let found = real_roots(&padded(&from_roots(&[2.0, 2.0, -1.0])));
         assert!(found.iter().any(|r| (r + 1.0).abs() < 1e-9), "{found:?}");
         assert!(found.iter().any(|r| (r - 2.0).abs() < 1e-6), "{found:?}");
     }
