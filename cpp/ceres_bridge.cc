@@ -711,6 +711,8 @@ SolveSummaryFfi CeresProblem::solve(const SolveOptionsFfi& in) {
   options.num_threads = in.num_threads;
   options.use_inner_iterations = in.use_inner_iterations;
   options.use_nonmonotonic_steps = in.use_nonmonotonic_steps;
+  options.line_search_interpolation_type =
+      in.bisection_line_search ? ceres::BISECTION : ceres::CUBIC;
   options.minimizer_progress_to_stdout = false;
   options.logging_type = ceres::SILENT;
   std::string error;

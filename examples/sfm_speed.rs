@@ -37,6 +37,8 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             "nonmono" => o.bundle_adjustment.solver.use_nonmonotonic_steps = true,
             "gpinner" => o.positioning.solver.use_inner_iterations = true,
             "gpnonmono" => o.positioning.solver.use_nonmonotonic_steps = true,
+            "gpcubic" => o.positioning.solver.bisection_line_search = false,
+            "gpbisect" => o.positioning.solver.bisection_line_search = true,
             "gpscales" => o.positioning.eliminate_scales = false,
             "gpvarpro" => o.positioning.eliminate_scales = true,
             "track2" => o.bundle_adjustment_min_track_length = 2,

@@ -44,15 +44,21 @@ fn similarity(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> (f64, Matrix3<f64>,
 
 #[test]
 fn centres_recovered_up_to_similarity_from_random_start() {
-    recover_centres(false);
+    recover_centres(false, false);
+}
+
+/// The bounded scales make Ceres line-search every step; bisection there needs no gradients.
+#[test]
+fn centres_recovered_with_a_bisection_line_search() {
+    recover_centres(false, true);
 }
 
 #[test]
 fn centres_recovered_with_the_scales_eliminated() {
-    recover_centres(true);
+    recover_centres(true, false);
 }
 
-fn recover_centres(eliminate_scales: bool) {
+fn recover_centres(eliminate_scales: bool, bisection_line_search: bool) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let num_images = 20;
     let centres_gt: Vec<Vector3<f64>> = (0..num_images)
@@ -92,6 +98,7 @@ fn recover_centres(eliminate_scales: bool) {
     let options = GlobalPositioningOptions {
         solver: SolverOptions {
             num_threads: 2,
+            bisection_line_search,
             ..GlobalPositioningOptions::default().solver
         },
         eliminate_scales,

@@ -13,6 +13,8 @@ pub(crate) mod ffi {
         num_threads: i32,
         use_inner_iterations: bool,
         use_nonmonotonic_steps: bool,
+        /// Ceres `line_search_interpolation_type`: BISECTION when true, CUBIC otherwise.
+        bisection_line_search: bool,
     }
 
     /// The fields of `ceres::Solver::Summary` that glomesh reads.

@@ -34,6 +34,12 @@ pub struct GlobalPositioningOptions {
     /// (*chosen*: the one-value scale blocks make Ceres' Schur elimination mostly bookkeeping;
     /// CHOLMOD on the whole normal equations gave identical poses on lund, chair and (within
     /// 0.03°) sacre-coeur in about 0.75× the time).
+    ///
+    /// `solver.bisection_line_search` stays false (Ceres' CUBIC, as GLOMAP). Measured (release,
+    /// 2026-12-13, sfm_speed `gpbisect`): lund's positioning 1.73 → 1.41 s (still 101 iterations,
+    /// poses within 0.03°), nerf-chair unchanged, but on sacre-coeur a different trajectory
+    /// (36 instead of 31 iterations, poses 2.0° apart, 641 instead of 645 points, a final bundle
+    /// adjustment of 26 instead of 10 iterations) and no gain overall.
     pub solver: SolverOptions,
     /// Minimize the scales out of the problem instead of carrying one parameter per observation
     /// (variable projection: each term becomes ρ(‖v − s*·(X − c)‖²) with s* its best scale ≥

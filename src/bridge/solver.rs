@@ -96,6 +96,12 @@ pub struct SolverOptions {
     pub use_inner_iterations: bool,
     /// Ceres `use_nonmonotonic_steps`; default false (Ceres' default).
     pub use_nonmonotonic_steps: bool,
+    /// Ceres `line_search_interpolation_type = BISECTION` instead of CUBIC. It matters only for
+    /// problems with bounds, where the trust-region minimizer runs a projected Armijo line search
+    /// on every step: a trial step then costs one cost evaluation instead of a cost-and-gradient
+    /// (Jacobian) evaluation, and a step of full length (the usual case) is accepted exactly as
+    /// before. Default false (Ceres' default).
+    pub bisection_line_search: bool,
 }
 
 impl Default for SolverOptions {
@@ -109,6 +115,7 @@ impl Default for SolverOptions {
             num_threads: 1,
             use_inner_iterations: false,
             use_nonmonotonic_steps: false,
+            bisection_line_search: false,
         }
     }
 }
@@ -494,6 +501,7 @@ impl Problem {
             num_threads,
             use_inner_iterations: options.use_inner_iterations,
             use_nonmonotonic_steps: options.use_nonmonotonic_steps,
+            bisection_line_search: options.bisection_line_search,
         };
         let s = self.inner().solve(&ffi_options).map_err(cpp("solving"))?;
         Ok(SolverSummary {
