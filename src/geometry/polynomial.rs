@@ -135,8 +135,8 @@ pub fn real_roots(p: &Poly10) -> Vec<f64> {
     };
     chain.polys[0][..len].copy_from_slice(p);
     chain.lens[0] = len;
-    for k in 1..=degree {
-        chain.polys[1][k - 1] = k as f64 * p[k];
+    for (k, (d, &c)) in chain.polys[1].iter_mut().zip(&p[1..]).enumerate() {
+        *d = (k + 1) as f64 * c;
     }
     chain.lens[1] = trimmed_len(&chain.polys[1][..degree]);
     while chain.count < 11 {
