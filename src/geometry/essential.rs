@@ -350,6 +350,32 @@ impl Estimator for EssentialEstimator {
         }
     }
 
+    /// Stops at the first sample that takes the partial cost to `bound`: most RANSAC models are
+    /// worse than the best one long before the last correspondence.
+    fn bounded_score(
+        &self,
+        essential: &Matrix3<f64>,
+        samples: &[Correspondence],
+        threshold: f64,
+        bound: f64,
+        _residuals: &mut [f64],
+    ) -> Option<(f64, usize)> {
+        let (mut cost, mut count) = (0.0, 0);
+        for c in samples {
+            let r = squared_sampson_error(essential, c);
+            if r <= threshold {
+                cost += r;
+                count += 1;
+            } else {
+                cost += threshold;
+            }
+            if cost >= bound {
+                return None;
+            }
+        }
+        Some((cost, count))
+    }
+
     fn refine(
         &self,
         essential: &Matrix3<f64>,
@@ -556,5 +582,41 @@ mod tests {
             direction_error < 1.0,
             "translation direction error {direction_error}°"
         );
+    }
+
+    #[test]
+    fn early_exit_score_equals_the_full_msac_score() {
+        use crate::geometry::ransac::{msac_score, Estimator};
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (_, mut correspondences) = scene(&mut rng, 120);
+        for c in correspondences.iter_mut().step_by(3) {
+            c.x2 = Vector2::new(rng.gen_range(-0.5..0.5), rng.gen_range(-0.5..0.5));
+        }
+        let threshold = (2.0_f64 / 500.0).powi(2);
+        let mut residuals = vec![0.0; correspondences.len()];
+        let mut exits = 0;
+        for k in 0..20 {
+            let five: [Correspondence; 5] = std::array::from_fn(|i| correspondences[5 * k + i]);
+            for e in five_point(&five) {
+                EssentialEstimator.residuals(&e, &correspondences, &mut residuals);
+                let full = msac_score(&residuals, threshold);
+                for bound in [f64::INFINITY, full.0, full.0 * 1.0001, full.0 * 0.5] {
+                    let early = EssentialEstimator.bounded_score(
+                        &e,
+                        &correspondences,
+                        threshold,
+                        bound,
+                        &mut [],
+                    );
+                    if full.0 < bound {
+                        assert_eq!(early, Some(full), "bit for bit, bound {bound}");
+                    } else {
+                        assert_eq!(early, None);
+                        exits += 1;
+                    }
+                }
+            }
+        }
+        assert!(exits > 20);
     }
 }

@@ -15,6 +15,23 @@ pub trait Estimator {
     fn estimate(&self, samples: &[&Self::Sample]) -> Vec<Self::Model>;
     /// Squared residual of each sample under `model`, written into `residuals`.
     fn residuals(&self, model: &Self::Model, samples: &[Self::Sample], residuals: &mut [f64]);
+    /// The MSAC score of `model`, `(Σ min(r², threshold), inliers)`, or `None` when it is not
+    /// below `bound` (the best score so far: the model cannot win). `residuals` is scratch space
+    /// of `samples.len()`. The default scores all residuals; an estimator may stop summing once
+    /// the partial cost reaches `bound` (every term is ≥ 0), which changes nothing but the time
+    /// as long as it sums in the same order.
+    fn bounded_score(
+        &self,
+        model: &Self::Model,
+        samples: &[Self::Sample],
+        threshold: f64,
+        bound: f64,
+        residuals: &mut [f64],
+    ) -> Option<(f64, usize)> {
+        self.residuals(model, samples, residuals);
+        let (cost, count) = msac_score(residuals, threshold);
+        (cost < bound).then_some((cost, count))
+    }
     /// A refined model from all inliers (least squares); `None` keeps the minimal one.
     fn refine(&self, _model: &Self::Model, _inliers: &[&Self::Sample]) -> Option<Self::Model> {
         None
@@ -74,6 +91,17 @@ fn required_trials(ratio: f64, min_samples: usize, confidence: f64) -> usize {
     }
 }
 
+/// `(Σ min(r, threshold), count of r ≤ threshold)` over squared residuals, summed in order.
+pub fn msac_score(residuals: &[f64], threshold: f64) -> (f64, usize) {
+    residuals.iter().fold((0.0, 0), |(cost, count), &r| {
+        if r <= threshold {
+            (cost + r, count + 1)
+        } else {
+            (cost + threshold, count)
+        }
+    })
+}
+
 /// MSAC: the model minimizing Σ min(r², max_error²), then refined on its inliers.
 /// `None` when there are fewer samples than the minimal solver needs or no trial gave a model.
 pub fn ransac<E: Estimator>(
@@ -88,15 +116,7 @@ pub fn ransac<E: Estimator>(
     let threshold = options.max_error * options.max_error;
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let mut residuals = vec![0.0; n];
-    let score = |residuals: &[f64]| -> (f64, usize) {
-        residuals.iter().fold((0.0, 0), |(cost, count), &r| {
-            if r <= threshold {
-                (cost + r, count + 1)
-            } else {
-                (cost + threshold, count)
-            }
-        })
-    };
+    let score = |residuals: &[f64]| msac_score(residuals, threshold);
 
     let mut best: Option<(E::Model, f64, usize)> = None;
     let mut max_trials = options.max_trials;
@@ -108,11 +128,11 @@ pub fn ransac<E: Estimator>(
             .map(|i| &samples[i])
             .collect();
         for model in estimator.estimate(&chosen) {
-            estimator.residuals(&model, samples, &mut residuals);
-            let (cost, count) = score(&residuals);
-            if best
+            let bound = best
                 .as_ref()
-                .is_none_or(|(_, best_cost, _)| cost < *best_cost)
+                .map_or(f64::INFINITY, |(_, best_cost, _)| *best_cost);
+            if let Some((cost, count)) =
+                estimator.bounded_score(&model, samples, threshold, bound, &mut residuals)
             {
                 best = Some((model, cost, count));
                 let needed =
