@@ -9,6 +9,7 @@ use nalgebra::{
     Isometry3, Matrix3, SMatrix, SVector, Translation3, UnitQuaternion, Vector2, Vector3,
 };
 
+use super::polynomial::{characteristic_polynomial_10, real_roots};
 use super::ransac::Estimator;
 use super::triangulation::triangulate_two_view;
 
@@ -129,27 +130,30 @@ impl Poly {
 
 /// The essential matrices (up to 10) through exactly five correspondences.
 pub fn five_point(correspondences: &[Correspondence; 5]) -> Vec<Matrix3<f64>> {
-    // Each correspondence gives one linear equation in the 9 entries of E (row-major).
-    let mut constraints = SMatrix::<f64, 9, 9>::zeros();
-    for (row, c) in correspondences.iter().enumerate() {
+    // Each correspondence gives one linear equation in the 9 entries of E (row-major): the
+    // columns of the 9×5 matrix Cᵀ.
+    let mut constraints_t = SMatrix::<f64, 9, 5>::zeros();
+    for (column, c) in correspondences.iter().enumerate() {
         let (a, b) = (c.x1.push(1.0), c.x2.push(1.0));
         for i in 0..3 {
             for j in 0..3 {
-                constraints[(row, 3 * i + j)] = b[i] * a[j];
+                constraints_t[(3 * i + j, column)] = b[i] * a[j];
             }
         }
     }
-    // The 4-dimensional null space: the right singular vectors of the 4 smallest singular values.
-    let svd = constraints.svd(false, true);
-    let Some(v_t) = svd.v_t else {
+    // The 4-dimensional null space of C: the last 4 columns of the full Q of Cᵀ = QR (rows 5..9
+    // of Qᵀ), an orthonormal basis as the SVD's right singular vectors are, at a fraction of the
+    // cost. A rank-deficient sample gives a tiny R diagonal and no solutions.
+    let qr = constraints_t.qr();
+    let r_diagonal = qr.r().diagonal();
+    let largest = r_diagonal.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if largest.is_nan() || largest <= 0.0 || r_diagonal.iter().any(|v| v.abs() <= 1e-12 * largest) {
         return Vec::new();
-    };
-    let mut order: Vec<usize> = (0..9).collect();
-    order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
-    let basis: Vec<Matrix3<f64>> = order[5..]
-        .iter()
-        .map(|&k| Matrix3::from_fn(|i, j| v_t[(k, 3 * i + j)]))
-        .collect();
+    }
+    let mut q_t = SMatrix::<f64, 9, 9>::identity();
+    qr.q_tr_mul(&mut q_t);
+    let basis: [Matrix3<f64>; 4] =
+        std::array::from_fn(|k| Matrix3::from_fn(|i, j| q_t[(5 + k, 3 * i + j)]));
     let (bx, by, bz, bw) = (basis[0], basis[1], basis[2], basis[3]);
 
     // E(x, y, z) = x·X + y·Y + z·Z + W, entry by entry.
@@ -235,15 +239,13 @@ pub fn five_point(correspondences: &[Correspondence; 5]) -> Vec<Matrix3<f64>> {
     action[(9, 6)] = 1.0;
 
     let mut solutions = Vec::new();
-    for eigenvalue in action.complex_eigenvalues().iter() {
-        if eigenvalue.im.abs() > 1e-8 * (1.0 + eigenvalue.re.abs()) {
-            continue;
-        }
+    // Only real eigenvalues give essential matrices: the real roots of the characteristic
+    // polynomial (Sturm isolation) instead of a complex Schur decomposition of A.
+    for x in real_roots(&characteristic_polynomial_10(&action)) {
         // The eigenvector is the basis evaluated at the root, v = [x², xy, xz, y², yz, z², x, y,
         // z, 1] with x = λ (rows 6..10 of A say exactly that). Rows 0..6 of (A − λI)·v = 0 are
         // then six linear equations in u = (y², yz, z², y, z): a 6×5 least-squares solve by QR
         // instead of the null vector of the 10×10 A − λI by SVD, several times cheaper.
-        let x = eigenvalue.re;
         let mut lhs = SMatrix::<f64, 6, 5>::zeros();
         let mut rhs = SVector::<f64, 6>::zeros();
         for r in 0..6 {
@@ -346,6 +348,32 @@ impl Estimator for EssentialEstimator {
         for (c, r) in samples.iter().zip(out) {
             *r = squared_sampson_error(essential, c);
         }
+    }
+
+    /// Stops at the first sample that takes the partial cost to `bound`: most RANSAC models are
+    /// worse than the best one long before the last correspondence.
+    fn bounded_score(
+        &self,
+        essential: &Matrix3<f64>,
+        samples: &[Correspondence],
+        threshold: f64,
+        bound: f64,
+        _residuals: &mut [f64],
+    ) -> Option<(f64, usize)> {
+        let (mut cost, mut count) = (0.0, 0);
+        for c in samples {
+            let r = squared_sampson_error(essential, c);
+            if r <= threshold {
+                cost += r;
+                count += 1;
+            } else {
+                cost += threshold;
+            }
+            if cost >= bound {
+                return None;
+            }
+        }
+        Some((cost, count))
     }
 
     fn refine(
@@ -554,5 +582,41 @@ mod tests {
             direction_error < 1.0,
             "translation direction error {direction_error}°"
         );
+    }
+
+    #[test]
+    fn early_exit_score_equals_the_full_msac_score() {
+        use crate::geometry::ransac::{msac_score, Estimator};
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (_, mut correspondences) = scene(&mut rng, 120);
+        for c in correspondences.iter_mut().step_by(3) {
+            c.x2 = Vector2::new(rng.gen_range(-0.5..0.5), rng.gen_range(-0.5..0.5));
+        }
+        let threshold = (2.0_f64 / 500.0).powi(2);
+        let mut residuals = vec![0.0; correspondences.len()];
+        let mut exits = 0;
+        for k in 0..20 {
+            let five: [Correspondence; 5] = std::array::from_fn(|i| correspondences[5 * k + i]);
+            for e in five_point(&five) {
+                EssentialEstimator.residuals(&e, &correspondences, &mut residuals);
+                let full = msac_score(&residuals, threshold);
+                for bound in [f64::INFINITY, full.0, full.0 * 1.0001, full.0 * 0.5] {
+                    let early = EssentialEstimator.bounded_score(
+                        &e,
+                        &correspondences,
+                        threshold,
+                        bound,
+                        &mut [],
+                    );
+                    if full.0 < bound {
+                        assert_eq!(early, Some(full), "bit for bit, bound {bound}");
+                    } else {
+                        assert_eq!(early, None);
+                        exits += 1;
+                    }
+                }
+            }
+        }
+        assert!(exits > 20);
     }
 }
