@@ -605,22 +605,17 @@ pub fn run_global_sfm(
      -> Result<(), SolverError> {
         let mut stage_options = ba_options.clone();
         stage_options.solver.max_iterations = max_iterations;
-        if staged {
-            stage_options.refine_rotations = false;
+        // Staged (GLOMAP): positions first with the rotations held, then everything.
+        let stages: &[bool] = if staged { &[false, true] } else { &[true] };
+        for &refine_rotations in stages {
+            stage_options.refine_rotations = refine_rotations && ba_options.refine_rotations;
             let summary = reconstruction.bundle_adjust(
                 &stage_options,
                 options.min_observations_per_image,
                 options.bundle_adjustment_min_track_length,
             )?;
             ba_iterations.extend(summary.map(|s| s.iterations));
-            stage_options.refine_rotations = ba_options.refine_rotations;
         }
-        let summary = reconstruction.bundle_adjust(
-            &stage_options,
-            options.min_observations_per_image,
-            options.bundle_adjustment_min_track_length,
-        )?;
-        ba_iterations.extend(summary.map(|s| s.iterations));
         Ok(())
     };
     for _ in 0..options.bundle_adjustment_rounds {
