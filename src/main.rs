@@ -164,9 +164,9 @@ enum Command {
         /// Ground-truth poses (COLMAP model or NeRF transforms JSON) for pose metrics.
         #[arg(long, value_name = "MODEL|JSON")]
         gt: Option<PathBuf>,
-        /// Evaluate the held-out views every N steps (0: only at the end); the curve goes to
-        /// metrics.json.
-        #[arg(long, default_value_t = 0, value_name = "N")]
+        /// Evaluate the held-out views every N steps (0: only at the end); the PSNR shows in
+        /// the progress bar, the curve goes to metrics.json.
+        #[arg(long, default_value_t = 500, value_name = "N")]
         eval_every: u32,
         /// Print steps/s and the time split per phase (waits for the GPU after each phase:
         /// three more syncs per step).
