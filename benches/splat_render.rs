@@ -2,7 +2,11 @@
 //! memory, beside the f64 CPU reference on the same scene.
 //!
 //! `cargo bench --bench splat_render -- [--model DIR] [--camera K] [--synthetic N] [--frames F]
-//! [--near Z] [--cpu-scale S] [--sums direct|workgroup|subgroup] [--gpu-only]`
+//! [--near Z] [--cpu-scale S] [--sums direct|workgroup|subgroup] [--gpu-only]
+//! [--rotate-per-frame RAD]`
+//!
+//! `--rotate-per-frame` turns the camera by RAD more about its x and y axes every frame, as
+//! training does when it visits views and refines poses (a pose-keyed shader cache would show).
 //!
 //! Scenes: a COLMAP model's points as initial Gaussians (3DGS nearest-neighbour scales; default
 //! `fixtures/garden-mini/sparse`; the full garden from `scripts/garden_to_colmap.py`), and, with
@@ -44,6 +48,8 @@ struct Args {
     sums: Option<String>,
     /// Skip the CPU reference.
     gpu_only: bool,
+    /// Extra camera rotation per frame, radians (0: a fixed camera).
+    rotate_per_frame: f64,
 }
 
 fn parse_args() -> Args {
@@ -56,6 +62,7 @@ fn parse_args() -> Args {
         cpu_scale: 8,
         sums: None,
         gpu_only: false,
+        rotate_per_frame: 0.0,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -69,6 +76,7 @@ fn parse_args() -> Args {
             "--cpu-scale" => args.cpu_scale = value().parse().unwrap_or(8).max(1),
             "--sums" => args.sums = Some(value()),
             "--gpu-only" => args.gpu_only = true,
+            "--rotate-per-frame" => args.rotate_per_frame = value().parse().unwrap_or(0.0),
             _ => {} // cargo passes --bench
         }
     }
@@ -245,7 +253,14 @@ fn main() {
     let depth = ctx.storage_buffer_from_slice("cot depth", &cot.depth, none);
     let normal = ctx.storage_buffer_from_slice("cot normal", &cot.normal, none);
 
+    let frames_done = std::cell::Cell::new(0u32);
+    let next_pose = || {
+        frames_done.set(frames_done.get() + 1);
+        let angle = args.rotate_per_frame * f64::from(frames_done.get());
+        Isometry3::rotation(Vector3::new(angle, angle, 0.0)) * pose
+    };
     let frame_forward = |renderer: &mut GpuRenderer| {
+        let pose = next_pose();
         renderer
             .forward(&ctx, &scene, gaussians.sh_degree, &pose, &camera, &options)
             .expect("forward");
@@ -253,6 +268,7 @@ fn main() {
         assert_eq!(images.rgba.len(), pixels);
     };
     let frame_backward = |renderer: &mut GpuRenderer| {
+        let pose = next_pose();
         renderer
             .forward(&ctx, &scene, gaussians.sh_degree, &pose, &camera, &options)
             .expect("forward");

@@ -10,9 +10,9 @@
 //! the CI adapter) inlines uniform-buffer values that feed control flow into the shader and
 //! compiles a new variant for every new set of values, so a uniform that changes every step —
 //! the pose of the view being trained, the intersection count — recompiled kernels every step.
-//! Measured (`cargo bench --bench splat_render -- --gpu-only` on garden-mini, the camera
-//! rotated by 1e-5 rad more each frame): forward + backward 0.83 s → 3.79 s per frame with
-//! uniforms, 0.87 s either way with storage; `glomesh train` on lund-mini (100 steps at
+//! Measured (`cargo bench --bench splat_render -- --gpu-only --rotate-per-frame 1e-5` on
+//! garden-mini; the uniform numbers from an equivalent temporary patch before the option):
+//! forward + backward 0.83 s → 3.79 s per frame with uniforms, 0.87 s either way with storage; `glomesh train` on lund-mini (100 steps at
 //! 1/8 size) ran 0.51 steps/s with pose updates against 6.92 with frozen poses, 78% of the
 //! time in LLVM. A uniform read is no faster than a storage read on lavapipe; on hardware the
 //! parameters are read once per invocation.
