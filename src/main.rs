@@ -417,8 +417,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     );
                 }
                 println!(
-                    "peak RSS {:.0} MiB ({:.0} MiB per million Gaussians)",
-                    report.peak_rss_mib, report.peak_rss_mib_per_million_gaussians
+                    "peak RSS {:.0} MiB ({:.0} MiB before training, {:.0} MiB per million Gaussians above that)",
+                    report.peak_rss_mib,
+                    report.peak_rss_before_training_mib,
+                    report.peak_rss_mib_per_million_gaussians
                 );
                 if bench {
                     let p = &report.phases;

@@ -4,7 +4,7 @@
 //! tets (as vertex sets), also for degenerate (co-spherical, grid) inputs.
 
 // Our backend lives in its own file but is a child of this module (one `pub mod` in mesh/mod.rs).
-#[path = "delaunay_rust.rs"]
+#[path = "delaunay_rust/mod.rs"]
 pub mod rust;
 
 use super::MeshError;

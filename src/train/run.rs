@@ -52,6 +52,10 @@ pub struct TrainReport {
     pub poses_vs_ground_truth: Option<PoseComparison>,
     /// Peak resident memory of the process (lavapipe's buffers live there too), MiB.
     pub peak_rss_mib: f64,
+    /// Peak resident memory before the trainer is built (GPU context, model, loaded images), MiB.
+    pub peak_rss_before_training_mib: f64,
+    /// `(peak_rss_mib − peak_rss_before_training_mib)` per million Gaussians at the end: the
+    /// memory that grows with the count (Gaussian buffers, optimizer state, tile lists).
     pub peak_rss_mib_per_million_gaussians: f64,
     pub adapter: String,
 }
@@ -140,6 +144,7 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
     let views = load_views(&model, &run.images, &run.views)?;
     let tracks = TrackObservations::from_model(&scaled_model(&model, run.views.downscale))?;
     let gaussians = initial_gaussians(&model, &run.init)?;
+    let rss_before_training = peak_rss_mib();
     let mut trainer = Trainer::new(ctx, run.options.clone(), views, tracks, &gaussians)?;
 
     let checkpoint_dir = run.output.join("checkpoints");
@@ -258,7 +263,9 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
         final_loss: trainer.last_loss,
         poses_vs_ground_truth,
         peak_rss_mib: peak,
-        peak_rss_mib_per_million_gaussians: peak / (n.max(1) as f64 / 1e6),
+        peak_rss_before_training_mib: rss_before_training,
+        peak_rss_mib_per_million_gaussians: (peak - rss_before_training).max(0.0)
+            / (n.max(1) as f64 / 1e6),
         adapter: ctx.adapter_info().name.clone(),
     };
     let json = serde_json::to_vec_pretty(&report).unwrap_or_default();

@@ -31,12 +31,14 @@
 //! tet is positive when a point beyond its hull facet, put in place of the infinite vertex, makes
 //! it so.
 
+mod order;
+mod predicates;
+
 use super::Tetrahedralization;
 use crate::bridge::cgal::DuplicatePoint;
 use crate::mesh::MeshError;
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use order::insertion_order;
+use predicates::{collinear, insphere, orient};
 use std::time::Instant;
 
 /// The infinite vertex, joined to every convex-hull facet.
@@ -44,9 +46,6 @@ const INFINITE: u32 = u32::MAX;
 
 /// Vertices of a deleted tet slot (it also counts as infinite, so it is never output).
 const DEAD: [u32; 4] = [INFINITE; 4];
-
-/// Bits per axis of the Hilbert key (3 × 21 = 63 bits).
-const HILBERT_BITS: u32 = 21;
 
 /// Options of [`delaunay_rust`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,162 +82,6 @@ pub struct RustDelaunayStats {
     pub conflict_tests: u64,
     /// Tets created (all cavities' boundary faces).
     pub tets_created: u64,
-}
-
-fn coord(p: &[f64; 3]) -> robust::Coord3D<f64> {
-    robust::Coord3D {
-        x: p[0],
-        y: p[1],
-        z: p[2],
-    }
-}
-
-/// Shewchuk's static error bound of the 3×3 orientation determinant, (7 + 56ε)ε with ε = 2⁻⁵³,
-/// rounded up.
-const ORIENT_BOUND: f64 = 7.771_561_172_376_1e-16;
-/// Shewchuk's bound of the 4×4 lifted in-sphere determinant, (16 + 224ε)ε, rounded up by 1%
-/// (the bound below is itself computed in floating point).
-const INSPHERE_BOUND: f64 = 1.8e-15;
-
-/// Sign of (b−a)·((c−a)×(d−a)), exact: positive for CGAL's positive orientation. A floating-point
-/// evaluation with Shewchuk's forward error bound answers almost always; `robust` (adaptive
-/// exact, whose `orient3d` has the opposite sign convention) decides the rest.
-#[inline(always)]
-fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
-    let (bx, by, bz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
-    let (cx, cy, cz) = (c[0] - a[0], c[1] - a[1], c[2] - a[2]);
-    let (dx, dy, dz) = (d[0] - a[0], d[1] - a[1], d[2] - a[2]);
-    let (cydz, czdy) = (cy * dz, cz * dy);
-    let (czdx, cxdz) = (cz * dx, cx * dz);
-    let (cxdy, cydx) = (cx * dy, cy * dx);
-    let det = bx * (cydz - czdy) + by * (czdx - cxdz) + bz * (cxdy - cydx);
-    let permanent = (cydz.abs() + czdy.abs()) * bx.abs()
-        + (czdx.abs() + cxdz.abs()) * by.abs()
-        + (cxdy.abs() + cydx.abs()) * bz.abs();
-    if det.abs() > ORIENT_BOUND * permanent {
-        return det;
-    }
-    -robust::orient3d(coord(a), coord(b), coord(c), coord(d))
-}
-
-/// Positive when `e` is strictly inside the circumsphere of the positively oriented (CGAL sense)
-/// tet `a b c d`, exact. Filtered as [`orient`]; the permanent is bounded through the largest
-/// coordinate differences. Shewchuk's `insphere` wants his positive orientation, so `a` and `b`
-/// are swapped.
-#[inline(always)]
-fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
-    let (pa, pb) = (b, a);
-    let (aex, aey, aez) = (pa[0] - e[0], pa[1] - e[1], pa[2] - e[2]);
-    let (bex, bey, bez) = (pb[0] - e[0], pb[1] - e[1], pb[2] - e[2]);
-    let (cex, cey, cez) = (c[0] - e[0], c[1] - e[1], c[2] - e[2]);
-    let (dex, dey, dez) = (d[0] - e[0], d[1] - e[1], d[2] - e[2]);
-    let ab = aex * bey - bex * aey;
-    let bc = bex * cey - cex * bey;
-    let cd = cex * dey - dex * cey;
-    let da = dex * aey - aex * dey;
-    let ac = aex * cey - cex * aey;
-    let bd = bex * dey - dex * bey;
-    let abc = aez * bc - bez * ac + cez * ab;
-    let bcd = bez * cd - cez * bd + dez * bc;
-    let cda = cez * da + dez * ac + aez * cd;
-    let dab = dez * ab + aez * bd + bez * da;
-    let alift = aex * aex + aey * aey + aez * aez;
-    let blift = bex * bex + bey * bey + bez * bez;
-    let clift = cex * cex + cey * cey + cez * cez;
-    let dlift = dex * dex + dey * dey + dez * dez;
-    let det = (dlift * abc - clift * dab) + (blift * cda - alift * bcd);
-    // Each lift ≤ mx² + my² + mz² and each cofactor's permanent ≤ 6·mx·my·mz, so Shewchuk's
-    // permanent is at most 24·(mx² + my² + mz²)·mx·my·mz.
-    let mx = aex.abs().max(bex.abs()).max(cex.abs()).max(dex.abs());
-    let my = aey.abs().max(bey.abs()).max(cey.abs()).max(dey.abs());
-    let mz = aez.abs().max(bez.abs()).max(cez.abs()).max(dez.abs());
-    let permanent = 24.0 * (mx * mx + my * my + mz * mz) * (mx * my * mz);
-    if det.abs() > INSPHERE_BOUND * permanent {
-        return det;
-    }
-    robust::insphere(coord(pa), coord(pb), coord(c), coord(d), coord(e))
-}
-
-/// Exact collinearity: the cross product's components are the three projected 2D orientations.
-fn collinear(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> bool {
-    let proj = |p: &[f64; 3], i: usize, j: usize| robust::Coord { x: p[i], y: p[j] };
-    [(0, 1), (1, 2), (0, 2)]
-        .iter()
-        .all(|&(i, j)| robust::orient2d(proj(a, i, j), proj(b, i, j), proj(c, i, j)) == 0.0)
-}
-
-/// Skilling's transform ("Programming the Hilbert curve", 2004) of quantized coordinates to the
-/// position along a 3D Hilbert curve.
-fn hilbert_key(mut x: [u32; 3]) -> u64 {
-    let top = 1u32 << (HILBERT_BITS - 1);
-    let mut q = top;
-    while q > 1 {
-        let low = q - 1;
-        for i in 0..3 {
-            if x[i] & q != 0 {
-                x[0] ^= low;
-            } else {
-                let t = (x[0] ^ x[i]) & low;
-                x[0] ^= t;
-                x[i] ^= t;
-            }
-        }
-        q >>= 1;
-    }
-    x[1] ^= x[0];
-    x[2] ^= x[1];
-    let mut t = 0;
-    q = top;
-    while q > 1 {
-        if x[2] & q != 0 {
-            t ^= q - 1;
-        }
-        q >>= 1;
-    }
-    for c in &mut x {
-        *c ^= t;
-    }
-    let mut key = 0u64;
-    for b in (0..HILBERT_BITS).rev() {
-        for c in &x {
-            key = (key << 1) | u64::from((c >> b) & 1);
-        }
-    }
-    key
-}
-
-/// BRIO insertion order: a seeded shuffle cut into rounds of halving size from the end, each round
-/// sorted along the Hilbert curve of the bounding cube.
-fn insertion_order(points: &[[f64; 3]], options: &RustDelaunayOptions) -> Vec<u32> {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);
-    let max_cell = f64::from((1u32 << HILBERT_BITS) - 1);
-    let scale = if extent > 0.0 { max_cell / extent } else { 0.0 };
-    let mut keyed: Vec<(u64, u32)> = points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let q = std::array::from_fn(|k| ((p[k] - lo[k]) * scale).clamp(0.0, max_cell) as u32);
-            (hilbert_key(q), i as u32)
-        })
-        .collect();
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    keyed.shuffle(&mut rng);
-    let mut end = keyed.len();
-    while end > options.brio_min_round.max(1) {
-        let start = end / 2;
-        keyed[start..end].sort_unstable();
-        end = start;
-    }
-    keyed[..end].sort_unstable();
-    keyed.into_iter().map(|(_, i)| i).collect()
 }
 
 /// One face of the cavity's boundary: the new tet built on it and the outside neighbour it faces.
@@ -827,114 +670,4 @@ pub fn delaunay_rust_with_stats(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn orientation_and_insphere_signs_follow_cgal() {
-        let a = [0.0, 0.0, 0.0];
-        let b = [1.0, 0.0, 0.0];
-        let c = [0.0, 1.0, 0.0];
-        let d = [0.0, 0.0, 1.0];
-        assert!(orient(&a, &b, &c, &d) > 0.0);
-        assert!(orient(&b, &a, &c, &d) < 0.0);
-        assert!(insphere(&a, &b, &c, &d, &[0.2, 0.2, 0.2]) > 0.0);
-        assert!(insphere(&a, &b, &c, &d, &[2.0, 2.0, 2.0]) < 0.0);
-        assert_eq!(insphere(&a, &b, &c, &d, &[1.0, 1.0, 0.0]), 0.0);
-    }
-
-    #[test]
-    fn hilbert_neighbours_differ_by_one() {
-        // A Hilbert curve visits adjacent cells consecutively: sorted keys of a full 4³ block
-        // (the low corner of the 2^21 grid) step to a face neighbour each time.
-        let mut cells: Vec<(u64, [u32; 3])> = Vec::new();
-        for x in 0..4 {
-            for y in 0..4 {
-                for z in 0..4 {
-                    cells.push((hilbert_key([x, y, z]), [x, y, z]));
-                }
-            }
-        }
-        cells.sort_unstable();
-        for w in cells.windows(2) {
-            let dist: u32 = (0..3).map(|k| w[0].1[k].abs_diff(w[1].1[k])).sum();
-            assert_eq!(dist, 1, "{:?} -> {:?}", w[0], w[1]);
-        }
-    }
-}
-
-#[cfg(test)]
-mod structure_tests {
-    use super::*;
-
-    fn check(tri: &Triangulation, inserted: &[u32]) -> Result<(), String> {
-        for t in 0..tri.tets.len() {
-            let v = tri.tets[t].v;
-            if v == DEAD {
-                continue;
-            }
-            if let Some(k) = v.iter().position(|&x| x == INFINITE) {
-                for &x in inserted {
-                    let mut q = v.map(|y| if y == INFINITE { tri.p(x) } else { tri.p(y) });
-                    q[k] = tri.p(x);
-                    if orient(q[0], q[1], q[2], q[3]) > 0.0 {
-                        return Err(format!("point {x} beyond hull facet of t{t} {v:?}"));
-                    }
-                }
-            }
-            for i in 0..4 {
-                let a = tri.tets[t].n[i];
-                let (n, j) = ((a >> 2) as usize, (a & 3) as usize);
-                if tri.tets[n].n[j] != (t * 4 + i) as u32 {
-                    return Err(format!(
-                        "adj asym t{t} f{i} {v:?} -> n{n} f{j} {:?} whose back {} ; ntets {}",
-                        tri.tets[n].v,
-                        tri.tets[n].n[j],
-                        tri.tets.len()
-                    ));
-                }
-                let mut f1: Vec<u32> = (0..4).filter(|&k| k != i).map(|k| v[k]).collect();
-                let mut f2: Vec<u32> = (0..4)
-                    .filter(|&k| k != j)
-                    .map(|k| tri.tets[n].v[k])
-                    .collect();
-                f1.sort();
-                f2.sort();
-                if f1 != f2 {
-                    return Err(format!(
-                        "face mismatch t{t} f{i} {v:?} n{n} {:?}",
-                        tri.tets[n].v
-                    ));
-                }
-            }
-            if !v.contains(&INFINITE) {
-                let q = v.map(|x| tri.p(x));
-                if orient(q[0], q[1], q[2], q[3]) <= 0.0 {
-                    return Err(format!("bad orientation t{t}"));
-                }
-            }
-        }
-        Ok(())
-    }
-
-    #[test]
-    fn adjacency_orientation_and_hull_stay_valid_after_every_insertion() {
-        use rand::Rng;
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let points: Vec<[f64; 3]> = (0..1000)
-            .map(|_| [rng.gen(), rng.gen(), rng.gen()])
-            .collect();
-        // Hilbert order: cavities then hold more tets than they have boundary faces at times,
-        // which exercises the free list.
-        let order: Vec<u32> = insertion_order(&points, &RustDelaunayOptions::default());
-        let mut tri = Triangulation::new(&points, [order[0], order[1], order[2], order[3]], 100);
-        check(&tri, &order[..4]).unwrap();
-        let mut hint = 0;
-        for (k, &pi) in order.iter().enumerate().skip(4) {
-            hint = tri.insert(pi, hint).unwrap();
-            if let Err(e) = check(&tri, &order[..=k]) {
-                panic!("after inserting {pi}: {e}");
-            }
-        }
-    }
-}
+mod structure_tests;
