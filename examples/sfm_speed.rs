@@ -6,7 +6,8 @@
 //! with VARIANTS a comma-separated list of the names below ("default" first for a reference).
 use std::collections::BTreeMap;
 
-use glomesh::bridge::solver::LinearSolver;
+use glomesh::bridge::bundle_adjustment::Gauge;
+use glomesh::bridge::solver::{LinearSolver, Loss};
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
 use glomesh::io::colmap_db::ColmapDatabase;
 use glomesh::sfm::compare_colmap::read_ground_truth;
@@ -42,6 +43,17 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             "gpscales" => o.positioning.eliminate_scales = false,
             "gpvarpro" => o.positioning.eliminate_scales = true,
             "track2" => o.bundle_adjustment_min_track_length = 2,
+            "nocal" => o.focal_calibration.enabled = false,
+            "noangle" => o.drop_small_angle_points_before_bundle_adjustment = false,
+            "nofocal" => o.bundle_adjustment.refine_focal = false,
+            "noextra" => o.bundle_adjustment.refine_extra = false,
+            "scalegauge" => o.bundle_adjustment.gauge = Gauge::FirstPoseAndScale,
+            "freescale" => o.bundle_adjustment.gauge = Gauge::FirstPose,
+            "trivial" => o.bundle_adjustment.loss = Loss::Trivial,
+            "threads2" => {
+                o.bundle_adjustment.solver.num_threads = 2;
+                o.positioning.solver.num_threads = 2;
+            }
             p if p.starts_with("early") => match p[5..].parse() {
                 Ok(n) => o.early_round_max_iterations = n,
                 Err(_) => return false,

@@ -537,9 +537,20 @@ fn bounds_constants_and_linear_solvers() {
             summary.final_cost, summary.iterations, summary.time_s
         );
         assert!(summary.usable);
-        // FirstPoseAndScale holds one coordinate of the second translation.
-        let moved = (poses[1].translation.vector - init_poses[1].translation.vector).map(f64::abs);
-        assert_eq!(moved.min(), 0.0, "{moved}");
+        // FirstPoseAndScale holds one coordinate of the translation of the pose farthest from
+        // the first, and no coordinate of the others.
+        let centre = |p: &nalgebra::Isometry3<f64>| p.inverse().translation.vector;
+        let far = (1..init_poses.len())
+            .max_by(|&a, &b| {
+                let da = (centre(&init_poses[a]) - centre(&init_poses[0])).norm();
+                let db = (centre(&init_poses[b]) - centre(&init_poses[0])).norm();
+                da.total_cmp(&db)
+            })
+            .unwrap();
+        for (i, (pose, init)) in poses.iter().zip(&init_poses).enumerate().skip(1) {
+            let moved = (pose.translation.vector - init.translation.vector).map(f64::abs);
+            assert_eq!(moved.min() == 0.0, i == far, "pose {i}: {moved}");
+        }
         costs.push(summary.final_cost);
     }
     for cost in &costs[1..] {

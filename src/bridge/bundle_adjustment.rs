@@ -27,9 +27,10 @@ pub enum Gauge {
     /// First pose fixed (rotation and translation), SPEC §2.5 / GLOMAP. The scale stays free: a
     /// one-dimensional null space that Levenberg–Marquardt's damping keeps still.
     FirstPose,
-    /// First pose fixed, and the scale held by one coordinate of the second pose's translation (as
-    /// COLMAP's incremental mapper does): the coordinate k maximizing |R₂(c₁ − c₂)|ₖ, the one that
-    /// changes most when the scene is scaled about the first camera.
+    /// First pose fixed, and the scale held by one coordinate of another pose's translation (as
+    /// COLMAP's incremental mapper does with its second image): the pose whose centre is farthest
+    /// from the first's, and its coordinate k maximizing |R₂(c₁ − c₂)|ₖ, the one that changes most
+    /// when the scene is scaled about the first camera.
     FirstPoseAndScale,
 }
 
@@ -204,10 +205,27 @@ pub fn bundle_adjust(
         problem.set_constant(translation, true)?;
     }
     if options.gauge == Gauge::FirstPoseAndScale && cams_from_world.len() >= 2 {
-        let baseline_cam2 = cams_from_world[1].rotation
-            * (centre(&cams_from_world[0]) - centre(&cams_from_world[1]));
+        // The image farthest from the first holds the scale: the longer the baseline, the
+        // better one coordinate of its translation pins the scale (a short one leaves a
+        // nearly-null direction that LM crawls along).
+        let first = centre(&cams_from_world[0]);
+        let (second, _) = cams_from_world
+            .iter()
+            .enumerate()
+            .skip(1)
+            .filter(|(i, _)| !options.constant_poses.contains(i))
+            .map(|(i, pose)| (i, (centre(pose) - first).norm()))
+            .fold((1, f64::NEG_INFINITY), |best, cur| {
+                if cur.1 > best.1 {
+                    cur
+                } else {
+                    best
+                }
+            });
+        let baseline_cam2 =
+            cams_from_world[second].rotation * (first - centre(&cams_from_world[second]));
         let k = baseline_cam2.iamax();
-        problem.set_constant_coordinates(pose_blocks[1].1, &[k])?;
+        problem.set_constant_coordinates(pose_blocks[second].1, &[k])?;
     }
     if !options.refine_rotations {
         for &(rotation, _) in &pose_blocks {

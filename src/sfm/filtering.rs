@@ -207,6 +207,21 @@ impl Reconstruction {
         max_triangulation_angle_deg(&poses, &Point3::from(point.xyz))
     }
 
+    /// Drops the points whose largest ray angle is below `min_angle_deg`; returns how many.
+    pub fn drop_small_angle_points(&mut self, min_angle_deg: f64) -> usize {
+        let mut dropped = 0;
+        for t in 0..self.points.len() {
+            let small = self.points[t]
+                .as_ref()
+                .is_some_and(|p| self.max_angle_deg(p) < min_angle_deg);
+            if small {
+                self.points[t] = None;
+                dropped += 1;
+            }
+        }
+        dropped
+    }
+
     /// Drops observations above the reprojection threshold, then points with fewer than two
     /// observations or a triangulation angle below the threshold.
     pub fn filter(&mut self, options: &SfmOptions) -> FilterCounts {

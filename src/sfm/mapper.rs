@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Point3, Vector2, Vector3};
 use serde::Serialize;
 
-use crate::bridge::bundle_adjustment::BundleAdjustmentOptions;
+use crate::bridge::bundle_adjustment::{BundleAdjustmentOptions, Gauge};
 use crate::bridge::global_positioning::{
     global_positioning, random_positions, BearingObservation, GlobalPositioningOptions,
 };
@@ -23,6 +23,9 @@ use crate::io::colmap_db::ColmapDatabase;
 use crate::io::colmap_model::{Image, Point2D, Point3D, SparseModel};
 
 use super::filtering::{FilterCounts, Reconstruction, TrackPoint};
+use super::focal_calibration::{
+    calibrate_focals, CalibrationPair, FocalCalibration, FocalCalibrationOptions,
+};
 use super::relative_pose::{estimate_relative_poses, PairRejection, RelativePoseOptions};
 use super::rotation_averaging::{
     average_rotations, RelativeRotation, RotationAveragingError, RotationAveragingOptions,
@@ -35,6 +38,9 @@ use super::view_graph::{bridges, load_view_graph, PairSource, ViewGraphError, Vi
 pub struct SfmOptions {
     /// Five-point MSAC and the view-graph filter (GLOMAP: 1 px, 30 inliers, ratio 0.25).
     pub relative_pose: RelativePoseOptions,
+    /// Focal lengths of cameras without a prior from the pairs' fundamental matrices (GLOMAP's
+    /// view-graph calibration: Cauchy 0.01, focal ratio bounds 0.1..10).
+    pub focal_calibration: FocalCalibrationOptions,
     /// MST + L1 + IRLS (GLOMAP: 5 L1 iterations, σ 5°, 10° edge cut).
     pub rotation_averaging: RotationAveragingOptions,
     /// Union-find tracks (GLOMAP: 10 px same-image conflict, 3..100 views).
@@ -46,8 +52,14 @@ pub struct SfmOptions {
     /// Observations whose bearing is farther than this from the positioned ray are dropped after
     /// positioning, degrees (GLOMAP `max_angle_error`: 1°).
     pub max_angular_error_deg: f64,
-    /// Bundle adjustment: Huber 1 px, first pose fixed, focal and distortion refined, principal
-    /// point fixed, ≤ 200 iterations (GLOMAP).
+    /// Bundle adjustment: Huber 1 px, focal and distortion refined, principal point fixed,
+    /// ≤ 200 iterations (GLOMAP). Gauge: first pose fixed *and* the scale held by one coordinate
+    /// of the second pose's translation ([`Gauge::FirstPoseAndScale`], as COLMAP's incremental
+    /// mapper does) instead of GLOMAP's first pose only. *Chosen*: the free scale is an exact null
+    /// direction of the cost, and Levenberg–Marquardt kept stepping along it (steps of constant
+    /// length, trust-region ratio ≈ 2/3, 0.1% cost decrease per iteration): measured on
+    /// sacre-coeur (release, 2026-12-13) BA iterations 51/51/114 → 42/9/2 and rotations vs
+    /// COLMAP 0.44° → 0.15° mean.
     pub bundle_adjustment: BundleAdjustmentOptions,
     /// Bundle adjustment solves its reduced camera system densely (Ceres DENSE_SCHUR) instead of
     /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered;
@@ -79,6 +91,13 @@ pub struct SfmOptions {
     /// 6.2–8° from COLMAP too); lund 82/9/7 → 51/38/8, poses within 0.004° (max 0.012°), 1,417 →
     /// 1,415 points, 0.471 px; nerf-chair unchanged (33 iterations).
     pub early_round_max_iterations: usize,
+    /// Drop points whose largest ray angle (after positioning) is below
+    /// `min_triangulation_angle_deg` before the first BA, instead of only in the filter after
+    /// it. *Chosen* (GLOMAP filters them after BA only): true. Such points barely constrain the
+    /// poses, and with a free gauge scale and few rays they slide along their rays towards
+    /// infinity: LM keeps taking steps of the same length on them at ≈ 0.1% cost decrease per
+    /// iteration, so the round runs into its iteration cap, and the filter removes them anyway.
+    pub drop_small_angle_points_before_bundle_adjustment: bool,
     /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
     pub bundle_adjustment_rounds: usize,
     /// The rounds stop early when a filter pass removes at most this fraction of the
@@ -113,16 +132,21 @@ impl Default for SfmOptions {
     fn default() -> Self {
         SfmOptions {
             relative_pose: RelativePoseOptions::default(),
+            focal_calibration: FocalCalibrationOptions::default(),
             rotation_averaging: RotationAveragingOptions::default(),
             tracks: TrackOptions::default(),
             positioning: GlobalPositioningOptions::default(),
             positioning_init_half_extent: 100.0,
             max_angular_error_deg: 1.0,
-            bundle_adjustment: BundleAdjustmentOptions::default(),
+            bundle_adjustment: BundleAdjustmentOptions {
+                gauge: Gauge::FirstPoseAndScale,
+                ..BundleAdjustmentOptions::default()
+            },
             dense_schur_max_images: 100,
             staged_bundle_adjustment: false,
             bundle_adjustment_min_track_length: 2,
             early_round_max_iterations: 50,
+            drop_small_angle_points_before_bundle_adjustment: true,
             bundle_adjustment_rounds: 3,
             min_filtered_fraction_for_next_round: 1e-3,
             max_reprojection_error_px: 4.0,
@@ -212,11 +236,16 @@ pub struct SfmStats {
     pub positioning_dropped_observations: usize,
     /// What each BA round's filter removed, in order (the last entry follows retriangulation).
     pub bundle_adjustment_filters: Vec<FilterCounts>,
+    /// Points dropped before the first BA for a triangulation angle below the filter's
+    /// threshold (see `SfmOptions::drop_small_angle_points_before_bundle_adjustment`).
+    pub small_angle_points_before_bundle_adjustment: usize,
     /// Levenberg–Marquardt iterations of global positioning and of each bundle adjustment, in
     /// order (Ceres `summary.iterations.size()`).
     pub positioning_iterations: usize,
     pub bundle_adjustment_iterations: Vec<usize>,
     pub retriangulated_points: usize,
+    /// Cameras whose focal length the view-graph calibration set (see `focal_calibration`).
+    pub calibrated_cameras: usize,
     pub stage_seconds: Vec<StageTime>,
     pub wall_seconds: f64,
     pub warnings: Vec<String>,
@@ -336,6 +365,28 @@ fn rejection_name(r: PairRejection) -> &'static str {
     }
 }
 
+/// Calibrates the focal lengths of `input`'s cameras without a prior from the fundamental
+/// matrices of its unambiguous pairs, in place.
+fn calibrate_view_graph(
+    input: &mut ViewGraphInput,
+    options: &FocalCalibrationOptions,
+) -> FocalCalibration {
+    let free: Vec<bool> = input.prior_focal_length.iter().map(|&p| !p).collect();
+    let pairs: Vec<CalibrationPair> = input
+        .pairs
+        .iter()
+        .filter(|p| !p.ambiguous && p.matches.len() >= options.min_matches)
+        .filter_map(|p| {
+            Some(CalibrationPair {
+                camera_i: input.image_camera[p.i],
+                camera_j: input.image_camera[p.j],
+                fundamental: p.fundamental?,
+            })
+        })
+        .collect();
+    calibrate_focals(&mut input.cameras, &free, &pairs, options)
+}
+
 /// Runs the whole global mapper on `database`.
 pub fn run_global_sfm(
     database: &ColmapDatabase,
@@ -346,9 +397,22 @@ pub fn run_global_sfm(
     let mut stages = Stages::new(progress);
 
     stages.start("load");
-    let input = load_view_graph(database)?;
+    let mut input = load_view_graph(database)?;
     let mut warnings = input.warnings.clone();
     let mut rejected_pairs: BTreeMap<String, usize> = input.skipped_pairs.clone();
+
+    let mut calibrated_cameras = 0;
+    if options.focal_calibration.enabled {
+        stages.start("focal calibration");
+        let calibration = calibrate_view_graph(&mut input, &options.focal_calibration);
+        calibrated_cameras = calibration.calibrated.len();
+        if !calibration.rejected.is_empty() {
+            warnings.push(format!(
+                "focal calibration: {} cameras left their focal bounds and keep their start",
+                calibration.rejected.len()
+            ));
+        }
+    }
 
     stages.start("relative poses");
     let cameras: Vec<_> = input
@@ -587,6 +651,11 @@ pub fn run_global_sfm(
     };
 
     stages.start("bundle adjustment");
+    let mut small_angle_points_before_bundle_adjustment = 0;
+    if options.drop_small_angle_points_before_bundle_adjustment {
+        small_angle_points_before_bundle_adjustment =
+            reconstruction.drop_small_angle_points(options.min_triangulation_angle_deg);
+    }
     let mut ba_options = options.bundle_adjustment.clone();
     if registered.len() <= options.dense_schur_max_images {
         ba_options.solver.linear_solver = LinearSolver::DenseSchur;
@@ -689,9 +758,11 @@ pub fn run_global_sfm(
         positioning_observations: observations.len(),
         positioning_dropped_observations: dropped,
         bundle_adjustment_filters: filters,
+        small_angle_points_before_bundle_adjustment,
         positioning_iterations: positioning.summary.iterations,
         bundle_adjustment_iterations: ba_iterations,
         retriangulated_points: retriangulated,
+        calibrated_cameras,
         stage_seconds: std::mem::take(&mut stages.times),
         wall_seconds: stages.started.elapsed().as_secs_f64(),
         warnings,

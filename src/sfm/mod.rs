@@ -3,6 +3,7 @@
 
 pub mod compare_colmap;
 pub mod filtering;
+pub mod focal_calibration;
 pub mod mapper;
 pub mod output;
 pub mod relative_pose;

@@ -2,7 +2,7 @@
 //! pixel threshold scaled into normalized coordinates, cheirality on the inliers, and the
 //! view-graph filter on inlier count and ratio.
 
-use nalgebra::{Isometry3, Vector2};
+use nalgebra::{Isometry3, Matrix3, Vector2};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -21,6 +21,10 @@ pub struct ImagePair {
     /// PLANAR_OR_PANORAMIC): the relative pose from the essential matrix is then ambiguous (a
     /// planar scene admits two poses, a pure rotation no baseline), see [`super::view_graph`].
     pub ambiguous: bool,
+    /// COLMAP's fundamental matrix of the pair in pixels, oriented so that x_jᵀ·F·x_i = 0 (None
+    /// when the database has none, e.g. raw matches). Used to calibrate unknown focal lengths
+    /// ([`super::focal_calibration`]).
+    pub fundamental: Option<Matrix3<f64>>,
 }
 
 #[derive(Clone, Debug)]
@@ -230,6 +234,7 @@ mod tests {
             j: 1,
             matches,
             ambiguous: false,
+            fundamental: None,
         };
         let pose = estimate_pair(
             &camera,
@@ -266,6 +271,7 @@ mod tests {
             j: 1,
             matches: (0..300u32).map(|k| (k, (k * 7 + 13) % 300)).collect(),
             ambiguous: false,
+            fundamental: None,
         };
         let rejected = estimate_pair(
             &camera,
@@ -285,6 +291,7 @@ mod tests {
             j: 1,
             matches: (0..20u32).map(|k| (k, k)).collect(),
             ambiguous: false,
+            fundamental: None,
         };
         assert_eq!(
             estimate_pair(
@@ -303,6 +310,7 @@ mod tests {
             j: 1,
             matches: vec![(0, 999)],
             ambiguous: false,
+            fundamental: None,
         };
         assert_eq!(
             estimate_pair(

@@ -8,7 +8,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use nalgebra::Vector2;
+use nalgebra::{Matrix3, Vector2};
 
 use crate::camera::Camera;
 use crate::ids::{CameraId, ImageId};
@@ -195,8 +195,9 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
     }
 
     let mut skipped_pairs: BTreeMap<String, usize> = BTreeMap::new();
-    // (image 1, image 2, matches, ambiguous configuration)
-    let mut raw: Vec<(ImageId, ImageId, Vec<[u32; 2]>, bool)> = Vec::new();
+    // (image 1, image 2, matches, ambiguous configuration, F with x2ᵀ·F·x1 = 0)
+    type RawPair = (ImageId, ImageId, Vec<[u32; 2]>, bool, Option<Matrix3<f64>>);
+    let mut raw: Vec<RawPair> = Vec::new();
     let geometries = database.two_view_geometries()?;
     let pair_source = if geometries.is_empty() {
         warnings.push(
@@ -205,7 +206,7 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
                 .to_string(),
         );
         for m in database.matches()? {
-            raw.push((m.image_id1, m.image_id2, m.matches, false));
+            raw.push((m.image_id1, m.image_id2, m.matches, false, None));
         }
         PairSource::RawMatches
     } else {
@@ -216,6 +217,7 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
                     g.image_id2,
                     g.inlier_matches,
                     AMBIGUOUS_CONFIGS.contains(&g.config),
+                    g.f,
                 ));
             } else {
                 *skipped_pairs
@@ -231,7 +233,7 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
     };
 
     let mut pairs = Vec::with_capacity(raw.len());
-    for (id1, id2, matches, ambiguous) in raw {
+    for (id1, id2, matches, ambiguous, fundamental) in raw {
         if matches.is_empty() {
             *skipped_pairs.entry("no matches".to_string()).or_default() += 1;
             continue;
@@ -256,11 +258,18 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
         } else {
             matches.iter().map(|m| (m[1], m[0])).collect()
         };
+        // x2ᵀ·F·x1 = 0 becomes x1ᵀ·Fᵀ·x2 = 0 when image 1 is the later index.
+        let fundamental = if a < b {
+            fundamental
+        } else {
+            fundamental.map(|f| f.transpose())
+        };
         pairs.push(ImagePair {
             i: a.min(b),
             j: a.max(b),
             matches,
             ambiguous,
+            fundamental,
         });
     }
     pairs.sort_by_key(|p| (p.i, p.j));
