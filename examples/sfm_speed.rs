@@ -44,6 +44,7 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             "gpvarpro" => o.positioning.eliminate_scales = true,
             "track2" => o.bundle_adjustment_min_track_length = 2,
             "nocal" => o.focal_calibration.enabled = false,
+            "random" => o.positioning_linear_start = false,
             "noangle" => o.drop_small_angle_points_before_bundle_adjustment = false,
             "nofocal" => o.bundle_adjustment.refine_focal = false,
             "noextra" => o.bundle_adjustment.refine_extra = false,

@@ -14,7 +14,8 @@ use serde::Serialize;
 
 use crate::bridge::bundle_adjustment::{BundleAdjustmentOptions, Gauge};
 use crate::bridge::global_positioning::{
-    global_positioning, random_positions, BearingObservation, GlobalPositioningOptions,
+    global_positioning, linear_positions, random_positions, BearingObservation,
+    GlobalPositioningOptions,
 };
 use crate::bridge::solver::{LinearSolver, SolverError};
 use crate::geometry::pose_from_rotation_centre;
@@ -47,6 +48,15 @@ pub struct SfmOptions {
     pub tracks: TrackOptions,
     /// Bearing-based positioning (GLOMAP: Huber 0.1, scales ≥ 1e-5, LM ≤ 100 iterations).
     pub positioning: GlobalPositioningOptions,
+    /// Start global positioning from [`linear_positions`] (centres and points that meet the
+    /// bearings in the least-squares sense, the scales from their ray lengths) instead of
+    /// GLOMAP's random cube; the random start stays the fallback when the linear system is
+    /// degenerate. *Chosen*: true (see the README's SfM speed section for the measurements).
+    pub positioning_linear_start: bool,
+    /// The linear start needs an eigenvector of a dense 3n × 3n matrix (n registered images);
+    /// above this many images the random start is used. *Chosen*: 300 (a 900 × 900 symmetric
+    /// eigenproblem, well under a second).
+    pub positioning_linear_start_max_images: usize,
     /// Half edge of the cube in which centres and points start, world units (GLOMAP: 100).
     pub positioning_init_half_extent: f64,
     /// Observations whose bearing is farther than this from the positioned ray are dropped after
@@ -136,6 +146,8 @@ impl Default for SfmOptions {
             rotation_averaging: RotationAveragingOptions::default(),
             tracks: TrackOptions::default(),
             positioning: GlobalPositioningOptions::default(),
+            positioning_linear_start: true,
+            positioning_linear_start_max_images: 300,
             positioning_init_half_extent: 100.0,
             max_angular_error_deg: 1.0,
             bundle_adjustment: BundleAdjustmentOptions {
@@ -242,6 +254,8 @@ pub struct SfmStats {
     /// Levenberg–Marquardt iterations of global positioning and of each bundle adjustment, in
     /// order (Ceres `summary.iterations.size()`).
     pub positioning_iterations: usize,
+    /// Whether positioning started from the linear solution (else from random positions).
+    pub positioning_linear_start: bool,
     pub bundle_adjustment_iterations: Vec<usize>,
     pub retriangulated_points: usize,
     /// Cameras whose focal length the view-graph calibration set (see `focal_calibration`).
@@ -569,17 +583,30 @@ pub fn run_global_sfm(
             });
         }
     }
-    let mut centres = random_positions(
-        registered.len(),
-        options.positioning_init_half_extent,
-        options.seed,
-    );
-    let mut points = random_positions(
-        tracks.len(),
-        options.positioning_init_half_extent,
-        options.seed.wrapping_add(1),
-    );
     let mut positioning_options = options.positioning.clone();
+    let linear_start = (options.positioning_linear_start
+        && registered.len() <= options.positioning_linear_start_max_images)
+        .then(|| linear_positions(registered.len(), tracks.len(), &observations, 0.9))
+        .flatten();
+    let linear_start_used = linear_start.is_some();
+    let (mut centres, mut points) = match linear_start {
+        Some(start) => {
+            positioning_options.scales_from_start = true;
+            start
+        }
+        None => (
+            random_positions(
+                registered.len(),
+                options.positioning_init_half_extent,
+                options.seed,
+            ),
+            random_positions(
+                tracks.len(),
+                options.positioning_init_half_extent,
+                options.seed.wrapping_add(1),
+            ),
+        ),
+    };
     if registered.len() <= options.dense_schur_max_images {
         positioning_options.eliminated_linear_solver = LinearSolver::DenseSchur;
     }
@@ -760,6 +787,7 @@ pub fn run_global_sfm(
         bundle_adjustment_filters: filters,
         small_angle_points_before_bundle_adjustment,
         positioning_iterations: positioning.summary.iterations,
+        positioning_linear_start: linear_start_used,
         bundle_adjustment_iterations: ba_iterations,
         retriangulated_points: retriangulated,
         calibrated_cameras,
