@@ -36,6 +36,8 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             "gpschur" => o.positioning.solver.linear_solver = LinearSolver::SparseSchur,
             "inner" => o.bundle_adjustment.solver.use_inner_iterations = true,
             "nonmono" => o.bundle_adjustment.solver.use_nonmonotonic_steps = true,
+            "mono" => o.bundle_adjustment.solver.use_nonmonotonic_steps = false,
+            "gpscaled" => o.linear_start_eliminates_scales = false,
             "gpinner" => o.positioning.solver.use_inner_iterations = true,
             "gpnonmono" => o.positioning.solver.use_nonmonotonic_steps = true,
             "gpcubic" => o.positioning.solver.bisection_line_search = false,
@@ -55,6 +57,14 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
                 o.bundle_adjustment.solver.num_threads = 2;
                 o.positioning.solver.num_threads = 2;
             }
+            p if p.starts_with("rptrials") => match p[8..].parse() {
+                Ok(n) => o.relative_pose.min_trials = n,
+                Err(_) => return false,
+            },
+            p if p.starts_with("calloss") => match p[7..].parse() {
+                Ok(v) => o.focal_calibration.loss_scale = v,
+                Err(_) => return false,
+            },
             p if p.starts_with("early") => match p[5..].parse() {
                 Ok(n) => o.early_round_max_iterations = n,
                 Err(_) => return false,

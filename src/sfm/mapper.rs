@@ -17,7 +17,7 @@ use crate::bridge::global_positioning::{
     global_positioning, linear_positions, random_positions, BearingObservation,
     GlobalPositioningOptions,
 };
-use crate::bridge::solver::{LinearSolver, SolverError};
+use crate::bridge::solver::{LinearSolver, SolverError, SolverOptions};
 use crate::geometry::pose_from_rotation_centre;
 use crate::ids::Point3DId;
 use crate::io::colmap_db::ColmapDatabase;
@@ -51,8 +51,17 @@ pub struct SfmOptions {
     /// Start global positioning from [`linear_positions`] (centres and points that meet the
     /// bearings in the least-squares sense, the scales from their ray lengths) instead of
     /// GLOMAP's random cube; the random start stays the fallback when the linear system is
-    /// degenerate. *Chosen*: true (see the README's SfM speed section for the measurements).
+    /// degenerate. *Chosen*: true. Measured (release, 2026-12-13): positioning iterations
+    /// sacre-coeur 23 → 18, nerf-chair 9 → 3, lund 101 (the cap) → 21, and the first BA round
+    /// of lund 51 → 32 and of the chair 27 → 7; models within 0.02° of the random start's
+    /// (lund, chair), sacre-coeur 0.15° from COLMAP either way.
     pub positioning_linear_start: bool,
+    /// With the linear start, minimize the scales out of positioning
+    /// (`GlobalPositioningOptions::eliminate_scales`). *Chosen*: true. That option's trouble was
+    /// the random start (another trajectory, stalls on lund); from the linear start it converged
+    /// to the same model: positioning iterations sacre-coeur 18 → 5 (0.14 → 0.02 s), lund
+    /// 21 → 12, chair 3 → 2, poses within 0.06° (lund) and 0.002° (sacre-coeur, chair).
+    pub linear_start_eliminates_scales: bool,
     /// The linear start needs an eigenvector of a dense 3n × 3n matrix (n registered images);
     /// above this many images the random start is used. *Chosen*: 300 (a 900 × 900 symmetric
     /// eigenproblem, well under a second).
@@ -70,6 +79,12 @@ pub struct SfmOptions {
     /// length, trust-region ratio ≈ 2/3, 0.1% cost decrease per iteration): measured on
     /// sacre-coeur (release, 2026-12-13) BA iterations 51/51/114 → 42/9/2 and rotations vs
     /// COLMAP 0.44° → 0.15° mean.
+    ///
+    /// Also *chosen*: Ceres `use_nonmonotonic_steps` (GLOMAP and Ceres: false). With unknown
+    /// focals, long-focal cameras leave a curved focal–depth valley that monotone LM follows in
+    /// short steps (sacre-coeur's first round ran into its 50-iteration cap, each step moving the
+    /// focals ≈ 40 px); allowing a step that raises the cost for a while crosses it: first
+    /// round 51 → 22 iterations, same model (0.02° apart), nerf-chair 7 → 6, lund 32 → 29.
     pub bundle_adjustment: BundleAdjustmentOptions,
     /// Bundle adjustment solves its reduced camera system densely (Ceres DENSE_SCHUR) instead of
     /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered;
@@ -148,11 +163,19 @@ impl Default for SfmOptions {
             positioning: GlobalPositioningOptions::default(),
             positioning_linear_start: true,
             positioning_linear_start_max_images: 300,
+            linear_start_eliminates_scales: true,
             positioning_init_half_extent: 100.0,
             max_angular_error_deg: 1.0,
-            bundle_adjustment: BundleAdjustmentOptions {
-                gauge: Gauge::FirstPoseAndScale,
-                ..BundleAdjustmentOptions::default()
+            bundle_adjustment: {
+                let defaults = BundleAdjustmentOptions::default();
+                BundleAdjustmentOptions {
+                    gauge: Gauge::FirstPoseAndScale,
+                    solver: SolverOptions {
+                        use_nonmonotonic_steps: true,
+                        ..defaults.solver.clone()
+                    },
+                    ..defaults
+                }
             },
             dense_schur_max_images: 100,
             staged_bundle_adjustment: false,
@@ -592,6 +615,9 @@ pub fn run_global_sfm(
     let (mut centres, mut points) = match linear_start {
         Some(start) => {
             positioning_options.scales_from_start = true;
+            if options.linear_start_eliminates_scales {
+                positioning_options.eliminate_scales = true;
+            }
             start
         }
         None => (
