@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Point3, Vector2, Vector3};
 use serde::Serialize;
 
-use crate::bridge::bundle_adjustment::{BundleAdjustmentOptions, Gauge};
+use crate::bridge::bundle_adjustment::BundleAdjustmentOptions;
 use crate::bridge::global_positioning::{
     global_positioning, linear_positions, random_positions, BearingObservation,
     GlobalPositioningOptions,
@@ -53,8 +53,9 @@ pub struct SfmOptions {
     /// GLOMAP's random cube; the random start stays the fallback when the linear system is
     /// degenerate. *Chosen*: true. Measured (release, 2026-12-13): positioning iterations
     /// sacre-coeur 23 → 18, nerf-chair 9 → 3, lund 101 (the cap) → 21, and the first BA round
-    /// of lund 51 → 32 and of the chair 27 → 7; models within 0.02° of the random start's
-    /// (lund, chair), sacre-coeur 0.15° from COLMAP either way.
+    /// of lund 51 → 32 and of the chair 27 → 7 (then with the scale-holding gauge and monotone
+    /// LM); models within 0.02° of the random start's (lund, chair), sacre-coeur 0.15° from
+    /// COLMAP either way.
     pub positioning_linear_start: bool,
     /// With the linear start, minimize the scales out of positioning
     /// (`GlobalPositioningOptions::eliminate_scales`). *Chosen*: true. That option's trouble was
@@ -71,20 +72,17 @@ pub struct SfmOptions {
     /// Observations whose bearing is farther than this from the positioned ray are dropped after
     /// positioning, degrees (GLOMAP `max_angle_error`: 1°).
     pub max_angular_error_deg: f64,
-    /// Bundle adjustment: Huber 1 px, focal and distortion refined, principal point fixed,
-    /// ≤ 200 iterations (GLOMAP). Gauge: first pose fixed *and* the scale held by one coordinate
-    /// of the second pose's translation ([`Gauge::FirstPoseAndScale`], as COLMAP's incremental
-    /// mapper does) instead of GLOMAP's first pose only. *Chosen*: the free scale is an exact null
-    /// direction of the cost, and Levenberg–Marquardt kept stepping along it (steps of constant
-    /// length, trust-region ratio ≈ 2/3, 0.1% cost decrease per iteration): measured on
-    /// sacre-coeur (release, 2026-12-13) BA iterations 51/51/114 → 42/9/2 and rotations vs
-    /// COLMAP 0.44° → 0.15° mean.
-    ///
-    /// Also *chosen*: Ceres `use_nonmonotonic_steps` (GLOMAP and Ceres: false). With unknown
-    /// focals, long-focal cameras leave a curved focal–depth valley that monotone LM follows in
-    /// short steps (sacre-coeur's first round ran into its 50-iteration cap, each step moving the
-    /// focals ≈ 40 px); allowing a step that raises the cost for a while crosses it: first
-    /// round 51 → 22 iterations, same model (0.02° apart), nerf-chair 7 → 6, lund 32 → 29.
+    /// Bundle adjustment: Huber 1 px, first pose fixed, focal and distortion refined, principal
+    /// point fixed, ≤ 200 iterations (GLOMAP), and Ceres `use_nonmonotonic_steps`, which GLOMAP
+    /// and Ceres leave off. *Chosen*: with unknown focals, long-focal cameras leave a curved
+    /// focal–depth valley (and the free scale of the first-pose gauge a flat one) that monotone
+    /// LM follows in short steps of nearly constant length, trust-region ratio ≈ 2/3 and 0.1%
+    /// cost decrease per iteration; a step that raises the cost for a while crosses it.
+    /// Measured (release, 2026-12-13, with the focal calibration and the linear positioning
+    /// start): sacre-coeur BA iterations 51/5/2 → 24/4/2 (models 0.02° apart), lund 47/7/6 →
+    /// 29/6/5 (0.01°), nerf-chair 7/1 → 6/1 (identical). Holding the scale as well
+    /// (`Gauge::FirstPoseAndScale`) converged as fast but costs 4× per linear solve: its
+    /// 2-dof translation block forces Ceres' dynamic Schur eliminator.
     pub bundle_adjustment: BundleAdjustmentOptions,
     /// Bundle adjustment solves its reduced camera system densely (Ceres DENSE_SCHUR) instead of
     /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered;
@@ -169,7 +167,6 @@ impl Default for SfmOptions {
             bundle_adjustment: {
                 let defaults = BundleAdjustmentOptions::default();
                 BundleAdjustmentOptions {
-                    gauge: Gauge::FirstPoseAndScale,
                     solver: SolverOptions {
                         use_nonmonotonic_steps: true,
                         ..defaults.solver.clone()
