@@ -77,6 +77,10 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
                 Ok(v) => o.positioning.solver.function_tolerance = v,
                 Err(_) => return false,
             },
+            p if p.starts_with("eftol") => match p[5..].parse() {
+                Ok(v) => o.early_round_function_tolerance = v,
+                Err(_) => return false,
+            },
             p if p.starts_with("ftol") => match p[4..].parse() {
                 Ok(v) => o.bundle_adjustment.solver.function_tolerance = v,
                 Err(_) => return false,

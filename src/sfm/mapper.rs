@@ -121,6 +121,14 @@ pub struct SfmOptions {
     /// infinity: LM keeps taking steps of the same length on them at ≈ 0.1% cost decrease per
     /// iteration, so the round runs into its iteration cap, and the filter removes them anyway.
     pub drop_small_angle_points_before_bundle_adjustment: bool,
+    /// Function tolerance of each BA round before retriangulation; the final BA keeps
+    /// `bundle_adjustment.solver.function_tolerance` (1e-5, GLOMAP). *Chosen*: 1e-4. An early
+    /// round only prepares the filter, and after its large steps it spends its last iterations
+    /// on relative decreases between 1e-5 and 1e-4 (sacre-coeur's first round: iterations 10–24
+    /// lowered the cost by 0.03%). Measured (release, 2026-12-13): BA iterations sacre-coeur
+    /// 24/4/2 → 10/3/2, lund 29/6/5 → 21/4/7, nerf-chair 6/1 unchanged; poses within 0.004°
+    /// (sacre-coeur), 0.015° (lund), 0.001° (chair).
+    pub early_round_function_tolerance: f64,
     /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
     pub bundle_adjustment_rounds: usize,
     /// The rounds stop early when a filter pass removes at most this fraction of the
@@ -179,6 +187,7 @@ impl Default for SfmOptions {
             bundle_adjustment_min_track_length: 2,
             early_round_max_iterations: 50,
             drop_small_angle_points_before_bundle_adjustment: true,
+            early_round_function_tolerance: 1e-4,
             bundle_adjustment_rounds: 3,
             min_filtered_fraction_for_next_round: 1e-3,
             max_reprojection_error_px: 4.0,
@@ -720,10 +729,12 @@ pub fn run_global_sfm(
     let run_ba = |reconstruction: &mut Reconstruction,
                   ba_iterations: &mut Vec<usize>,
                   staged: bool,
-                  max_iterations: usize|
+                  max_iterations: usize,
+                  function_tolerance: f64|
      -> Result<(), SolverError> {
         let mut stage_options = ba_options.clone();
         stage_options.solver.max_iterations = max_iterations;
+        stage_options.solver.function_tolerance = function_tolerance;
         // Staged (GLOMAP): positions first with the rotations held, then everything.
         let stages: &[bool] = if staged { &[false, true] } else { &[true] };
         for &refine_rotations in stages {
@@ -743,6 +754,7 @@ pub fn run_global_sfm(
             &mut ba_iterations,
             options.staged_bundle_adjustment,
             options.early_round_max_iterations,
+            options.early_round_function_tolerance,
         )
         .map_err(ba_error)?;
         let observations_before = reconstruction.num_observations();
@@ -767,6 +779,7 @@ pub fn run_global_sfm(
             &mut ba_iterations,
             false,
             ba_options.solver.max_iterations,
+            ba_options.solver.function_tolerance,
         )
         .map_err(ba_error)?;
         filters.push(reconstruction.filter(options));
