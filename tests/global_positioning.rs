@@ -4,7 +4,8 @@
 use std::time::Instant;
 
 use glomesh::bridge::global_positioning::{
-    global_positioning, random_positions, BearingObservation, GlobalPositioningOptions,
+    global_positioning, linear_positions, random_positions, BearingObservation,
+    GlobalPositioningOptions,
 };
 use glomesh::bridge::solver::SolverOptions;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
@@ -152,4 +153,88 @@ fn recover_centres(eliminate_scales: bool, bisection_line_search: bool) {
         residual_rotation < 0.5,
         "alignment rotation {residual_rotation}°"
     );
+}
+
+/// A random scene: (centres, points, observations with exact world bearings), each point seen by
+/// `views` images.
+fn exact_scene(
+    seed: u64,
+    num_images: usize,
+    num_points: usize,
+    views: usize,
+) -> (
+    Vec<Vector3<f64>>,
+    Vec<Vector3<f64>>,
+    Vec<BearingObservation>,
+) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let centres: Vec<Vector3<f64>> = (0..num_images)
+        .map(|_| Vector3::from_fn(|_, _| rng.gen_range(-5.0..5.0)))
+        .collect();
+    let points: Vec<Vector3<f64>> = (0..num_points)
+        .map(|_| Vector3::from_fn(|_, _| rng.gen_range(-8.0..8.0)))
+        .collect();
+    let mut observations = Vec::new();
+    for (j, x) in points.iter().enumerate() {
+        for i in sample(&mut rng, num_images, views) {
+            observations.push(BearingObservation {
+                image: i,
+                point: j,
+                bearing_world: (x - centres[i]) * rng.gen_range(0.5..2.0),
+            });
+        }
+    }
+    (centres, points, observations)
+}
+
+#[test]
+fn linear_start_recovers_exact_centres_up_to_translation_and_scale() {
+    let (centres_gt, points_gt, observations) = exact_scene(3, 12, 200, 4);
+    let (centres, points) = linear_positions(12, 200, &observations, 0.9).unwrap();
+    // Gauge: the first observation's ray has length 1.
+    let first = &observations[0];
+    let length = (points[first.point] - centres[first.image]).norm();
+    assert!((length - 1.0).abs() < 1e-9, "first ray length {length}");
+    // Rotations are known: only a translation and a positive scale separate the two.
+    let (s, r, t) = similarity(&centres, &centres_gt);
+    let rotation = nalgebra::Rotation3::from_matrix(&r).angle().to_degrees();
+    assert!(rotation < 1e-6, "alignment rotation {rotation}°");
+    assert!(s > 0.0);
+    for (c, g) in centres.iter().zip(&centres_gt) {
+        assert!((s * r * c + t - g).norm() < 1e-6, "{c} vs {g}");
+    }
+    for (p, g) in points.iter().zip(&points_gt) {
+        assert!((s * r * p + t - g).norm() < 1e-6, "{p} vs {g}");
+    }
+
+    // From there, positioning (scales from the start, as the mapper runs it) stays put and
+    // converges at once.
+    let (mut c, mut p) = (centres.clone(), points.clone());
+    let options = GlobalPositioningOptions {
+        scales_from_start: true,
+        eliminate_scales: true,
+        ..GlobalPositioningOptions::default()
+    };
+    let out = global_positioning(&mut c, &mut p, &observations, &options).unwrap();
+    assert!(out.summary.usable);
+    assert!(out.summary.iterations <= 3, "{:?}", out.summary);
+    for (a, b) in c.iter().zip(&centres) {
+        assert!((a - b).norm() < 1e-6, "{a} moved from {b}");
+    }
+}
+
+#[test]
+fn linear_start_refuses_a_view_graph_the_points_split() {
+    // Two scenes whose images share no point: their relative placement is undetermined.
+    let (_, _, a) = exact_scene(4, 5, 60, 3);
+    let (_, _, b) = exact_scene(5, 5, 60, 3);
+    let mut observations = a;
+    observations.extend(b.into_iter().map(|o| BearingObservation {
+        image: o.image + 5,
+        point: o.point + 60,
+        ..o
+    }));
+    assert!(linear_positions(10, 120, &observations, 0.9).is_none());
+    // One image cannot be positioned against anything.
+    assert!(linear_positions(1, 0, &[], 0.9).is_none());
 }

@@ -97,6 +97,12 @@ pub fn random_positions(count: usize, half_extent: f64, seed: u64) -> Vec<Vector
         .collect()
 }
 
+/// (centres, points) from [`linear_positions`].
+pub type LinearStart = (Vec<Vector3<f64>>, Vec<Vector3<f64>>);
+
+/// One observation of a point: image, I − v·vᵀ, unit bearing v.
+type Ray = (usize, Matrix3<f64>, Vector3<f64>);
+
 /// Centres and points that satisfy the observations' bearings linearly: the minimiser of
 /// Σ ‖(I − v·vᵀ)(X_j − c_i)‖² (the squared distance of X_j from the ray of c_i along the unit
 /// bearing v) over centred centres of unit norm, with the points eliminated (X_j is the
@@ -114,11 +120,11 @@ pub fn linear_positions(
     num_points: usize,
     observations: &[BearingObservation],
     min_front_fraction: f64,
-) -> Option<(Vec<Vector3<f64>>, Vec<Vector3<f64>>)> {
+) -> Option<LinearStart> {
     if num_centres < 2 {
         return None;
     }
-    let mut by_point: Vec<Vec<(usize, Matrix3<f64>, Vector3<f64>)>> = vec![Vec::new(); num_points];
+    let mut by_point: Vec<Vec<Ray>> = vec![Vec::new(); num_points];
     for obs in observations {
         let norm = obs.bearing_world.norm();
         if obs.image >= num_centres || obs.point >= num_points || !(norm > 0.0 && norm.is_finite())

@@ -118,7 +118,7 @@ pub fn pair_residual(
     order.sort_by(|&a, &b| s[b].total_cmp(&s[a]));
     let (k1, k2) = (order[0], order[1]);
     let (s1, s2) = (s[k1], s[k2]);
-    if !(s2 > 1e-12 * s1) {
+    if s2.is_nan() || s2 <= 1e-12 * s1 {
         return None;
     }
     let d = (s1 - s2) / (s1 + s2);
