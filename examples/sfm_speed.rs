@@ -18,6 +18,15 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
     for part in name.split('+') {
         match part {
             "default" => {}
+            // The mapper as it was before issue 3's session 4 (commit c5f9501): no focal
+            // calibration, random positioning start, monotone LM, one BA function tolerance.
+            "before" => {
+                o.focal_calibration.enabled = false;
+                o.positioning_linear_start = false;
+                o.drop_small_angle_points_before_bundle_adjustment = false;
+                o.bundle_adjustment.solver.use_nonmonotonic_steps = false;
+                o.early_round_function_tolerance = o.bundle_adjustment.solver.function_tolerance;
+            }
             "staged" => o.staged_bundle_adjustment = true,
             "unstaged" => o.staged_bundle_adjustment = false,
             "track3" => o.bundle_adjustment_min_track_length = 3,
