@@ -152,7 +152,8 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
         if !db_camera.prior_focal_length {
             warnings.push(format!(
                 "camera {} has no focal-length prior; starting from the database's focal {:.1} px \
-                 (COLMAP's guess 1.2·max(width, height)), refined by bundle adjustment",
+                 (COLMAP's guess 1.2·max(width, height)), calibrated from the pairs' fundamental \
+                 matrices (unless disabled) and refined by bundle adjustment",
                 id.0,
                 db_camera.camera.mean_focal()
             ));
