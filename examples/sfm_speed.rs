@@ -70,6 +70,10 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
                 Ok(n) => o.relative_pose.min_trials = n,
                 Err(_) => return false,
             },
+            p if p.starts_with("axis") => match p[4..].parse() {
+                Ok(v) => o.focal_calibration.min_axis_offset = v,
+                Err(_) => return false,
+            },
             p if p.starts_with("calloss") => match p[7..].parse() {
                 Ok(v) => o.focal_calibration.loss_scale = v,
                 Err(_) => return false,

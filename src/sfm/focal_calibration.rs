@@ -29,14 +29,31 @@ pub struct FocalCalibrationOptions {
     /// (a 10% focal error gives d ≈ 0.01–0.05 for the pairs of sacre-coeur).
     pub loss_scale: f64,
     /// Calibrated focals below this fraction of the start are rejected (the camera keeps its
-    /// start); GLOMAP `thres_lower_ratio`: 0.1.
+    /// start). GLOMAP `thres_lower_ratio`: 0.1; *chosen*: 0.25. From COLMAP's guess
+    /// 1.2·max(w, h) (a 45° field of view) the bounds 0.25..4 allow fields of view of 128° to
+    /// 12°, and they reject what a degenerate pair set produces: nerf-chair without its focal
+    /// prior (every optical axis through the object's centre) ran to 0.15× the true focal and
+    /// cost 4 of 13 images, 1.3° instead of 0.58° vs GT; held at its start by these bounds, the
+    /// mapper gives the chair's usual model (13 images, 0.58°). sacre-coeur's calibrated focals
+    /// move by 0.61–1.58×.
     pub min_focal_ratio: f64,
     /// Calibrated focals above this multiple of the start are rejected; GLOMAP
-    /// `thres_higher_ratio`: 10.
+    /// `thres_higher_ratio`: 10; *chosen*: 4 (see `min_focal_ratio`).
     pub max_focal_ratio: f64,
     /// Pairs with fewer inlier matches give no residual (their F is too noisy to constrain a
     /// focal). *Chosen*: 30, the relative-pose inlier floor (SPEC §2.1).
     pub min_matches: usize,
+    /// A camera stays at its start unless one of its pairs has an axis offset ([`axis_offset`])
+    /// of at least this much: when every pair's principal point lies within this fraction of
+    /// the focal of the epipolar line of the other's, their optical axes (nearly) meet, the
+    /// configuration in which F does not determine the focals (Bougnoux; Sturm). Default 0 (off,
+    /// as GLOMAP). Measured (release, 2026-12-13): it does not separate the cases — on nerf-chair
+    /// with its focal prior removed (cameras all looking at the object's centre) the one shared
+    /// camera's best pair has 0.041 and its calibration runs away (0.15× the true focal), but on
+    /// sacre-coeur a camera whose best pair has 0.017 calibrates to within 3% of COLMAP's focal,
+    /// and gating at 0.05 cost sacre-coeur 150 points and a second BA round of 9 iterations.
+    /// The focal ratio bounds catch the chair's runaway instead.
+    pub min_axis_offset: f64,
     /// Levenberg–Marquardt iterations; GLOMAP `OptimizationBaseOptions`: 100.
     pub max_iterations: usize,
     /// Stop when an accepted step lowers the cost by less than this fraction; Ceres' default
@@ -49,9 +66,10 @@ impl Default for FocalCalibrationOptions {
         FocalCalibrationOptions {
             enabled: true,
             loss_scale: 0.01,
-            min_focal_ratio: 0.1,
-            max_focal_ratio: 10.0,
+            min_focal_ratio: 0.25,
+            max_focal_ratio: 4.0,
             min_matches: 30,
+            min_axis_offset: 0.0,
             max_iterations: 100,
             function_tolerance: 1e-6,
         }
@@ -128,6 +146,29 @@ pub fn pair_residual(
     Some((d, factor * (a(k1) - a(k2)), factor * (b(k1) - b(k2))))
 }
 
+/// Distance of image j's principal point from the epipolar line of image i's, divided by
+/// image j's mean focal: the sine of the angle between j's optical axis and the plane through
+/// i's axis and the baseline. Larger of the two directions; None for a degenerate line.
+pub fn axis_offset(
+    fundamental: &Matrix3<f64>,
+    camera_i: &Camera,
+    camera_j: &Camera,
+) -> Option<f64> {
+    let point = |c: &Camera| {
+        let (cx, cy) = c.principal_point();
+        Vector3::new(cx, cy, 1.0)
+    };
+    let (pi, pj) = (point(camera_i), point(camera_j));
+    let one_way = |f: &Matrix3<f64>, from: &Vector3<f64>, to: &Vector3<f64>, focal: f64| {
+        let line = f * from;
+        let norm = line.x.hypot(line.y);
+        (norm > 0.0 && norm.is_finite()).then(|| line.dot(to).abs() / norm / focal)
+    };
+    let ij = one_way(fundamental, &pi, &pj, camera_j.mean_focal())?;
+    let ji = one_way(&fundamental.transpose(), &pj, &pi, camera_i.mean_focal())?;
+    Some(ij.max(ji))
+}
+
 fn cauchy(s: f64, scale: f64) -> (f64, f64) {
     let a2 = scale * scale;
     (a2 * (1.0 + s / a2).ln(), 1.0 / (1.0 + s / a2))
@@ -153,10 +194,27 @@ pub fn calibrate_focals(
         })
         .copied()
         .collect();
+    // A camera is calibrated only when one of its pairs looks at the scene off the other's
+    // axis; the others keep their start but still constrain their partners.
+    let mut informative = vec![false; cameras.len()];
+    for p in &pairs {
+        let offset = axis_offset(&p.fundamental, &cameras[p.camera_i], &cameras[p.camera_j]);
+        if offset.is_some_and(|o| o >= options.min_axis_offset) {
+            informative[p.camera_i] = true;
+            informative[p.camera_j] = true;
+        }
+    }
+    let free: Vec<bool> = (0..cameras.len())
+        .map(|c| free.get(c) == Some(&true) && informative[c])
+        .collect();
+    let pairs: Vec<CalibrationPair> = pairs
+        .into_iter()
+        .filter(|p| free[p.camera_i] || free[p.camera_j])
+        .collect();
     let mut num_params = 0;
     for p in &pairs {
         for c in [p.camera_i, p.camera_j] {
-            if free.get(c) == Some(&true) && param_of[c] == usize::MAX {
+            if free[c] && param_of[c] == usize::MAX {
                 param_of[c] = num_params;
                 num_params += 1;
             }
@@ -348,6 +406,29 @@ mod tests {
     #[test]
     fn recovers_focals_of_a_camera_network_from_a_wrong_start() {
         let truth = [700.0, 1100.0, 1800.0, 2600.0, 950.0];
+        let (cameras, result) = calibrate_network(&truth);
+        assert_eq!(result.calibrated, vec![1, 2, 3, 4]);
+        assert!(result.rejected.is_empty());
+        assert!(result.final_cost < 1e-3 * result.initial_cost);
+        for (camera, &f) in cameras.iter().zip(&truth) {
+            let relative = (camera.mean_focal() - f).abs() / f;
+            assert!(relative < 1e-3, "{} vs {f}", camera.mean_focal());
+        }
+        assert_eq!(result.focal_scale[0], 1.0);
+    }
+
+    #[test]
+    fn a_focal_beyond_the_ratio_bounds_keeps_its_start() {
+        // Camera 3's true focal is 6× its start of 960 px, beyond the bound of 4×.
+        let (cameras, result) = calibrate_network(&[700.0, 1100.0, 1800.0, 5760.0, 950.0]);
+        assert!(result.rejected.contains(&3), "{result:?}");
+        assert_eq!(cameras[3].mean_focal(), 960.0);
+        assert_eq!(result.focal_scale[3], 1.0);
+    }
+
+    /// Five cameras on an arc with true focals `truth`; camera 0 held at its truth, the others
+    /// started at 960 px and calibrated.
+    fn calibrate_network(truth: &[f64]) -> (Vec<Camera>, FocalCalibration) {
         let true_cameras: Vec<Camera> = truth
             .iter()
             .enumerate()
@@ -391,13 +472,7 @@ mod tests {
             &pairs,
             &FocalCalibrationOptions::default(),
         );
-        assert_eq!(result.calibrated, vec![1, 2, 3, 4]);
-        assert!(result.final_cost < 1e-3 * result.initial_cost);
-        for (camera, &f) in cameras.iter().zip(&truth) {
-            let relative = (camera.mean_focal() - f).abs() / f;
-            assert!(relative < 1e-3, "{} vs {f}", camera.mean_focal());
-        }
-        assert_eq!(result.focal_scale[0], 1.0);
+        (cameras, result)
     }
 
     #[test]

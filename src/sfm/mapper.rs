@@ -40,7 +40,7 @@ pub struct SfmOptions {
     /// Five-point MSAC and the view-graph filter (GLOMAP: 1 px, 30 inliers, ratio 0.25).
     pub relative_pose: RelativePoseOptions,
     /// Focal lengths of cameras without a prior from the pairs' fundamental matrices (GLOMAP's
-    /// view-graph calibration: Cauchy 0.01, focal ratio bounds 0.1..10).
+    /// view-graph calibration: Cauchy 0.01; focal ratio bounds 0.25..4 where GLOMAP has 0.1..10).
     pub focal_calibration: FocalCalibrationOptions,
     /// MST + L1 + IRLS (GLOMAP: 5 L1 iterations, σ 5°, 10° edge cut).
     pub rotation_averaging: RotationAveragingOptions,
