@@ -6,7 +6,8 @@
 //! with VARIANTS a comma-separated list of the names below ("default" first for a reference).
 use std::collections::BTreeMap;
 
-use glomesh::bridge::solver::LinearSolver;
+use glomesh::bridge::bundle_adjustment::Gauge;
+use glomesh::bridge::solver::{LinearSolver, Loss};
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
 use glomesh::io::colmap_db::ColmapDatabase;
 use glomesh::sfm::compare_colmap::read_ground_truth;
@@ -17,6 +18,15 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
     for part in name.split('+') {
         match part {
             "default" => {}
+            // The mapper as it was before issue 3's session 4 (commit c5f9501): no focal
+            // calibration, random positioning start, monotone LM, one BA function tolerance.
+            "before" => {
+                o.focal_calibration.enabled = false;
+                o.positioning_linear_start = false;
+                o.drop_small_angle_points_before_bundle_adjustment = false;
+                o.bundle_adjustment.solver.use_nonmonotonic_steps = false;
+                o.early_round_function_tolerance = o.bundle_adjustment.solver.function_tolerance;
+            }
             "staged" => o.staged_bundle_adjustment = true,
             "unstaged" => o.staged_bundle_adjustment = false,
             "track3" => o.bundle_adjustment_min_track_length = 3,
@@ -35,6 +45,8 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             "gpschur" => o.positioning.solver.linear_solver = LinearSolver::SparseSchur,
             "inner" => o.bundle_adjustment.solver.use_inner_iterations = true,
             "nonmono" => o.bundle_adjustment.solver.use_nonmonotonic_steps = true,
+            "mono" => o.bundle_adjustment.solver.use_nonmonotonic_steps = false,
+            "gpscaled" => o.linear_start_eliminates_scales = false,
             "gpinner" => o.positioning.solver.use_inner_iterations = true,
             "gpnonmono" => o.positioning.solver.use_nonmonotonic_steps = true,
             "gpcubic" => o.positioning.solver.bisection_line_search = false,
@@ -42,6 +54,30 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             "gpscales" => o.positioning.eliminate_scales = false,
             "gpvarpro" => o.positioning.eliminate_scales = true,
             "track2" => o.bundle_adjustment_min_track_length = 2,
+            "nocal" => o.focal_calibration.enabled = false,
+            "random" => o.positioning_linear_start = false,
+            "noangle" => o.drop_small_angle_points_before_bundle_adjustment = false,
+            "nofocal" => o.bundle_adjustment.refine_focal = false,
+            "noextra" => o.bundle_adjustment.refine_extra = false,
+            "scalegauge" => o.bundle_adjustment.gauge = Gauge::FirstPoseAndScale,
+            "freescale" => o.bundle_adjustment.gauge = Gauge::FirstPose,
+            "trivial" => o.bundle_adjustment.loss = Loss::Trivial,
+            "threads2" => {
+                o.bundle_adjustment.solver.num_threads = 2;
+                o.positioning.solver.num_threads = 2;
+            }
+            p if p.starts_with("rptrials") => match p[8..].parse() {
+                Ok(n) => o.relative_pose.min_trials = n,
+                Err(_) => return false,
+            },
+            p if p.starts_with("axis") => match p[4..].parse() {
+                Ok(v) => o.focal_calibration.min_axis_offset = v,
+                Err(_) => return false,
+            },
+            p if p.starts_with("calloss") => match p[7..].parse() {
+                Ok(v) => o.focal_calibration.loss_scale = v,
+                Err(_) => return false,
+            },
             p if p.starts_with("early") => match p[5..].parse() {
                 Ok(n) => o.early_round_max_iterations = n,
                 Err(_) => return false,
@@ -52,6 +88,10 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             },
             p if p.starts_with("gpftol") => match p[6..].parse() {
                 Ok(v) => o.positioning.solver.function_tolerance = v,
+                Err(_) => return false,
+            },
+            p if p.starts_with("eftol") => match p[5..].parse() {
+                Ok(v) => o.early_round_function_tolerance = v,
                 Err(_) => return false,
             },
             p if p.starts_with("ftol") => match p[4..].parse() {

@@ -14,15 +14,19 @@ use serde::Serialize;
 
 use crate::bridge::bundle_adjustment::BundleAdjustmentOptions;
 use crate::bridge::global_positioning::{
-    global_positioning, random_positions, BearingObservation, GlobalPositioningOptions,
+    global_positioning, linear_positions, random_positions, BearingObservation,
+    GlobalPositioningOptions,
 };
-use crate::bridge::solver::{LinearSolver, SolverError};
+use crate::bridge::solver::{LinearSolver, SolverError, SolverOptions};
 use crate::geometry::pose_from_rotation_centre;
 use crate::ids::Point3DId;
 use crate::io::colmap_db::ColmapDatabase;
 use crate::io::colmap_model::{Image, Point2D, Point3D, SparseModel};
 
 use super::filtering::{FilterCounts, Reconstruction, TrackPoint};
+use super::focal_calibration::{
+    calibrate_focals, CalibrationPair, FocalCalibration, FocalCalibrationOptions,
+};
 use super::relative_pose::{estimate_relative_poses, PairRejection, RelativePoseOptions};
 use super::rotation_averaging::{
     average_rotations, RelativeRotation, RotationAveragingError, RotationAveragingOptions,
@@ -35,19 +39,50 @@ use super::view_graph::{bridges, load_view_graph, PairSource, ViewGraphError, Vi
 pub struct SfmOptions {
     /// Five-point MSAC and the view-graph filter (GLOMAP: 1 px, 30 inliers, ratio 0.25).
     pub relative_pose: RelativePoseOptions,
+    /// Focal lengths of cameras without a prior from the pairs' fundamental matrices (GLOMAP's
+    /// view-graph calibration: Cauchy 0.01; focal ratio bounds 0.25..4 where GLOMAP has 0.1..10).
+    pub focal_calibration: FocalCalibrationOptions,
     /// MST + L1 + IRLS (GLOMAP: 5 L1 iterations, σ 5°, 10° edge cut).
     pub rotation_averaging: RotationAveragingOptions,
     /// Union-find tracks (GLOMAP: 10 px same-image conflict, 3..100 views).
     pub tracks: TrackOptions,
     /// Bearing-based positioning (GLOMAP: Huber 0.1, scales ≥ 1e-5, LM ≤ 100 iterations).
     pub positioning: GlobalPositioningOptions,
+    /// Start global positioning from [`linear_positions`] (centres and points that meet the
+    /// bearings in the least-squares sense, the scales from their ray lengths) instead of
+    /// GLOMAP's random cube; the random start stays the fallback when the linear system is
+    /// degenerate. *Chosen*: true. Measured (release, 2026-12-13): positioning iterations
+    /// sacre-coeur 23 → 18, nerf-chair 9 → 3, lund 101 (the cap) → 21, and the first BA round
+    /// of lund 51 → 32 and of the chair 27 → 7 (then with the scale-holding gauge and monotone
+    /// LM); models within 0.02° of the random start's (lund, chair), sacre-coeur 0.15° from
+    /// COLMAP either way.
+    pub positioning_linear_start: bool,
+    /// With the linear start, minimize the scales out of positioning
+    /// (`GlobalPositioningOptions::eliminate_scales`). *Chosen*: true. That option's trouble was
+    /// the random start (another trajectory, stalls on lund); from the linear start it converged
+    /// to the same model: positioning iterations sacre-coeur 18 → 5 (0.14 → 0.02 s), lund
+    /// 21 → 12, chair 3 → 2, poses within 0.06° (lund) and 0.002° (sacre-coeur, chair).
+    pub linear_start_eliminates_scales: bool,
+    /// The linear start needs an eigenvector of a dense 3n × 3n matrix (n registered images);
+    /// above this many images the random start is used. *Chosen*: 300 (a 900 × 900 symmetric
+    /// eigenproblem, well under a second).
+    pub positioning_linear_start_max_images: usize,
     /// Half edge of the cube in which centres and points start, world units (GLOMAP: 100).
     pub positioning_init_half_extent: f64,
     /// Observations whose bearing is farther than this from the positioned ray are dropped after
     /// positioning, degrees (GLOMAP `max_angle_error`: 1°).
     pub max_angular_error_deg: f64,
     /// Bundle adjustment: Huber 1 px, first pose fixed, focal and distortion refined, principal
-    /// point fixed, ≤ 200 iterations (GLOMAP).
+    /// point fixed, ≤ 200 iterations (GLOMAP), and Ceres `use_nonmonotonic_steps`, which GLOMAP
+    /// and Ceres leave off. *Chosen*: with unknown focals, long-focal cameras leave a curved
+    /// focal–depth valley (and the free scale of the first-pose gauge a flat one) that monotone
+    /// LM follows in short steps of nearly constant length, trust-region ratio ≈ 2/3 and 0.1%
+    /// cost decrease per iteration; a step that raises the cost for a while crosses it.
+    /// Measured (release, 2026-12-13, with the focal calibration and the linear positioning
+    /// start): sacre-coeur BA iterations 51/5/2 → 24/4/2 (models 0.02° apart), lund 47/7/6 →
+    /// 29/6/5 (0.01°), nerf-chair 7/1 → 6/1 (identical). Holding the scale as well
+    /// (`Gauge::FirstPoseAndScale`) converged as fast but costs 4× per linear solve: its
+    /// 2-dof translation block forces Ceres' dynamic Schur eliminator.
     pub bundle_adjustment: BundleAdjustmentOptions,
     /// Bundle adjustment solves its reduced camera system densely (Ceres DENSE_SCHUR) instead of
     /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered;
@@ -79,6 +114,21 @@ pub struct SfmOptions {
     /// 6.2–8° from COLMAP too); lund 82/9/7 → 51/38/8, poses within 0.004° (max 0.012°), 1,417 →
     /// 1,415 points, 0.471 px; nerf-chair unchanged (33 iterations).
     pub early_round_max_iterations: usize,
+    /// Drop points whose largest ray angle (after positioning) is below
+    /// `min_triangulation_angle_deg` before the first BA, instead of only in the filter after
+    /// it. *Chosen* (GLOMAP filters them after BA only): true. Such points barely constrain the
+    /// poses, and with a free gauge scale and few rays they slide along their rays towards
+    /// infinity: LM keeps taking steps of the same length on them at ≈ 0.1% cost decrease per
+    /// iteration, so the round runs into its iteration cap, and the filter removes them anyway.
+    pub drop_small_angle_points_before_bundle_adjustment: bool,
+    /// Function tolerance of each BA round before retriangulation; the final BA keeps
+    /// `bundle_adjustment.solver.function_tolerance` (1e-5, GLOMAP). *Chosen*: 1e-4. An early
+    /// round only prepares the filter, and after its large steps it spends its last iterations
+    /// on relative decreases between 1e-5 and 1e-4 (sacre-coeur's first round: iterations 10–24
+    /// lowered the cost by 0.03%). Measured (release, 2026-12-13): BA iterations sacre-coeur
+    /// 24/4/2 → 10/3/2, lund 29/6/5 → 21/4/7, nerf-chair 6/1 unchanged; poses within 0.004°
+    /// (sacre-coeur), 0.015° (lund), 0.001° (chair).
+    pub early_round_function_tolerance: f64,
     /// Rounds of BA + filtering before retriangulation (GLOMAP: 3).
     pub bundle_adjustment_rounds: usize,
     /// The rounds stop early when a filter pass removes at most this fraction of the
@@ -113,16 +163,31 @@ impl Default for SfmOptions {
     fn default() -> Self {
         SfmOptions {
             relative_pose: RelativePoseOptions::default(),
+            focal_calibration: FocalCalibrationOptions::default(),
             rotation_averaging: RotationAveragingOptions::default(),
             tracks: TrackOptions::default(),
             positioning: GlobalPositioningOptions::default(),
+            positioning_linear_start: true,
+            positioning_linear_start_max_images: 300,
+            linear_start_eliminates_scales: true,
             positioning_init_half_extent: 100.0,
             max_angular_error_deg: 1.0,
-            bundle_adjustment: BundleAdjustmentOptions::default(),
+            bundle_adjustment: {
+                let defaults = BundleAdjustmentOptions::default();
+                BundleAdjustmentOptions {
+                    solver: SolverOptions {
+                        use_nonmonotonic_steps: true,
+                        ..defaults.solver.clone()
+                    },
+                    ..defaults
+                }
+            },
             dense_schur_max_images: 100,
             staged_bundle_adjustment: false,
             bundle_adjustment_min_track_length: 2,
             early_round_max_iterations: 50,
+            drop_small_angle_points_before_bundle_adjustment: true,
+            early_round_function_tolerance: 1e-4,
             bundle_adjustment_rounds: 3,
             min_filtered_fraction_for_next_round: 1e-3,
             max_reprojection_error_px: 4.0,
@@ -212,11 +277,18 @@ pub struct SfmStats {
     pub positioning_dropped_observations: usize,
     /// What each BA round's filter removed, in order (the last entry follows retriangulation).
     pub bundle_adjustment_filters: Vec<FilterCounts>,
+    /// Points dropped before the first BA for a triangulation angle below the filter's
+    /// threshold (see `SfmOptions::drop_small_angle_points_before_bundle_adjustment`).
+    pub small_angle_points_before_bundle_adjustment: usize,
     /// Levenberg–Marquardt iterations of global positioning and of each bundle adjustment, in
     /// order (Ceres `summary.iterations.size()`).
     pub positioning_iterations: usize,
+    /// Whether positioning started from the linear solution (else from random positions).
+    pub positioning_linear_start: bool,
     pub bundle_adjustment_iterations: Vec<usize>,
     pub retriangulated_points: usize,
+    /// Cameras whose focal length the view-graph calibration set (see `focal_calibration`).
+    pub calibrated_cameras: usize,
     pub stage_seconds: Vec<StageTime>,
     pub wall_seconds: f64,
     pub warnings: Vec<String>,
@@ -336,6 +408,28 @@ fn rejection_name(r: PairRejection) -> &'static str {
     }
 }
 
+/// Calibrates the focal lengths of `input`'s cameras without a prior from the fundamental
+/// matrices of its unambiguous pairs, in place.
+fn calibrate_view_graph(
+    input: &mut ViewGraphInput,
+    options: &FocalCalibrationOptions,
+) -> FocalCalibration {
+    let free: Vec<bool> = input.prior_focal_length.iter().map(|&p| !p).collect();
+    let pairs: Vec<CalibrationPair> = input
+        .pairs
+        .iter()
+        .filter(|p| !p.ambiguous && p.matches.len() >= options.min_matches)
+        .filter_map(|p| {
+            Some(CalibrationPair {
+                camera_i: input.image_camera[p.i],
+                camera_j: input.image_camera[p.j],
+                fundamental: p.fundamental?,
+            })
+        })
+        .collect();
+    calibrate_focals(&mut input.cameras, &free, &pairs, options)
+}
+
 /// Runs the whole global mapper on `database`.
 pub fn run_global_sfm(
     database: &ColmapDatabase,
@@ -346,9 +440,22 @@ pub fn run_global_sfm(
     let mut stages = Stages::new(progress);
 
     stages.start("load");
-    let input = load_view_graph(database)?;
+    let mut input = load_view_graph(database)?;
     let mut warnings = input.warnings.clone();
     let mut rejected_pairs: BTreeMap<String, usize> = input.skipped_pairs.clone();
+
+    let mut calibrated_cameras = 0;
+    if options.focal_calibration.enabled {
+        stages.start("focal calibration");
+        let calibration = calibrate_view_graph(&mut input, &options.focal_calibration);
+        calibrated_cameras = calibration.calibrated.len();
+        if !calibration.rejected.is_empty() {
+            warnings.push(format!(
+                "focal calibration: {} cameras left their focal bounds and keep their start",
+                calibration.rejected.len()
+            ));
+        }
+    }
 
     stages.start("relative poses");
     let cameras: Vec<_> = input
@@ -505,17 +612,33 @@ pub fn run_global_sfm(
             });
         }
     }
-    let mut centres = random_positions(
-        registered.len(),
-        options.positioning_init_half_extent,
-        options.seed,
-    );
-    let mut points = random_positions(
-        tracks.len(),
-        options.positioning_init_half_extent,
-        options.seed.wrapping_add(1),
-    );
     let mut positioning_options = options.positioning.clone();
+    let linear_start = (options.positioning_linear_start
+        && registered.len() <= options.positioning_linear_start_max_images)
+        .then(|| linear_positions(registered.len(), tracks.len(), &observations, 0.9))
+        .flatten();
+    let linear_start_used = linear_start.is_some();
+    let (mut centres, mut points) = match linear_start {
+        Some(start) => {
+            positioning_options.scales_from_start = true;
+            if options.linear_start_eliminates_scales {
+                positioning_options.eliminate_scales = true;
+            }
+            start
+        }
+        None => (
+            random_positions(
+                registered.len(),
+                options.positioning_init_half_extent,
+                options.seed,
+            ),
+            random_positions(
+                tracks.len(),
+                options.positioning_init_half_extent,
+                options.seed.wrapping_add(1),
+            ),
+        ),
+    };
     if registered.len() <= options.dense_schur_max_images {
         positioning_options.eliminated_linear_solver = LinearSolver::DenseSchur;
     }
@@ -587,6 +710,11 @@ pub fn run_global_sfm(
     };
 
     stages.start("bundle adjustment");
+    let mut small_angle_points_before_bundle_adjustment = 0;
+    if options.drop_small_angle_points_before_bundle_adjustment {
+        small_angle_points_before_bundle_adjustment =
+            reconstruction.drop_small_angle_points(options.min_triangulation_angle_deg);
+    }
     let mut ba_options = options.bundle_adjustment.clone();
     if registered.len() <= options.dense_schur_max_images {
         ba_options.solver.linear_solver = LinearSolver::DenseSchur;
@@ -601,10 +729,12 @@ pub fn run_global_sfm(
     let run_ba = |reconstruction: &mut Reconstruction,
                   ba_iterations: &mut Vec<usize>,
                   staged: bool,
-                  max_iterations: usize|
+                  max_iterations: usize,
+                  function_tolerance: f64|
      -> Result<(), SolverError> {
         let mut stage_options = ba_options.clone();
         stage_options.solver.max_iterations = max_iterations;
+        stage_options.solver.function_tolerance = function_tolerance;
         // Staged (GLOMAP): positions first with the rotations held, then everything.
         let stages: &[bool] = if staged { &[false, true] } else { &[true] };
         for &refine_rotations in stages {
@@ -624,6 +754,7 @@ pub fn run_global_sfm(
             &mut ba_iterations,
             options.staged_bundle_adjustment,
             options.early_round_max_iterations,
+            options.early_round_function_tolerance,
         )
         .map_err(ba_error)?;
         let observations_before = reconstruction.num_observations();
@@ -648,6 +779,7 @@ pub fn run_global_sfm(
             &mut ba_iterations,
             false,
             ba_options.solver.max_iterations,
+            ba_options.solver.function_tolerance,
         )
         .map_err(ba_error)?;
         filters.push(reconstruction.filter(options));
@@ -689,9 +821,12 @@ pub fn run_global_sfm(
         positioning_observations: observations.len(),
         positioning_dropped_observations: dropped,
         bundle_adjustment_filters: filters,
+        small_angle_points_before_bundle_adjustment,
         positioning_iterations: positioning.summary.iterations,
+        positioning_linear_start: linear_start_used,
         bundle_adjustment_iterations: ba_iterations,
         retriangulated_points: retriangulated,
+        calibrated_cameras,
         stage_seconds: std::mem::take(&mut stages.times),
         wall_seconds: stages.started.elapsed().as_secs_f64(),
         warnings,
