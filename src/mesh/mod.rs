@@ -4,7 +4,7 @@
 //! - [`trimesh`]: the triangle-mesh type and its adjacency (edges, boundary and non-manifold
 //!   edges, connected components).
 //! - [`pivots`]: the 9 pivots of a Gaussian (SPEC §5) and their vector–Jacobian product.
-//! - [`marching_tets`]: differentiable marching tetrahedra over pivots with an SDF.
+//! - [`marching_tets`](mod@marching_tets): differentiable marching tetrahedra over pivots with an SDF.
 //! - [`grid`]: a jittered Freudenthal/Kuhn tetrahedralization of a grid, for tests and benchmarks
 //!   until the CGAL Delaunay is plugged in.
 //! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.

@@ -4,7 +4,7 @@
 //! - [`init`]: the initial scene from SfM points (3DGS nearest-neighbour scales).
 //! - [`sh`]: real spherical harmonics up to degree 3 (the 3DGS/gsplat basis and sign convention).
 //! - [`ply`]: the INRIA 3DGS PLY layout (also written by gsplat and brush).
-//! - [`reference`]: a plain-loop f64 renderer with analytic gradients, the ground truth that the
+//! - [`reference`](mod@reference): a plain-loop f64 renderer with analytic gradients, the ground truth that the
 //!   GPU kernels are tested against.
 
 pub mod gaussians;

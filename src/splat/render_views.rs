@@ -15,7 +15,7 @@ use crate::io::colmap_model::SparseModel;
 
 /// Something that renders one frame of a scene (all outputs).
 pub trait FrameRenderer {
-    /// Short name for reports ("gpu: <adapter>", "cpu reference").
+    /// Short name for reports (`"gpu: <adapter>"`, `"cpu reference"`).
     fn name(&self) -> String;
     fn render_frame(
         &mut self,

@@ -57,7 +57,7 @@ pub struct TrainOptions {
     /// not training time (reported apart).
     pub eval_every: u32,
     /// `--bench`: wait for the GPU after the forward, the loss and the backward, so that
-    /// [`PhaseTimes`] splits them (three more syncs per step; off for real runs).
+    /// [`PhaseTimes`](super::PhaseTimes) splits them (three more syncs per step; off for real runs).
     pub phase_syncs: bool,
 }
 

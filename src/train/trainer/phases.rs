@@ -10,7 +10,7 @@ use crate::gpu::GpuContext;
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct PhaseTimes {
     /// Projection, binning (its sync) and rasterization submit; with
-    /// [`TrainOptions::phase_syncs`] also the rasterization itself.
+    /// [`TrainOptions::phase_syncs`](super::TrainOptions::phase_syncs) also the rasterization itself.
     pub render_forward: f64,
     /// Loss, backward, regularizers, Adam, noise: encoded together, timed to their sync (without
     /// phase syncs this also holds the forward's rasterization, which runs in the same wait).

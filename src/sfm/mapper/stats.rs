@@ -1,0 +1,99 @@
+//! [`SfmStats`]: what `sfm.json` holds, and its summary for the terminal.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::sfm::filtering::FilterCounts;
+use crate::sfm::tracks::TrackStats;
+use crate::sfm::view_graph::PairSource;
+
+/// Wall time of one stage.
+#[derive(Clone, Debug, Serialize)]
+pub struct StageTime {
+    pub stage: &'static str,
+    pub seconds: f64,
+}
+
+/// What `sfm.json` holds.
+#[derive(Clone, Debug, Serialize)]
+pub struct SfmStats {
+    pub database: String,
+    pub input_images: usize,
+    pub registered_images: usize,
+    pub points: usize,
+    pub observations: usize,
+    pub mean_track_length: f64,
+    /// Mean over points of each point's mean reprojection error, pixels (as COLMAP reports it).
+    pub mean_reprojection_error_px: f64,
+    pub pair_source: PairSource,
+    /// Pairs read from the database (with at least one match).
+    pub input_pairs: usize,
+    /// Pairs in the final view graph (kept by rotation averaging).
+    pub view_graph_pairs: usize,
+    /// Pairs left out, by reason: while loading (two-view configuration), by relative-pose
+    /// estimation, and by rotation averaging.
+    pub rejected_pairs: BTreeMap<String, usize>,
+    pub tracks: TrackStats,
+    pub positioning_observations: usize,
+    /// Observations dropped after positioning for an angular error above the threshold.
+    pub positioning_dropped_observations: usize,
+    /// What each BA round's filter removed, in order (the last entry follows retriangulation).
+    pub bundle_adjustment_filters: Vec<FilterCounts>,
+    /// Points dropped before the first BA for a triangulation angle below the filter's
+    /// threshold (see `SfmOptions::drop_small_angle_points_before_bundle_adjustment`).
+    pub small_angle_points_before_bundle_adjustment: usize,
+    /// Levenberg–Marquardt iterations of global positioning and of each bundle adjustment, in
+    /// order (Ceres `summary.iterations.size()`).
+    pub positioning_iterations: usize,
+    /// Whether positioning started from the linear solution (else from random positions).
+    pub positioning_linear_start: bool,
+    pub bundle_adjustment_iterations: Vec<usize>,
+    pub retriangulated_points: usize,
+    /// Cameras whose focal length the view-graph calibration set (see `focal_calibration`).
+    pub calibrated_cameras: usize,
+    pub stage_seconds: Vec<StageTime>,
+    pub wall_seconds: f64,
+    pub warnings: Vec<String>,
+}
+
+impl std::fmt::Display for SfmStats {
+    /// The summary `glomesh sfm` prints: one fact per line.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "database     {}", self.database)?;
+        writeln!(
+            f,
+            "images       {} registered of {}",
+            self.registered_images, self.input_images
+        )?;
+        writeln!(
+            f,
+            "pairs        {} in the view graph of {} loaded ({:?})",
+            self.view_graph_pairs, self.input_pairs, self.pair_source
+        )?;
+        for (reason, count) in &self.rejected_pairs {
+            writeln!(f, "  rejected   {count} {reason}")?;
+        }
+        writeln!(
+            f,
+            "points       {} ({} observations, mean track length {:.3})",
+            self.points, self.observations, self.mean_track_length
+        )?;
+        writeln!(
+            f,
+            "reprojection {:.3} px mean",
+            self.mean_reprojection_error_px
+        )?;
+        let stages: Vec<String> = self
+            .stage_seconds
+            .iter()
+            .map(|s| format!("{} {:.2}", s.stage, s.seconds))
+            .collect();
+        writeln!(
+            f,
+            "time         {:.2} s ({})",
+            self.wall_seconds,
+            stages.join(", ")
+        )
+    }
+}
