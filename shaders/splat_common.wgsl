@@ -18,7 +18,7 @@ struct Projected {
     conic: vec3f, _pad0: f32,
     color: vec3f, _pad1: f32,
     normal: vec3f, _pad2: f32,
-    extent: vec2f, _pad3: vec2f,
+    extent: vec2f, m2_max: f32, _pad3: f32,
 }
 
 // Tiles [x0, x1) × [y0, y1) touched by the box mean2d ± extent, clipped to the tile grid; empty
@@ -36,6 +36,54 @@ fn tile_rect(p: Projected, tiles: vec2u) -> vec4u {
     let lo_c = clamp(lo, vec2f(0.0), limit);
     let hi_c = clamp(hi, vec2f(0.0), limit);
     return vec4u(vec2u(lo_c), vec2u(hi_c));
+}
+
+// m² = dᵀQd with Q = (q.x q.y; q.y q.z).
+fn quad_form(q: vec3f, d: vec2f) -> f32 {
+    return q.x * d.x * d.x + 2.0 * q.y * d.x * d.y + q.z * d.y * d.y;
+}
+
+// The smallest m² over the offsets d ∈ [lo, hi] (a box of pixel-centre offsets from the mean).
+// Q is positive definite, so the minimum is 0 when the box holds d = 0, else on an edge, where
+// it is the 1D minimum clamped to the edge. CPU twin: `tiles::box_min_m2`, same f32 operations.
+fn box_min_m2(q: vec3f, lo: vec2f, hi: vec2f) -> f32 {
+    if lo.x <= 0.0 && hi.x >= 0.0 && lo.y <= 0.0 && hi.y >= 0.0 {
+        return 0.0;
+    }
+    let y_lo = clamp(-q.y * lo.x / q.z, lo.y, hi.y);
+    let y_hi = clamp(-q.y * hi.x / q.z, lo.y, hi.y);
+    let x_lo = clamp(-q.y * lo.y / q.x, lo.x, hi.x);
+    let x_hi = clamp(-q.y * hi.y / q.x, lo.x, hi.x);
+    return min(
+        min(quad_form(q, vec2f(lo.x, y_lo)), quad_form(q, vec2f(hi.x, y_hi))),
+        min(quad_form(q, vec2f(x_lo, lo.y)), quad_form(q, vec2f(x_hi, hi.y))),
+    );
+}
+
+// The m² bound of the tile test: m2_max plus a slack for f32 rounding. A pixel that the
+// rasterizer composites has f32 m² ≤ m2_max; its exact m² and the exact box minimum differ
+// from their f32 values by a few ulp of the terms |a dx²| + |2b dx dy| + |c dy²|, which are at
+// most (1 + ρ)/(1 − ρ) · m² with ρ = |b|/√(ac) (ρ < 1: Q is positive definite). A slack of 1e-4
+// relative to that bound is ~1000 ulp, which also covers exp/log rounding at the α cut (an α
+// error ε moves the cut by 2ε in m²; the absolute 1e-5 covers m2_max ≈ 0). ρ rounded to ≥ 1
+// disables the test.
+fn tile_m2_bound(p: Projected) -> f32 {
+    let root = sqrt(p.conic.x * p.conic.z);
+    let b = abs(p.conic.y);
+    if !(b < root) {
+        return 3.0e38;
+    }
+    let spread = (root + b) / (root - b);
+    return p.m2_max * (1.0 + 1.0e-4 * (2.0 + spread)) + 1.0e-5;
+}
+
+// Whether tile (tx, ty) holds a pixel centre that `p` may reach: the ellipse m² ≤ m2_max meets
+// the box of the tile's pixel centres (clipped to the image). The AABB `tile_rect` keeps
+// tiles that only the box's corners reach; for elongated, rotated ellipses most of them.
+fn tile_touched(p: Projected, tile: vec2u, image_size: vec2u, bound: f32) -> bool {
+    let first = vec2f(tile * TILE) + vec2f(0.5);
+    let last = min(first + vec2f(15.0), vec2f(image_size) - vec2f(0.5));
+    return box_min_m2(p.conic, first - p.mean2d, last - p.mean2d) <= bound;
 }
 
 // One Gaussian at one pixel, the reference's `pixel_contributions` rules 1–2.

@@ -25,6 +25,7 @@ fn project(
         out.color = v.color;
         out.normal = v.normal_cam;
         out.extent = v.extent;
+        out.m2_max = v.m2_max;
     }
     projected[i] = out;
 }

@@ -72,7 +72,8 @@ struct Projected {
     normal: vec3f,
     _pad2: f32,
     extent: vec2f,
-    _pad3: vec2f,
+    m2_max: f32,
+    _pad3: f32,
 }
 
 // layout::SceneBuffers: flat f32 per parameter.
@@ -233,6 +234,7 @@ struct View {
     normal_sign: f32,
     normal_cam: vec3f,
     extent: vec2f,
+    m2_max: f32,
 }
 
 // Projects Gaussian i, or returns ok = false when the reference's culling rule drops it (see
@@ -386,6 +388,7 @@ fn project_gaussian(i: u32) -> View {
         return v;
     }
     v.extent = sqrt(m2_max * vec2f(v.cov.x, v.cov.z));
+    v.m2_max = m2_max;
     if !(is_finite(v.extent.x) && is_finite(v.extent.y)) {
         return v;
     }

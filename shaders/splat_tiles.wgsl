@@ -2,7 +2,8 @@
 //   depth_keys:   key = f32 bits of depth (> 0 for live Gaussians, so bits order like values;
 //                 culled records are all zeros), value = Gaussian index; then a stable radix sort
 //                 by depth gives the reference's front-to-back order, ties by index;
-//   count_tiles:  tiles touched by each depth-sorted Gaussian; then an exclusive prefix sum;
+//   count_tiles:  tiles touched by each depth-sorted Gaussian (the tiles of its box that its
+//                 ellipse reaches); then an exclusive prefix sum;
 //   write_tiles:  (tile id, Gaussian index) per touched tile, at the Gaussian's scanned offset,
 //                 so the list is in depth order; then a stable radix sort by tile id keeps depth
 //                 order within each tile;
@@ -40,20 +41,26 @@ fn depth_keys(@builtin(global_invocation_id) gid: vec3u, @builtin(num_workgroups
     values[i] = i;
 }
 
-fn rect_area(r: vec4u) -> u32 {
-    if r.z <= r.x || r.w <= r.y {
-        return 0u;
-    }
-    return (r.z - r.x) * (r.w - r.y);
-}
-
+// Tiles of the box `tile_rect` that the ellipse reaches (`tile_touched`), in row-major order.
+// count_tiles and write_tiles run the same loop on the same record, so they agree.
 @compute @workgroup_size(256)
 fn count_tiles(@builtin(global_invocation_id) gid: vec3u, @builtin(num_workgroups) nwg: vec3u) {
     let s = flat_index(gid, nwg);
     if s >= bin.len {
         return;
     }
-    counts[s] = rect_area(tile_rect(projected[sorted_gaussians[s]], u.tile_count));
+    let p = projected[sorted_gaussians[s]];
+    let r = tile_rect(p, u.tile_count);
+    let bound = tile_m2_bound(p);
+    var n = 0u;
+    for (var ty = r.y; ty < r.w; ty++) {
+        for (var tx = r.x; tx < r.z; tx++) {
+            if tile_touched(p, vec2u(tx, ty), u.image_size, bound) {
+                n++;
+            }
+        }
+    }
+    counts[s] = n;
 }
 
 @compute @workgroup_size(256)
@@ -63,16 +70,17 @@ fn write_tiles(@builtin(global_invocation_id) gid: vec3u, @builtin(num_workgroup
         return;
     }
     let g = sorted_gaussians[s];
-    let r = tile_rect(projected[g], u.tile_count);
-    if rect_area(r) == 0u {
-        return;
-    }
+    let p = projected[g];
+    let r = tile_rect(p, u.tile_count);
+    let bound = tile_m2_bound(p);
     var slot = offsets[s];
     for (var ty = r.y; ty < r.w; ty++) {
         for (var tx = r.x; tx < r.z; tx++) {
-            keys[slot] = ty * u.tile_count.x + tx;
-            values[slot] = g;
-            slot++;
+            if tile_touched(p, vec2u(tx, ty), u.image_size, bound) {
+                keys[slot] = ty * u.tile_count.x + tx;
+                values[slot] = g;
+                slot++;
+            }
         }
     }
 }

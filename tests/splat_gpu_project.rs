@@ -140,7 +140,7 @@ struct ForwardStats {
 }
 
 const FIELDS: [&str; 7] = [
-    "mean2d", "depth", "opacity", "conic", "color", "normal", "extent",
+    "mean2d", "depth", "opacity", "conic", "color", "normal", "extent and m2_max",
 ];
 
 fn check_close(
@@ -199,7 +199,10 @@ fn check_record(
     for a in 0..2 {
         check_close(stats, 6, i, gpu.extent[a], extent[a], 1e-4, 1e-5);
     }
-    let padding = [gpu._pad0, gpu._pad1, gpu._pad2, gpu._pad3[0], gpu._pad3[1]];
+    // extent.x = sqrt(m2_max Σ2D₀₀), so this is the reference's m2_max.
+    let m2_max = extent.x * extent.x / p.cov2d[(0, 0)];
+    check_close(stats, 6, i, gpu.m2_max, m2_max, 1e-4, 1e-5);
+    let padding = [gpu._pad0, gpu._pad1, gpu._pad2, gpu._pad3];
     assert!(padding.iter().all(|&v| v == 0.0), "Gaussian {i}: padding");
 }
 

@@ -13,9 +13,9 @@ use glomesh::splat::gpu::layout::{
     proj_grad, projected_from_reference, ImagesGpu, ProjectedGpu, RenderUniforms,
 };
 use glomesh::splat::gpu::raster::{AtomicsMode, BackwardSums, RasterKernels};
-use glomesh::splat::gpu::tiles::tile_lists_cpu;
+use glomesh::splat::gpu::tiles::{tile_lists_cpu, tile_rect};
 use glomesh::splat::reference::project::{project_all, Projected};
-use glomesh::splat::reference::rasterize::{pixel_centre, rasterize};
+use glomesh::splat::reference::rasterize::{pixel_centre, pixel_contributions, rasterize};
 use glomesh::splat::reference::{rasterize_backward, OutputGrads, Pinhole, RenderOptions};
 use glomesh::splat::sh::num_coeffs;
 use glomesh::splat::Gaussians;
@@ -486,6 +486,7 @@ fn dense_tiles_span_several_batches() {
                 .map(|v| v / (r.conic[0] * r.conic[2] - r.conic[1] * r.conic[1]));
             r.opacity = opacity;
             r.extent = var.map(|v| (m2_max * v).sqrt());
+            r.m2_max = m2_max;
         }
         let case = case_from_records(case.records, case.uniforms, case.options);
         let what = format!("dense {width}×{height}, logits {logits:?}");
@@ -520,6 +521,112 @@ fn dense_tiles_span_several_batches() {
                 compare_backward(&case, &grads, &cot, &format!("{what}, {mode:?}, {sums:?}"));
             }
         }
+    }
+}
+
+/// Needles: elongated (σ 6–24 px by 1–2.5 px), rotated Gaussians centred within 3 px of tile
+/// corners, so most tiles of their boxes are out of the ellipse's reach and many kept tiles are
+/// grazed. The ellipse–tile test drops tiles (fewer entries than the boxes), the lists are the
+/// CPU twin's, every reference contribution's tile holds its Gaussian, and images and gradients
+/// match the reference.
+#[test]
+fn needles_near_tile_corners_keep_every_contribution() {
+    let ctx = context();
+    let kernels = RasterKernels::new(&ctx).expect("pipelines");
+    let modes = atomics_modes(&ctx);
+    let (width, height, n) = (83, 61, 120);
+    let options = RenderOptions {
+        background: [0.3, 0.6, 0.2],
+        ..RenderOptions::default()
+    };
+    let uniforms = uniforms_for(width, height, n, &options);
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let records: Vec<ProjectedGpu> = (0..n)
+        .map(|_| {
+            let corner = [
+                16.0 * rng.gen_range(0..=(width / 16)) as f32,
+                16.0 * rng.gen_range(0..=(height / 16)) as f32,
+            ];
+            let mean2d = corner.map(|c| c + rng.gen_range(-3.0..3.0f32));
+            let (long, short) = (rng.gen_range(6.0..24.0f32), rng.gen_range(1.0..2.5f32));
+            let angle = rng.gen_range(0.0..std::f32::consts::PI);
+            let (sin, cos) = angle.sin_cos();
+            let (l2, s2) = (long * long, short * short);
+            // Σ = R diag(l², s²) Rᵀ; conic = Σ⁻¹.
+            let cov = [
+                cos * cos * l2 + sin * sin * s2,
+                cos * sin * (l2 - s2),
+                sin * sin * l2 + cos * cos * s2,
+            ];
+            let det = cov[0] * cov[2] - cov[1] * cov[1];
+            let opacity = 1.0 / (1.0 + (-rng.gen_range(-2.0..4.0f32)).exp());
+            let m2_max = 9.0f32.min(2.0 * (opacity * 255.0).ln());
+            ProjectedGpu {
+                mean2d,
+                depth: rng.gen_range(1.0..5.0),
+                opacity,
+                conic: [cov[2] / det, -cov[1] / det, cov[0] / det],
+                color: [0, 1, 2].map(|_| rng.gen_range(0.0..1.0)),
+                normal: [0.0, 0.0, -1.0],
+                extent: [(m2_max * cov[0]).sqrt(), (m2_max * cov[2]).sqrt()],
+                m2_max,
+                ..ProjectedGpu::default()
+            }
+        })
+        .collect();
+    let case = case_from_records(records, uniforms, options);
+    let what = format!("needles {width}×{height}");
+    let (mask, coverage) = near_cut_mask_and_coverage(&case);
+    assert_few_masked(&mask, &what);
+    assert!(coverage.contributions > 1000, "{what}: {coverage:?}");
+
+    let (images, frame) = kernels
+        .rasterize(&ctx, &case.records, &case.uniforms)
+        .expect("forward");
+    let lists = frame.tiles.read(&ctx).expect("tile lists");
+    assert_eq!(
+        lists,
+        tile_lists_cpu(&case.records, &case.uniforms),
+        "{what}: tile lists"
+    );
+    let boxes: u32 = case
+        .records
+        .iter()
+        .map(|r| {
+            let [x0, y0, x1, y1] = tile_rect(r, case.uniforms.tile_count);
+            x1.saturating_sub(x0) * y1.saturating_sub(y0)
+        })
+        .sum();
+    let kept = lists.gaussians.len() as u32;
+    eprintln!("{what}: {kept} tile entries of {boxes} in the boxes");
+    assert!(kept * 10 < boxes * 7, "{what}: {kept} of {boxes} box tiles kept");
+
+    // Every f64 reference contribution (unmasked pixels) is in its pixel's tile list.
+    let tiles_x = case.uniforms.tile_count[0] as usize;
+    for j in 0..height {
+        for i in 0..width {
+            if mask[j * width + i] {
+                continue;
+            }
+            let (list, _) = pixel_contributions(&case.widened, pixel_centre(i, j), &case.options);
+            let [start, end] = lists.ranges[(j / 16) * tiles_x + i / 16];
+            let tile = &lists.gaussians[start as usize..end as usize];
+            for c in list {
+                let g = case.widened[c.slot].index as u32;
+                assert!(tile.contains(&g), "{what}: pixel ({i}, {j}) lost Gaussian {g}");
+            }
+        }
+    }
+
+    compare(&case, &images, &mask, &what);
+
+    let cot = random_cotangents(&mut rng, width * height, &mask);
+    let cot_gpu = ImagesGpu::from_output_grads(&cot);
+    for &mode in &modes {
+        let grads = kernels
+            .rasterize_backward(&ctx, &case.records, &case.uniforms, &cot_gpu, mode)
+            .expect("backward");
+        compare_backward(&case, &grads, &cot, &format!("{what}, {mode:?}"));
     }
 }
 
@@ -592,6 +699,7 @@ fn gaussian_covering_the_whole_image() {
             color,
             normal: [0.0, 0.0, -1.0],
             extent: [(m2_max * var).sqrt(); 2],
+            m2_max,
             ..ProjectedGpu::default()
         }
     };

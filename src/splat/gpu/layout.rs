@@ -10,8 +10,8 @@
 //! # Projected Gaussians ([`ProjectedGpu`], 80 bytes, indexed by Gaussian, not sorted)
 //! Culled Gaussians (the reference's culling rule) are all zeros; the tile pass treats
 //! `opacity == 0` as culled. `extent` is [`Projected::bounding_half_extents`]: the count and
-//! write passes both derive a tile rectangle from `mean2d ± extent` with one shared WGSL
-//! function, so they agree bit for bit.
+//! write passes both derive a tile rectangle from `mean2d ± extent` and keep its tiles that the
+//! ellipse `m² ≤ m2_max` reaches, with shared WGSL functions, so they agree bit for bit.
 //!
 //! # Gradients of projected Gaussians ([`ProjectedGradsGpu`], 16 f32, indexed by Gaussian)
 //! Flat `array<f32>` (atomics in the rasterizer backward), offsets in [`proj_grad`]. The conic
@@ -62,7 +62,7 @@ pub mod proj_grad {
 ///     conic: vec3f, _pad0: f32,
 ///     color: vec3f, _pad1: f32,
 ///     normal: vec3f, _pad2: f32,
-///     extent: vec2f, _pad3: vec2f,
+///     extent: vec2f, m2_max: f32, _pad3: f32,
 /// }
 /// ```
 #[repr(C)]
@@ -84,7 +84,10 @@ pub struct ProjectedGpu {
     pub _pad2: f32,
     /// Half-widths (px) of the box outside which the Gaussian reaches no pixel.
     pub extent: [f32; 2],
-    pub _pad3: [f32; 2],
+    /// [`Projected::contribution_m2_max`]: pixels with `m² > m2_max` get no contribution (the
+    /// tile pass's ellipse–tile test).
+    pub m2_max: f32,
+    pub _pad3: f32,
 }
 
 impl ProjectedGpu {
@@ -102,6 +105,7 @@ impl ProjectedGpu {
             color: p.color.map(f),
             normal: [f(p.normal.x), f(p.normal.y), f(p.normal.z)],
             extent: [f(extent.x), f(extent.y)],
+            m2_max: f(p.contribution_m2_max(options)),
             ..Self::default()
         }
     }
@@ -395,6 +399,7 @@ mod tests {
         assert_eq!(offset_of!(ProjectedGpu, color), 32);
         assert_eq!(offset_of!(ProjectedGpu, normal), 48);
         assert_eq!(offset_of!(ProjectedGpu, extent), 64);
+        assert_eq!(offset_of!(ProjectedGpu, m2_max), 72);
         assert_eq!(size_of::<RenderUniforms>(), 144);
         assert_eq!(offset_of!(RenderUniforms, translation), 48);
         assert_eq!(offset_of!(RenderUniforms, focal), 64);

@@ -4,7 +4,8 @@
 //!    index order: the reference's front-to-back order). Sorting the Gaussians first, rather
 //!    than all `M` (tile, Gaussian) intersections by depth, gives the same final lists with
 //!    `N` keys instead of `M` in the 8-pass sort.
-//! 2. `count_tiles` per sorted Gaussian (the rectangle of [`tile_rect`], culled → 0), exclusive
+//! 2. `count_tiles` per sorted Gaussian (the tiles of the rectangle of [`tile_rect`] that its
+//!    ellipse reaches, [`tile_touched`]; culled → 0), exclusive
 //!    [`PrefixSum`]; the total `M` is **read back: one sync per frame**. The alternative, a
 //!    capacity buffer re-run when exceeded, saves that sync only with indirect dispatches and
 //!    GPU-computed sort parameters; every later stage here is sized on the CPU from `M`.
@@ -44,6 +45,54 @@ pub fn tile_rect(p: &ProjectedGpu, tile_count: [u32; 2]) -> [u32; 4] {
     out
 }
 
+/// `dᵀQd`, `Q = (q0 q1; q1 q2)`; CPU twin of WGSL `quad_form`.
+fn quad_form(q: [f32; 3], d: [f32; 2]) -> f32 {
+    q[0] * d[0] * d[0] + 2.0 * q[1] * d[0] * d[1] + q[2] * d[1] * d[1]
+}
+
+/// The smallest `m²` over offsets `d ∈ [lo, hi]` from the mean; CPU twin of WGSL `box_min_m2`
+/// (shaders/splat_common.wgsl), same f32 operations.
+pub fn box_min_m2(q: [f32; 3], lo: [f32; 2], hi: [f32; 2]) -> f32 {
+    if lo[0] <= 0.0 && hi[0] >= 0.0 && lo[1] <= 0.0 && hi[1] >= 0.0 {
+        return 0.0;
+    }
+    // WGSL clamp(e, lo, hi) = min(max(e, lo), hi); f32::clamp panics on NaN bounds.
+    let clamp = |e: f32, a: f32, b: f32| e.max(a).min(b);
+    let y_lo = clamp(-q[1] * lo[0] / q[2], lo[1], hi[1]);
+    let y_hi = clamp(-q[1] * hi[0] / q[2], lo[1], hi[1]);
+    let x_lo = clamp(-q[1] * lo[1] / q[0], lo[0], hi[0]);
+    let x_hi = clamp(-q[1] * hi[1] / q[0], lo[0], hi[0]);
+    quad_form(q, [lo[0], y_lo])
+        .min(quad_form(q, [hi[0], y_hi]))
+        .min(quad_form(q, [x_lo, lo[1]]).min(quad_form(q, [x_hi, hi[1]])))
+}
+
+/// The `m²` bound of the tile test (`m2_max` plus an f32-rounding slack; WGSL `tile_m2_bound`
+/// explains its size).
+pub fn tile_m2_bound(p: &ProjectedGpu) -> f32 {
+    let root = (p.conic[0] * p.conic[2]).sqrt();
+    let b = p.conic[1].abs();
+    if !(b < root) {
+        return 3.0e38;
+    }
+    let spread = (root + b) / (root - b);
+    p.m2_max * (1.0 + 1.0e-4 * (2.0 + spread)) + 1.0e-5
+}
+
+/// Whether tile `tile` holds a pixel centre (of a `image_size` image) that `p` may reach; CPU
+/// twin of WGSL `tile_touched`. `bound` is [`tile_m2_bound`]`(p)`.
+pub fn tile_touched(p: &ProjectedGpu, tile: [u32; 2], image_size: [u32; 2], bound: f32) -> bool {
+    let mut lo = [0.0; 2];
+    let mut hi = [0.0; 2];
+    for axis in 0..2 {
+        let first = (tile[axis] * TILE_SIZE) as f32 + 0.5;
+        let last = (first + 15.0).min(image_size[axis] as f32 - 0.5);
+        lo[axis] = first - p.mean2d[axis];
+        hi[axis] = last - p.mean2d[axis];
+    }
+    box_min_m2(p.conic, lo, hi) <= bound
+}
+
 /// Tile lists: per tile `[start, end)` into `gaussians` (Gaussian indices, front to back).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct TileLists {
@@ -58,10 +107,14 @@ pub fn tile_lists_cpu(projected: &[ProjectedGpu], uniforms: &RenderUniforms) -> 
     order.sort_by_key(|&i| projected[i as usize].depth.to_bits()); // stable: ties by index
     let mut per_tile = vec![Vec::new(); (tx * ty) as usize];
     for &g in &order {
-        let [x0, y0, x1, y1] = tile_rect(&projected[g as usize], uniforms.tile_count);
+        let p = &projected[g as usize];
+        let [x0, y0, x1, y1] = tile_rect(p, uniforms.tile_count);
+        let bound = tile_m2_bound(p);
         for y in y0..y1 {
             for x in x0..x1 {
-                per_tile[(y * tx + x) as usize].push(g);
+                if tile_touched(p, [x, y], uniforms.image_size, bound) {
+                    per_tile[(y * tx + x) as usize].push(g);
+                }
             }
         }
     }

@@ -38,6 +38,14 @@ pub struct Projected {
 }
 
 impl Projected {
+    /// `m²_max = min(max_mahalanobis_sq, 2 ln(opacity / alpha_min))`: a pixel with
+    /// `m² = dᵀΣ2D⁻¹d > m²_max` gets no contribution (the 3σ rule and the α skip together).
+    /// Negative (or NaN) when the Gaussian reaches no pixel.
+    pub fn contribution_m2_max(&self, options: &RenderOptions) -> f64 {
+        let m2_alpha = 2.0 * (self.opacity / options.alpha_min).ln();
+        options.max_mahalanobis_sq.min(m2_alpha)
+    }
+
     /// Half-widths (px) of the axis-aligned box around `mean2d` outside which this Gaussian
     /// contributes to no pixel, or `None` when it contributes nowhere. A pixel contributes only
     /// if `m² = dᵀΣ2D⁻¹d ≤ m²_max` with `m²_max = min(max_mahalanobis_sq, 2 ln(opacity /
@@ -45,8 +53,7 @@ impl Projected {
     /// half-widths `sqrt(m²_max Σ2D₀₀)`, `sqrt(m²_max Σ2D₁₁)`. Tile lists built from this box
     /// (gsplat's opacity-aware radius, made exact per axis) lose no contribution.
     pub fn bounding_half_extents(&self, options: &RenderOptions) -> Option<Vector2<f64>> {
-        let m2_alpha = 2.0 * (self.opacity / options.alpha_min).ln();
-        let m2_max = options.max_mahalanobis_sq.min(m2_alpha);
+        let m2_max = self.contribution_m2_max(options);
         let reaches_a_pixel = m2_max >= 0.0;
         if !reaches_a_pixel {
             return None;
