@@ -1,12 +1,14 @@
 // Rasterize backward (compiled after splat_common.wgsl and two snippets from
 // src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
-// accumulator, and `grad_add`; a sums variant, below): one 16×16 workgroup per tile, one thread
-// per pixel, back to front from the pixel's last contributor (stored by the forward), gradients
+// accumulator, and `grad_add`; a sums variant, below): one 16×4 workgroup per tile, one thread
+// per 4 pixels of a column (ROWS, below), back to front from the pixel's last contributor (stored by the forward), gradients
 // as src/splat/reference/backward.rs.
 //
-// Sums (`BackwardSums`): `acc_init()` once at the start, `acc_terms(j, live, terms)` with one
-// pixel's terms of batch Gaussian j (every invocation calls it for every j, in uniform control
-// flow), `acc_flush(li, count)` at the end of each batch of `count` Gaussians. Direct adds each
+// Sums (`BackwardSums`): `acc_init()` once at the start, `acc_active_end(last)` once (the
+// sorted index past which the invocation may skip Gaussians: its own `last`, or the subgroup's
+// largest), `acc_terms(j, live, terms)` with the invocation's pixels' summed terms of batch
+// Gaussian j (every invocation calls it for every j below that end, in uniform control flow),
+// `acc_flush(li, count)` at the end of each batch of `count` Gaussians. Direct adds each
 // nonzero term to the global accumulator at once; Subgroup first sums over the subgroup's
 // lanes; Workgroup sums in workgroup memory (`acc_add`) and its flush adds each nonzero sum
 // with one global atomic.
@@ -78,52 +80,72 @@ fn add_nonzero_terms(j: u32, t: Terms) {
     }
 }
 
-@compute @workgroup_size(16, 16)
+// Each invocation handles ROWS vertically adjacent pixels of one column (a 16 × 4 workgroup
+// per tile): a Gaussian usually reaches all of them, so their terms are summed in registers
+// before `acc_terms`, which cuts the subgroup sums and global atomics per pixel by up to ROWS,
+// and each batch record read from workgroup memory serves ROWS pixels.
+const ROWS: u32 = 4u;
+const THREADS: u32 = 64u; // TILE * TILE / ROWS
+
+struct PixelGrad {
+    t: f32,
+    last: u32,
+    median: u32,
+    g_rgb: vec3f,
+    g_normal: vec3f,
+    g_median: f32,
+    g_depth_sum: f32,
+    g_alpha: f32,
+    suffix: f32,
+}
+
+@compute @workgroup_size(16, 4)
 fn rasterize_backward(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
     @builtin(local_invocation_index) li: u32,
 ) {
     let tile_id = wid.y * u.tile_count.x + wid.x;
-    let px = wid.xy * TILE + lid.xy;
-    let inside = px.x < u.image_size.x && px.y < u.image_size.y;
+    let px_x = wid.x * TILE + lid.x;
+    let px_y0 = wid.y * TILE + lid.y * ROWS;
     if li == 0u {
         tile_range = ranges[tile_id];
         atomicStore(&max_last, 0u);
     }
     let range = workgroupUniformLoad(&tile_range);
     acc_init();
-    let pixel = pixel_centre(px);
-    let idx = px.y * u.image_size.x + px.x;
 
-    var t = 1.0;
-    var last = range.x;
-    var median = 0xffffffffu;
-    var g_rgb = vec3f(0.0);
-    var g_normal = vec3f(0.0);
-    var g_median = 0.0;
-    var g_depth_sum = 0.0;
-    var g_alpha = 0.0;
-    var suffix = 0.0;
-    if inside {
-        let s = pixel_state[idx];
-        t = bitcast<f32>(s.x);
-        last = s.y;
-        median = s.z;
-        let expected = bitcast<f32>(s.w);
-        g_rgb = cot_rgba[idx].xyz;
-        g_normal = cot_normal[idx].xyz;
-        let cd = cot_depth[idx];
-        g_median = cd.y;
-        // Expected depth D/A split into D = Σ wz (cotangent g_ED/A) and A (g_A − g_ED·D/A²).
-        let alpha = 1.0 - t;
-        if last > range.x {
-            g_depth_sum = cd.x / alpha;
-            g_alpha = cot_rgba[idx].w - cd.x * expected / alpha;
+    var px: array<PixelGrad, ROWS>;
+    var thread_last = range.x;
+    for (var r = 0u; r < ROWS; r++) {
+        var s = PixelGrad(1.0, range.x, 0xffffffffu, vec3f(0.0), vec3f(0.0), 0.0, 0.0, 0.0, 0.0);
+        let py = px_y0 + r;
+        if px_x < u.image_size.x && py < u.image_size.y {
+            let idx = py * u.image_size.x + px_x;
+            let st = pixel_state[idx];
+            s.t = bitcast<f32>(st.x);
+            s.last = st.y;
+            s.median = st.z;
+            let expected = bitcast<f32>(st.w);
+            s.g_rgb = cot_rgba[idx].xyz;
+            s.g_normal = cot_normal[idx].xyz;
+            let cd = cot_depth[idx];
+            s.g_median = cd.y;
+            // Expected depth D/A split into D = Σ wz (cotangent g_ED/A) and A (g_A − g_ED·D/A²).
+            let alpha = 1.0 - s.t;
+            if s.last > range.x {
+                s.g_depth_sum = cd.x / alpha;
+                s.g_alpha = cot_rgba[idx].w - cd.x * expected / alpha;
+            }
+            s.suffix = s.t * dot(s.g_rgb, u.background);
         }
-        suffix = t * dot(g_rgb, u.background);
+        thread_last = max(thread_last, s.last);
+        px[r] = s;
     }
-    atomicMax(&max_last, last);
+    // Past this sorted index no pixel of the invocation (subgroup variant: of its subgroup)
+    // has a contributor left; uniform where the sums need it.
+    let active_end = acc_active_end(thread_last);
+    atomicMax(&max_last, thread_last);
     workgroupBarrier();
     if li == 0u {
         tile_end = atomicLoad(&max_last);
@@ -134,59 +156,74 @@ fn rasterize_backward(
     for (var b = 0u; b < batches; b++) {
         let start = range.x + (batches - 1u - b) * BATCH;
         workgroupBarrier();
-        let k = start + li;
-        if li < BATCH && k < end {
-            let g = tile_gaussians[k];
-            let p = projected[g];
-            batch_a[li] = vec4f(p.mean2d, p.opacity, p.depth);
-            batch_b[li] = vec4f(p.conic, p.normal.x);
-            batch_c[li] = vec4f(p.color, p.normal.y);
-            batch_nz[li] = p.normal.z;
-            batch_id[li] = g;
+        for (var slot = li; slot < BATCH; slot += THREADS) {
+            let k = start + slot;
+            if k < end {
+                let g = tile_gaussians[k];
+                let p = projected[g];
+                batch_a[slot] = vec4f(p.mean2d, p.opacity, p.depth);
+                batch_b[slot] = vec4f(p.conic, p.normal.x);
+                batch_c[slot] = vec4f(p.color, p.normal.y);
+                batch_nz[slot] = p.normal.z;
+                batch_id[slot] = g;
+            }
         }
         workgroupBarrier();
         let count = min(BATCH, end - start);
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             let k = start + j;
-            // No `continue` before `acc_terms`: the subgroup variant sums across lanes there,
-            // so every lane reaches it on every j (control flow stays uniform).
+            if k >= active_end {
+                continue; // uniform over the subgroup (acc_active_end)
+            }
+            // No other `continue` before `acc_terms`: the subgroup variant sums across lanes
+            // there, so every lane of the subgroup reaches it on every j.
             var terms = Terms(vec4f(0.0), vec4f(0.0), vec4f(0.0), 0.0);
             var live = false;
-            if k < last {
+            if k < thread_last {
                 let a = batch_a[j];
                 let bb = batch_b[j];
-                let e = evaluate(pixel, a.xy, bb.xyz, a.z, u);
-                if e.hit {
+                let c = batch_c[j];
+                let n = vec3f(bb.w, c.w, batch_nz[j]);
+                let q = bb.xyz;
+                for (var r = 0u; r < ROWS; r++) {
+                    if k >= px[r].last {
+                        continue;
+                    }
+                    let pixel = pixel_centre(vec2u(px_x, px_y0 + r));
+                    let e = evaluate(pixel, a.xy, q, a.z, u);
+                    if !e.hit {
+                        continue;
+                    }
                     live = true;
+                    var s = px[r];
                     let one_minus = 1.0 - e.alpha;
-                    t = t / one_minus; // transmittance before this Gaussian
-                    let c = batch_c[j];
-                    let n = vec3f(bb.w, c.w, batch_nz[j]);
-                    let w = e.alpha * t;
-                    let f = dot(g_rgb, c.xyz) + g_alpha + g_depth_sum * a.w + dot(g_normal, n);
-                    let g_a = t * f - suffix / one_minus;
-                    suffix += w * f;
-                    let g_color = w * g_rgb;
-                    let g_n = w * g_normal;
-                    terms.c = vec4f(g_color.z, g_n);
-                    terms.d = w * g_depth_sum + select(0.0, g_median, k == median);
+                    s.t = s.t / one_minus; // transmittance before this Gaussian
+                    let w = e.alpha * s.t;
+                    let f = dot(s.g_rgb, c.xyz) + s.g_alpha + s.g_depth_sum * a.w
+                        + dot(s.g_normal, n);
+                    let g_a = s.t * f - s.suffix / one_minus;
+                    s.suffix += w * f;
+                    let g_color = w * s.g_rgb;
+                    let g_n = w * s.g_normal;
+                    terms.c += vec4f(g_color.z, g_n);
+                    terms.d += w * s.g_depth_sum + select(0.0, s.g_median, k == s.median);
                     // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d; a clamped α has
                     // no gradient to opacity, mean or conic.
                     if !e.clamped {
                         let g_power = g_a * e.alpha;
                         let d = e.d;
-                        let q = bb.xyz;
-                        terms.a = vec4f(
+                        terms.a += vec4f(
                             (q.x * d.x + q.y * d.y) * g_power,
                             (q.y * d.x + q.z * d.y) * g_power,
                             -0.5 * g_power * d.x * d.x,
                             -g_power * d.x * d.y, // G01 + G10
                         );
-                        terms.b = vec4f(-0.5 * g_power * d.y * d.y, g_a * e.gauss, g_color.xy);
+                        terms.b += vec4f(-0.5 * g_power * d.y * d.y, g_a * e.gauss, g_color.xy);
                     } else {
-                        terms.b = vec4f(0.0, 0.0, g_color.xy);
+                        terms.b += vec4f(0.0, 0.0, g_color.xy);
                     }
+                    px[r] = s;
                 }
             }
             acc_terms(j, live, terms);

@@ -63,6 +63,9 @@ fn acc_add(i: u32, v: f32) {
 /// Each pixel term straight to the global accumulator (nothing left to flush).
 const DIRECT_SUMS_WGSL: &str = "
 fn acc_init() {}
+fn acc_active_end(last: u32) -> u32 {
+    return last;
+}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     if live {
         add_nonzero_terms(j, t);
@@ -95,6 +98,9 @@ const SUBGROUP_SUMS_WGSL: &str = "
 fn acc_init() {
     subgroup_init();
 }
+fn acc_active_end(last: u32) -> u32 {
+    return subgroupMax(last);
+}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     let sums = subgroup_terms(live, t);
     for (var field = acc_lane; field < ACC_FIELDS; field += acc_size) {
@@ -113,6 +119,9 @@ fn acc_flush(li: u32, count: u32) {}
 const WORKGROUP_SUMS_WGSL: &str = "
 var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
 fn acc_init() {}
+fn acc_active_end(last: u32) -> u32 {
+    return last;
+}
 fn acc_add(i: u32, v: f32) {
     var old = atomicLoad(&acc[i]);
     loop {
@@ -130,7 +139,7 @@ fn acc_terms(j: u32, live: bool, t: Terms) {
 }
 fn acc_flush(li: u32, count: u32) {
     workgroupBarrier();
-    for (var e = li; e < count * ACC_FIELDS; e += TILE * TILE) {
+    for (var e = li; e < count * ACC_FIELDS; e += THREADS) {
         let v = bitcast<f32>(atomicExchange(&acc[e], 0u));
         if v != 0.0 {
             grad_add(batch_id[e / ACC_FIELDS] * G_STRIDE + e % ACC_FIELDS, v);
