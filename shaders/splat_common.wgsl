@@ -86,6 +86,29 @@ fn tile_touched(p: Projected, tile: vec2u, image_size: vec2u, bound: f32) -> boo
     return box_min_m2(p.conic, first - p.mean2d, last - p.mean2d) <= bound;
 }
 
+// Which 8-pixel half-rows of tile `tile` the ellipse may reach (bound: `tile_m2_bound`): bit
+// 2·row + half for pixel row `row` (0–15) of the tile and columns 8·half … 8·half + 7. Each is
+// the 1D minimum of m² along the half-row's pixel centres (clamped to its ends), the first and
+// last pixels' offsets computed as the rasterizer computes d = pixel − mean2d. The rasterizers
+// skip a Gaussian for the pixels whose bit is clear, so the mask never drops a contribution.
+fn half_row_mask(p: Projected, tile: vec2u, bound: f32) -> u32 {
+    let first = tile * TILE;
+    var mask = 0u;
+    for (var row = 0u; row < TILE; row++) {
+        let y = (f32(first.y + row) + 0.5) - p.mean2d.y;
+        let x_min = -p.conic.y * y / p.conic.x;
+        for (var half = 0u; half < 2u; half++) {
+            let x_lo = (f32(first.x + 8u * half) + 0.5) - p.mean2d.x;
+            let x_hi = (f32(first.x + 8u * half + 7u) + 0.5) - p.mean2d.x;
+            let x = clamp(x_min, x_lo, x_hi);
+            if quad_form(p.conic, vec2f(x, y)) <= bound {
+                mask |= 1u << (2u * row + half);
+            }
+        }
+    }
+    return mask;
+}
+
 // One Gaussian at one pixel, the reference's `pixel_contributions` rules 1–2.
 struct Eval {
     // false: skipped (outside m²_max or α < alpha_min).

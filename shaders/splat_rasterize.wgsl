@@ -1,5 +1,5 @@
-// Rasterize forward (compiled after splat_common.wgsl): one 16×16 workgroup per tile, one thread
-// per pixel, the tile's depth-sorted Gaussians fetched 256 at a time into workgroup memory and
+// Rasterize forward (compiled after splat_common.wgsl): one 16×4 workgroup per tile, one thread
+// per 4 pixels of a column (ROWS, below), the tile's depth-sorted Gaussians fetched 256 at a time into workgroup memory and
 // composited front to back with the reference's rules (src/splat/reference/rasterize.rs).
 // Threads of pixels outside the image still load batches; the workgroup leaves as soon as every
 // pixel is done (shared counter read back through workgroupUniformLoad).
@@ -24,80 +24,116 @@ var<workgroup> batch_a: array<vec4f, BATCH>;
 var<workgroup> batch_b: array<vec4f, BATCH>;
 var<workgroup> batch_c: array<vec4f, BATCH>;
 var<workgroup> batch_nz: array<f32, BATCH>;
+// half_row_mask of each batch Gaussian in this tile.
+var<workgroup> batch_rows: array<u32, BATCH>;
 var<workgroup> tile_range: vec2u;
 var<workgroup> done_count: atomic<u32>;
 var<workgroup> all_done: u32;
 
-@compute @workgroup_size(16, 16)
+// Each invocation composites ROWS vertically adjacent pixels of one column (a 16 × 4
+// workgroup per tile), so each batch record read from workgroup memory serves ROWS pixels.
+const ROWS: u32 = 4u;
+const THREADS: u32 = 64u; // TILE * TILE / ROWS
+
+struct PixelAcc {
+    t: f32,
+    rgb: vec3f,
+    normal: vec3f,
+    depth_sum: f32,
+    last: u32,
+    median: u32,
+    median_depth: f32,
+    done: bool,
+}
+
+@compute @workgroup_size(16, 4)
 fn rasterize(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
     @builtin(local_invocation_index) li: u32,
 ) {
     let tile_id = wid.y * u.tile_count.x + wid.x;
-    let px = wid.xy * TILE + lid.xy;
-    let inside = px.x < u.image_size.x && px.y < u.image_size.y;
+    let px_x = wid.x * TILE + lid.x;
+    let px_y0 = wid.y * TILE + lid.y * ROWS;
     if li == 0u {
         tile_range = ranges[tile_id];
         atomicStore(&done_count, 0u);
         all_done = 0u;
     }
     let range = workgroupUniformLoad(&tile_range);
-    let pixel = pixel_centre(px);
 
-    var t = 1.0;
-    var rgb = vec3f(0.0);
-    var normal = vec3f(0.0);
-    var depth_sum = 0.0;
-    var last = range.x;
-    var median = NO_MEDIAN;
-    var median_depth = 0.0;
-    var done = !inside;
-    if done {
-        atomicAdd(&done_count, 1u);
+    var px: array<PixelAcc, ROWS>;
+    var pending = 0u; // pixels of this invocation still compositing
+    for (var r = 0u; r < ROWS; r++) {
+        let inside = px_x < u.image_size.x && px_y0 + r < u.image_size.y;
+        px[r] = PixelAcc(1.0, vec3f(0.0), vec3f(0.0), 0.0, range.x, NO_MEDIAN, 0.0, !inside);
+        pending += u32(inside);
     }
+    atomicAdd(&done_count, ROWS - pending);
 
     let batches = (range.y - range.x + BATCH - 1u) / BATCH;
     for (var b = 0u; b < batches; b++) {
         let start = range.x + b * BATCH;
         workgroupBarrier(); // everyone is through the previous batch
-        let k = start + li;
-        if k < range.y {
-            let p = projected[tile_gaussians[k]];
-            batch_a[li] = vec4f(p.mean2d, p.opacity, p.depth);
-            batch_b[li] = vec4f(p.conic, p.normal.x);
-            batch_c[li] = vec4f(p.color, p.normal.y);
-            batch_nz[li] = p.normal.z;
+        for (var slot = li; slot < BATCH; slot += THREADS) {
+            let k = start + slot;
+            if k < range.y {
+                let p = projected[tile_gaussians[k]];
+                batch_a[slot] = vec4f(p.mean2d, p.opacity, p.depth);
+                batch_b[slot] = vec4f(p.conic, p.normal.x);
+                batch_c[slot] = vec4f(p.color, p.normal.y);
+                batch_nz[slot] = p.normal.z;
+                batch_rows[slot] = half_row_mask(p, wid.xy, tile_m2_bound(p));
+            }
         }
         workgroupBarrier();
-        if !done {
+        if pending > 0u {
+            let before = pending;
             let count = min(BATCH, range.y - start);
+            // This invocation's half-row bits (rows 4·lid.y + r at bit 2r).
+            let row_shift = 8u * lid.y + (lid.x >> 3u);
             for (var j = 0u; j < count; j++) {
-                let a = batch_a[j];
-                let bb = batch_b[j];
-                let e = evaluate(pixel, a.xy, bb.xyz, a.z, u);
-                if !e.hit {
+                let rows = (batch_rows[j] >> row_shift) & 0x55u;
+                if rows == 0u {
                     continue;
                 }
-                let t_next = t * (1.0 - e.alpha);
-                if t_next < u.transmittance_min {
-                    done = true;
+                let a = batch_a[j];
+                let bb = batch_b[j];
+                for (var r = 0u; r < ROWS; r++) {
+                    if px[r].done || (rows & (1u << (2u * r))) == 0u {
+                        continue;
+                    }
+                    let pixel = pixel_centre(vec2u(px_x, px_y0 + r));
+                    let e = evaluate(pixel, a.xy, bb.xyz, a.z, u);
+                    if !e.hit {
+                        continue;
+                    }
+                    var s = px[r];
+                    let t_next = s.t * (1.0 - e.alpha);
+                    if t_next < u.transmittance_min {
+                        px[r].done = true;
+                        pending -= 1u;
+                        continue;
+                    }
+                    let c = batch_c[j];
+                    let w = e.alpha * s.t;
+                    s.rgb += w * c.xyz;
+                    s.normal += w * vec3f(bb.w, c.w, batch_nz[j]);
+                    s.depth_sum += w * a.w;
+                    if s.t > 0.5 {
+                        s.median = start + j;
+                        s.median_depth = a.w;
+                    }
+                    s.t = t_next;
+                    s.last = start + j + 1u;
+                    px[r] = s;
+                }
+                if pending == 0u {
                     break;
                 }
-                let c = batch_c[j];
-                let w = e.alpha * t;
-                rgb += w * c.xyz;
-                normal += w * vec3f(bb.w, c.w, batch_nz[j]);
-                depth_sum += w * a.w;
-                if t > 0.5 {
-                    median = start + j;
-                    median_depth = a.w;
-                }
-                t = t_next;
-                last = start + j + 1u;
             }
-            if done {
-                atomicAdd(&done_count, 1u);
+            if pending < before {
+                atomicAdd(&done_count, before - pending);
             }
         }
         workgroupBarrier();
@@ -109,13 +145,17 @@ fn rasterize(
         }
     }
 
-    if inside {
-        let idx = px.y * u.image_size.x + px.x;
-        let alpha = 1.0 - t;
-        let expected = select(0.0, depth_sum / alpha, last > range.x);
-        out_rgba[idx] = vec4f(rgb + t * u.background, alpha);
-        out_depth[idx] = vec2f(expected, median_depth);
-        out_normal[idx] = vec4f(normal, 0.0);
-        pixel_state[idx] = vec4u(bitcast<u32>(t), last, median, bitcast<u32>(expected));
+    for (var r = 0u; r < ROWS; r++) {
+        let py = px_y0 + r;
+        if px_x < u.image_size.x && py < u.image_size.y {
+            let s = px[r];
+            let idx = py * u.image_size.x + px_x;
+            let alpha = 1.0 - s.t;
+            let expected = select(0.0, s.depth_sum / alpha, s.last > range.x);
+            out_rgba[idx] = vec4f(s.rgb + s.t * u.background, alpha);
+            out_depth[idx] = vec2f(expected, s.median_depth);
+            out_normal[idx] = vec4f(s.normal, 0.0);
+            pixel_state[idx] = vec4u(bitcast<u32>(s.t), s.last, s.median, bitcast<u32>(expected));
+        }
     }
 }

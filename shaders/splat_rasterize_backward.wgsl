@@ -6,7 +6,8 @@
 //
 // Sums (`BackwardSums`): `acc_init()` once at the start, `acc_active_end(last)` once (the
 // sorted index past which the invocation may skip Gaussians: its own `last`, or the subgroup's
-// largest), `acc_terms(j, live, terms)` with the invocation's pixels' summed terms of batch
+// largest), `acc_any(b)` (b, or whether b holds on any lane of the subgroup), `acc_terms(j,
+// live, terms)` with the invocation's pixels' summed terms of batch
 // Gaussian j (every invocation calls it for every j below that end, in uniform control flow),
 // `acc_flush(li, count)` at the end of each batch of `count` Gaussians. Direct adds each
 // nonzero term to the global accumulator at once; Subgroup first sums over the subgroup's
@@ -40,6 +41,8 @@ var<workgroup> batch_b: array<vec4f, BATCH>;
 var<workgroup> batch_c: array<vec4f, BATCH>;
 var<workgroup> batch_nz: array<f32, BATCH>;
 var<workgroup> batch_id: array<u32, BATCH>;
+// half_row_mask of each batch Gaussian in this tile.
+var<workgroup> batch_rows: array<u32, BATCH>;
 var<workgroup> tile_range: vec2u;
 var<workgroup> max_last: atomic<u32>;
 var<workgroup> tile_end: u32;
@@ -166,15 +169,22 @@ fn rasterize_backward(
                 batch_c[slot] = vec4f(p.color, p.normal.y);
                 batch_nz[slot] = p.normal.z;
                 batch_id[slot] = g;
+                batch_rows[slot] = half_row_mask(p, wid.xy, tile_m2_bound(p));
             }
         }
         workgroupBarrier();
         let count = min(BATCH, end - start);
+        // This invocation's half-row bits (rows 4·lid.y + r at bit 2r).
+        let row_shift = 8u * lid.y + (lid.x >> 3u);
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             let k = start + j;
             if k >= active_end {
                 continue; // uniform over the subgroup (acc_active_end)
+            }
+            let rows = (batch_rows[j] >> row_shift) & 0x55u;
+            if !acc_any(rows != 0u) {
+                continue; // uniform over the subgroup (acc_any)
             }
             // No other `continue` before `acc_terms`: the subgroup variant sums across lanes
             // there, so every lane of the subgroup reaches it on every j.
@@ -187,7 +197,7 @@ fn rasterize_backward(
                 let n = vec3f(bb.w, c.w, batch_nz[j]);
                 let q = bb.xyz;
                 for (var r = 0u; r < ROWS; r++) {
-                    if k >= px[r].last {
+                    if k >= px[r].last || (rows & (1u << (2u * r))) == 0u {
                         continue;
                     }
                     let pixel = pixel_centre(vec2u(px_x, px_y0 + r));

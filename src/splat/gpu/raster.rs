@@ -66,6 +66,9 @@ fn acc_init() {}
 fn acc_active_end(last: u32) -> u32 {
     return last;
 }
+fn acc_any(b: bool) -> bool {
+    return b;
+}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     if live {
         add_nonzero_terms(j, t);
@@ -101,6 +104,9 @@ fn acc_init() {
 fn acc_active_end(last: u32) -> u32 {
     return subgroupMax(last);
 }
+fn acc_any(b: bool) -> bool {
+    return subgroupAny(b);
+}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     let sums = subgroup_terms(live, t);
     for (var field = acc_lane; field < ACC_FIELDS; field += acc_size) {
@@ -121,6 +127,9 @@ var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
 fn acc_init() {}
 fn acc_active_end(last: u32) -> u32 {
     return last;
+}
+fn acc_any(b: bool) -> bool {
+    return b;
 }
 fn acc_add(i: u32, v: f32) {
     var old = atomicLoad(&acc[i]);
