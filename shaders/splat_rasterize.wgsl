@@ -1,5 +1,5 @@
-// Rasterize forward (compiled after splat_common.wgsl): one 16×4 workgroup per tile, one thread
-// per 4 pixels of a column (ROWS, below), the tile's depth-sorted Gaussians fetched 256 at a time into workgroup memory and
+// Rasterize forward (compiled after splat_common.wgsl): one 16×2 workgroup per tile, one thread
+// per 8 pixels of a column (ROWS, below), the tile's depth-sorted Gaussians fetched 256 at a time into workgroup memory and
 // composited front to back with the reference's rules (src/splat/reference/rasterize.rs).
 // Threads of pixels outside the image still load batches; the workgroup leaves as soon as every
 // pixel is done (shared counter read back through workgroupUniformLoad).
@@ -30,10 +30,12 @@ var<workgroup> tile_range: vec2u;
 var<workgroup> done_count: atomic<u32>;
 var<workgroup> all_done: u32;
 
-// Each invocation composites ROWS vertically adjacent pixels of one column (a 16 × 4
+// Each invocation composites ROWS vertically adjacent pixels of one column (a 16 × 2
 // workgroup per tile), so each batch record read from workgroup memory serves ROWS pixels.
-const ROWS: u32 = 4u;
-const THREADS: u32 = 64u; // TILE * TILE / ROWS
+const ROWS: u32 = 8u;
+const THREADS: u32 = 32u; // TILE * TILE / ROWS
+// Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
+const ROW_BITS: u32 = 0x5555u;
 
 struct PixelAcc {
     t: f32,
@@ -46,7 +48,7 @@ struct PixelAcc {
     done: bool,
 }
 
-@compute @workgroup_size(16, 4)
+@compute @workgroup_size(16, 2)
 fn rasterize(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
@@ -90,10 +92,10 @@ fn rasterize(
         if pending > 0u {
             let before = pending;
             let count = min(BATCH, range.y - start);
-            // This invocation's half-row bits (rows 4·lid.y + r at bit 2r).
-            let row_shift = 8u * lid.y + (lid.x >> 3u);
+            // This invocation's half-row bits (rows ROWS·lid.y + r at bit 2r).
+            let row_shift = 2u * ROWS * lid.y + (lid.x >> 3u);
             for (var j = 0u; j < count; j++) {
-                let rows = (batch_rows[j] >> row_shift) & 0x55u;
+                let rows = (batch_rows[j] >> row_shift) & ROW_BITS;
                 if rows == 0u {
                     continue;
                 }

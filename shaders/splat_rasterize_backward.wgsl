@@ -1,7 +1,7 @@
 // Rasterize backward (compiled after splat_common.wgsl and two snippets from
 // src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
-// accumulator, and `grad_add`; a sums variant, below): one 16×4 workgroup per tile, one thread
-// per 4 pixels of a column (ROWS, below), back to front from the pixel's last contributor (stored by the forward), gradients
+// accumulator, and `grad_add`; a sums variant, below): one 16×2 workgroup per tile, one thread
+// per 8 pixels of a column (ROWS, below), back to front from the pixel's last contributor (stored by the forward), gradients
 // as src/splat/reference/backward.rs.
 //
 // Sums (`BackwardSums`): `acc_init()` once at the start, `acc_active_end(last)` once (the
@@ -83,12 +83,14 @@ fn add_nonzero_terms(j: u32, t: Terms) {
     }
 }
 
-// Each invocation handles ROWS vertically adjacent pixels of one column (a 16 × 4 workgroup
+// Each invocation handles ROWS vertically adjacent pixels of one column (a 16 × 2 workgroup
 // per tile): a Gaussian usually reaches all of them, so their terms are summed in registers
 // before `acc_terms`, which cuts the subgroup sums and global atomics per pixel by up to ROWS,
 // and each batch record read from workgroup memory serves ROWS pixels.
-const ROWS: u32 = 4u;
-const THREADS: u32 = 64u; // TILE * TILE / ROWS
+const ROWS: u32 = 8u;
+const THREADS: u32 = 32u; // TILE * TILE / ROWS
+// Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
+const ROW_BITS: u32 = 0x5555u;
 
 struct PixelGrad {
     t: f32,
@@ -102,7 +104,7 @@ struct PixelGrad {
     suffix: f32,
 }
 
-@compute @workgroup_size(16, 4)
+@compute @workgroup_size(16, 2)
 fn rasterize_backward(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
@@ -174,15 +176,15 @@ fn rasterize_backward(
         }
         workgroupBarrier();
         let count = min(BATCH, end - start);
-        // This invocation's half-row bits (rows 4·lid.y + r at bit 2r).
-        let row_shift = 8u * lid.y + (lid.x >> 3u);
+        // This invocation's half-row bits (rows ROWS·lid.y + r at bit 2r).
+        let row_shift = 2u * ROWS * lid.y + (lid.x >> 3u);
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             let k = start + j;
             if k >= active_end {
                 continue; // uniform over the subgroup (acc_active_end)
             }
-            let rows = (batch_rows[j] >> row_shift) & 0x55u;
+            let rows = (batch_rows[j] >> row_shift) & ROW_BITS;
             if !acc_any(rows != 0u) {
                 continue; // uniform over the subgroup (acc_any)
             }
