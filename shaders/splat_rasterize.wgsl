@@ -1,6 +1,7 @@
 // Rasterize forward (compiled after splat_common.wgsl): one 16×2 workgroup per tile, one thread
-// per 8 pixels of a column (ROWS, below), the tile's depth-sorted Gaussians fetched 256 at a time into workgroup memory and
-// composited front to back with the reference's rules (src/splat/reference/rasterize.rs).
+// per 8 pixels of a column (ROWS, below), the tile's depth-sorted Gaussians fetched 256 at a
+// time into workgroup memory (with their half-row masks, splat_common.wgsl) and composited
+// front to back with the reference's rules (src/splat/reference/rasterize.rs).
 // Threads of pixels outside the image still load batches; the workgroup leaves as soon as every
 // pixel is done (shared counter read back through workgroupUniformLoad).
 

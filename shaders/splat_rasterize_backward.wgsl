@@ -1,8 +1,10 @@
 // Rasterize backward (compiled after splat_common.wgsl and two snippets from
 // src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
 // accumulator, and `grad_add`; a sums variant, below): one 16×2 workgroup per tile, one thread
-// per 8 pixels of a column (ROWS, below), back to front from the pixel's last contributor (stored by the forward), gradients
-// as src/splat/reference/backward.rs.
+// per 8 pixels of a column (ROWS, below), back to front from each pixel's last contributor
+// (stored by the forward), gradients as src/splat/reference/backward.rs; Gaussians whose
+// half-row mask (splat_common.wgsl) misses all of an invocation's (subgroup's) pixels are
+// skipped.
 //
 // Sums (`BackwardSums`): `acc_init()` once at the start, `acc_active_end(last)` once (the
 // sorted index past which the invocation may skip Gaussians: its own `last`, or the subgroup's

@@ -140,7 +140,13 @@ struct ForwardStats {
 }
 
 const FIELDS: [&str; 7] = [
-    "mean2d", "depth", "opacity", "conic", "color", "normal", "extent and m2_max",
+    "mean2d",
+    "depth",
+    "opacity",
+    "conic",
+    "color",
+    "normal",
+    "extent and m2_max",
 ];
 
 fn check_close(

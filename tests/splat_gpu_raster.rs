@@ -599,7 +599,10 @@ fn needles_near_tile_corners_keep_every_contribution() {
         .sum();
     let kept = lists.gaussians.len() as u32;
     eprintln!("{what}: {kept} tile entries of {boxes} in the boxes");
-    assert!(kept * 10 < boxes * 7, "{what}: {kept} of {boxes} box tiles kept");
+    assert!(
+        kept * 10 < boxes * 7,
+        "{what}: {kept} of {boxes} box tiles kept"
+    );
 
     // Every f64 reference contribution (unmasked pixels) is in its pixel's tile list.
     let tiles_x = case.uniforms.tile_count[0] as usize;
@@ -613,7 +616,10 @@ fn needles_near_tile_corners_keep_every_contribution() {
             let tile = &lists.gaussians[start as usize..end as usize];
             for c in list {
                 let g = case.widened[c.slot].index as u32;
-                assert!(tile.contains(&g), "{what}: pixel ({i}, {j}) lost Gaussian {g}");
+                assert!(
+                    tile.contains(&g),
+                    "{what}: pixel ({i}, {j}) lost Gaussian {g}"
+                );
             }
         }
     }

@@ -72,7 +72,9 @@ pub fn box_min_m2(q: [f32; 3], lo: [f32; 2], hi: [f32; 2]) -> f32 {
 pub fn tile_m2_bound(p: &ProjectedGpu) -> f32 {
     let root = (p.conic[0] * p.conic[2]).sqrt();
     let b = p.conic[1].abs();
-    if !(b < root) {
+    // Also true for NaN: then the test keeps every tile of the box.
+    let degenerate = b.partial_cmp(&root) != Some(std::cmp::Ordering::Less);
+    if degenerate {
         return 3.0e38;
     }
     let spread = (root + b) / (root - b);
@@ -430,5 +432,51 @@ impl TileKernels {
             );
         }
         Ok(encoder)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The box minimum is a lower bound of m² at every point of the box and is attained (up to
+    /// f32 rounding) on a fine grid, for rotated, elongated conics and boxes on all sides.
+    #[test]
+    fn box_min_m2_is_the_minimum_over_the_box() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..300 {
+            let (long, short) = (rng.gen_range(1.0..30.0f32), rng.gen_range(0.5..3.0f32));
+            let (sin, cos) = rng.gen_range(0.0..std::f32::consts::PI).sin_cos();
+            let (l2, s2) = (long * long, short * short);
+            let cov = [
+                cos * cos * l2 + sin * sin * s2,
+                cos * sin * (l2 - s2),
+                sin * sin * l2 + cos * cos * s2,
+            ];
+            let det = cov[0] * cov[2] - cov[1] * cov[1];
+            let q = [cov[2] / det, -cov[1] / det, cov[0] / det];
+            let lo = [rng.gen_range(-40.0..40.0f32), rng.gen_range(-40.0..40.0f32)];
+            let hi = [
+                lo[0] + rng.gen_range(0.0..15.0),
+                lo[1] + rng.gen_range(0.0..15.0),
+            ];
+            let got = box_min_m2(q, lo, hi);
+            let steps = 60;
+            let mut sampled = f32::INFINITY;
+            for i in 0..=steps {
+                for j in 0..=steps {
+                    let t = [i as f32 / steps as f32, j as f32 / steps as f32];
+                    let d = [0, 1].map(|a| lo[a] + t[a] * (hi[a] - lo[a]));
+                    sampled = sampled.min(quad_form(q, d));
+                }
+            }
+            assert!(got <= sampled * (1.0 + 1e-5) + 1e-6, "{got} > {sampled}");
+            // The grid misses the exact minimiser by ≤ half a cell.
+            let cell = (hi[0] - lo[0]).max(hi[1] - lo[1]) / steps as f32;
+            let slack = 2.0 * cell * (q[0] + q[2]) * (sampled.sqrt() + cell) + 1e-5;
+            assert!(sampled - got <= slack, "{got} ≪ {sampled}");
+        }
     }
 }
