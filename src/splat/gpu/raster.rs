@@ -6,6 +6,18 @@
 //! Backward: none (it reuses the forward's tile lists and per-pixel state in [`RasterFrame`]).
 //! Reading results back costs one more each; the test conveniences below do that.
 //!
+//! # Work per tile
+//! One 16×2 workgroup per 16×16 tile, each invocation 8 pixels of a column, so one batch
+//! record read from workgroup memory serves 8 pixels and the backward sums 8 pixels' terms in
+//! registers before its subgroup sum and atomics. With each batch Gaussian the kernels compute
+//! the mask of the tile's 8-pixel half-rows its ellipse reaches (`half_row_mask`,
+//! shaders/splat_common.wgsl, the tile test's slack); an invocation, in the backward a whole
+//! subgroup, skips the Gaussians that reach none of its pixels. On nerf-chair's 20k-point
+//! random init at 200×200 (lavapipe, 20-step training bench under load ≈ 7) the backward went
+//! 54 s → 20 s from one pixel to 4 pixels per invocation, forward and backward together
+//! 39 s → 28 s from the masks, and the backward 21 s → 16 s from 4 to 8 pixels (16 pixels: within
+//! the noise).
+//!
 //! # Atomics
 //! The backward adds its terms to the `ProjectedGradsGpu` buffer ([`super::layout`]: flat f32,
 //! stride 16) with float atomics, skipping zero terms: [`AtomicsMode::Native`] uses `atomicAdd`
