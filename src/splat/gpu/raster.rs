@@ -6,6 +6,18 @@
 //! Backward: none (it reuses the forward's tile lists and per-pixel state in [`RasterFrame`]).
 //! Reading results back costs one more each; the test conveniences below do that.
 //!
+//! # Work per tile
+//! One 16×2 workgroup per 16×16 tile, each invocation 8 pixels of a column, so one batch
+//! record read from workgroup memory serves 8 pixels and the backward sums 8 pixels' terms in
+//! registers before its subgroup sum and atomics. With each batch Gaussian the kernels compute
+//! the mask of the tile's 8-pixel half-rows its ellipse reaches (`half_row_mask`,
+//! shaders/splat_common.wgsl, the tile test's slack); an invocation, in the backward a whole
+//! subgroup, skips the Gaussians that reach none of its pixels. On nerf-chair's 20k-point
+//! random init at 200×200 (lavapipe, 20-step training bench under load ≈ 7) the backward went
+//! 54 s → 20 s from one pixel to 4 pixels per invocation, forward and backward together
+//! 39 s → 28 s from the masks, and the backward 21 s → 16 s from 4 to 8 pixels (16 pixels: within
+//! the noise).
+//!
 //! # Atomics
 //! The backward adds its terms to the `ProjectedGradsGpu` buffer ([`super::layout`]: flat f32,
 //! stride 16) with float atomics, skipping zero terms: [`AtomicsMode::Native`] uses `atomicAdd`
@@ -63,6 +75,12 @@ fn acc_add(i: u32, v: f32) {
 /// Each pixel term straight to the global accumulator (nothing left to flush).
 const DIRECT_SUMS_WGSL: &str = "
 fn acc_init() {}
+fn acc_active_end(last: u32) -> u32 {
+    return last;
+}
+fn acc_any(b: bool) -> bool {
+    return b;
+}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     if live {
         add_nonzero_terms(j, t);
@@ -95,6 +113,12 @@ const SUBGROUP_SUMS_WGSL: &str = "
 fn acc_init() {
     subgroup_init();
 }
+fn acc_active_end(last: u32) -> u32 {
+    return subgroupMax(last);
+}
+fn acc_any(b: bool) -> bool {
+    return subgroupAny(b);
+}
 fn acc_terms(j: u32, live: bool, t: Terms) {
     let sums = subgroup_terms(live, t);
     for (var field = acc_lane; field < ACC_FIELDS; field += acc_size) {
@@ -113,6 +137,12 @@ fn acc_flush(li: u32, count: u32) {}
 const WORKGROUP_SUMS_WGSL: &str = "
 var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
 fn acc_init() {}
+fn acc_active_end(last: u32) -> u32 {
+    return last;
+}
+fn acc_any(b: bool) -> bool {
+    return b;
+}
 fn acc_add(i: u32, v: f32) {
     var old = atomicLoad(&acc[i]);
     loop {
@@ -130,7 +160,7 @@ fn acc_terms(j: u32, live: bool, t: Terms) {
 }
 fn acc_flush(li: u32, count: u32) {
     workgroupBarrier();
-    for (var e = li; e < count * ACC_FIELDS; e += TILE * TILE) {
+    for (var e = li; e < count * ACC_FIELDS; e += THREADS) {
         let v = bitcast<f32>(atomicExchange(&acc[e], 0u));
         if v != 0.0 {
             grad_add(batch_id[e / ACC_FIELDS] * G_STRIDE + e % ACC_FIELDS, v);
