@@ -71,6 +71,36 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Triangulate a database's verified matches with a model's fixed cameras and poses (COLMAP's
+    /// `point_triangulator`): writes OUTPUT (binary model with tracks), OUTPUT-txt with --text.
+    /// Images are matched by name.
+    Triangulate {
+        /// COLMAP `database.db` with keypoints and verified matches.
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        /// Sparse model directory (bin or txt) whose cameras and poses are kept.
+        #[arg(long, value_name = "SPARSE_DIR")]
+        model: PathBuf,
+        /// Output model directory.
+        #[arg(long, value_name = "DIR")]
+        output: PathBuf,
+        /// Photos, to colour the points (grey without).
+        #[arg(long, value_name = "DIR")]
+        images: Option<PathBuf>,
+        /// Observations farther from their keypoint are dropped, pixels (COLMAP's 4; raise it
+        /// for perturbed poses).
+        #[arg(long, value_name = "PX", default_value_t = 4.0)]
+        max_reprojection_error: f64,
+        /// Points with a smaller largest ray angle are dropped, degrees (COLMAP's 1.5).
+        #[arg(long, value_name = "DEG", default_value_t = 1.5)]
+        min_triangulation_angle: f64,
+        /// Also write the model as text into OUTPUT-txt.
+        #[arg(long)]
+        text: bool,
+        /// Print the statistics as JSON instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// Map a database with `glomesh sfm` and with COLMAP 3.8's `mapper` (same run, a copy of the
     /// database), and print one table: models, wall times, pose agreement.
     CompareColmap {
@@ -168,6 +198,21 @@ enum Command {
         /// the progress bar, the curve goes to metrics.json.
         #[arg(long, default_value_t = 500, value_name = "N")]
         eval_every: u32,
+        /// Pose learning rate of the rotation, radians per step (default 1e-5, gsplat's).
+        #[arg(long, value_name = "RAD")]
+        pose_lr_rotation: Option<f64>,
+        /// Pose learning rate of the translation, scene units per step (default 1e-5, gsplat's).
+        #[arg(long, value_name = "UNITS")]
+        pose_lr_translation: Option<f64>,
+        /// Fraction the pose rates decay to over 30k steps (default 0.01; 1: constant).
+        #[arg(long, value_name = "F")]
+        pose_lr_final_fraction: Option<f64>,
+        /// Steps over which the pose rates decay (default 30000).
+        #[arg(long, value_name = "N")]
+        pose_lr_decay_steps: Option<u32>,
+        /// λ_BA, the weight of the reprojection term (default 1).
+        #[arg(long, value_name = "W")]
+        ba_weight: Option<f64>,
         /// Print steps/s and the time split per phase (waits for the GPU after each phase:
         /// three more syncs per step).
         #[arg(long)]
@@ -258,6 +303,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 for warning in &result.stats.warnings {
                     eprintln!("warning: {warning}");
                 }
+                print!("{}", result.stats);
+                println!("model        {}", paths.model.display());
+            }
+        }
+        Command::Triangulate {
+            database,
+            model,
+            output,
+            images,
+            max_reprojection_error,
+            min_triangulation_angle,
+            text,
+            json,
+        } => {
+            use glomesh::sfm::triangulate_known as tk;
+            let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
+            let input = glomesh::io::colmap_model::read_model(&model)?;
+            let options = tk::TriangulateOptions {
+                max_reprojection_error_px: max_reprojection_error,
+                min_triangulation_angle_deg: min_triangulation_angle,
+                ..Default::default()
+            };
+            let mut result = tk::triangulate_known_poses(&database, &input, &options)?;
+            if let Some(dir) = images {
+                glomesh::sfm::output::colour_points(&mut result.model, &dir)?;
+            }
+            let paths = tk::write_triangulated(&output, &result.model, text)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&result.stats)?);
+            } else {
                 print!("{}", result.stats);
                 println!("model        {}", paths.model.display());
             }
@@ -363,6 +438,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             resume,
             gt,
             eval_every,
+            pose_lr_rotation,
+            pose_lr_translation,
+            pose_lr_final_fraction,
+            pose_lr_decay_steps,
+            ba_weight,
             bench,
             json,
         } => {
@@ -380,6 +460,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             options.render.background = background.map(f64::from);
             options.mcmc.cap_max = max_gaussians;
             options.pose.freeze_all = freeze_poses;
+            let pose = &mut options.pose;
+            pose.lr_rotation = pose_lr_rotation.unwrap_or(pose.lr_rotation);
+            pose.lr_translation = pose_lr_translation.unwrap_or(pose.lr_translation);
+            pose.lr_final_fraction = pose_lr_final_fraction.unwrap_or(pose.lr_final_fraction);
+            pose.lr_decay_steps = pose_lr_decay_steps.unwrap_or(pose.lr_decay_steps);
+            let ba = &mut options.joint_ba;
+            ba.weight = ba_weight.unwrap_or(ba.weight);
             let run = glomesh::train::run::TrainRun {
                 model,
                 images,

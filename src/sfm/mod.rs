@@ -8,6 +8,7 @@ pub mod output;
 pub mod relative_pose;
 pub mod rotation_averaging;
 pub mod tracks;
+pub mod triangulate_known;
 pub mod view_graph;
 
 pub use mapper::{run_global_sfm, Progress, SfmError, SfmOptions, SfmResult, SfmStats};

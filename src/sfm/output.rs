@@ -92,7 +92,7 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
 
 /// Writes `dir` as a whole model directory atomically: into a temp sibling, then renamed over any
 /// old one (a reader sees the old model or the new one, never a mix).
-fn write_model_dir(
+pub(crate) fn write_model_dir(
     dir: &Path,
     model: &SparseModel,
     format: ModelFormat,
