@@ -4,7 +4,7 @@
 //! ([`crate::geometry::triangulation`]) and kept when it passes the reprojection-error and
 //! triangulation-angle filters. The result is the input model with the database's keypoints as
 //! `Point2D`s and the triangulated points with their tracks, so that `glomesh train` has an L_BA
-//! term on it.
+//! term on it. The input model's own points and `Point2D`s are not kept.
 //!
 //! Images are matched between model and database by **name**: their ids may differ (a model made
 //! by `scripts/nerf_to_colmap.py` numbers images in frame order, COLMAP's feature extractor in
