@@ -10,11 +10,14 @@ use glomesh::io::colmap_model::{read_model, write_model, ModelFormat};
 use glomesh::io::nerf_transforms::read_nerf_transforms;
 use nalgebra::Point3;
 
-fn main() {
+fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let mut model = read_model(&args[1]).expect("model");
-    let threshold: f64 = args[3].parse().expect("threshold");
-    let rounds: usize = args[4].parse().expect("rounds");
+    if args.len() != 6 {
+        return Err("usage: ba_probe MODEL OUT_TXT_DIR THRESHOLD_PX ROUNDS GT.json".into());
+    }
+    let mut model = read_model(&args[1])?;
+    let threshold: f64 = args[3].parse()?;
+    let rounds: usize = args[4].parse()?;
     let mut cameras: Vec<_> = model.cameras.values().cloned().collect();
     let camera_index: std::collections::HashMap<_, _> = model
         .cameras
@@ -31,7 +34,6 @@ fn main() {
         .map(|i| camera_index[&i.camera_id])
         .collect();
     let mut poses: Vec<_> = model.images.values().map(|i| i.cam_from_world).collect();
-    let point_ids: Vec<_> = model.points.keys().copied().collect();
     let mut points: Vec<_> = model.points.values().map(|p| p.xyz).collect();
     let mut tracks: Vec<Vec<(usize, u32)>> = model
         .points
@@ -64,8 +66,7 @@ fn main() {
             &mut points,
             &observations,
             &options,
-        )
-        .expect("BA");
+        )?;
         let mut dropped = 0;
         let mut errors = Vec::new();
         for (p, track) in tracks.iter_mut().enumerate() {
@@ -83,6 +84,9 @@ fn main() {
             });
         }
         errors.sort_by(f64::total_cmp);
+        if errors.is_empty() {
+            return Err("no observations left".into());
+        }
         println!(
             "round {round}: {} iterations, {} observations, error median {:.3} p90 {:.3} px, dropped {dropped}",
             summary.iterations,
@@ -94,17 +98,17 @@ fn main() {
     for (image, pose) in model.images.values_mut().zip(&poses) {
         image.cam_from_world = *pose;
     }
-    for (id, xyz) in point_ids.iter().zip(&points) {
-        model.points.get_mut(id).expect("point").xyz = *xyz;
+    for (point, xyz) in model.points.values_mut().zip(&points) {
+        point.xyz = *xyz;
     }
-    write_model(&args[2], &model, ModelFormat::Text).expect("write");
-    let gt = read_nerf_transforms(&args[5]).expect("ground truth");
+    write_model(&args[2], &model, ModelFormat::Text)?;
+    let gt = read_nerf_transforms(&args[5])?;
     let estimate: Vec<_> = model
         .images
         .values()
         .map(|i| (i.name.clone(), i.cam_from_world))
         .collect();
-    let c = compare_poses(&gt, &estimate, &PoseMetricsOptions::default()).expect("compare");
+    let c = compare_poses(&gt, &estimate, &PoseMetricsOptions::default())?;
     let extent = glomesh::train::trainer::scene_extent(&gt.iter().map(|g| g.1).collect::<Vec<_>>());
     println!(
         "vs GT: rotation mean {:.3}° median {:.3}° max {:.3}°, ATE {:.5} ({:.3}% of extent {extent:.4})",
@@ -114,4 +118,5 @@ fn main() {
         c.ate,
         100.0 * c.ate / extent
     );
+    Ok(())
 }
