@@ -1,6 +1,9 @@
 //! Global positioning through the Ceres bridge: from a random start in [−100, 100]³ the centres
 //! come back up to a similarity.
 
+mod support;
+use support::gaussian;
+
 use std::time::Instant;
 
 use glomesh::bridge::global_positioning::{
@@ -12,12 +15,6 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.gen();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
 
 /// Umeyama: (s, R, t) minimising Σ ‖dst − (s R src + t)‖².
 fn similarity(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> (f64, Matrix3<f64>, Vector3<f64>) {

@@ -2,18 +2,19 @@
 //! cloud, true matches with 1 px (σ) Gaussian noise and 20% outlier matches mixed into the
 //! two-view geometries, so relative-pose MSAC has to reject them. Poses are checked against the
 //! ground truth after a Sim(3) alignment; bad inputs must give clear errors or the largest part.
+mod support;
+use support::{gaussian, look_at, verified_pair};
 
 use std::path::Path;
 
 use glomesh::camera::{Camera, CameraModel};
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
-use glomesh::geometry::pose_from_rotation_centre;
 use glomesh::ids::{CameraId, ImageId};
 use glomesh::io::colmap_db::{
     ColmapDatabase, DatabaseWriter, DbCamera, DbImage, Keypoints, TwoViewConfig, TwoViewGeometry,
 };
 use glomesh::sfm::{run_global_sfm, Progress, SfmError, SfmOptions, SfmResult};
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -21,28 +22,6 @@ use rand_chacha::ChaCha8Rng;
 const WIDTH: u64 = 640;
 const HEIGHT: u64 = 480;
 const FOCAL: f64 = 450.0;
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.gen();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
-/// `cam_from_world` of a camera at `centre` looking at `target` (camera y roughly along world +y).
-fn look_at(centre: Vector3<f64>, target: Vector3<f64>) -> Isometry3<f64> {
-    let z = (target - centre).normalize();
-    let x = Vector3::y().cross(&z).normalize();
-    let y = z.cross(&x);
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_rows(&[
-        x.transpose(),
-        y.transpose(),
-        z.transpose(),
-    ]));
-    pose_from_rotation_centre(
-        UnitQuaternion::from_rotation_matrix(&rotation),
-        &centre.into(),
-    )
-}
 
 struct Spec {
     num_cameras: usize,
@@ -198,21 +177,16 @@ fn write_scene(path: &Path, spec: &Spec) -> Scene {
             writer.add_matches(ia, ib, &matches).unwrap();
             if spec.geometries {
                 writer
-                    .add_two_view_geometry(&TwoViewGeometry {
-                        image_id1: ia,
-                        image_id2: ib,
-                        config: if (spec.ambiguous)(a, b) {
+                    .add_two_view_geometry(&verified_pair(
+                        ia,
+                        ib,
+                        if (spec.ambiguous)(a, b) {
                             TwoViewConfig::PlanarOrPanoramic
                         } else {
                             TwoViewConfig::Calibrated
                         },
-                        inlier_matches: matches,
-                        f: None,
-                        e: None,
-                        h: None,
-                        qvec: None,
-                        tvec: None,
-                    })
+                        matches,
+                    ))
                     .unwrap();
             }
         }

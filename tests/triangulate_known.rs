@@ -3,20 +3,21 @@
 //! verified inliers; the model holds the true poses under other image ids than the database (the
 //! two are matched by name). The scene writer follows tests/sfm_synthetic.rs (test files share no
 //! module), reduced to what triangulation needs.
+mod support;
+use support::{gaussian, look_at, verified_pair};
 
 use std::path::Path;
 
 use glomesh::camera::{Camera, CameraModel};
-use glomesh::geometry::pose_from_rotation_centre;
 use glomesh::ids::{CameraId, ImageId};
 use glomesh::io::colmap_db::{
-    ColmapDatabase, DatabaseWriter, DbCamera, DbImage, Keypoints, TwoViewConfig, TwoViewGeometry,
+    ColmapDatabase, DatabaseWriter, DbCamera, DbImage, Keypoints, TwoViewConfig,
 };
 use glomesh::io::colmap_model::{read_model, Image, SparseModel};
 use glomesh::sfm::triangulate_known::{
     triangulate_known_poses, write_triangulated, TriangulateError, TriangulateOptions,
 };
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Point3, Vector2, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -25,27 +26,6 @@ const WIDTH: u64 = 640;
 const HEIGHT: u64 = 480;
 const NUM_CAMERAS: usize = 12;
 const NUM_POINTS: usize = 300;
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.gen();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
-fn look_at(centre: Vector3<f64>, target: Vector3<f64>) -> Isometry3<f64> {
-    let z = (target - centre).normalize();
-    let x = Vector3::y().cross(&z).normalize();
-    let y = z.cross(&x);
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_rows(&[
-        x.transpose(),
-        y.transpose(),
-        z.transpose(),
-    ]));
-    pose_from_rotation_centre(
-        UnitQuaternion::from_rotation_matrix(&rotation),
-        &centre.into(),
-    )
-}
 
 fn camera() -> Camera {
     Camera::new(
@@ -180,17 +160,7 @@ fn write_scene(
             let (ia, ib) = (ImageId(a as u32 + 1), ImageId(b as u32 + 1));
             writer.add_matches(ia, ib, &matches).unwrap();
             writer
-                .add_two_view_geometry(&TwoViewGeometry {
-                    image_id1: ia,
-                    image_id2: ib,
-                    config: TwoViewConfig::Calibrated,
-                    inlier_matches: matches,
-                    f: None,
-                    e: None,
-                    h: None,
-                    qvec: None,
-                    tvec: None,
-                })
+                .add_two_view_geometry(&verified_pair(ia, ib, TwoViewConfig::Calibrated, matches))
                 .unwrap();
         }
     }
