@@ -13,7 +13,7 @@
 //! write passes both derive a tile rectangle from `mean2d ± extent` and keep its tiles that the
 //! ellipse `m² ≤ m2_max` reaches, with shared WGSL functions, so they agree bit for bit.
 //!
-//! # Gradients of projected Gaussians ([`ProjectedGradsGpu`], 16 f32, indexed by Gaussian)
+//! # Gradients of projected Gaussians (`ProjectedGradsGpu`, 16 f32, indexed by Gaussian)
 //! Flat `array<f32>` (atomics in the rasterizer backward), offsets in [`proj_grad`]. The conic
 //! is stored symmetric `(a, b, c)` = `[[a, b], [b, c]]`, so its `b` gradient is `G₀₁ + G₁₀` of
 //! the reference's full-matrix gradient.
@@ -40,7 +40,7 @@ pub const QUAT_STRIDE: usize = 4;
 pub const OPACITY_STRIDE: usize = 1;
 pub const SH_STRIDE: usize = 3 * SH_COEFFS_MAX;
 
-/// Offsets into one Gaussian's [`ProjectedGradsGpu`] record.
+/// Offsets into one Gaussian's `ProjectedGradsGpu` record.
 pub mod proj_grad {
     pub const MEAN2D_X: usize = 0;
     pub const MEAN2D_Y: usize = 1;

@@ -21,7 +21,7 @@
 //! per Gaussian, prefix sum, write (tile, Gaussian) pairs in depth order, stable radix sort by
 //! tile id, tile ranges) →
 //! *rasterize* (one workgroup per tile, front to back). Backward runs the rasterizer back to
-//! front per pixel, accumulating [`layout::ProjectedGradsGpu`] per Gaussian, then projection
+//! front per pixel, accumulating `ProjectedGradsGpu` ([`layout`]) per Gaussian, then projection
 //! backward per Gaussian to the scene parameters and the pose.
 
 pub mod error;

@@ -5,7 +5,7 @@
 //!   [`ProjectedGpu`] record each (culled = zeros), exactly the model of
 //!   [`reference::project::project_gaussian`](crate::splat::reference::project::project_gaussian)
 //!   and [`Projected::bounding_half_extents`](crate::splat::reference::project::Projected::bounding_half_extents).
-//! - Backward: one thread per Gaussian, the rasterizer's [`layout::ProjectedGradsGpu`] →
+//! - Backward: one thread per Gaussian, the rasterizer's `ProjectedGradsGpu` ([`super::layout`]) →
 //!   gradients of every scene parameter (a gradient [`SceneBuffers`], overwritten, zeros for
 //!   culled Gaussians and for SH above the degree in use) as
 //!   [`reference::project::project_backward`](crate::splat::reference::project::project_backward),
