@@ -503,11 +503,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                         p.rotation_error_deg.mean, p.rotation_error_deg.max, p.ate
                     );
                 }
+                // A per-million slope from a few thousand Gaussians is mostly the fixed cost of
+                // tile lists and images, so the line shows it only where it means something.
+                let per_million = if report.num_gaussians >= 100_000 {
+                    format!(
+                        ", {:.0} MiB per million Gaussians above that",
+                        report.peak_rss_mib_per_million_gaussians
+                    )
+                } else {
+                    String::new()
+                };
                 println!(
-                    "peak RSS {:.0} MiB ({:.0} MiB before training, {:.0} MiB per million Gaussians above that)",
-                    report.peak_rss_mib,
-                    report.peak_rss_before_training_mib,
-                    report.peak_rss_mib_per_million_gaussians
+                    "peak RSS {:.0} MiB ({:.0} MiB before training{per_million})",
+                    report.peak_rss_mib, report.peak_rss_before_training_mib
                 );
                 if bench {
                     let p = &report.phases;
