@@ -3,10 +3,31 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::io::colmap_model::{write_model, ModelError, ModelFormat, SparseModel};
+use nalgebra::Vector2;
+
+use crate::io::colmap_model::{write_model, ModelError, ModelFormat, Point2D, SparseModel};
 use crate::io::images::{read_rgb8, ImageError};
 
 use super::mapper::SfmResult;
+
+/// Grey, as COLMAP leaves points it has no colour for (before [`colour_points`]).
+pub(crate) const GREY: [u8; 3] = [128, 128, 128];
+
+/// Every keypoint of every image as a `Point2D` that observes no point yet.
+pub(crate) fn unmatched_points2d(keypoints: &[impl AsRef<[Vector2<f64>]>]) -> Vec<Vec<Point2D>> {
+    keypoints
+        .iter()
+        .map(|kps| {
+            kps.as_ref()
+                .iter()
+                .map(|&xy| Point2D {
+                    xy,
+                    point3d_id: None,
+                })
+                .collect()
+        })
+        .collect()
+}
 
 /// Colours every point with the mean, over its track, of the photo's colour at the observation
 /// (bilinear at the pixel centre convention of SPEC §0: pixel (u, v) covers [u, u+1) × [v, v+1)).

@@ -20,9 +20,9 @@ use serde::Serialize;
 use crate::geometry::triangulation::{max_triangulation_angle_deg, triangulate};
 use crate::ids::{ImageId, Point3DId};
 use crate::io::colmap_db::ColmapDatabase;
-use crate::io::colmap_model::{ModelFormat, Point2D, Point3D, SparseModel};
+use crate::io::colmap_model::{ModelFormat, Point3D, SparseModel};
 
-use super::output::{write_model_dir, OutputError};
+use super::output::{unmatched_points2d, write_model_dir, OutputError, GREY};
 use super::tracks::{build_tracks, TrackOptions, TrackStats};
 use super::view_graph::{load_view_graph, PairSource, ViewGraphError};
 
@@ -179,9 +179,6 @@ struct KeptPoint {
     /// Mean reprojection error over `features`, pixels.
     error: f64,
 }
-
-/// Grey, as COLMAP leaves points it has no colour for.
-const GREY: [u8; 3] = [128, 128, 128];
 
 /// Triangulates the tracks of `database` with the poses and cameras of `model` (module docs).
 pub fn triangulate_known_poses(
@@ -343,17 +340,7 @@ pub fn triangulate_known_poses(
         cameras: model.cameras.clone(),
         ..Default::default()
     };
-    let mut points2d: Vec<Vec<Point2D>> = keypoints
-        .iter()
-        .map(|kps| {
-            kps.iter()
-                .map(|&xy| Point2D {
-                    xy,
-                    point3d_id: None,
-                })
-                .collect()
-        })
-        .collect();
+    let mut points2d = unmatched_points2d(&keypoints);
     let mut error_sum = 0.0;
     for (
         n,

@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::{Point3, Vector2, Vector3};
+use nalgebra::{Point3, Vector3};
 
 use crate::bridge::global_positioning::{
     global_positioning, linear_positions, random_positions, BearingObservation,
@@ -24,12 +24,13 @@ use crate::bridge::solver::{LinearSolver, SolverError};
 use crate::geometry::pose_from_rotation_centre;
 use crate::ids::Point3DId;
 use crate::io::colmap_db::ColmapDatabase;
-use crate::io::colmap_model::{Image, Point2D, Point3D, SparseModel};
+use crate::io::colmap_model::{Image, Point3D, SparseModel};
 
 use super::filtering::{Reconstruction, TrackPoint};
 use super::focal_calibration::{
     calibrate_focals, CalibrationPair, FocalCalibration, FocalCalibrationOptions,
 };
+use super::output::{unmatched_points2d, GREY};
 use super::relative_pose::{estimate_relative_poses, PairRejection};
 use super::rotation_averaging::{average_rotations, RelativeRotation, RotationAveragingError};
 use super::tracks::{build_tracks, TrackStats};
@@ -579,25 +580,11 @@ pub fn run_global_sfm(
     Ok(SfmResult { model, stats })
 }
 
-/// Grey, as COLMAP leaves points it has no colour for.
-const GREY: [u8; 3] = [128, 128, 128];
-
 /// The sparse model of the registered images: every keypoint as a `Point2D`, points numbered from
 /// 1 in track order, each point's error its mean reprojection error.
 fn to_model(input: &ViewGraphInput, reconstruction: &Reconstruction) -> SparseModel {
     let mut model = SparseModel::default();
-    let mut points2d: Vec<Vec<Point2D>> = reconstruction
-        .keypoints
-        .iter()
-        .map(|kps| {
-            kps.iter()
-                .map(|xy: &Vector2<f64>| Point2D {
-                    xy: *xy,
-                    point3d_id: None,
-                })
-                .collect()
-        })
-        .collect();
+    let mut points2d = unmatched_points2d(&reconstruction.keypoints);
     let mut next_id = 1u64;
     for point in reconstruction.points.iter().flatten() {
         let observations: Vec<_> = point
