@@ -210,6 +210,13 @@ enum Command {
         /// Steps over which the pose rates decay (default 30000).
         #[arg(long, value_name = "N")]
         pose_lr_decay_steps: Option<u32>,
+        /// Poses stay fixed up to this step, then follow their gradients (default 0).
+        #[arg(long, value_name = "N")]
+        pose_start_step: Option<u32>,
+        /// Rounds of Ceres bundle adjustment (poses and track points, 4 px filtering) before a
+        /// joint run (default 3; 0: none).
+        #[arg(long, value_name = "N")]
+        pre_ba_rounds: Option<u32>,
         /// λ_BA, the weight of the reprojection term (default 1).
         #[arg(long, value_name = "W")]
         ba_weight: Option<f64>,
@@ -442,6 +449,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             pose_lr_translation,
             pose_lr_final_fraction,
             pose_lr_decay_steps,
+            pose_start_step,
+            pre_ba_rounds,
             ba_weight,
             bench,
             json,
@@ -465,6 +474,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             pose.lr_translation = pose_lr_translation.unwrap_or(pose.lr_translation);
             pose.lr_final_fraction = pose_lr_final_fraction.unwrap_or(pose.lr_final_fraction);
             pose.lr_decay_steps = pose_lr_decay_steps.unwrap_or(pose.lr_decay_steps);
+            pose.start_step = pose_start_step.unwrap_or(pose.start_step);
+            let pre = &mut options.pre_bundle;
+            pre.rounds = pre_ba_rounds.unwrap_or(pre.rounds);
             let ba = &mut options.joint_ba;
             ba.weight = ba_weight.unwrap_or(ba.weight);
             let run = glomesh::train::run::TrainRun {

@@ -11,6 +11,7 @@
 //! CPU building blocks:
 //! - [`joint_ba`]: the Huber reprojection loss on separate track points, analytic gradients.
 //! - [`pose_update`]: SE(3) exponential, per-pose Adam applied by left composition.
+//! - [`pre_bundle`]: Ceres bundle adjustment of poses and track points before a joint run.
 //! - [`mcmc`]: 3DGS-MCMC relocation and growth.
 //! - [`split`]: the held-out evaluation views (SPEC §7).
 //! - [`checkpoint`]: versioned, atomically written training state.
@@ -24,6 +25,7 @@ pub mod loss_gpu;
 pub mod mcmc;
 pub mod mcmc_gpu;
 pub mod pose_update;
+pub mod pre_bundle;
 pub mod run;
 pub mod split;
 pub mod trainer;

@@ -191,6 +191,12 @@ pub struct PoseAdamOptions {
     /// schedule). A constant rather than the run's step count, so that a run resumed to more
     /// steps (`--resume` with a larger `--steps`) follows the same schedule as a straight one.
     pub lr_decay_steps: u32,
+    /// Poses stay where they are up to and including this (1-based) step; from the next step on
+    /// they follow their gradients. Default 0 (from the first step, gsplat's pose module).
+    /// Early photometric pose gradients come from Gaussians that are still blobs, and pull
+    /// poses towards whatever explains the blobs (BARF's coarse-to-fine and CF-3DGS's staged
+    /// optimization start the poses late for the same reason).
+    pub start_step: u32,
     pub adam: AdamParams,
     /// `--freeze-poses`: no pose is ever updated (the SPEC §4 ablation "poses frozen after SfM").
     pub freeze_all: bool,
@@ -205,6 +211,7 @@ impl Default for PoseAdamOptions {
             lr_rotation: 1e-5,
             lr_final_fraction: 0.01,
             lr_decay_steps: 30_000,
+            start_step: 0,
             adam: AdamParams::default(),
             freeze_all: false,
             freeze_first: true,

@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use super::joint_ba::TrackObservations;
+use super::pre_bundle::{bundle_adjust_model, PreBundleReport};
 use super::trainer::{HeldOutMetrics, PhaseTimes, TrainOptions, Trainer, TrainingError};
 use super::views::{load_views, pinhole_model, ViewOptions};
 use crate::eval::pose::{compare_poses, PoseComparison, PoseMetricsOptions};
@@ -50,6 +51,10 @@ pub struct TrainReport {
     pub evaluation_seconds: f64,
     pub final_loss: Option<f32>,
     pub poses_vs_ground_truth: Option<PoseComparison>,
+    /// The poses training started from (after [`Self::pre_bundle`]) against the ground truth.
+    pub poses_vs_ground_truth_at_start: Option<PoseComparison>,
+    /// The bundle adjustment before training ([`bundle_adjust_model`]; joint runs only).
+    pub pre_bundle: Option<PreBundleReport>,
     /// Peak resident memory of the process (lavapipe's buffers live there too), MiB.
     pub peak_rss_mib: f64,
     /// Peak resident memory before the trainer is built (GPU context, model, loaded images), MiB.
@@ -85,6 +90,8 @@ pub enum TrainRunError {
     JointBa(#[from] super::joint_ba::JointBaError),
     #[error(transparent)]
     GroundTruth(#[from] crate::sfm::compare_colmap::CompareError),
+    #[error(transparent)]
+    PreBundle(#[from] super::pre_bundle::PreBundleError),
     #[error("pose comparison: {0}")]
     PoseMetrics(String),
     #[error(transparent)]
@@ -137,10 +144,26 @@ pub fn initial_gaussians(
 
 /// Runs `run` to the end (module docs).
 pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, TrainRunError> {
-    let model = pinhole_model(&read_model(&run.model)?);
+    let mut model = pinhole_model(&read_model(&run.model)?);
     if model.images.is_empty() {
         return Err(TrainingError::NoViews(0).into());
     }
+    let ground_truth = match &run.ground_truth {
+        Some(path) => Some(crate::sfm::compare_colmap::read_ground_truth(path)?),
+        None => None,
+    };
+    // Deterministic, so a resumed run rebuilds the same tracks before its checkpoint's poses
+    // and points replace the values.
+    let options = &run.options;
+    let pre_bundle = if options.joint_ba_enabled && !options.pose.freeze_all {
+        Some(bundle_adjust_model(&mut model, &options.pre_bundle)?)
+    } else {
+        None
+    };
+    let poses_vs_ground_truth_at_start = match &ground_truth {
+        Some(gt) => Some(pose_metrics(gt, &model_poses(&model))?),
+        None => None,
+    };
     let views = load_views(&model, &run.images, &run.views)?;
     let tracks = TrackObservations::from_model(&scaled_model(&model, run.views.downscale))?;
     let gaussians = initial_gaussians(&model, &run.init)?;
@@ -230,20 +253,8 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
     ] {
         write_model(&dir, &refined, format)?;
     }
-    let poses_vs_ground_truth = match &run.ground_truth {
-        Some(path) => {
-            let gt = crate::sfm::compare_colmap::read_ground_truth(path)?;
-            let estimate: Vec<(String, nalgebra::Isometry3<f64>)> = trainer
-                .views()
-                .iter()
-                .zip(&trainer.state.cam_from_world)
-                .map(|(v, p)| (v.name.clone(), *p))
-                .collect();
-            Some(
-                compare_poses(&gt, &estimate, &PoseMetricsOptions::default())
-                    .map_err(|e| TrainRunError::PoseMetrics(e.to_string()))?,
-            )
-        }
+    let poses_vs_ground_truth = match &ground_truth {
+        Some(gt) => Some(pose_metrics(gt, &model_poses(&refined))?),
         None => None,
     };
     let done = trainer.state.step - first_step;
@@ -262,6 +273,8 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
         evaluation_seconds,
         final_loss: trainer.last_loss,
         poses_vs_ground_truth,
+        poses_vs_ground_truth_at_start,
+        pre_bundle,
         peak_rss_mib: peak,
         peak_rss_before_training_mib: rss_before_training,
         peak_rss_mib_per_million_gaussians: (peak - rss_before_training).max(0.0)
@@ -292,6 +305,23 @@ pub fn scaled_model(model: &SparseModel, downscale: u32) -> SparseModel {
         }
     }
     out
+}
+
+/// Every image's name and pose.
+fn model_poses(model: &SparseModel) -> Vec<(String, nalgebra::Isometry3<f64>)> {
+    model
+        .images
+        .values()
+        .map(|image| (image.name.clone(), image.cam_from_world))
+        .collect()
+}
+
+fn pose_metrics(
+    ground_truth: &[(String, nalgebra::Isometry3<f64>)],
+    estimate: &[(String, nalgebra::Isometry3<f64>)],
+) -> Result<PoseComparison, TrainRunError> {
+    compare_poses(ground_truth, estimate, &PoseMetricsOptions::default())
+        .map_err(|e| TrainRunError::PoseMetrics(e.to_string()))
 }
 
 /// The input (pinhole) model with the trained poses and track points.

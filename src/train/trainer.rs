@@ -615,10 +615,14 @@ impl<'a> Trainer<'a> {
         for (g, p) in pose_grads[view].iter_mut().zip(photometric_pose) {
             *g += p;
         }
-        let pose_lr_scale = self.state.pose_adam.options.lr_scale_at(t);
-        self.state
-            .pose_adam
-            .step(&mut self.state.cam_from_world, &pose_grads, pose_lr_scale)?;
+        if t > self.state.pose_adam.options.start_step {
+            let pose_lr_scale = self.state.pose_adam.options.lr_scale_at(t);
+            self.state.pose_adam.step(
+                &mut self.state.cam_from_world,
+                &pose_grads,
+                pose_lr_scale,
+            )?;
+        }
         if let Some(grads) = point_grads {
             let schedule = self.lr.track_points;
             let scale = schedule.lr_at(t) / schedule.init.max(f64::MIN_POSITIVE);

@@ -7,6 +7,7 @@ use super::super::joint_ba::JointBaOptions;
 use super::super::loss::LossOptions;
 use super::super::mcmc::McmcOptions;
 use super::super::pose_update::PoseAdamOptions;
+use super::super::pre_bundle::PreBundleOptions;
 use super::super::split::SplitOptions;
 use crate::splat::reference::RenderOptions;
 
@@ -31,6 +32,10 @@ pub struct TrainOptions {
     pub pose: PoseAdamOptions,
     #[serde(skip)]
     pub split: SplitOptions,
+    /// The Ceres bundle adjustment of poses and track points before a joint run
+    /// ([`super::super::pre_bundle`]); not run with `--no-joint-ba` or `--freeze-poses`.
+    #[serde(skip)]
+    pub pre_bundle: PreBundleOptions,
     /// `--no-joint-ba`: no L_BA; poses follow the photometric gradient alone.
     pub joint_ba_enabled: bool,
     /// `--merge-tracks` (SPEC §4 ablation): the track points ARE the centres of the Gaussians
@@ -73,6 +78,7 @@ impl Default for TrainOptions {
             joint_ba: JointBaOptions::default(),
             pose: PoseAdamOptions::default(),
             split: SplitOptions::default(),
+            pre_bundle: PreBundleOptions::default(),
             joint_ba_enabled: true,
             merge_tracks: false,
             finite_check_every: 100,
