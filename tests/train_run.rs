@@ -437,6 +437,25 @@ fn consistent(model: &SparseModel) -> SparseModel {
     out
 }
 
+/// `model` with `fraction` of its tracked keypoints moved 10–30 px (mislocated features, as a
+/// real matcher leaves in its tracks).
+fn displaced(model: &SparseModel, fraction: f64, seed: u64) -> SparseModel {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = model.clone();
+    for image in out.images.values_mut() {
+        for p in image.points2d.iter_mut().filter(|p| p.point3d_id.is_some()) {
+            if rng.gen_bool(fraction) {
+                let (r, a) = (
+                    rng.gen_range(10.0..30.0),
+                    rng.gen_range(0.0..std::f64::consts::TAU),
+                );
+                p.xy += nalgebra::Vector2::new(r * f64::cos(a), r * f64::sin(a));
+            }
+        }
+    }
+    out
+}
+
 /// The model with every pose but the first perturbed by 1–2° about a random axis and its centre
 /// moved by 2% of the scene extent in a random direction.
 fn perturbed(model: &SparseModel, seed: u64) -> SparseModel {
@@ -467,10 +486,12 @@ fn perturbed(model: &SparseModel, seed: u64) -> SparseModel {
     out
 }
 
-/// The CI-size acceptance of issue 6: lund-mini with exact tracks ([`consistent`]), every pose
-/// but the first perturbed by 1–2° and 2% of the scene, 80 steps at 64×48; joint training ends
-/// below 0.2° mean rotation error and an ATE of 0.5% of the scene extent, better than
-/// `--no-joint-ba` and `--freeze-poses` on the same seed.
+/// The CI-size acceptance of issue 6: lund-mini's tracks made exact ([`consistent`]), then 5% of
+/// the keypoints displaced 10–30 px ([`displaced`]), every pose but the first
+/// perturbed by 1–2° and 2% of the scene, 80 steps at 64×48 with the default options; joint
+/// training (which starts with the Ceres bundle adjustment and its 4 px filtering,
+/// `train::pre_bundle`) ends below 0.2° mean rotation error and an ATE of 0.5% of the scene
+/// extent, better than `--no-joint-ba` and `--freeze-poses` on the same seed.
 #[test]
 fn joint_ba_beats_both_ablations_on_perturbed_poses() {
     let ctx = GpuContext::new().expect("GPU");
@@ -479,28 +500,14 @@ fn joint_ba_beats_both_ablations_on_perturbed_poses() {
     let poses: Vec<Isometry3<f64>> = model.images.values().map(|i| i.cam_from_world).collect();
     let extent = scene_extent(&poses);
     let noisy_dir = dir.path().join("perturbed");
-    write_model(&noisy_dir, &perturbed(&model, 3), ModelFormat::Binary).unwrap();
+    let start = perturbed(&displaced(&model, 0.05, 11), 3);
+    write_model(&noisy_dir, &start, ModelFormat::Binary).unwrap();
     let steps = 80;
     let mut results = Vec::new();
     for variant in ["joint", "no-joint-ba", "freeze-poses"] {
         let mut run = base_run(&dir.path().join(variant), steps);
         run.model = noisy_dir.clone();
         run.ground_truth = Some(fixture().join("sparse/0"));
-        // Documented options sized for a short run at 64×48 (the defaults are for full-size
-        // images and thousands of steps):
-        // - Pose rates: Adam moves a coordinate by at most ≈ lr a step, and the weakly observed
-        //   images (13–50 observations of 1,319) have a nearly flat rotation–translation valley,
-        //   so 80 steps need large rates (BA alone, exact gradients: lr 3e-3 leaves the ATE at
-        //   1.0% after 40 steps and 0.67% after 80; a decay to 1% over the run makes it worse).
-        // - λ_BA = 10: the BA pose gradient grows with f², the photometric one with f, so at
-        //   downscale 8 (f ≈ 50 px) the photometric gradient of the still blurry Gaussians
-        //   outweighs BA once the errors are sub-pixel and pushes the weakly observed images away
-        //   (λ_BA = 1 for 120 steps: centre errors grow back to 7% of the extent).
-        run.options.pose.lr_rotation = 2e-2;
-        run.options.pose.lr_translation = 1e-2 * extent;
-        // No decay: in so short a run the rates are what limits the travel.
-        run.options.pose.lr_final_fraction = 1.0;
-        run.options.joint_ba.weight = 10.0;
         match variant {
             "no-joint-ba" => run.options.joint_ba_enabled = false,
             "freeze-poses" => run.options.pose.freeze_all = true,
@@ -509,6 +516,23 @@ fn joint_ba_beats_both_ablations_on_perturbed_poses() {
         let start = std::time::Instant::now();
         let report = run_training(&ctx, &run).unwrap();
         let poses = report.poses_vs_ground_truth.clone().unwrap();
+        if variant == "joint" {
+            let pre = report
+                .pre_bundle
+                .as_ref()
+                .expect("joint runs bundle-adjust first");
+            eprintln!(
+                "  before training: {:?} {pre:?}",
+                report
+                    .poses_vs_ground_truth_at_start
+                    .as_ref()
+                    .unwrap()
+                    .rotation_error_deg
+            );
+            assert!(pre.rounds[0].dropped > 0, "{pre:?}");
+        } else {
+            assert!(report.pre_bundle.is_none());
+        }
         eprintln!(
             "{variant}: rotation error mean {:.4}° max {:.4}°, ATE {:.5} ({:.3}% of extent \
              {extent:.3}), PSNR {:.3} dB, {:.1} s",
@@ -526,10 +550,13 @@ fn joint_ba_beats_both_ablations_on_perturbed_poses() {
         assert!(joint.rotation_error_deg.mean < other.rotation_error_deg.mean);
         assert!(joint.ate < other.ate);
     }
-    // Issue 6's thresholds. Measured on lavapipe: joint 0.105° mean (0.185° max) / ATE 0.416% of
-    // the extent (0.105–0.123° over four runs: float atomics); `--no-joint-ba` at these
-    // rates diverges (50–53°, 69%: the photometric pose gradient alone cannot carry them),
-    // `--freeze-poses` 1.99° / 1.80%.
+    // Issue 6's thresholds. Measured on lavapipe: the bundle adjustment drops the 46 displaced
+    // observations (7 points lose their track) and ends 0.017° from the truth; joint training
+    // ends at 0.010° mean (0.019° max) / ATE 0.001% of the extent; `--no-joint-ba` 1.985° /
+    // 1.80% and `--freeze-poses` 1.986° / 1.80% (the default pose rates, 1e-5, barely move a
+    // pose in 80 steps). No keypoint noise on top: with only 820 observations in 12 images, 0.5
+    // px of noise alone puts this scene's BA optimum 1.18° from the true poses (measured), so
+    // the thresholds would test the fixture, not the pipeline.
     assert!(
         joint.rotation_error_deg.mean < 0.2,
         "{:?}",
