@@ -1,5 +1,5 @@
 //! Bundle adjustment alone — [`glomesh::train::pre_bundle`], the stage a joint run starts with
-//! (Ceres, Huber 1 px, first pose fixed, intrinsics fixed, rounds that drop observations above
+//! (Ceres, a Cauchy round then Huber 1 px, first pose fixed, intrinsics fixed, rounds that drop observations above
 //! the threshold) — of a model with tracks, e.g. `glomesh triangulate`'s output from perturbed
 //! poses, against the ground truth: the sparse yardstick for joint training.
 //! `cargo run --release --example ba_probe -- MODEL OUT_TXT_DIR THRESHOLD_PX ROUNDS GT`
@@ -18,6 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let options = PreBundleOptions {
         max_reprojection_error_px: args[3].parse()?,
         rounds: args[4].parse()?,
+        ..Default::default()
     };
     let report = bundle_adjust_model(&mut model, &options)?;
     for (k, round) in report.rounds.iter().enumerate() {

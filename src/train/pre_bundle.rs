@@ -1,7 +1,8 @@
 //! Bundle adjustment of the SfM model before joint training: Levenberg–Marquardt (Ceres, through
 //! the bridge) on the poses and track points with the joint term's own loss — Huber δ = 1 px,
 //! intrinsics fixed, first pose fixed (SPEC §2.5 / §4) — in rounds that drop the observations
-//! reprojecting beyond a threshold, as COLMAP's and GLOMAP's mappers do.
+//! reprojecting beyond a threshold, as COLMAP's and GLOMAP's mappers do; the first round under a
+//! Cauchy loss ([`PreBundleOptions::first_round_loss`]).
 //!
 //! Why: L_BA is the same objective, but Adam minimizes it badly. Its per-coordinate steps of
 //! ≈ lr follow the object-centric rotation–translation valley (a rotation and the matching
@@ -16,7 +17,7 @@ use std::collections::BTreeMap;
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::bridge::bundle_adjustment::{bundle_adjust, BundleAdjustmentOptions, Observation};
-use crate::bridge::solver::SolverError;
+use crate::bridge::solver::{Loss, SolverError};
 use crate::geometry::centre;
 use crate::ids::{ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
@@ -32,6 +33,14 @@ pub struct PreBundleOptions {
     /// Observations reprojecting farther than this after a round are dropped, pixels of the
     /// model's images. Default 4 (COLMAP `filter_max_reproj_error`).
     pub max_reprojection_error_px: f64,
+    /// Loss of the first round; later rounds use L_BA's Huber δ = 1 px. Default Cauchy, scale
+    /// 1 px (Ceres `CauchyLoss(1.0)`): tracks triangulated from poses 1–2° off hold ≈ 10% of
+    /// observations far beyond 4 px, and under Huber their linear pull drags a few images into
+    /// a wrong basin that the filtering then locks in (nerf-chair, 800×800 SIFT tracks from a
+    /// 60 px triangulation: Huber in every round 0.182° mean / 4.49° max / ATE 0.63%, Cauchy
+    /// first 0.085° / 0.21° / 0.11%; README, issue 6). Cauchy's influence falls off beyond
+    /// the scale, so they barely pull; once they are filtered out, Huber refines.
+    pub first_round_loss: Loss,
 }
 
 impl Default for PreBundleOptions {
@@ -39,6 +48,7 @@ impl Default for PreBundleOptions {
         Self {
             rounds: 3,
             max_reprojection_error_px: 4.0,
+            first_round_loss: Loss::Cauchy(1.0),
         }
     }
 }
@@ -175,16 +185,21 @@ pub fn bundle_adjust_model(
     }
     let mut poses: Vec<_> = model.images.values().map(|i| i.cam_from_world).collect();
     let mut points: Vec<_> = model.points.values().map(|p| p.xyz).collect();
-    let ba_options = BundleAdjustmentOptions {
+    let huber = BundleAdjustmentOptions {
         refine_focal: false,
         refine_extra: false,
         ..Default::default()
+    };
+    let first = BundleAdjustmentOptions {
+        loss: options.first_round_loss,
+        ..huber.clone()
     };
     let pixel = |image: ImageId, index: u32| model.images[&image].points2d[index as usize].xy;
     let mut tracks: Vec<Vec<(ImageId, u32)>> =
         model.points.values().map(|p| p.track.clone()).collect();
     let (image_slot, pixel) = (&image_slot, &pixel);
-    for _ in 0..options.rounds {
+    for round in 0..options.rounds {
+        let ba_options = if round == 0 { &first } else { &huber };
         let observations: Vec<Observation> = tracks
             .iter()
             .enumerate()
@@ -206,7 +221,7 @@ pub fn bundle_adjust_model(
             &mut poses,
             &mut points,
             &observations,
-            &ba_options,
+            ba_options,
         )?;
         let mut errors = Vec::with_capacity(observations.len());
         let mut dropped = 0;
@@ -233,7 +248,8 @@ pub fn bundle_adjust_model(
             median_error_px: errors.get(errors.len() / 2).copied().unwrap_or(0.0),
             dropped,
         });
-        if dropped == 0 {
+        // A round that dropped nothing changes nothing for the next, unless the loss changes.
+        if dropped == 0 && round > 0 {
             break;
         }
     }
