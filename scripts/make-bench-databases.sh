@@ -2,6 +2,8 @@
 # Builds the COLMAP 3.8 databases the SfM benchmarks read (not run by CI; needs python3 + Pillow):
 #   nerf-chair:  the first 40 training renders, composited onto white, 400×400, PINHOLE with the GT
 #                intrinsics as the prior (fx = fy = 200 / tan(camera_angle_x / 2), c = 200).
+#   nerf-chair-800: all 100 training renders on white at 800×800, ≤ 4,096 SIFT features each
+#                (issue 6's perturbed-pose run; not in the default list: ≈ 20 min on 2 cores).
 #   sacre-coeur: the 10 internet photos as they are, one camera per image (unknown intrinsics).
 #   lund:        the 29 photos, 1024×768, one shared camera.
 # Usage: scripts/make-bench-databases.sh SHARED_DATA_DIR OUT_DIR [scene ...]
@@ -23,27 +25,34 @@ extract_and_match() { # dir, extra feature_extractor args...
 for scene in "${scenes[@]}"; do
   dir="$out/$scene"; mkdir -p "$dir/images"
   case "$scene" in
-    nerf-chair)
-      python3 - "$data/nerf-chair" "$dir" <<'PY'
+    nerf-chair|nerf-chair-800)
+      # nerf-chair: 40 frames at 400×400 (the SfM benchmark); nerf-chair-800: all 100 at their
+      # 800×800 (the tracks of issue 6's perturbed-pose training run), at most 4,096 SIFT each.
+      if [ "$scene" = nerf-chair ]; then frames=40 size=400 extra=(); else
+        frames=100 size=800 extra=(--SiftExtraction.max_num_features 4096); fi
+      python3 - "$data/nerf-chair" "$dir" "$frames" "$size" <<'PY'
 import json, math, sys
 from PIL import Image
-src, dst = sys.argv[1], sys.argv[2]
+src, dst, count, size = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 meta = json.load(open(f"{src}/transforms_train.json"))
-frames = meta["frames"][:40]
+frames = meta["frames"][:count]
 for f in frames:
     name = f["file_path"].split("/")[-1]
-    rgba = Image.open(f"{src}/{f['file_path']}.png").convert("RGBA").resize((400, 400), Image.LANCZOS)
+    rgba = Image.open(f"{src}/{f['file_path']}.png").convert("RGBA")
+    if rgba.size != (size, size):
+        rgba = rgba.resize((size, size), Image.LANCZOS)
     white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
     Image.alpha_composite(white, rgba).convert("RGB").save(f"{dst}/images/{name}.png")
-focal = 200.0 / math.tan(0.5 * meta["camera_angle_x"])
-open(f"{dst}/camera_params.txt", "w").write(f"{focal},{focal},200,200")
+focal = 0.5 * size / math.tan(0.5 * meta["camera_angle_x"])
+c = 0.5 * size
+open(f"{dst}/camera_params.txt", "w").write(f"{focal},{focal},{c:g},{c:g}")
 # Ground truth for the comparison: the same frames' transforms, scaled intrinsics.
 json.dump({"camera_angle_x": meta["camera_angle_x"],
            "frames": [dict(f, file_path=f["file_path"]) for f in frames]},
           open(f"{dst}/transforms_gt.json", "w"), indent=1)
 PY
       extract_and_match "$dir" --ImageReader.single_camera 1 --ImageReader.camera_model PINHOLE \
-        --ImageReader.camera_params "$(cat "$dir/camera_params.txt")"
+        --ImageReader.camera_params "$(cat "$dir/camera_params.txt")" "${extra[@]}"
       ;;
     sacre-coeur)
       cp "$data/sacre-coeur/mapping/"*.jpg "$dir/images/"

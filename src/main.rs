@@ -509,11 +509,29 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     report.held_out.mean_ssim,
                     report.held_out.views.len()
                 );
-                if let Some(p) = &report.poses_vs_ground_truth {
+                if let Some(pre) = &report.pre_bundle {
                     println!(
-                        "poses vs GT: rotation error mean {:.3}° max {:.3}°, ATE {:.5}",
-                        p.rotation_error_deg.mean, p.rotation_error_deg.max, p.ate
+                        "bundle adjustment before training: {} rounds, {} observations dropped, \
+                         {} points removed, {:.1} s",
+                        pre.rounds.len(),
+                        pre.rounds.iter().map(|r| r.dropped).sum::<usize>(),
+                        pre.points_removed,
+                        pre.seconds
                     );
+                }
+                for (label, poses) in [
+                    (
+                        "poses vs GT at the start",
+                        &report.poses_vs_ground_truth_at_start,
+                    ),
+                    ("poses vs GT", &report.poses_vs_ground_truth),
+                ] {
+                    if let Some(p) = poses {
+                        println!(
+                            "{label}: rotation error mean {:.3}° max {:.3}°, ATE {:.5}",
+                            p.rotation_error_deg.mean, p.rotation_error_deg.max, p.ate
+                        );
+                    }
                 }
                 // A per-million slope from a few thousand Gaussians is mostly the fixed cost of
                 // tile lists and images, so the line shows it only where it means something.

@@ -211,7 +211,7 @@ fn zero_rounds_leave_the_model_as_it_is() {
 }
 
 #[test]
-fn tracks_naming_missing_images_or_keypoints_are_errors() {
+fn missing_images_cameras_or_keypoints_are_errors() {
     let Scene { model, .. } = scene(5);
     let mut missing_image = model.clone();
     let point = missing_image.points.values_mut().next().unwrap();
@@ -227,6 +227,24 @@ fn tracks_naming_missing_images_or_keypoints_are_errors() {
     ));
     assert!(error.to_string().contains("999"), "{error}");
     assert_eq!(missing_image, before, "nothing changed on error");
+
+    let mut missing_camera = model.clone();
+    missing_camera
+        .images
+        .get_mut(&ImageId(3))
+        .unwrap()
+        .camera_id = CameraId(9);
+    let error = bundle_adjust_model(&mut missing_camera, &PreBundleOptions::default()).unwrap_err();
+    assert!(
+        matches!(
+            error,
+            PreBundleError::MissingCamera {
+                camera: CameraId(9),
+                ..
+            }
+        ),
+        "{error}"
+    );
 
     let mut missing_keypoint = model;
     let point = missing_keypoint.points.values_mut().next().unwrap();

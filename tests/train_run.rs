@@ -332,6 +332,43 @@ fn nan_parameter_stops_training_and_keeps_the_last_good_checkpoint() {
 
 /// `--merge-tracks`: after every step the track points equal the means of their Gaussians, and
 /// they move (L_BA and the photometric loss both act on them).
+/// `PoseAdamOptions::start_step`: poses stay bit-identical up to that step (the track points
+/// move meanwhile), and follow their gradients after it.
+#[test]
+fn poses_start_moving_after_the_start_step() {
+    let ctx = GpuContext::new().expect("GPU");
+    let model = read_model(fixture().join("sparse/0")).unwrap();
+    let (views, tracks, gaussians) = lund_mini_inputs(&model);
+    let initial_points = tracks.initial_points_world.clone();
+    let mut options = TrainOptions {
+        steps: 8,
+        ..Default::default()
+    };
+    options.pose.start_step = 4;
+    let mut trainer = Trainer::new(&ctx, options, views, tracks, &gaussians).unwrap();
+    let initial_poses = trainer.state.cam_from_world.clone();
+    for _ in 0..4 {
+        trainer.step().unwrap();
+    }
+    assert_eq!(trainer.state.cam_from_world, initial_poses);
+    assert_ne!(trainer.state.points_world, initial_points);
+    trainer.step().unwrap();
+    let moved = trainer
+        .state
+        .cam_from_world
+        .iter()
+        .zip(&initial_poses)
+        .skip(1)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(
+        moved,
+        initial_poses.len() - 1,
+        "every pose but the gauge moves"
+    );
+    assert_eq!(trainer.state.cam_from_world[0], initial_poses[0]);
+}
+
 #[test]
 fn merged_tracks_are_the_gaussian_means() {
     let ctx = GpuContext::new().expect("GPU");

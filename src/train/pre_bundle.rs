@@ -19,7 +19,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use crate::bridge::bundle_adjustment::{bundle_adjust, BundleAdjustmentOptions, Observation};
 use crate::bridge::solver::{Loss, SolverError};
 use crate::geometry::centre;
-use crate::ids::{ImageId, Point3DId};
+use crate::ids::{CameraId, ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
 
 /// Options of [`bundle_adjust_model`].
@@ -71,11 +71,15 @@ pub struct PreBundleReport {
     pub rounds: Vec<PreBundleRound>,
     /// Points left with fewer than two observations and removed (COLMAP's rule).
     pub points_removed: usize,
+    /// Wall time of the stage, seconds.
+    pub seconds: f64,
 }
 
 /// Failures of the stage.
 #[derive(Debug, thiserror::Error)]
 pub enum PreBundleError {
+    #[error("image {image:?} uses camera {camera:?}, which the model does not hold")]
+    MissingCamera { image: ImageId, camera: CameraId },
     #[error("track of point {point:?} names image {image:?}, which the model does not hold")]
     MissingImage { point: Point3DId, image: ImageId },
     #[error("track of point {point:?} names keypoint {index} of image {image:?}, which has {len}")]
@@ -145,6 +149,7 @@ pub fn bundle_adjust_model(
     model: &mut SparseModel,
     options: &PreBundleOptions,
 ) -> Result<PreBundleReport, PreBundleError> {
+    let start = std::time::Instant::now();
     let mut report = PreBundleReport::default();
     if options.rounds == 0 || model.points.is_empty() {
         return Ok(report);
@@ -162,11 +167,19 @@ pub fn bundle_adjust_model(
         .enumerate()
         .map(|(i, id)| (*id, i))
         .collect();
-    let image_camera: Vec<usize> = model
+    let image_camera = model
         .images
         .values()
-        .map(|image| camera_slot.get(&image.camera_id).copied().unwrap_or(0))
-        .collect();
+        .map(|image| {
+            camera_slot
+                .get(&image.camera_id)
+                .copied()
+                .ok_or(PreBundleError::MissingCamera {
+                    image: image.id,
+                    camera: image.camera_id,
+                })
+        })
+        .collect::<Result<Vec<usize>, _>>()?;
     let point_ids: Vec<Point3DId> = model.points.keys().copied().collect();
     for (&point, p) in &model.points {
         for &(image, index) in &p.track {
@@ -279,5 +292,6 @@ pub fn bundle_adjust_model(
             point.track = track;
         }
     }
+    report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
 }
