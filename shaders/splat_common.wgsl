@@ -122,7 +122,20 @@ struct Eval {
     d: vec2f,
 }
 
-fn evaluate(pixel: vec2f, mean2d: vec2f, conic: vec3f, opacity: f32, u: RenderUniforms) -> Eval {
+// The render constants that the per-pixel rules read, loaded once per invocation (`cuts(u)`):
+// read from the storage buffer at every pixel they cost lavapipe a load each time.
+struct Cuts {
+    m2_max: f32,
+    alpha_min: f32,
+    alpha_max: f32,
+    t_min: f32,
+}
+
+fn cuts(u: RenderUniforms) -> Cuts {
+    return Cuts(u.max_mahalanobis_sq, u.alpha_min, u.alpha_max, u.transmittance_min);
+}
+
+fn evaluate(pixel: vec2f, mean2d: vec2f, conic: vec3f, opacity: f32, q: Cuts) -> Eval {
     var e: Eval;
     e.d = pixel - mean2d;
     let m2 = conic.x * e.d.x * e.d.x + 2.0 * conic.y * e.d.x * e.d.y + conic.z * e.d.y * e.d.y;
@@ -130,14 +143,14 @@ fn evaluate(pixel: vec2f, mean2d: vec2f, conic: vec3f, opacity: f32, u: RenderUn
     e.alpha = 0.0;
     e.clamped = false;
     e.gauss = 0.0;
-    if !(m2 <= u.max_mahalanobis_sq) {
+    if !(m2 <= q.m2_max) {
         return e;
     }
     e.gauss = exp(-0.5 * m2);
     let raw = opacity * e.gauss;
-    e.clamped = raw > u.alpha_max;
-    e.alpha = select(raw, u.alpha_max, e.clamped);
-    e.hit = e.alpha >= u.alpha_min;
+    e.clamped = raw > q.alpha_max;
+    e.alpha = select(raw, q.alpha_max, e.clamped);
+    e.hit = e.alpha >= q.alpha_min;
     return e;
 }
 

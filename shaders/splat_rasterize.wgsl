@@ -4,6 +4,12 @@
 // front to back with the reference's rules (src/splat/reference/rasterize.rs).
 // Threads of pixels outside the image still load batches; the workgroup leaves as soon as every
 // pixel is done (shared counter read back through workgroupUniformLoad).
+//
+// The 8 pixels' accumulators are 8 named variables (p0 … p7) and `composite` is called once per
+// row, written out: lavapipe keeps a private array indexed in a loop (`px[r]`) in memory, one
+// gather or scatter per field access and lane, where named variables stay in registers. That,
+// and reading the render constants once per invocation (`Cuts`) instead of per pixel, halved
+// the kernel's time on nerf-chair at 67k Gaussians (README, renderer section).
 
 @group(0) @binding(0) var<storage, read> projected: array<Projected>;
 @group(0) @binding(1) var<storage, read> u: RenderUniforms;
@@ -49,6 +55,56 @@ struct PixelAcc {
     done: bool,
 }
 
+// Composites one batch Gaussian (records a, bb, c, nz as in batch_*; sorted index k) at one
+// pixel centre, the reference's rules: 1 when the pixel stops here (the Gaussian would bring T
+// below transmittance_min), else 0.
+fn composite(s: ptr<function, PixelAcc>, pixel: vec2f, a: vec4f, bb: vec4f, c: vec4f, nz: f32,
+             k: u32, q: Cuts) -> u32 {
+    if (*s).done {
+        return 0u;
+    }
+    let e = evaluate(pixel, a.xy, bb.xyz, a.z, q);
+    if !e.hit {
+        return 0u;
+    }
+    let alpha = e.alpha;
+    let t = (*s).t;
+    let t_next = t * (1.0 - alpha);
+    if t_next < q.t_min {
+        (*s).done = true;
+        return 1u;
+    }
+    let w = alpha * t;
+    (*s).rgb += w * c.xyz;
+    (*s).normal += w * vec3f(bb.w, c.w, nz);
+    (*s).depth_sum += w * a.w;
+    if t > 0.5 {
+        (*s).median = k;
+        (*s).median_depth = a.w;
+    }
+    (*s).t = t_next;
+    (*s).last = k + 1u;
+    return 0u;
+}
+
+// A pixel's start state; pixels outside the image start done.
+fn init_px(inside: bool, first: u32) -> PixelAcc {
+    return PixelAcc(1.0, vec3f(0.0), vec3f(0.0), 0.0, first, NO_MEDIAN, 0.0, !inside);
+}
+
+// Writes a pixel's images and its state for the backward (pixels inside the image only).
+fn store_px(s: PixelAcc, x: u32, y: u32, first: u32) {
+    if x < u.image_size.x && y < u.image_size.y {
+        let idx = y * u.image_size.x + x;
+        let alpha = 1.0 - s.t;
+        let expected = select(0.0, s.depth_sum / alpha, s.last > first);
+        out_rgba[idx] = vec4f(s.rgb + s.t * u.background, alpha);
+        out_depth[idx] = vec2f(expected, s.median_depth);
+        out_normal[idx] = vec4f(s.normal, 0.0);
+        pixel_state[idx] = vec4u(bitcast<u32>(s.t), s.last, s.median, bitcast<u32>(expected));
+    }
+}
+
 @compute @workgroup_size(16, 2)
 fn rasterize(
     @builtin(workgroup_id) wid: vec3u,
@@ -64,15 +120,23 @@ fn rasterize(
         all_done = 0u;
     }
     let range = workgroupUniformLoad(&tile_range);
-
-    var px: array<PixelAcc, ROWS>;
-    var pending = 0u; // pixels of this invocation still compositing
-    for (var r = 0u; r < ROWS; r++) {
-        let inside = px_x < u.image_size.x && px_y0 + r < u.image_size.y;
-        px[r] = PixelAcc(1.0, vec3f(0.0), vec3f(0.0), 0.0, range.x, NO_MEDIAN, 0.0, !inside);
-        pending += u32(inside);
-    }
+    let q = cuts(u);
+    let size = u.image_size;
+    let inx = px_x < size.x;
+    var p0 = init_px(inx && px_y0 + 0u < size.y, range.x);
+    var p1 = init_px(inx && px_y0 + 1u < size.y, range.x);
+    var p2 = init_px(inx && px_y0 + 2u < size.y, range.x);
+    var p3 = init_px(inx && px_y0 + 3u < size.y, range.x);
+    var p4 = init_px(inx && px_y0 + 4u < size.y, range.x);
+    var p5 = init_px(inx && px_y0 + 5u < size.y, range.x);
+    var p6 = init_px(inx && px_y0 + 6u < size.y, range.x);
+    var p7 = init_px(inx && px_y0 + 7u < size.y, range.x);
+    var pending = u32(!p0.done) + u32(!p1.done) + u32(!p2.done) + u32(!p3.done)
+        + u32(!p4.done) + u32(!p5.done) + u32(!p6.done) + u32(!p7.done);
     atomicAdd(&done_count, ROWS - pending);
+    // Pixel centres (pixel_centre): row r's is (fx, fy + r), exact in f32.
+    let fx = f32(px_x) + 0.5;
+    let fy = f32(px_y0) + 0.5;
 
     let batches = (range.y - range.x + BATCH - 1u) / BATCH;
     for (var b = 0u; b < batches; b++) {
@@ -102,35 +166,19 @@ fn rasterize(
                 }
                 let a = batch_a[j];
                 let bb = batch_b[j];
-                for (var r = 0u; r < ROWS; r++) {
-                    if px[r].done || (rows & (1u << (2u * r))) == 0u {
-                        continue;
-                    }
-                    let pixel = pixel_centre(vec2u(px_x, px_y0 + r));
-                    let e = evaluate(pixel, a.xy, bb.xyz, a.z, u);
-                    if !e.hit {
-                        continue;
-                    }
-                    var s = px[r];
-                    let t_next = s.t * (1.0 - e.alpha);
-                    if t_next < u.transmittance_min {
-                        px[r].done = true;
-                        pending -= 1u;
-                        continue;
-                    }
-                    let c = batch_c[j];
-                    let w = e.alpha * s.t;
-                    s.rgb += w * c.xyz;
-                    s.normal += w * vec3f(bb.w, c.w, batch_nz[j]);
-                    s.depth_sum += w * a.w;
-                    if s.t > 0.5 {
-                        s.median = start + j;
-                        s.median_depth = a.w;
-                    }
-                    s.t = t_next;
-                    s.last = start + j + 1u;
-                    px[r] = s;
-                }
+                let c = batch_c[j];
+                let nz = batch_nz[j];
+                let k = start + j;
+                var fin = 0u;
+                if (rows & 0x0001u) != 0u { fin += composite(&p0, vec2f(fx, fy + 0.0), a, bb, c, nz, k, q); }
+                if (rows & 0x0004u) != 0u { fin += composite(&p1, vec2f(fx, fy + 1.0), a, bb, c, nz, k, q); }
+                if (rows & 0x0010u) != 0u { fin += composite(&p2, vec2f(fx, fy + 2.0), a, bb, c, nz, k, q); }
+                if (rows & 0x0040u) != 0u { fin += composite(&p3, vec2f(fx, fy + 3.0), a, bb, c, nz, k, q); }
+                if (rows & 0x0100u) != 0u { fin += composite(&p4, vec2f(fx, fy + 4.0), a, bb, c, nz, k, q); }
+                if (rows & 0x0400u) != 0u { fin += composite(&p5, vec2f(fx, fy + 5.0), a, bb, c, nz, k, q); }
+                if (rows & 0x1000u) != 0u { fin += composite(&p6, vec2f(fx, fy + 6.0), a, bb, c, nz, k, q); }
+                if (rows & 0x4000u) != 0u { fin += composite(&p7, vec2f(fx, fy + 7.0), a, bb, c, nz, k, q); }
+                pending -= fin;
                 if pending == 0u {
                     break;
                 }
@@ -147,18 +195,12 @@ fn rasterize(
             break;
         }
     }
-
-    for (var r = 0u; r < ROWS; r++) {
-        let py = px_y0 + r;
-        if px_x < u.image_size.x && py < u.image_size.y {
-            let s = px[r];
-            let idx = py * u.image_size.x + px_x;
-            let alpha = 1.0 - s.t;
-            let expected = select(0.0, s.depth_sum / alpha, s.last > range.x);
-            out_rgba[idx] = vec4f(s.rgb + s.t * u.background, alpha);
-            out_depth[idx] = vec2f(expected, s.median_depth);
-            out_normal[idx] = vec4f(s.normal, 0.0);
-            pixel_state[idx] = vec4u(bitcast<u32>(s.t), s.last, s.median, bitcast<u32>(expected));
-        }
-    }
+    store_px(p0, px_x, px_y0 + 0u, range.x);
+    store_px(p1, px_x, px_y0 + 1u, range.x);
+    store_px(p2, px_x, px_y0 + 2u, range.x);
+    store_px(p3, px_x, px_y0 + 3u, range.x);
+    store_px(p4, px_x, px_y0 + 4u, range.x);
+    store_px(p5, px_x, px_y0 + 5u, range.x);
+    store_px(p6, px_x, px_y0 + 6u, range.x);
+    store_px(p7, px_x, px_y0 + 7u, range.x);
 }

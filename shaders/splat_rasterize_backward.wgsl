@@ -59,20 +59,10 @@ struct Terms {
 }
 
 fn term(t: Terms, field: u32) -> f32 {
-    switch field / 4u {
-        case 0u: {
-            return t.a[field % 4u];
-        }
-        case 1u: {
-            return t.b[field % 4u];
-        }
-        case 2u: {
-            return t.c[field % 4u];
-        }
-        default: {
-            return t.d;
-        }
-    }
+    let v = select(select(t.a, t.b, field >= 4u), t.c, field >= 8u);
+    let i = field & 3u;
+    let x = select(select(v.x, v.y, i == 1u), select(v.z, v.w, i == 3u), i >= 2u);
+    return select(x, t.d, field >= 12u);
 }
 
 // Adds the nonzero terms of batch Gaussian `j` with `acc_add` (field index j·13 + field).
@@ -88,7 +78,10 @@ fn add_nonzero_terms(j: u32, t: Terms) {
 // Each invocation handles ROWS vertically adjacent pixels of one column (a 16 × 2 workgroup
 // per tile): a Gaussian usually reaches all of them, so their terms are summed in registers
 // before `acc_terms`, which cuts the subgroup sums and global atomics per pixel by up to ROWS,
-// and each batch record read from workgroup memory serves ROWS pixels.
+// and each batch record read from workgroup memory serves ROWS pixels. The pixels' states are 8
+// named variables (p0 … p7) with `pixel_terms` written out per row, not a private array
+// indexed in a loop, which lavapipe keeps in memory (as in splat_rasterize.wgsl; 1.2× this
+// kernel on nerf-chair at 67k Gaussians).
 const ROWS: u32 = 8u;
 const THREADS: u32 = 32u; // TILE * TILE / ROWS
 // Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
@@ -106,6 +99,80 @@ struct PixelGrad {
     suffix: f32,
 }
 
+// A pixel's start state from the forward's pixel_state and the cotangents (pixels outside the
+// image: no contributor, so nothing to do).
+fn init_px(x: u32, y: u32, first: u32) -> PixelGrad {
+    var s = PixelGrad(1.0, first, 0xffffffffu, vec3f(0.0), vec3f(0.0), 0.0, 0.0, 0.0, 0.0);
+    if x < u.image_size.x && y < u.image_size.y {
+        let idx = y * u.image_size.x + x;
+        let st = pixel_state[idx];
+        s.t = bitcast<f32>(st.x);
+        s.last = st.y;
+        s.median = st.z;
+        let expected = bitcast<f32>(st.w);
+        let cot = cot_rgba[idx];
+        s.g_rgb = cot.xyz;
+        s.g_normal = cot_normal[idx].xyz;
+        let cd = cot_depth[idx];
+        s.g_median = cd.y;
+        // Expected depth D/A split into D = Σ wz (cotangent g_ED/A) and A (g_A − g_ED·D/A²).
+        let alpha = 1.0 - s.t;
+        if s.last > first {
+            s.g_depth_sum = cd.x / alpha;
+            s.g_alpha = cot.w - cd.x * expected / alpha;
+        }
+        s.suffix = s.t * dot(s.g_rgb, u.background);
+    }
+    return s;
+}
+
+// Adds the terms of one batch Gaussian (records a, bb, c as in batch_*, normal n; sorted index
+// k) at one pixel centre to `terms` and steps the pixel's T and suffix back past it; whether it
+// contributed there.
+fn pixel_terms(s: ptr<function, PixelGrad>, terms: ptr<function, Terms>, pixel: vec2f,
+               a: vec4f, bb: vec4f, c: vec4f, n: vec3f, k: u32, q: Cuts) -> bool {
+    if k >= (*s).last {
+        return false;
+    }
+    let conic = bb.xyz;
+    let e = evaluate(pixel, a.xy, conic, a.z, q);
+    if !e.hit {
+        return false;
+    }
+    let alpha = e.alpha;
+    let d = e.d;
+    let one_minus = 1.0 - alpha;
+    let t = (*s).t / one_minus; // transmittance before this Gaussian
+    (*s).t = t;
+    let w = alpha * t;
+    let g_rgb = (*s).g_rgb;
+    let g_normal = (*s).g_normal;
+    let g_depth_sum = (*s).g_depth_sum;
+    let f = dot(g_rgb, c.xyz) + (*s).g_alpha + g_depth_sum * a.w + dot(g_normal, n);
+    let suffix = (*s).suffix;
+    let g_a = t * f - suffix / one_minus;
+    (*s).suffix = suffix + w * f;
+    let g_color = w * g_rgb;
+    let g_n = w * g_normal;
+    (*terms).c += vec4f(g_color.z, g_n);
+    (*terms).d += w * g_depth_sum + select(0.0, (*s).g_median, k == (*s).median);
+    // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d; a clamped α has no gradient to
+    // opacity, mean or conic.
+    if !e.clamped {
+        let g_power = g_a * alpha;
+        (*terms).a += vec4f(
+            (conic.x * d.x + conic.y * d.y) * g_power,
+            (conic.y * d.x + conic.z * d.y) * g_power,
+            -0.5 * g_power * d.x * d.x,
+            -g_power * d.x * d.y, // G01 + G10
+        );
+        (*terms).b += vec4f(-0.5 * g_power * d.y * d.y, g_a * e.gauss, g_color.xy);
+    } else {
+        (*terms).b += vec4f(0.0, 0.0, g_color.xy);
+    }
+    return true;
+}
+
 @compute @workgroup_size(16, 2)
 fn rasterize_backward(
     @builtin(workgroup_id) wid: vec3u,
@@ -121,34 +188,18 @@ fn rasterize_backward(
     }
     let range = workgroupUniformLoad(&tile_range);
     acc_init();
+    let q = cuts(u);
 
-    var px: array<PixelGrad, ROWS>;
-    var thread_last = range.x;
-    for (var r = 0u; r < ROWS; r++) {
-        var s = PixelGrad(1.0, range.x, 0xffffffffu, vec3f(0.0), vec3f(0.0), 0.0, 0.0, 0.0, 0.0);
-        let py = px_y0 + r;
-        if px_x < u.image_size.x && py < u.image_size.y {
-            let idx = py * u.image_size.x + px_x;
-            let st = pixel_state[idx];
-            s.t = bitcast<f32>(st.x);
-            s.last = st.y;
-            s.median = st.z;
-            let expected = bitcast<f32>(st.w);
-            s.g_rgb = cot_rgba[idx].xyz;
-            s.g_normal = cot_normal[idx].xyz;
-            let cd = cot_depth[idx];
-            s.g_median = cd.y;
-            // Expected depth D/A split into D = Σ wz (cotangent g_ED/A) and A (g_A − g_ED·D/A²).
-            let alpha = 1.0 - s.t;
-            if s.last > range.x {
-                s.g_depth_sum = cd.x / alpha;
-                s.g_alpha = cot_rgba[idx].w - cd.x * expected / alpha;
-            }
-            s.suffix = s.t * dot(s.g_rgb, u.background);
-        }
-        thread_last = max(thread_last, s.last);
-        px[r] = s;
-    }
+    var p0 = init_px(px_x, px_y0 + 0u, range.x);
+    var p1 = init_px(px_x, px_y0 + 1u, range.x);
+    var p2 = init_px(px_x, px_y0 + 2u, range.x);
+    var p3 = init_px(px_x, px_y0 + 3u, range.x);
+    var p4 = init_px(px_x, px_y0 + 4u, range.x);
+    var p5 = init_px(px_x, px_y0 + 5u, range.x);
+    var p6 = init_px(px_x, px_y0 + 6u, range.x);
+    var p7 = init_px(px_x, px_y0 + 7u, range.x);
+    let thread_last = max(max(max(p0.last, p1.last), max(p2.last, p3.last)),
+        max(max(p4.last, p5.last), max(p6.last, p7.last)));
     // Past this sorted index no pixel of the invocation (subgroup variant: of its subgroup)
     // has a contributor left; uniform where the sums need it.
     let active_end = acc_active_end(thread_last);
@@ -158,6 +209,8 @@ fn rasterize_backward(
         tile_end = atomicLoad(&max_last);
     }
     let end = max(workgroupUniformLoad(&tile_end), range.x);
+    let fx = f32(px_x) + 0.5;
+    let fy = f32(px_y0) + 0.5;
 
     let batches = (end - range.x + BATCH - 1u) / BATCH;
     for (var b = 0u; b < batches; b++) {
@@ -199,45 +252,29 @@ fn rasterize_backward(
                 let bb = batch_b[j];
                 let c = batch_c[j];
                 let n = vec3f(bb.w, c.w, batch_nz[j]);
-                let q = bb.xyz;
-                for (var r = 0u; r < ROWS; r++) {
-                    if k >= px[r].last || (rows & (1u << (2u * r))) == 0u {
-                        continue;
-                    }
-                    let pixel = pixel_centre(vec2u(px_x, px_y0 + r));
-                    let e = evaluate(pixel, a.xy, q, a.z, u);
-                    if !e.hit {
-                        continue;
-                    }
-                    live = true;
-                    var s = px[r];
-                    let one_minus = 1.0 - e.alpha;
-                    s.t = s.t / one_minus; // transmittance before this Gaussian
-                    let w = e.alpha * s.t;
-                    let f = dot(s.g_rgb, c.xyz) + s.g_alpha + s.g_depth_sum * a.w
-                        + dot(s.g_normal, n);
-                    let g_a = s.t * f - s.suffix / one_minus;
-                    s.suffix += w * f;
-                    let g_color = w * s.g_rgb;
-                    let g_n = w * s.g_normal;
-                    terms.c += vec4f(g_color.z, g_n);
-                    terms.d += w * s.g_depth_sum + select(0.0, s.g_median, k == s.median);
-                    // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d; a clamped α has
-                    // no gradient to opacity, mean or conic.
-                    if !e.clamped {
-                        let g_power = g_a * e.alpha;
-                        let d = e.d;
-                        terms.a += vec4f(
-                            (q.x * d.x + q.y * d.y) * g_power,
-                            (q.y * d.x + q.z * d.y) * g_power,
-                            -0.5 * g_power * d.x * d.x,
-                            -g_power * d.x * d.y, // G01 + G10
-                        );
-                        terms.b += vec4f(-0.5 * g_power * d.y * d.y, g_a * e.gauss, g_color.xy);
-                    } else {
-                        terms.b += vec4f(0.0, 0.0, g_color.xy);
-                    }
-                    px[r] = s;
+                if (rows & 0x0001u) != 0u {
+                    live = pixel_terms(&p0, &terms, vec2f(fx, fy + 0.0), a, bb, c, n, k, q) || live;
+                }
+                if (rows & 0x0004u) != 0u {
+                    live = pixel_terms(&p1, &terms, vec2f(fx, fy + 1.0), a, bb, c, n, k, q) || live;
+                }
+                if (rows & 0x0010u) != 0u {
+                    live = pixel_terms(&p2, &terms, vec2f(fx, fy + 2.0), a, bb, c, n, k, q) || live;
+                }
+                if (rows & 0x0040u) != 0u {
+                    live = pixel_terms(&p3, &terms, vec2f(fx, fy + 3.0), a, bb, c, n, k, q) || live;
+                }
+                if (rows & 0x0100u) != 0u {
+                    live = pixel_terms(&p4, &terms, vec2f(fx, fy + 4.0), a, bb, c, n, k, q) || live;
+                }
+                if (rows & 0x0400u) != 0u {
+                    live = pixel_terms(&p5, &terms, vec2f(fx, fy + 5.0), a, bb, c, n, k, q) || live;
+                }
+                if (rows & 0x1000u) != 0u {
+                    live = pixel_terms(&p6, &terms, vec2f(fx, fy + 6.0), a, bb, c, n, k, q) || live;
+                }
+                if (rows & 0x4000u) != 0u {
+                    live = pixel_terms(&p7, &terms, vec2f(fx, fy + 7.0), a, bb, c, n, k, q) || live;
                 }
             }
             acc_terms(j, live, terms);
