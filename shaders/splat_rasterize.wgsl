@@ -1,15 +1,18 @@
-// Rasterize forward (compiled after splat_common.wgsl): one 16×2 workgroup per tile, one thread
-// per 8 pixels of a column (ROWS, below), the tile's depth-sorted Gaussians fetched 256 at a
-// time into workgroup memory (with their half-row masks, splat_common.wgsl) and composited
-// front to back with the reference's rules (src/splat/reference/rasterize.rs).
+// Rasterize forward (compiled after splat_common.wgsl): one 16×1 workgroup per tile, one thread
+// per column of the tile (ROWS = 16 pixels, below), the tile's depth-sorted Gaussians fetched
+// 256 at a time into workgroup memory (with their half-row masks, splat_common.wgsl) and
+// composited front to back with the reference's rules (src/splat/reference/rasterize.rs).
 // Threads of pixels outside the image still load batches; the workgroup leaves as soon as every
 // pixel is done (shared counter read back through workgroupUniformLoad).
 //
-// The 8 pixels' accumulators are 8 named variables (p0 … p7) and `composite` is called once per
-// row, written out: lavapipe keeps a private array indexed in a loop (`px[r]`) in memory, one
+// The 16 pixels' accumulators are 16 named variables (p0 … p15) and `composite` is called once
+// per row, written out: lavapipe keeps a private array indexed in a loop (`px[r]`) in memory, one
 // gather or scatter per field access and lane, where named variables stay in registers. That,
 // and reading the render constants once per invocation (`Cuts`) instead of per pixel, halved
-// the kernel's time on nerf-chair at 67k Gaussians (README, renderer section).
+// the kernel's time on nerf-chair at 67k Gaussians (README, renderer section). Lavapipe also
+// reads workgroup memory lane by lane, so the batch record loads of each Gaussian cost as much
+// as compositing 8 pixels: 16 pixels per invocation rather than 8 share them (5% on the same
+// scene; the backward gains more, splat_rasterize_backward.wgsl).
 
 @group(0) @binding(0) var<storage, read> projected: array<Projected>;
 @group(0) @binding(1) var<storage, read> u: RenderUniforms;
@@ -37,12 +40,12 @@ var<workgroup> tile_range: vec2u;
 var<workgroup> done_count: atomic<u32>;
 var<workgroup> all_done: u32;
 
-// Each invocation composites ROWS vertically adjacent pixels of one column (a 16 × 2
-// workgroup per tile), so each batch record read from workgroup memory serves ROWS pixels.
-const ROWS: u32 = 8u;
-const THREADS: u32 = 32u; // TILE * TILE / ROWS
+// Each invocation composites the ROWS pixels of one column of the tile (a 16 × 1 workgroup),
+// so each batch record read from workgroup memory serves ROWS pixels.
+const ROWS: u32 = 16u;
+const THREADS: u32 = 16u; // TILE * TILE / ROWS
 // Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
-const ROW_BITS: u32 = 0x5555u;
+const ROW_BITS: u32 = 0x55555555u;
 
 struct PixelAcc {
     t: f32,
@@ -55,15 +58,22 @@ struct PixelAcc {
     done: bool,
 }
 
-// Composites one batch Gaussian (records a, bb, c, nz as in batch_*; sorted index k) at one
-// pixel centre, the reference's rules: 1 when the pixel stops here (the Gaussian would bring T
-// below transmittance_min), else 0.
-fn composite(s: ptr<function, PixelAcc>, pixel: vec2f, a: vec4f, bb: vec4f, c: vec4f, nz: f32,
-             k: u32, q: Cuts) -> u32 {
+// One batch Gaussian as the batch_* arrays hold it.
+struct Rec {
+    a: vec4f,
+    b: vec4f,
+    c: vec4f,
+    nz: f32,
+}
+
+// Composites batch Gaussian `g` (sorted index k) at one pixel centre, the reference's rules: 1
+// when the pixel stops here (the Gaussian would bring T below transmittance_min), else 0.
+fn composite(s: ptr<function, PixelAcc>, pixel: vec2f, g: Rec, k: u32, q: Cuts) -> u32 {
     if (*s).done {
         return 0u;
     }
-    let e = evaluate(pixel, a.xy, bb.xyz, a.z, q);
+    let a = g.a;
+    let e = evaluate(pixel, a.xy, g.b.xyz, a.z, q);
     if !e.hit {
         return 0u;
     }
@@ -75,8 +85,8 @@ fn composite(s: ptr<function, PixelAcc>, pixel: vec2f, a: vec4f, bb: vec4f, c: v
         return 1u;
     }
     let w = alpha * t;
-    (*s).rgb += w * c.xyz;
-    (*s).normal += w * vec3f(bb.w, c.w, nz);
+    (*s).rgb += w * g.c.xyz;
+    (*s).normal += w * vec3f(g.b.w, g.c.w, g.nz);
     (*s).depth_sum += w * a.w;
     if t > 0.5 {
         (*s).median = k;
@@ -105,7 +115,7 @@ fn store_px(s: PixelAcc, x: u32, y: u32, first: u32) {
     }
 }
 
-@compute @workgroup_size(16, 2)
+@compute @workgroup_size(16, 1)
 fn rasterize(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
@@ -113,7 +123,7 @@ fn rasterize(
 ) {
     let tile_id = wid.y * u.tile_count.x + wid.x;
     let px_x = wid.x * TILE + lid.x;
-    let px_y0 = wid.y * TILE + lid.y * ROWS;
+    let px_y0 = wid.y * TILE;
     if li == 0u {
         tile_range = ranges[tile_id];
         atomicStore(&done_count, 0u);
@@ -131,8 +141,18 @@ fn rasterize(
     var p5 = init_px(inx && px_y0 + 5u < size.y, range.x);
     var p6 = init_px(inx && px_y0 + 6u < size.y, range.x);
     var p7 = init_px(inx && px_y0 + 7u < size.y, range.x);
+    var p8 = init_px(inx && px_y0 + 8u < size.y, range.x);
+    var p9 = init_px(inx && px_y0 + 9u < size.y, range.x);
+    var p10 = init_px(inx && px_y0 + 10u < size.y, range.x);
+    var p11 = init_px(inx && px_y0 + 11u < size.y, range.x);
+    var p12 = init_px(inx && px_y0 + 12u < size.y, range.x);
+    var p13 = init_px(inx && px_y0 + 13u < size.y, range.x);
+    var p14 = init_px(inx && px_y0 + 14u < size.y, range.x);
+    var p15 = init_px(inx && px_y0 + 15u < size.y, range.x);
     var pending = u32(!p0.done) + u32(!p1.done) + u32(!p2.done) + u32(!p3.done)
-        + u32(!p4.done) + u32(!p5.done) + u32(!p6.done) + u32(!p7.done);
+        + u32(!p4.done) + u32(!p5.done) + u32(!p6.done) + u32(!p7.done)
+        + u32(!p8.done) + u32(!p9.done) + u32(!p10.done) + u32(!p11.done)
+        + u32(!p12.done) + u32(!p13.done) + u32(!p14.done) + u32(!p15.done);
     atomicAdd(&done_count, ROWS - pending);
     // Pixel centres (pixel_centre): row r's is (fx, fy + r), exact in f32.
     let fx = f32(px_x) + 0.5;
@@ -157,27 +177,64 @@ fn rasterize(
         if pending > 0u {
             let before = pending;
             let count = min(BATCH, range.y - start);
-            // This invocation's half-row bits (rows ROWS·lid.y + r at bit 2r).
-            let row_shift = 2u * ROWS * lid.y + (lid.x >> 3u);
+            // This invocation's half-row bits (row r at bit 2r).
+            let half = lid.x >> 3u;
             for (var j = 0u; j < count; j++) {
-                let rows = (batch_rows[j] >> row_shift) & ROW_BITS;
+                let rows = (batch_rows[j] >> half) & ROW_BITS;
                 if rows == 0u {
                     continue;
                 }
-                let a = batch_a[j];
-                let bb = batch_b[j];
-                let c = batch_c[j];
-                let nz = batch_nz[j];
+                let g = Rec(batch_a[j], batch_b[j], batch_c[j], batch_nz[j]);
                 let k = start + j;
                 var fin = 0u;
-                if (rows & 0x0001u) != 0u { fin += composite(&p0, vec2f(fx, fy + 0.0), a, bb, c, nz, k, q); }
-                if (rows & 0x0004u) != 0u { fin += composite(&p1, vec2f(fx, fy + 1.0), a, bb, c, nz, k, q); }
-                if (rows & 0x0010u) != 0u { fin += composite(&p2, vec2f(fx, fy + 2.0), a, bb, c, nz, k, q); }
-                if (rows & 0x0040u) != 0u { fin += composite(&p3, vec2f(fx, fy + 3.0), a, bb, c, nz, k, q); }
-                if (rows & 0x0100u) != 0u { fin += composite(&p4, vec2f(fx, fy + 4.0), a, bb, c, nz, k, q); }
-                if (rows & 0x0400u) != 0u { fin += composite(&p5, vec2f(fx, fy + 5.0), a, bb, c, nz, k, q); }
-                if (rows & 0x1000u) != 0u { fin += composite(&p6, vec2f(fx, fy + 6.0), a, bb, c, nz, k, q); }
-                if (rows & 0x4000u) != 0u { fin += composite(&p7, vec2f(fx, fy + 7.0), a, bb, c, nz, k, q); }
+                if (rows & 0x00000001u) != 0u {
+                    fin += composite(&p0, vec2f(fx, fy + 0.0), g, k, q);
+                }
+                if (rows & 0x00000004u) != 0u {
+                    fin += composite(&p1, vec2f(fx, fy + 1.0), g, k, q);
+                }
+                if (rows & 0x00000010u) != 0u {
+                    fin += composite(&p2, vec2f(fx, fy + 2.0), g, k, q);
+                }
+                if (rows & 0x00000040u) != 0u {
+                    fin += composite(&p3, vec2f(fx, fy + 3.0), g, k, q);
+                }
+                if (rows & 0x00000100u) != 0u {
+                    fin += composite(&p4, vec2f(fx, fy + 4.0), g, k, q);
+                }
+                if (rows & 0x00000400u) != 0u {
+                    fin += composite(&p5, vec2f(fx, fy + 5.0), g, k, q);
+                }
+                if (rows & 0x00001000u) != 0u {
+                    fin += composite(&p6, vec2f(fx, fy + 6.0), g, k, q);
+                }
+                if (rows & 0x00004000u) != 0u {
+                    fin += composite(&p7, vec2f(fx, fy + 7.0), g, k, q);
+                }
+                if (rows & 0x00010000u) != 0u {
+                    fin += composite(&p8, vec2f(fx, fy + 8.0), g, k, q);
+                }
+                if (rows & 0x00040000u) != 0u {
+                    fin += composite(&p9, vec2f(fx, fy + 9.0), g, k, q);
+                }
+                if (rows & 0x00100000u) != 0u {
+                    fin += composite(&p10, vec2f(fx, fy + 10.0), g, k, q);
+                }
+                if (rows & 0x00400000u) != 0u {
+                    fin += composite(&p11, vec2f(fx, fy + 11.0), g, k, q);
+                }
+                if (rows & 0x01000000u) != 0u {
+                    fin += composite(&p12, vec2f(fx, fy + 12.0), g, k, q);
+                }
+                if (rows & 0x04000000u) != 0u {
+                    fin += composite(&p13, vec2f(fx, fy + 13.0), g, k, q);
+                }
+                if (rows & 0x10000000u) != 0u {
+                    fin += composite(&p14, vec2f(fx, fy + 14.0), g, k, q);
+                }
+                if (rows & 0x40000000u) != 0u {
+                    fin += composite(&p15, vec2f(fx, fy + 15.0), g, k, q);
+                }
                 pending -= fin;
                 if pending == 0u {
                     break;
@@ -203,4 +260,12 @@ fn rasterize(
     store_px(p5, px_x, px_y0 + 5u, range.x);
     store_px(p6, px_x, px_y0 + 6u, range.x);
     store_px(p7, px_x, px_y0 + 7u, range.x);
+    store_px(p8, px_x, px_y0 + 8u, range.x);
+    store_px(p9, px_x, px_y0 + 9u, range.x);
+    store_px(p10, px_x, px_y0 + 10u, range.x);
+    store_px(p11, px_x, px_y0 + 11u, range.x);
+    store_px(p12, px_x, px_y0 + 12u, range.x);
+    store_px(p13, px_x, px_y0 + 13u, range.x);
+    store_px(p14, px_x, px_y0 + 14u, range.x);
+    store_px(p15, px_x, px_y0 + 15u, range.x);
 }

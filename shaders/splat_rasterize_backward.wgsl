@@ -1,9 +1,9 @@
 // Rasterize backward (compiled after splat_common.wgsl and two snippets from
 // src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
-// accumulator, and `grad_add`; a sums variant, below): one 16×2 workgroup per tile, one thread
-// per 8 pixels of a column (ROWS, below), back to front from each pixel's last contributor
-// (stored by the forward), gradients as src/splat/reference/backward.rs; Gaussians whose
-// half-row mask (splat_common.wgsl) misses all of an invocation's (subgroup's) pixels are
+// accumulator, and `grad_add`; a sums variant, below): one 16×1 workgroup per tile, one thread
+// per column of the tile (ROWS = 16 pixels, below), back to front from each pixel's last
+// contributor (stored by the forward), gradients as src/splat/reference/backward.rs; Gaussians
+// whose half-row mask (splat_common.wgsl) misses all of an invocation's (subgroup's) pixels are
 // skipped.
 //
 // Sums (`BackwardSums`): `acc_init()` once at the start, `acc_active_end(last)` once (the
@@ -75,17 +75,18 @@ fn add_nonzero_terms(j: u32, t: Terms) {
     }
 }
 
-// Each invocation handles ROWS vertically adjacent pixels of one column (a 16 × 2 workgroup
-// per tile): a Gaussian usually reaches all of them, so their terms are summed in registers
-// before `acc_terms`, which cuts the subgroup sums and global atomics per pixel by up to ROWS,
-// and each batch record read from workgroup memory serves ROWS pixels. The pixels' states are 8
-// named variables (p0 … p7) with `pixel_terms` written out per row, not a private array
-// indexed in a loop, which lavapipe keeps in memory (as in splat_rasterize.wgsl; 1.2× this
-// kernel on nerf-chair at 67k Gaussians).
-const ROWS: u32 = 8u;
-const THREADS: u32 = 32u; // TILE * TILE / ROWS
+// Each invocation handles the ROWS pixels of one column of the tile (a 16 × 1 workgroup): a
+// Gaussian usually reaches many of them, so their terms are summed in registers before
+// `acc_terms`, which cuts the subgroup sums and global atomics per pixel by up to ROWS, and each
+// batch record read from workgroup memory serves ROWS pixels. Both matter on lavapipe, which
+// reduces a subgroup and reads workgroup memory lane by lane: 16 pixels per invocation instead
+// of 8 made this kernel 1.15× faster on nerf-chair at 67k Gaussians. The pixels' states are 16
+// named variables (p0 … p15) with `pixel_terms` written out per row, not a private array
+// indexed in a loop, which lavapipe keeps in memory (as in splat_rasterize.wgsl; 1.2×).
+const ROWS: u32 = 16u;
+const THREADS: u32 = 16u; // TILE * TILE / ROWS
 // Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
-const ROW_BITS: u32 = 0x5555u;
+const ROW_BITS: u32 = 0x55555555u;
 
 struct PixelGrad {
     t: f32,
@@ -126,15 +127,24 @@ fn init_px(x: u32, y: u32, first: u32) -> PixelGrad {
     return s;
 }
 
-// Adds the terms of one batch Gaussian (records a, bb, c as in batch_*, normal n; sorted index
-// k) at one pixel centre to `terms` and steps the pixel's T and suffix back past it; whether it
-// contributed there.
-fn pixel_terms(s: ptr<function, PixelGrad>, terms: ptr<function, Terms>, pixel: vec2f,
-               a: vec4f, bb: vec4f, c: vec4f, n: vec3f, k: u32, q: Cuts) -> bool {
+// One batch Gaussian as the batch_* arrays hold it (normal n = (b.w, c.w, batch_nz)).
+struct Rec {
+    a: vec4f,
+    b: vec4f,
+    c: vec4f,
+    n: vec3f,
+}
+
+// Adds the terms of batch Gaussian `g` (sorted index k) at one pixel centre to `terms` and steps
+// the pixel's T and suffix back past it; whether it contributed there.
+fn pixel_terms(s: ptr<function, PixelGrad>, terms: ptr<function, Terms>, pixel: vec2f, g: Rec,
+               k: u32, q: Cuts) -> bool {
     if k >= (*s).last {
         return false;
     }
-    let conic = bb.xyz;
+    let a = g.a;
+    let c = g.c;
+    let conic = g.b.xyz;
     let e = evaluate(pixel, a.xy, conic, a.z, q);
     if !e.hit {
         return false;
@@ -148,7 +158,7 @@ fn pixel_terms(s: ptr<function, PixelGrad>, terms: ptr<function, Terms>, pixel: 
     let g_rgb = (*s).g_rgb;
     let g_normal = (*s).g_normal;
     let g_depth_sum = (*s).g_depth_sum;
-    let f = dot(g_rgb, c.xyz) + (*s).g_alpha + g_depth_sum * a.w + dot(g_normal, n);
+    let f = dot(g_rgb, c.xyz) + (*s).g_alpha + g_depth_sum * a.w + dot(g_normal, g.n);
     let suffix = (*s).suffix;
     let g_a = t * f - suffix / one_minus;
     (*s).suffix = suffix + w * f;
@@ -173,7 +183,7 @@ fn pixel_terms(s: ptr<function, PixelGrad>, terms: ptr<function, Terms>, pixel: 
     return true;
 }
 
-@compute @workgroup_size(16, 2)
+@compute @workgroup_size(16, 1)
 fn rasterize_backward(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
@@ -181,7 +191,7 @@ fn rasterize_backward(
 ) {
     let tile_id = wid.y * u.tile_count.x + wid.x;
     let px_x = wid.x * TILE + lid.x;
-    let px_y0 = wid.y * TILE + lid.y * ROWS;
+    let px_y0 = wid.y * TILE;
     if li == 0u {
         tile_range = ranges[tile_id];
         atomicStore(&max_last, 0u);
@@ -198,8 +208,20 @@ fn rasterize_backward(
     var p5 = init_px(px_x, px_y0 + 5u, range.x);
     var p6 = init_px(px_x, px_y0 + 6u, range.x);
     var p7 = init_px(px_x, px_y0 + 7u, range.x);
-    let thread_last = max(max(max(p0.last, p1.last), max(p2.last, p3.last)),
-        max(max(p4.last, p5.last), max(p6.last, p7.last)));
+    var p8 = init_px(px_x, px_y0 + 8u, range.x);
+    var p9 = init_px(px_x, px_y0 + 9u, range.x);
+    var p10 = init_px(px_x, px_y0 + 10u, range.x);
+    var p11 = init_px(px_x, px_y0 + 11u, range.x);
+    var p12 = init_px(px_x, px_y0 + 12u, range.x);
+    var p13 = init_px(px_x, px_y0 + 13u, range.x);
+    var p14 = init_px(px_x, px_y0 + 14u, range.x);
+    var p15 = init_px(px_x, px_y0 + 15u, range.x);
+    let thread_last = max(
+        max(max(max(p0.last, p1.last), max(p2.last, p3.last)),
+            max(max(p4.last, p5.last), max(p6.last, p7.last))),
+        max(max(max(p8.last, p9.last), max(p10.last, p11.last)),
+            max(max(p12.last, p13.last), max(p14.last, p15.last))),
+    );
     // Past this sorted index no pixel of the invocation (subgroup variant: of its subgroup)
     // has a contributor left; uniform where the sums need it.
     let active_end = acc_active_end(thread_last);
@@ -231,15 +253,15 @@ fn rasterize_backward(
         }
         workgroupBarrier();
         let count = min(BATCH, end - start);
-        // This invocation's half-row bits (rows ROWS·lid.y + r at bit 2r).
-        let row_shift = 2u * ROWS * lid.y + (lid.x >> 3u);
+        // This invocation's half-row bits (row r at bit 2r).
+        let half = lid.x >> 3u;
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             let k = start + j;
             if k >= active_end {
                 continue; // uniform over the subgroup (acc_active_end)
             }
-            let rows = (batch_rows[j] >> row_shift) & ROW_BITS;
+            let rows = (batch_rows[j] >> half) & ROW_BITS;
             if !acc_any(rows != 0u) {
                 continue; // uniform over the subgroup (acc_any)
             }
@@ -248,33 +270,56 @@ fn rasterize_backward(
             var terms = Terms(vec4f(0.0), vec4f(0.0), vec4f(0.0), 0.0);
             var live = false;
             if k < thread_last {
-                let a = batch_a[j];
                 let bb = batch_b[j];
                 let c = batch_c[j];
-                let n = vec3f(bb.w, c.w, batch_nz[j]);
-                if (rows & 0x0001u) != 0u {
-                    live = pixel_terms(&p0, &terms, vec2f(fx, fy + 0.0), a, bb, c, n, k, q) || live;
+                let g = Rec(batch_a[j], bb, c, vec3f(bb.w, c.w, batch_nz[j]));
+                if (rows & 0x00000001u) != 0u {
+                    live = pixel_terms(&p0, &terms, vec2f(fx, fy + 0.0), g, k, q) || live;
                 }
-                if (rows & 0x0004u) != 0u {
-                    live = pixel_terms(&p1, &terms, vec2f(fx, fy + 1.0), a, bb, c, n, k, q) || live;
+                if (rows & 0x00000004u) != 0u {
+                    live = pixel_terms(&p1, &terms, vec2f(fx, fy + 1.0), g, k, q) || live;
                 }
-                if (rows & 0x0010u) != 0u {
-                    live = pixel_terms(&p2, &terms, vec2f(fx, fy + 2.0), a, bb, c, n, k, q) || live;
+                if (rows & 0x00000010u) != 0u {
+                    live = pixel_terms(&p2, &terms, vec2f(fx, fy + 2.0), g, k, q) || live;
                 }
-                if (rows & 0x0040u) != 0u {
-                    live = pixel_terms(&p3, &terms, vec2f(fx, fy + 3.0), a, bb, c, n, k, q) || live;
+                if (rows & 0x00000040u) != 0u {
+                    live = pixel_terms(&p3, &terms, vec2f(fx, fy + 3.0), g, k, q) || live;
                 }
-                if (rows & 0x0100u) != 0u {
-                    live = pixel_terms(&p4, &terms, vec2f(fx, fy + 4.0), a, bb, c, n, k, q) || live;
+                if (rows & 0x00000100u) != 0u {
+                    live = pixel_terms(&p4, &terms, vec2f(fx, fy + 4.0), g, k, q) || live;
                 }
-                if (rows & 0x0400u) != 0u {
-                    live = pixel_terms(&p5, &terms, vec2f(fx, fy + 5.0), a, bb, c, n, k, q) || live;
+                if (rows & 0x00000400u) != 0u {
+                    live = pixel_terms(&p5, &terms, vec2f(fx, fy + 5.0), g, k, q) || live;
                 }
-                if (rows & 0x1000u) != 0u {
-                    live = pixel_terms(&p6, &terms, vec2f(fx, fy + 6.0), a, bb, c, n, k, q) || live;
+                if (rows & 0x00001000u) != 0u {
+                    live = pixel_terms(&p6, &terms, vec2f(fx, fy + 6.0), g, k, q) || live;
                 }
-                if (rows & 0x4000u) != 0u {
-                    live = pixel_terms(&p7, &terms, vec2f(fx, fy + 7.0), a, bb, c, n, k, q) || live;
+                if (rows & 0x00004000u) != 0u {
+                    live = pixel_terms(&p7, &terms, vec2f(fx, fy + 7.0), g, k, q) || live;
+                }
+                if (rows & 0x00010000u) != 0u {
+                    live = pixel_terms(&p8, &terms, vec2f(fx, fy + 8.0), g, k, q) || live;
+                }
+                if (rows & 0x00040000u) != 0u {
+                    live = pixel_terms(&p9, &terms, vec2f(fx, fy + 9.0), g, k, q) || live;
+                }
+                if (rows & 0x00100000u) != 0u {
+                    live = pixel_terms(&p10, &terms, vec2f(fx, fy + 10.0), g, k, q) || live;
+                }
+                if (rows & 0x00400000u) != 0u {
+                    live = pixel_terms(&p11, &terms, vec2f(fx, fy + 11.0), g, k, q) || live;
+                }
+                if (rows & 0x01000000u) != 0u {
+                    live = pixel_terms(&p12, &terms, vec2f(fx, fy + 12.0), g, k, q) || live;
+                }
+                if (rows & 0x04000000u) != 0u {
+                    live = pixel_terms(&p13, &terms, vec2f(fx, fy + 13.0), g, k, q) || live;
+                }
+                if (rows & 0x10000000u) != 0u {
+                    live = pixel_terms(&p14, &terms, vec2f(fx, fy + 14.0), g, k, q) || live;
+                }
+                if (rows & 0x40000000u) != 0u {
+                    live = pixel_terms(&p15, &terms, vec2f(fx, fy + 15.0), g, k, q) || live;
                 }
             }
             acc_terms(j, live, terms);
