@@ -130,6 +130,22 @@ fn sh_basis_vjp(d: vec3f, weight: array<f32, 16>) -> vec3f {
     return g;
 }
 
+// Writes the gradient of SH coefficient k (zero when not `used`) of Gaussian i for the colour
+// cotangent g (clamped channels zeroed) and returns the coefficient's weight in the direction
+// gradient, g·c_k.
+fn sh_coeff_grad(i: u32, k: u32, used: bool, basis: f32, coeff: vec3f, g: vec3f) -> f32 {
+    var g_coeff = vec3f(0.0);
+    var weight = 0.0;
+    if used {
+        g_coeff = g * basis;
+        weight = dot(g, coeff);
+    }
+    write_grad_sh(i, 3u * k, g_coeff.x);
+    write_grad_sh(i, 3u * k + 1u, g_coeff.y);
+    write_grad_sh(i, 3u * k + 2u, g_coeff.z);
+    return weight;
+}
+
 // Writes Gaussian i's parameter gradients; returns its pose contribution.
 fn backward_one(i: u32) -> PoseTangent {
     var pose: PoseTangent;
@@ -217,7 +233,11 @@ fn backward_one(i: u32) -> PoseTangent {
     for (var k = 0u; k < 3u; k++) {
         g_rot[k] = v.scale[k] * (rot_wc * g_m_cam[k]);
     }
-    g_rot[v.axis] += v.normal_sign * (rot_wc * g_normal_cam);
+    // (Selects, not g_rot[v.axis]: a matrix indexed by a variable lives in memory on lavapipe.)
+    let g_axis = v.normal_sign * (rot_wc * g_normal_cam);
+    g_rot[0] += select(vec3f(0.0), g_axis, v.axis == 0u);
+    g_rot[1] += select(vec3f(0.0), g_axis, v.axis == 1u);
+    g_rot[2] += select(vec3f(0.0), g_axis, v.axis == 2u);
     // Through the normalization to the stored quaternion: (g − û(û·g)) / |q|.
     let g_quat_unit = quat_to_rotation_vjp(v.quat_unit, g_rot);
     let g_quat = (g_quat_unit - v.quat_unit * dot(v.quat_unit, g_quat_unit)) / v.quat_norm;
@@ -241,21 +261,29 @@ fn backward_one(i: u32) -> PoseTangent {
     );
     g_cam.z += g_depth;
 
-    // Colour c = max(SH(dir) + 0.5, 0): clamped channels pass nothing.
+    // Colour c = max(SH(dir) + 0.5, 0): clamped channels pass nothing (g). Coefficient by
+    // coefficient with constant indices (`load_sh` says why).
     let n_coeffs = sh_coeffs_used();
-    let g_color_pass = select(vec3f(0.0), g_color, v.color_raw >= vec3f(0.0));
-    let basis = sh_basis(v.dir_world);
+    let g = select(vec3f(0.0), g_color, v.color_raw >= vec3f(0.0));
+    let b = sh_basis(v.dir_world);
+    let c = v.sh;
     var sh_weight: array<f32, 16>;
-    for (var k = 0u; k < SH_COEFFS_MAX; k++) {
-        var g_coeff = vec3f(0.0);
-        if k < n_coeffs {
-            g_coeff = g_color_pass * basis[k];
-            sh_weight[k] = dot(g_color_pass, sh_coeff(i, k));
-        }
-        write_grad_sh(i, 3u * k, g_coeff.x);
-        write_grad_sh(i, 3u * k + 1u, g_coeff.y);
-        write_grad_sh(i, 3u * k + 2u, g_coeff.z);
-    }
+    sh_weight[0] = sh_coeff_grad(i, 0u, true, b[0], c[0], g);
+    sh_weight[1] = sh_coeff_grad(i, 1u, n_coeffs > 1u, b[1], c[1], g);
+    sh_weight[2] = sh_coeff_grad(i, 2u, n_coeffs > 2u, b[2], c[2], g);
+    sh_weight[3] = sh_coeff_grad(i, 3u, n_coeffs > 3u, b[3], c[3], g);
+    sh_weight[4] = sh_coeff_grad(i, 4u, n_coeffs > 4u, b[4], c[4], g);
+    sh_weight[5] = sh_coeff_grad(i, 5u, n_coeffs > 5u, b[5], c[5], g);
+    sh_weight[6] = sh_coeff_grad(i, 6u, n_coeffs > 6u, b[6], c[6], g);
+    sh_weight[7] = sh_coeff_grad(i, 7u, n_coeffs > 7u, b[7], c[7], g);
+    sh_weight[8] = sh_coeff_grad(i, 8u, n_coeffs > 8u, b[8], c[8], g);
+    sh_weight[9] = sh_coeff_grad(i, 9u, n_coeffs > 9u, b[9], c[9], g);
+    sh_weight[10] = sh_coeff_grad(i, 10u, n_coeffs > 10u, b[10], c[10], g);
+    sh_weight[11] = sh_coeff_grad(i, 11u, n_coeffs > 11u, b[11], c[11], g);
+    sh_weight[12] = sh_coeff_grad(i, 12u, n_coeffs > 12u, b[12], c[12], g);
+    sh_weight[13] = sh_coeff_grad(i, 13u, n_coeffs > 13u, b[13], c[13], g);
+    sh_weight[14] = sh_coeff_grad(i, 14u, n_coeffs > 14u, b[14], c[14], g);
+    sh_weight[15] = sh_coeff_grad(i, 15u, n_coeffs > 15u, b[15], c[15], g);
     // dir = v/|v| with v = μ − centre (world): ∂L/∂v = (g − dir(dir·g)) / |v|.
     let g_dir = sh_basis_vjp(v.dir_world, sh_weight);
     let g_view_world = (g_dir - v.dir_world * dot(v.dir_world, g_dir)) / v.dist;

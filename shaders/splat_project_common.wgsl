@@ -21,7 +21,6 @@
 
 const WG: u32 = 256u;
 const SH_STRIDE: u32 = 48u;
-const SH_COEFFS_MAX: u32 = 16u;
 
 // Real SH constants of 3DGS / gsplat (src/splat/sh.rs).
 const SH_C0: f32 = 0.28209479177387814;
@@ -135,6 +134,75 @@ fn sh_coeff(i: u32, k: u32) -> vec3f {
     return vec3f(sh_hi[base], sh_hi[base + 1u], sh_hi[base + 2u]);
 }
 
+// The SH coefficients in use of Gaussian i, each loaded once (the rest stay zero). Every index
+// into the array is a constant: lavapipe keeps a private array indexed by a loop variable in
+// memory and reads storage lane by lane, so the loops over coefficients that read `sh` again
+// for the finiteness test, the colour and the backward's weights cost more than the rest of
+// the projection together.
+fn load_sh(i: u32, n_coeffs: u32) -> array<vec3f, 16> {
+    var c: array<vec3f, 16>;
+    c[0] = sh_coeff(i, 0u);
+    if n_coeffs > 1u {
+        c[1] = sh_coeff(i, 1u);
+        c[2] = sh_coeff(i, 2u);
+        c[3] = sh_coeff(i, 3u);
+    }
+    if n_coeffs > 4u {
+        c[4] = sh_coeff(i, 4u);
+        c[5] = sh_coeff(i, 5u);
+        c[6] = sh_coeff(i, 6u);
+        c[7] = sh_coeff(i, 7u);
+        c[8] = sh_coeff(i, 8u);
+    }
+    if n_coeffs > 9u {
+        c[9] = sh_coeff(i, 9u);
+        c[10] = sh_coeff(i, 10u);
+        c[11] = sh_coeff(i, 11u);
+        c[12] = sh_coeff(i, 12u);
+        c[13] = sh_coeff(i, 13u);
+        c[14] = sh_coeff(i, 14u);
+        c[15] = sh_coeff(i, 15u);
+    }
+    return c;
+}
+
+// Whether every coefficient of `load_sh` is finite (those not in use are zeros).
+fn sh_finite(c: array<vec3f, 16>) -> bool {
+    let a = is_finite3(c[0]) && is_finite3(c[1]) && is_finite3(c[2]) && is_finite3(c[3]);
+    let b = is_finite3(c[4]) && is_finite3(c[5]) && is_finite3(c[6]) && is_finite3(c[7]);
+    let d = is_finite3(c[8]) && is_finite3(c[9]) && is_finite3(c[10]) && is_finite3(c[11]);
+    let e = is_finite3(c[12]) && is_finite3(c[13]) && is_finite3(c[14]) && is_finite3(c[15]);
+    return a && b && d && e;
+}
+
+// 0.5 + Σ_{k < n_coeffs} c_k·basis_k per channel, summed in k order.
+fn sh_color(c: array<vec3f, 16>, basis: array<f32, 16>, n_coeffs: u32) -> vec3f {
+    var color = vec3f(0.5);
+    color += c[0] * basis[0];
+    if n_coeffs > 1u {
+        color += c[1] * basis[1];
+        color += c[2] * basis[2];
+        color += c[3] * basis[3];
+    }
+    if n_coeffs > 4u {
+        color += c[4] * basis[4];
+        color += c[5] * basis[5];
+        color += c[6] * basis[6];
+        color += c[7] * basis[7];
+        color += c[8] * basis[8];
+    }
+    if n_coeffs > 9u {
+        color += c[9] * basis[9];
+        color += c[10] * basis[10];
+        color += c[11] * basis[11];
+        color += c[12] * basis[12];
+        color += c[13] * basis[13];
+        color += c[14] * basis[14];
+        color += c[15] * basis[15];
+    }
+    return color;
+}
+
 // 1 / (1 + e^−x) without overflowing e^−x (compilers may not honour IEEE infinities).
 fn sigmoid(x: f32) -> f32 {
     if x >= 0.0 {
@@ -159,7 +227,7 @@ fn quat_to_rotation(q: vec4f) -> mat3x3f {
 }
 
 // The 16 SH basis values at the unit world direction d (entries past the degree in use are never
-// read).
+// read; callers index it with constants only, see `load_sh`).
 fn sh_basis(d: vec3f) -> array<f32, 16> {
     var b: array<f32, 16>;
     let x = d.x;
@@ -226,7 +294,9 @@ struct View {
     // Unit world direction camera centre → mean, and that distance.
     dir_world: vec3f,
     dist: f32,
-    // Σ_k sh_k·Y_k(dir) + 0.5 per channel, before the clamp at 0.
+    // The SH coefficients in use (`load_sh`), and Σ_k sh_k·Y_k(dir) + 0.5 per channel, before
+    // the clamp at 0.
+    sh: array<vec3f, 16>,
     color_raw: vec3f,
     color: vec3f,
     // Index of the shortest local axis, the facing sign, and the camera-frame normal.
@@ -253,10 +323,9 @@ fn project_gaussian(i: u32) -> View {
         return v;
     }
     let n_coeffs = sh_coeffs_used();
-    for (var k = 0u; k < n_coeffs; k++) {
-        if !is_finite3(sh_coeff(i, k)) {
-            return v;
-        }
+    v.sh = load_sh(i, n_coeffs);
+    if !sh_finite(v.sh) {
+        return v;
     }
     if all(q == vec4f(0.0)) {
         return v;
@@ -342,13 +411,8 @@ fn project_gaussian(i: u32) -> View {
         return v;
     }
     v.dir_world = to_mean_world / v.dist;
-    let basis = sh_basis(v.dir_world);
-    var color_raw = vec3f(0.5);
-    for (var k = 0u; k < n_coeffs; k++) {
-        color_raw += sh_coeff(i, k) * basis[k];
-    }
-    v.color_raw = color_raw;
-    v.color = max(color_raw, vec3f(0.0));
+    v.color_raw = sh_color(v.sh, sh_basis(v.dir_world), n_coeffs);
+    v.color = max(v.color_raw, vec3f(0.0));
 
     // Normal: the shortest local axis (first on ties) in the camera frame, facing the camera.
     var k_short = 0u;
@@ -359,7 +423,8 @@ fn project_gaussian(i: u32) -> View {
         k_short = 2u;
     }
     v.axis = k_short;
-    let axis_cam = ax[k_short];
+    // Selects, not ax[k_short]: a matrix indexed by a variable lives in memory on lavapipe.
+    let axis_cam = select(select(ax[0], ax[1], k_short == 1u), ax[2], k_short == 2u);
     v.normal_sign = select(1.0, -1.0, dot(axis_cam, v.mean_cam) > 0.0);
     v.normal_cam = v.normal_sign * axis_cam;
 
