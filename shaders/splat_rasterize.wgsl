@@ -1,18 +1,21 @@
-// Rasterize forward (compiled after splat_common.wgsl): one 16×1 workgroup per tile, one thread
-// per column of the tile (ROWS = 16 pixels, below), the tile's depth-sorted Gaussians fetched
-// 256 at a time into workgroup memory (with their half-row masks, splat_common.wgsl) and
-// composited front to back with the reference's rules (src/splat/reference/rasterize.rs).
-// Threads of pixels outside the image still load batches; the workgroup leaves as soon as every
-// pixel is done (shared counter read back through workgroupUniformLoad).
+// Rasterize forward (compiled after splat_common.wgsl): one 8×1 workgroup per tile, one thread
+// per two columns of the tile (x and x + 8, ROWS = 16 pixels each, below), the tile's
+// depth-sorted Gaussians fetched 256 at a time into workgroup memory (with their half-row
+// masks, splat_common.wgsl) and composited front to back with the reference's rules
+// (src/splat/reference/rasterize.rs). Threads of pixels outside the image still load batches;
+// the workgroup leaves as soon as every pixel is done (shared counter read back through
+// workgroupUniformLoad).
 //
-// The 16 pixels' accumulators are 16 named variables (p0 … p15) and `composite` is called once
-// per row, written out: lavapipe keeps a private array indexed in a loop (`px[r]`) in memory, one
-// gather or scatter per field access and lane, where named variables stay in registers. That,
-// and reading the render constants once per invocation (`Cuts`) instead of per pixel, halved
-// the kernel's time on nerf-chair at 67k Gaussians (README, renderer section). Lavapipe also
-// reads workgroup memory lane by lane, so the batch record loads of each Gaussian cost as much
-// as compositing 8 pixels: 16 pixels per invocation rather than 8 share them (5% on the same
-// scene; the backward gains more, splat_rasterize_backward.wgsl).
+// The 32 pixels' accumulators are 32 named variables (p0 … p15 in column x, q0 … q15 in x + 8)
+// and `composite` is called once per pixel, written out: lavapipe keeps a private array indexed
+// in a loop (`px[r]`) in memory, one gather or scatter per field access and lane, where named
+// variables stay in registers. That, and reading the render constants once per invocation
+// (`Cuts`) instead of per pixel, halved the kernel's time on nerf-chair at 67k Gaussians
+// (README, renderer section). Lavapipe also reads workgroup memory lane by lane (a SIMD row of
+// 8 lanes is one subgroup), so the batch record loads of each Gaussian cost as much as
+// compositing 8 pixels: 32 pixels per invocation, one subgroup per tile, share them (8 → 16
+// pixels: 1.05×, 16 → 32: 1.15× on the same scene). This shape suits CPU adapters; a hardware
+// GPU would want more invocations per tile.
 
 @group(0) @binding(0) var<storage, read> projected: array<Projected>;
 @group(0) @binding(1) var<storage, read> u: RenderUniforms;
@@ -40,11 +43,12 @@ var<workgroup> tile_range: vec2u;
 var<workgroup> done_count: atomic<u32>;
 var<workgroup> all_done: u32;
 
-// Each invocation composites the ROWS pixels of one column of the tile (a 16 × 1 workgroup),
-// so each batch record read from workgroup memory serves ROWS pixels.
+// Each invocation composites the ROWS pixels of two columns of the tile, x and x + 8 (an 8 × 1
+// workgroup), so each batch record read from workgroup memory serves 2·ROWS pixels.
 const ROWS: u32 = 16u;
-const THREADS: u32 = 16u; // TILE * TILE / ROWS
-// Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
+const THREADS: u32 = 8u; // TILE * TILE / (2 · ROWS)
+// Bits 0, 2, …, 2(ROWS − 1): the rows of the left half-rows in a half_row_mask (shifted by one:
+// the right ones).
 const ROW_BITS: u32 = 0x55555555u;
 
 struct PixelAcc {
@@ -115,7 +119,7 @@ fn store_px(s: PixelAcc, x: u32, y: u32, first: u32) {
     }
 }
 
-@compute @workgroup_size(16, 1)
+@compute @workgroup_size(8, 1)
 fn rasterize(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
@@ -133,6 +137,7 @@ fn rasterize(
     let q = cuts(u);
     let size = u.image_size;
     let inx = px_x < size.x;
+    let inx1 = px_x + 8u < size.x;
     var p0 = init_px(inx && px_y0 + 0u < size.y, range.x);
     var p1 = init_px(inx && px_y0 + 1u < size.y, range.x);
     var p2 = init_px(inx && px_y0 + 2u < size.y, range.x);
@@ -149,13 +154,34 @@ fn rasterize(
     var p13 = init_px(inx && px_y0 + 13u < size.y, range.x);
     var p14 = init_px(inx && px_y0 + 14u < size.y, range.x);
     var p15 = init_px(inx && px_y0 + 15u < size.y, range.x);
+    var q0 = init_px(inx1 && px_y0 + 0u < size.y, range.x);
+    var q1 = init_px(inx1 && px_y0 + 1u < size.y, range.x);
+    var q2 = init_px(inx1 && px_y0 + 2u < size.y, range.x);
+    var q3 = init_px(inx1 && px_y0 + 3u < size.y, range.x);
+    var q4 = init_px(inx1 && px_y0 + 4u < size.y, range.x);
+    var q5 = init_px(inx1 && px_y0 + 5u < size.y, range.x);
+    var q6 = init_px(inx1 && px_y0 + 6u < size.y, range.x);
+    var q7 = init_px(inx1 && px_y0 + 7u < size.y, range.x);
+    var q8 = init_px(inx1 && px_y0 + 8u < size.y, range.x);
+    var q9 = init_px(inx1 && px_y0 + 9u < size.y, range.x);
+    var q10 = init_px(inx1 && px_y0 + 10u < size.y, range.x);
+    var q11 = init_px(inx1 && px_y0 + 11u < size.y, range.x);
+    var q12 = init_px(inx1 && px_y0 + 12u < size.y, range.x);
+    var q13 = init_px(inx1 && px_y0 + 13u < size.y, range.x);
+    var q14 = init_px(inx1 && px_y0 + 14u < size.y, range.x);
+    var q15 = init_px(inx1 && px_y0 + 15u < size.y, range.x);
     var pending = u32(!p0.done) + u32(!p1.done) + u32(!p2.done) + u32(!p3.done)
         + u32(!p4.done) + u32(!p5.done) + u32(!p6.done) + u32(!p7.done)
         + u32(!p8.done) + u32(!p9.done) + u32(!p10.done) + u32(!p11.done)
-        + u32(!p12.done) + u32(!p13.done) + u32(!p14.done) + u32(!p15.done);
-    atomicAdd(&done_count, ROWS - pending);
+        + u32(!p12.done) + u32(!p13.done) + u32(!p14.done) + u32(!p15.done)
+        + u32(!q0.done) + u32(!q1.done) + u32(!q2.done) + u32(!q3.done)
+        + u32(!q4.done) + u32(!q5.done) + u32(!q6.done) + u32(!q7.done)
+        + u32(!q8.done) + u32(!q9.done) + u32(!q10.done) + u32(!q11.done)
+        + u32(!q12.done) + u32(!q13.done) + u32(!q14.done) + u32(!q15.done);
+    atomicAdd(&done_count, 2u * ROWS - pending);
     // Pixel centres (pixel_centre): row r's is (fx, fy + r), exact in f32.
     let fx = f32(px_x) + 0.5;
+    let fx1 = fx + 8.0;
     let fy = f32(px_y0) + 0.5;
 
     let batches = (range.y - range.x + BATCH - 1u) / BATCH;
@@ -177,11 +203,12 @@ fn rasterize(
         if pending > 0u {
             let before = pending;
             let count = min(BATCH, range.y - start);
-            // This invocation's half-row bits (row r at bit 2r).
-            let half = lid.x >> 3u;
+            // The half-row bits of this invocation's two columns (row r at bit 2r).
             for (var j = 0u; j < count; j++) {
-                let rows = (batch_rows[j] >> half) & ROW_BITS;
-                if rows == 0u {
+                let bits = batch_rows[j];
+                let rows = bits & ROW_BITS;
+                let rows1 = (bits >> 1u) & ROW_BITS;
+                if (rows | rows1) == 0u {
                     continue;
                 }
                 let g = Rec(batch_a[j], batch_b[j], batch_c[j], batch_nz[j]);
@@ -235,6 +262,54 @@ fn rasterize(
                 if (rows & 0x40000000u) != 0u {
                     fin += composite(&p15, vec2f(fx, fy + 15.0), g, k, q);
                 }
+                if (rows1 & 0x00000001u) != 0u {
+                    fin += composite(&q0, vec2f(fx1, fy + 0.0), g, k, q);
+                }
+                if (rows1 & 0x00000004u) != 0u {
+                    fin += composite(&q1, vec2f(fx1, fy + 1.0), g, k, q);
+                }
+                if (rows1 & 0x00000010u) != 0u {
+                    fin += composite(&q2, vec2f(fx1, fy + 2.0), g, k, q);
+                }
+                if (rows1 & 0x00000040u) != 0u {
+                    fin += composite(&q3, vec2f(fx1, fy + 3.0), g, k, q);
+                }
+                if (rows1 & 0x00000100u) != 0u {
+                    fin += composite(&q4, vec2f(fx1, fy + 4.0), g, k, q);
+                }
+                if (rows1 & 0x00000400u) != 0u {
+                    fin += composite(&q5, vec2f(fx1, fy + 5.0), g, k, q);
+                }
+                if (rows1 & 0x00001000u) != 0u {
+                    fin += composite(&q6, vec2f(fx1, fy + 6.0), g, k, q);
+                }
+                if (rows1 & 0x00004000u) != 0u {
+                    fin += composite(&q7, vec2f(fx1, fy + 7.0), g, k, q);
+                }
+                if (rows1 & 0x00010000u) != 0u {
+                    fin += composite(&q8, vec2f(fx1, fy + 8.0), g, k, q);
+                }
+                if (rows1 & 0x00040000u) != 0u {
+                    fin += composite(&q9, vec2f(fx1, fy + 9.0), g, k, q);
+                }
+                if (rows1 & 0x00100000u) != 0u {
+                    fin += composite(&q10, vec2f(fx1, fy + 10.0), g, k, q);
+                }
+                if (rows1 & 0x00400000u) != 0u {
+                    fin += composite(&q11, vec2f(fx1, fy + 11.0), g, k, q);
+                }
+                if (rows1 & 0x01000000u) != 0u {
+                    fin += composite(&q12, vec2f(fx1, fy + 12.0), g, k, q);
+                }
+                if (rows1 & 0x04000000u) != 0u {
+                    fin += composite(&q13, vec2f(fx1, fy + 13.0), g, k, q);
+                }
+                if (rows1 & 0x10000000u) != 0u {
+                    fin += composite(&q14, vec2f(fx1, fy + 14.0), g, k, q);
+                }
+                if (rows1 & 0x40000000u) != 0u {
+                    fin += composite(&q15, vec2f(fx1, fy + 15.0), g, k, q);
+                }
                 pending -= fin;
                 if pending == 0u {
                     break;
@@ -268,4 +343,20 @@ fn rasterize(
     store_px(p13, px_x, px_y0 + 13u, range.x);
     store_px(p14, px_x, px_y0 + 14u, range.x);
     store_px(p15, px_x, px_y0 + 15u, range.x);
+    store_px(q0, px_x + 8u, px_y0 + 0u, range.x);
+    store_px(q1, px_x + 8u, px_y0 + 1u, range.x);
+    store_px(q2, px_x + 8u, px_y0 + 2u, range.x);
+    store_px(q3, px_x + 8u, px_y0 + 3u, range.x);
+    store_px(q4, px_x + 8u, px_y0 + 4u, range.x);
+    store_px(q5, px_x + 8u, px_y0 + 5u, range.x);
+    store_px(q6, px_x + 8u, px_y0 + 6u, range.x);
+    store_px(q7, px_x + 8u, px_y0 + 7u, range.x);
+    store_px(q8, px_x + 8u, px_y0 + 8u, range.x);
+    store_px(q9, px_x + 8u, px_y0 + 9u, range.x);
+    store_px(q10, px_x + 8u, px_y0 + 10u, range.x);
+    store_px(q11, px_x + 8u, px_y0 + 11u, range.x);
+    store_px(q12, px_x + 8u, px_y0 + 12u, range.x);
+    store_px(q13, px_x + 8u, px_y0 + 13u, range.x);
+    store_px(q14, px_x + 8u, px_y0 + 14u, range.x);
+    store_px(q15, px_x + 8u, px_y0 + 15u, range.x);
 }

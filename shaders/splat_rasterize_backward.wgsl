@@ -1,10 +1,10 @@
 // Rasterize backward (compiled after splat_common.wgsl and two snippets from
 // src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
-// accumulator, and `grad_add`; a sums variant, below): one 16×1 workgroup per tile, one thread
-// per column of the tile (ROWS = 16 pixels, below), back to front from each pixel's last
-// contributor (stored by the forward), gradients as src/splat/reference/backward.rs; Gaussians
-// whose half-row mask (splat_common.wgsl) misses all of an invocation's (subgroup's) pixels are
-// skipped.
+// accumulator, and `grad_add`; a sums variant, below): one 8×1 workgroup per tile, one thread
+// per two columns of the tile (x and x + 8, ROWS = 16 pixels each, below), back to front from
+// each pixel's last contributor (stored by the forward), gradients as
+// src/splat/reference/backward.rs; Gaussians whose half-row mask (splat_common.wgsl) misses all
+// of an invocation's (subgroup's) pixels are skipped.
 //
 // Sums (`BackwardSums`): `acc_init()` once at the start, `acc_active_end(last)` once (the
 // sorted index past which the invocation may skip Gaussians: its own `last`, or the subgroup's
@@ -75,17 +75,20 @@ fn add_nonzero_terms(j: u32, t: Terms) {
     }
 }
 
-// Each invocation handles the ROWS pixels of one column of the tile (a 16 × 1 workgroup): a
-// Gaussian usually reaches many of them, so their terms are summed in registers before
-// `acc_terms`, which cuts the subgroup sums and global atomics per pixel by up to ROWS, and each
-// batch record read from workgroup memory serves ROWS pixels. Both matter on lavapipe, which
-// reduces a subgroup and reads workgroup memory lane by lane: 16 pixels per invocation instead
-// of 8 made this kernel 1.15× faster on nerf-chair at 67k Gaussians. The pixels' states are 16
-// named variables (p0 … p15) with `pixel_terms` written out per row, not a private array
-// indexed in a loop, which lavapipe keeps in memory (as in splat_rasterize.wgsl; 1.2×).
+// Each invocation handles the ROWS pixels of two columns of the tile, x and x + 8 (an 8 × 1
+// workgroup, one subgroup on lavapipe): a Gaussian usually reaches many of them, so their terms
+// are summed in registers before `acc_terms`, which cuts the subgroup sums and global atomics
+// per pixel by up to 2·ROWS, and each batch record read from workgroup memory serves 2·ROWS
+// pixels. Both matter on lavapipe, which reduces a subgroup and reads workgroup memory lane by
+// lane: on nerf-chair at 67k Gaussians this kernel got 1.15× faster from 8 to 16 pixels per
+// invocation and 1.2× from 16 to 32 (a shape for CPU adapters; a hardware GPU would want more
+// invocations per tile). The pixels' states are 32 named variables (p0 … p15 in column x,
+// q0 … q15 in x + 8) with `pixel_terms` written out per pixel, not a private array indexed in
+// a loop, which lavapipe keeps in memory (as in splat_rasterize.wgsl; 1.2×).
 const ROWS: u32 = 16u;
-const THREADS: u32 = 16u; // TILE * TILE / ROWS
-// Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
+const THREADS: u32 = 8u; // TILE * TILE / (2 · ROWS)
+// Bits 0, 2, …, 2(ROWS − 1): the rows of the left half-rows in a half_row_mask (shifted by one:
+// the right ones).
 const ROW_BITS: u32 = 0x55555555u;
 
 struct PixelGrad {
@@ -183,7 +186,7 @@ fn pixel_terms(s: ptr<function, PixelGrad>, terms: ptr<function, Terms>, pixel: 
     return true;
 }
 
-@compute @workgroup_size(16, 1)
+@compute @workgroup_size(8, 1)
 fn rasterize_backward(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
@@ -216,12 +219,38 @@ fn rasterize_backward(
     var p13 = init_px(px_x, px_y0 + 13u, range.x);
     var p14 = init_px(px_x, px_y0 + 14u, range.x);
     var p15 = init_px(px_x, px_y0 + 15u, range.x);
-    let thread_last = max(
-        max(max(max(p0.last, p1.last), max(p2.last, p3.last)),
-            max(max(p4.last, p5.last), max(p6.last, p7.last))),
-        max(max(max(p8.last, p9.last), max(p10.last, p11.last)),
-            max(max(p12.last, p13.last), max(p14.last, p15.last))),
-    );
+    var q0 = init_px(px_x + 8u, px_y0 + 0u, range.x);
+    var q1 = init_px(px_x + 8u, px_y0 + 1u, range.x);
+    var q2 = init_px(px_x + 8u, px_y0 + 2u, range.x);
+    var q3 = init_px(px_x + 8u, px_y0 + 3u, range.x);
+    var q4 = init_px(px_x + 8u, px_y0 + 4u, range.x);
+    var q5 = init_px(px_x + 8u, px_y0 + 5u, range.x);
+    var q6 = init_px(px_x + 8u, px_y0 + 6u, range.x);
+    var q7 = init_px(px_x + 8u, px_y0 + 7u, range.x);
+    var q8 = init_px(px_x + 8u, px_y0 + 8u, range.x);
+    var q9 = init_px(px_x + 8u, px_y0 + 9u, range.x);
+    var q10 = init_px(px_x + 8u, px_y0 + 10u, range.x);
+    var q11 = init_px(px_x + 8u, px_y0 + 11u, range.x);
+    var q12 = init_px(px_x + 8u, px_y0 + 12u, range.x);
+    var q13 = init_px(px_x + 8u, px_y0 + 13u, range.x);
+    var q14 = init_px(px_x + 8u, px_y0 + 14u, range.x);
+    var q15 = init_px(px_x + 8u, px_y0 + 15u, range.x);
+    var thread_last = max(p0.last, q0.last);
+    thread_last = max(thread_last, max(p1.last, q1.last));
+    thread_last = max(thread_last, max(p2.last, q2.last));
+    thread_last = max(thread_last, max(p3.last, q3.last));
+    thread_last = max(thread_last, max(p4.last, q4.last));
+    thread_last = max(thread_last, max(p5.last, q5.last));
+    thread_last = max(thread_last, max(p6.last, q6.last));
+    thread_last = max(thread_last, max(p7.last, q7.last));
+    thread_last = max(thread_last, max(p8.last, q8.last));
+    thread_last = max(thread_last, max(p9.last, q9.last));
+    thread_last = max(thread_last, max(p10.last, q10.last));
+    thread_last = max(thread_last, max(p11.last, q11.last));
+    thread_last = max(thread_last, max(p12.last, q12.last));
+    thread_last = max(thread_last, max(p13.last, q13.last));
+    thread_last = max(thread_last, max(p14.last, q14.last));
+    thread_last = max(thread_last, max(p15.last, q15.last));
     // Past this sorted index no pixel of the invocation (subgroup variant: of its subgroup)
     // has a contributor left; uniform where the sums need it.
     let active_end = acc_active_end(thread_last);
@@ -232,6 +261,7 @@ fn rasterize_backward(
     }
     let end = max(workgroupUniformLoad(&tile_end), range.x);
     let fx = f32(px_x) + 0.5;
+    let fx1 = fx + 8.0;
     let fy = f32(px_y0) + 0.5;
 
     let batches = (end - range.x + BATCH - 1u) / BATCH;
@@ -253,16 +283,17 @@ fn rasterize_backward(
         }
         workgroupBarrier();
         let count = min(BATCH, end - start);
-        // This invocation's half-row bits (row r at bit 2r).
-        let half = lid.x >> 3u;
+        // The half-row bits of this invocation's two columns (row r at bit 2r), below.
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             let k = start + j;
             if k >= active_end {
                 continue; // uniform over the subgroup (acc_active_end)
             }
-            let rows = (batch_rows[j] >> half) & ROW_BITS;
-            if !acc_any(rows != 0u) {
+            let bits = batch_rows[j];
+            let rows = bits & ROW_BITS;
+            let rows1 = (bits >> 1u) & ROW_BITS;
+            if !acc_any((rows | rows1) != 0u) {
                 continue; // uniform over the subgroup (acc_any)
             }
             // No other `continue` before `acc_terms`: the subgroup variant sums across lanes
@@ -320,6 +351,54 @@ fn rasterize_backward(
                 }
                 if (rows & 0x40000000u) != 0u {
                     live = pixel_terms(&p15, &terms, vec2f(fx, fy + 15.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000001u) != 0u {
+                    live = pixel_terms(&q0, &terms, vec2f(fx1, fy + 0.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000004u) != 0u {
+                    live = pixel_terms(&q1, &terms, vec2f(fx1, fy + 1.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000010u) != 0u {
+                    live = pixel_terms(&q2, &terms, vec2f(fx1, fy + 2.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000040u) != 0u {
+                    live = pixel_terms(&q3, &terms, vec2f(fx1, fy + 3.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000100u) != 0u {
+                    live = pixel_terms(&q4, &terms, vec2f(fx1, fy + 4.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000400u) != 0u {
+                    live = pixel_terms(&q5, &terms, vec2f(fx1, fy + 5.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00001000u) != 0u {
+                    live = pixel_terms(&q6, &terms, vec2f(fx1, fy + 6.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00004000u) != 0u {
+                    live = pixel_terms(&q7, &terms, vec2f(fx1, fy + 7.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00010000u) != 0u {
+                    live = pixel_terms(&q8, &terms, vec2f(fx1, fy + 8.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00040000u) != 0u {
+                    live = pixel_terms(&q9, &terms, vec2f(fx1, fy + 9.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00100000u) != 0u {
+                    live = pixel_terms(&q10, &terms, vec2f(fx1, fy + 10.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00400000u) != 0u {
+                    live = pixel_terms(&q11, &terms, vec2f(fx1, fy + 11.0), g, k, q) || live;
+                }
+                if (rows1 & 0x01000000u) != 0u {
+                    live = pixel_terms(&q12, &terms, vec2f(fx1, fy + 12.0), g, k, q) || live;
+                }
+                if (rows1 & 0x04000000u) != 0u {
+                    live = pixel_terms(&q13, &terms, vec2f(fx1, fy + 13.0), g, k, q) || live;
+                }
+                if (rows1 & 0x10000000u) != 0u {
+                    live = pixel_terms(&q14, &terms, vec2f(fx1, fy + 14.0), g, k, q) || live;
+                }
+                if (rows1 & 0x40000000u) != 0u {
+                    live = pixel_terms(&q15, &terms, vec2f(fx1, fy + 15.0), g, k, q) || live;
                 }
             }
             acc_terms(j, live, terms);

@@ -7,16 +7,20 @@
 //! Reading results back costs one more each; the test conveniences below do that.
 //!
 //! # Work per tile
-//! One 16×2 workgroup per 16×16 tile, each invocation 8 pixels of a column, so one batch
-//! record read from workgroup memory serves 8 pixels and the backward sums 8 pixels' terms in
-//! registers before its subgroup sum and atomics. With each batch Gaussian the kernels compute
-//! the mask of the tile's 8-pixel half-rows its ellipse reaches (`half_row_mask`,
-//! shaders/splat_common.wgsl, the tile test's slack); an invocation, in the backward a whole
-//! subgroup, skips the Gaussians that reach none of its pixels. On nerf-chair's 20k-point
-//! random init at 200×200 (lavapipe, 20-step training bench under load ≈ 7) the backward went
-//! 54 s → 20 s from one pixel to 4 pixels per invocation, forward and backward together
-//! 39 s → 28 s from the masks, and the backward 21 s → 16 s from 4 to 8 pixels (16 pixels: within
-//! the noise).
+//! One 8×1 workgroup per 16×16 tile, each invocation 32 pixels (16 rows of columns x and
+//! x + 8), so one batch record read from workgroup memory serves 32 pixels and the backward sums
+//! 32 pixels' terms in registers before its subgroup sum and atomics. The shape is lavapipe's:
+//! it reads workgroup memory and reduces subgroups lane by lane, so the fewer invocations share
+//! a record the better (shader comments; a hardware GPU would want more invocations per tile).
+//! With each batch Gaussian the kernels compute the mask of the tile's 8-pixel half-rows its
+//! ellipse reaches (`half_row_mask`, shaders/splat_common.wgsl, the tile test's slack); an
+//! invocation, in the backward a whole subgroup, skips the Gaussians that reach none of its
+//! pixels. On nerf-chair's 20k-point random init at 200×200 (lavapipe, 20-step training bench
+//! under load ≈ 7) the backward went 54 s → 20 s from one pixel to 4 pixels per invocation,
+//! forward and backward together 39 s → 28 s from the masks, and the backward 21 s → 16 s from
+//! 4 to 8 pixels. With the per-pixel states in named variables (not a loop-indexed array) the
+//! trained 67k-Gaussian scene went from 8 to 32 pixels per invocation: forward 1.2×, backward
+//! 1.4× (README, renderer section).
 //!
 //! # Atomics
 //! The backward adds its terms to the `ProjectedGradsGpu` buffer ([`super::layout`]: flat f32,
@@ -43,131 +47,11 @@ use crate::gpu::GpuContext;
 const FORWARD_WGSL: &str = include_str!("../../../shaders/splat_rasterize.wgsl");
 const BACKWARD_WGSL: &str = include_str!("../../../shaders/splat_rasterize_backward.wgsl");
 
-const NATIVE_ADD_WGSL: &str = "
-@group(0) @binding(8) var<storage, read_write> grads: array<atomic<f32>>;
-fn grad_add(i: u32, v: f32) {
-    atomicAdd(&grads[i], v);
-}
-";
-
-const CAS_ADD_WGSL: &str = "
-@group(0) @binding(8) var<storage, read_write> grads: array<atomic<u32>>;
-fn grad_add(i: u32, v: f32) {
-    var old = atomicLoad(&grads[i]);
-    loop {
-        let r = atomicCompareExchangeWeak(&grads[i], old, bitcast<u32>(bitcast<f32>(old) + v));
-        if r.exchanged {
-            break;
-        }
-        old = r.old_value;
-    }
-}
-";
-
-/// `acc_add` of the variants that add to the global accumulator at once: field `i % 13` of
-/// batch Gaussian `i / 13`.
-const GLOBAL_ADD_WGSL: &str = "
-fn acc_add(i: u32, v: f32) {
-    grad_add(batch_id[i / ACC_FIELDS] * G_STRIDE + i % ACC_FIELDS, v);
-}
-";
-
-/// Each pixel term straight to the global accumulator (nothing left to flush).
-const DIRECT_SUMS_WGSL: &str = "
-fn acc_init() {}
-fn acc_active_end(last: u32) -> u32 {
-    return last;
-}
-fn acc_any(b: bool) -> bool {
-    return b;
-}
-fn acc_terms(j: u32, live: bool, t: Terms) {
-    if live {
-        add_nonzero_terms(j, t);
-    }
-}
-fn acc_flush(li: u32, count: u32) {}
-";
-
-/// Lane index and size of the invocation's subgroup (`acc_init`; every invocation is active
-/// there, so the lane index is the exclusive count of the lanes before it) and the subgroup sum
-/// of one Gaussian's terms.
-const SUBGROUP_COMMON_WGSL: &str = "
-var<private> acc_lane: u32;
-var<private> acc_size: u32;
-fn subgroup_init() {
-    acc_size = subgroupAdd(1u);
-    acc_lane = subgroupExclusiveAdd(1u);
-}
-fn subgroup_terms(live: bool, t: Terms) -> Terms {
-    if !subgroupAny(live) {
-        return Terms(vec4f(0.0), vec4f(0.0), vec4f(0.0), 0.0);
-    }
-    return Terms(subgroupAdd(t.a), subgroupAdd(t.b), subgroupAdd(t.c), subgroupAdd(t.d));
-}
-";
-
-/// Terms summed over the subgroup's lanes, then one global add per nonzero field, the fields
-/// spread over the lanes (lane l adds fields l, l + size, …).
-const SUBGROUP_SUMS_WGSL: &str = "
-fn acc_init() {
-    subgroup_init();
-}
-fn acc_active_end(last: u32) -> u32 {
-    return subgroupMax(last);
-}
-fn acc_any(b: bool) -> bool {
-    return subgroupAny(b);
-}
-fn acc_terms(j: u32, live: bool, t: Terms) {
-    let sums = subgroup_terms(live, t);
-    for (var field = acc_lane; field < ACC_FIELDS; field += acc_size) {
-        let v = term(sums, field);
-        if v != 0.0 {
-            acc_add(j * ACC_FIELDS + field, v);
-        }
-    }
-}
-fn acc_flush(li: u32, count: u32) {}
-";
-
-/// Workgroup sums per batch Gaussian: naga has no f32 atomics in workgroup memory, so they are
-/// compare-exchange loops on `atomic<u32>`; the flush at the end of the batch adds (and zeroes)
-/// each nonzero sum.
-const WORKGROUP_SUMS_WGSL: &str = "
-var<workgroup> acc: array<atomic<u32>, ACC_LEN>;
-fn acc_init() {}
-fn acc_active_end(last: u32) -> u32 {
-    return last;
-}
-fn acc_any(b: bool) -> bool {
-    return b;
-}
-fn acc_add(i: u32, v: f32) {
-    var old = atomicLoad(&acc[i]);
-    loop {
-        let r = atomicCompareExchangeWeak(&acc[i], old, bitcast<u32>(bitcast<f32>(old) + v));
-        if r.exchanged {
-            break;
-        }
-        old = r.old_value;
-    }
-}
-fn acc_terms(j: u32, live: bool, t: Terms) {
-    if live {
-        add_nonzero_terms(j, t);
-    }
-}
-fn acc_flush(li: u32, count: u32) {
-    workgroupBarrier();
-    for (var e = li; e < count * ACC_FIELDS; e += THREADS) {
-        let v = bitcast<f32>(atomicExchange(&acc[e], 0u));
-        if v != 0.0 {
-            grad_add(batch_id[e / ACC_FIELDS] * G_STRIDE + e % ACC_FIELDS, v);
-        }
-    }
-}
-";
+mod sums;
+use sums::{
+    CAS_ADD_WGSL, DIRECT_SUMS_WGSL, GLOBAL_ADD_WGSL, NATIVE_ADD_WGSL, SUBGROUP_COMMON_WGSL,
+    SUBGROUP_SUMS_WGSL, WORKGROUP_SUMS_WGSL,
+};
 
 /// How the backward accumulates f32 gradients.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
