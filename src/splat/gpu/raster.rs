@@ -77,9 +77,38 @@ impl AtomicsMode {
 pub struct RasterKernels {
     tiles: TileKernels,
     forward: wgpu::ComputePipeline,
-    backward_cas: wgpu::ComputePipeline,
+    backward_cas: LazyPipeline,
     /// `None` without f32 atomics.
-    backward_native: Option<wgpu::ComputePipeline>,
+    backward_native: Option<LazyPipeline>,
+}
+
+/// A backward variant compiled on its first use: lavapipe takes seconds per variant of the
+/// unrolled kernel without its shader cache, and a run uses one atomics mode (tests force the
+/// other).
+struct LazyPipeline {
+    source: String,
+    pipeline: std::sync::OnceLock<wgpu::ComputePipeline>,
+}
+
+impl LazyPipeline {
+    fn new(source: String) -> Self {
+        Self {
+            source,
+            pipeline: std::sync::OnceLock::new(),
+        }
+    }
+
+    fn get(&self, ctx: &GpuContext) -> Result<&wgpu::ComputePipeline, SplatGpuError> {
+        if let Some(pipeline) = self.pipeline.get() {
+            return Ok(pipeline);
+        }
+        let pipeline = ctx.compute_pipeline(
+            "splat_rasterize_backward",
+            &self.source,
+            "rasterize_backward",
+        )?;
+        Ok(self.pipeline.get_or_init(|| pipeline))
+    }
 }
 
 /// One frame's buffers: tile lists, output images and the per-pixel state the backward reads.
@@ -262,21 +291,18 @@ impl RasterKernels {
             "rasterize",
         )?;
         let backward = |add: &str| {
-            ctx.compute_pipeline(
-                "splat_rasterize_backward",
-                &format!("{COMMON_WGSL}\n{add}\n{sums_wgsl}\n{BACKWARD_WGSL}"),
-                "rasterize_backward",
-            )
+            LazyPipeline::new(format!(
+                "{COMMON_WGSL}\n{add}\n{sums_wgsl}\n{BACKWARD_WGSL}"
+            ))
         };
-        let backward_native = if ctx.features().f32_atomics {
-            Some(backward(NATIVE_ADD_WGSL)?)
-        } else {
-            None
-        };
+        let backward_native = ctx
+            .features()
+            .f32_atomics
+            .then(|| backward(NATIVE_ADD_WGSL));
         Ok(Self {
             tiles: TileKernels::new(ctx)?,
             forward,
-            backward_cas: backward(CAS_ADD_WGSL)?,
+            backward_cas: backward(CAS_ADD_WGSL),
             backward_native,
         })
     }
@@ -389,7 +415,8 @@ impl RasterKernels {
                     adapter: ctx.adapter_info().name.clone(),
                 }
             })?,
-        };
+        }
+        .get(ctx)?;
         let Some(uniforms) = frame.uniforms else {
             return Err(SplatGpuError::Shape {
                 what: "frame (no forward encoded before the backward)",
