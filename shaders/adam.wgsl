@@ -66,8 +66,17 @@ fn adam_step(
             atomicMax(&flags[2], ~(params.base + i));
         }
     }
-    let m = params.beta1 * exp_avg[i] + params.one_minus_beta1 * g;
-    let v = params.beta2 * exp_avg_sq[i] + params.one_minus_beta2 * g * g;
+    let m0 = exp_avg[i];
+    let v0 = exp_avg_sq[i];
+    // A zero gradient on zero moments (SH coefficients above the degree in use, which 3DGS
+    // steps like every other element): the update below would leave m, v and the parameter
+    // bit for bit as they are (m = β1·0 + (1−β1)·0 = 0, p − step·0/(0 + ε) = p; ε > 0), so the
+    // four accesses that would rewrite them are skipped (lavapipe pays per access).
+    if g == 0.0 && m0 == 0.0 && v0 == 0.0 && params.eps > 0.0 {
+        return;
+    }
+    let m = params.beta1 * m0 + params.one_minus_beta1 * g;
+    let v = params.beta2 * v0 + params.one_minus_beta2 * g * g;
     exp_avg[i] = m;
     exp_avg_sq[i] = v;
     var step_size = params.step_size;
