@@ -1,10 +1,10 @@
 // Rasterize backward (compiled after splat_common.wgsl and two snippets from
 // src/splat/gpu/raster.rs: an atomics variant declaring binding 8, the ProjectedGradsGpu
-// accumulator, and `grad_add`; a sums variant, below): one 16×2 workgroup per tile, one thread
-// per 8 pixels of a column (ROWS, below), back to front from each pixel's last contributor
-// (stored by the forward), gradients as src/splat/reference/backward.rs; Gaussians whose
-// half-row mask (splat_common.wgsl) misses all of an invocation's (subgroup's) pixels are
-// skipped.
+// accumulator, and `grad_add`; a sums variant, below): one 8×1 workgroup per tile, one thread
+// per two columns of the tile (x and x + 8, ROWS = 16 pixels each, below), back to front from
+// each pixel's last contributor (stored by the forward), gradients as
+// src/splat/reference/backward.rs; Gaussians whose half-row mask (splat_common.wgsl) misses all
+// of an invocation's (subgroup's) pixels are skipped.
 //
 // Sums (`BackwardSums`): `acc_init()` once at the start, `acc_active_end(last)` once (the
 // sorted index past which the invocation may skip Gaussians: its own `last`, or the subgroup's
@@ -59,20 +59,10 @@ struct Terms {
 }
 
 fn term(t: Terms, field: u32) -> f32 {
-    switch field / 4u {
-        case 0u: {
-            return t.a[field % 4u];
-        }
-        case 1u: {
-            return t.b[field % 4u];
-        }
-        case 2u: {
-            return t.c[field % 4u];
-        }
-        default: {
-            return t.d;
-        }
-    }
+    let v = select(select(t.a, t.b, field >= 4u), t.c, field >= 8u);
+    let i = field & 3u;
+    let x = select(select(v.x, v.y, i == 1u), select(v.z, v.w, i == 3u), i >= 2u);
+    return select(x, t.d, field >= 12u);
 }
 
 // Adds the nonzero terms of batch Gaussian `j` with `acc_add` (field index j·13 + field).
@@ -85,14 +75,21 @@ fn add_nonzero_terms(j: u32, t: Terms) {
     }
 }
 
-// Each invocation handles ROWS vertically adjacent pixels of one column (a 16 × 2 workgroup
-// per tile): a Gaussian usually reaches all of them, so their terms are summed in registers
-// before `acc_terms`, which cuts the subgroup sums and global atomics per pixel by up to ROWS,
-// and each batch record read from workgroup memory serves ROWS pixels.
-const ROWS: u32 = 8u;
-const THREADS: u32 = 32u; // TILE * TILE / ROWS
-// Bits 0, 2, …, 2(ROWS − 1): the invocation's rows in a shifted half_row_mask.
-const ROW_BITS: u32 = 0x5555u;
+// Each invocation handles the ROWS pixels of two columns of the tile, x and x + 8 (an 8 × 1
+// workgroup, one subgroup on lavapipe): a Gaussian usually reaches many of them, so their terms
+// are summed in registers before `acc_terms`, which cuts the subgroup sums and global atomics
+// per pixel by up to 2·ROWS, and each batch record read from workgroup memory serves 2·ROWS
+// pixels. Both matter on lavapipe, which reduces a subgroup and reads workgroup memory lane by
+// lane: on nerf-chair at 67k Gaussians this kernel got 1.15× faster from 8 to 16 pixels per
+// invocation and 1.2× from 16 to 32 (a shape for CPU adapters; a hardware GPU would want more
+// invocations per tile). The pixels' states are 32 named variables (p0 … p15 in column x,
+// q0 … q15 in x + 8) with `pixel_terms` written out per pixel, not a private array indexed in
+// a loop, which lavapipe keeps in memory (as in splat_rasterize.wgsl; 1.2×).
+const ROWS: u32 = 16u;
+const THREADS: u32 = 8u; // TILE * TILE / (2 · ROWS)
+// Bits 0, 2, …, 2(ROWS − 1): the rows of the left half-rows in a half_row_mask (shifted by one:
+// the right ones).
+const ROW_BITS: u32 = 0x55555555u;
 
 struct PixelGrad {
     t: f32,
@@ -106,7 +103,90 @@ struct PixelGrad {
     suffix: f32,
 }
 
-@compute @workgroup_size(16, 2)
+// A pixel's start state from the forward's pixel_state and the cotangents (pixels outside the
+// image: no contributor, so nothing to do).
+fn init_px(x: u32, y: u32, first: u32) -> PixelGrad {
+    var s = PixelGrad(1.0, first, 0xffffffffu, vec3f(0.0), vec3f(0.0), 0.0, 0.0, 0.0, 0.0);
+    if x < u.image_size.x && y < u.image_size.y {
+        let idx = y * u.image_size.x + x;
+        let st = pixel_state[idx];
+        s.t = bitcast<f32>(st.x);
+        s.last = st.y;
+        s.median = st.z;
+        let expected = bitcast<f32>(st.w);
+        let cot = cot_rgba[idx];
+        s.g_rgb = cot.xyz;
+        s.g_normal = cot_normal[idx].xyz;
+        let cd = cot_depth[idx];
+        s.g_median = cd.y;
+        // Expected depth D/A split into D = Σ wz (cotangent g_ED/A) and A (g_A − g_ED·D/A²).
+        let alpha = 1.0 - s.t;
+        if s.last > first {
+            s.g_depth_sum = cd.x / alpha;
+            s.g_alpha = cot.w - cd.x * expected / alpha;
+        }
+        s.suffix = s.t * dot(s.g_rgb, u.background);
+    }
+    return s;
+}
+
+// One batch Gaussian as the batch_* arrays hold it (normal n = (b.w, c.w, batch_nz)).
+struct Rec {
+    a: vec4f,
+    b: vec4f,
+    c: vec4f,
+    n: vec3f,
+}
+
+// Adds the terms of batch Gaussian `g` (sorted index k) at one pixel centre to `terms` and steps
+// the pixel's T and suffix back past it; whether it contributed there.
+fn pixel_terms(s: ptr<function, PixelGrad>, terms: ptr<function, Terms>, pixel: vec2f, g: Rec,
+               k: u32, q: Cuts) -> bool {
+    if k >= (*s).last {
+        return false;
+    }
+    let a = g.a;
+    let c = g.c;
+    let conic = g.b.xyz;
+    let e = evaluate(pixel, a.xy, conic, a.z, q);
+    if !e.hit {
+        return false;
+    }
+    let alpha = e.alpha;
+    let d = e.d;
+    let one_minus = 1.0 - alpha;
+    let t = (*s).t / one_minus; // transmittance before this Gaussian
+    (*s).t = t;
+    let w = alpha * t;
+    let g_rgb = (*s).g_rgb;
+    let g_normal = (*s).g_normal;
+    let g_depth_sum = (*s).g_depth_sum;
+    let f = dot(g_rgb, c.xyz) + (*s).g_alpha + g_depth_sum * a.w + dot(g_normal, g.n);
+    let suffix = (*s).suffix;
+    let g_a = t * f - suffix / one_minus;
+    (*s).suffix = suffix + w * f;
+    let g_color = w * g_rgb;
+    let g_n = w * g_normal;
+    (*terms).c += vec4f(g_color.z, g_n);
+    (*terms).d += w * g_depth_sum + select(0.0, (*s).g_median, k == (*s).median);
+    // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d; a clamped α has no gradient to
+    // opacity, mean or conic.
+    if !e.clamped {
+        let g_power = g_a * alpha;
+        (*terms).a += vec4f(
+            (conic.x * d.x + conic.y * d.y) * g_power,
+            (conic.y * d.x + conic.z * d.y) * g_power,
+            -0.5 * g_power * d.x * d.x,
+            -g_power * d.x * d.y, // G01 + G10
+        );
+        (*terms).b += vec4f(-0.5 * g_power * d.y * d.y, g_a * e.gauss, g_color.xy);
+    } else {
+        (*terms).b += vec4f(0.0, 0.0, g_color.xy);
+    }
+    return true;
+}
+
+@compute @workgroup_size(8, 1)
 fn rasterize_backward(
     @builtin(workgroup_id) wid: vec3u,
     @builtin(local_invocation_id) lid: vec3u,
@@ -114,41 +194,63 @@ fn rasterize_backward(
 ) {
     let tile_id = wid.y * u.tile_count.x + wid.x;
     let px_x = wid.x * TILE + lid.x;
-    let px_y0 = wid.y * TILE + lid.y * ROWS;
+    let px_y0 = wid.y * TILE;
     if li == 0u {
         tile_range = ranges[tile_id];
         atomicStore(&max_last, 0u);
     }
     let range = workgroupUniformLoad(&tile_range);
     acc_init();
+    let q = cuts(u);
 
-    var px: array<PixelGrad, ROWS>;
-    var thread_last = range.x;
-    for (var r = 0u; r < ROWS; r++) {
-        var s = PixelGrad(1.0, range.x, 0xffffffffu, vec3f(0.0), vec3f(0.0), 0.0, 0.0, 0.0, 0.0);
-        let py = px_y0 + r;
-        if px_x < u.image_size.x && py < u.image_size.y {
-            let idx = py * u.image_size.x + px_x;
-            let st = pixel_state[idx];
-            s.t = bitcast<f32>(st.x);
-            s.last = st.y;
-            s.median = st.z;
-            let expected = bitcast<f32>(st.w);
-            s.g_rgb = cot_rgba[idx].xyz;
-            s.g_normal = cot_normal[idx].xyz;
-            let cd = cot_depth[idx];
-            s.g_median = cd.y;
-            // Expected depth D/A split into D = Σ wz (cotangent g_ED/A) and A (g_A − g_ED·D/A²).
-            let alpha = 1.0 - s.t;
-            if s.last > range.x {
-                s.g_depth_sum = cd.x / alpha;
-                s.g_alpha = cot_rgba[idx].w - cd.x * expected / alpha;
-            }
-            s.suffix = s.t * dot(s.g_rgb, u.background);
-        }
-        thread_last = max(thread_last, s.last);
-        px[r] = s;
-    }
+    var p0 = init_px(px_x, px_y0 + 0u, range.x);
+    var p1 = init_px(px_x, px_y0 + 1u, range.x);
+    var p2 = init_px(px_x, px_y0 + 2u, range.x);
+    var p3 = init_px(px_x, px_y0 + 3u, range.x);
+    var p4 = init_px(px_x, px_y0 + 4u, range.x);
+    var p5 = init_px(px_x, px_y0 + 5u, range.x);
+    var p6 = init_px(px_x, px_y0 + 6u, range.x);
+    var p7 = init_px(px_x, px_y0 + 7u, range.x);
+    var p8 = init_px(px_x, px_y0 + 8u, range.x);
+    var p9 = init_px(px_x, px_y0 + 9u, range.x);
+    var p10 = init_px(px_x, px_y0 + 10u, range.x);
+    var p11 = init_px(px_x, px_y0 + 11u, range.x);
+    var p12 = init_px(px_x, px_y0 + 12u, range.x);
+    var p13 = init_px(px_x, px_y0 + 13u, range.x);
+    var p14 = init_px(px_x, px_y0 + 14u, range.x);
+    var p15 = init_px(px_x, px_y0 + 15u, range.x);
+    var q0 = init_px(px_x + 8u, px_y0 + 0u, range.x);
+    var q1 = init_px(px_x + 8u, px_y0 + 1u, range.x);
+    var q2 = init_px(px_x + 8u, px_y0 + 2u, range.x);
+    var q3 = init_px(px_x + 8u, px_y0 + 3u, range.x);
+    var q4 = init_px(px_x + 8u, px_y0 + 4u, range.x);
+    var q5 = init_px(px_x + 8u, px_y0 + 5u, range.x);
+    var q6 = init_px(px_x + 8u, px_y0 + 6u, range.x);
+    var q7 = init_px(px_x + 8u, px_y0 + 7u, range.x);
+    var q8 = init_px(px_x + 8u, px_y0 + 8u, range.x);
+    var q9 = init_px(px_x + 8u, px_y0 + 9u, range.x);
+    var q10 = init_px(px_x + 8u, px_y0 + 10u, range.x);
+    var q11 = init_px(px_x + 8u, px_y0 + 11u, range.x);
+    var q12 = init_px(px_x + 8u, px_y0 + 12u, range.x);
+    var q13 = init_px(px_x + 8u, px_y0 + 13u, range.x);
+    var q14 = init_px(px_x + 8u, px_y0 + 14u, range.x);
+    var q15 = init_px(px_x + 8u, px_y0 + 15u, range.x);
+    var thread_last = max(p0.last, q0.last);
+    thread_last = max(thread_last, max(p1.last, q1.last));
+    thread_last = max(thread_last, max(p2.last, q2.last));
+    thread_last = max(thread_last, max(p3.last, q3.last));
+    thread_last = max(thread_last, max(p4.last, q4.last));
+    thread_last = max(thread_last, max(p5.last, q5.last));
+    thread_last = max(thread_last, max(p6.last, q6.last));
+    thread_last = max(thread_last, max(p7.last, q7.last));
+    thread_last = max(thread_last, max(p8.last, q8.last));
+    thread_last = max(thread_last, max(p9.last, q9.last));
+    thread_last = max(thread_last, max(p10.last, q10.last));
+    thread_last = max(thread_last, max(p11.last, q11.last));
+    thread_last = max(thread_last, max(p12.last, q12.last));
+    thread_last = max(thread_last, max(p13.last, q13.last));
+    thread_last = max(thread_last, max(p14.last, q14.last));
+    thread_last = max(thread_last, max(p15.last, q15.last));
     // Past this sorted index no pixel of the invocation (subgroup variant: of its subgroup)
     // has a contributor left; uniform where the sums need it.
     let active_end = acc_active_end(thread_last);
@@ -158,6 +260,9 @@ fn rasterize_backward(
         tile_end = atomicLoad(&max_last);
     }
     let end = max(workgroupUniformLoad(&tile_end), range.x);
+    let fx = f32(px_x) + 0.5;
+    let fx1 = fx + 8.0;
+    let fy = f32(px_y0) + 0.5;
 
     let batches = (end - range.x + BATCH - 1u) / BATCH;
     for (var b = 0u; b < batches; b++) {
@@ -178,16 +283,17 @@ fn rasterize_backward(
         }
         workgroupBarrier();
         let count = min(BATCH, end - start);
-        // This invocation's half-row bits (rows ROWS·lid.y + r at bit 2r).
-        let row_shift = 2u * ROWS * lid.y + (lid.x >> 3u);
+        // The half-row bits of this invocation's two columns (row r at bit 2r), below.
         for (var jj = 0u; jj < count; jj++) {
             let j = count - 1u - jj;
             let k = start + j;
             if k >= active_end {
                 continue; // uniform over the subgroup (acc_active_end)
             }
-            let rows = (batch_rows[j] >> row_shift) & ROW_BITS;
-            if !acc_any(rows != 0u) {
+            let bits = batch_rows[j];
+            let rows = bits & ROW_BITS;
+            let rows1 = (bits >> 1u) & ROW_BITS;
+            if !acc_any((rows | rows1) != 0u) {
                 continue; // uniform over the subgroup (acc_any)
             }
             // No other `continue` before `acc_terms`: the subgroup variant sums across lanes
@@ -195,49 +301,104 @@ fn rasterize_backward(
             var terms = Terms(vec4f(0.0), vec4f(0.0), vec4f(0.0), 0.0);
             var live = false;
             if k < thread_last {
-                let a = batch_a[j];
                 let bb = batch_b[j];
                 let c = batch_c[j];
-                let n = vec3f(bb.w, c.w, batch_nz[j]);
-                let q = bb.xyz;
-                for (var r = 0u; r < ROWS; r++) {
-                    if k >= px[r].last || (rows & (1u << (2u * r))) == 0u {
-                        continue;
-                    }
-                    let pixel = pixel_centre(vec2u(px_x, px_y0 + r));
-                    let e = evaluate(pixel, a.xy, q, a.z, u);
-                    if !e.hit {
-                        continue;
-                    }
-                    live = true;
-                    var s = px[r];
-                    let one_minus = 1.0 - e.alpha;
-                    s.t = s.t / one_minus; // transmittance before this Gaussian
-                    let w = e.alpha * s.t;
-                    let f = dot(s.g_rgb, c.xyz) + s.g_alpha + s.g_depth_sum * a.w
-                        + dot(s.g_normal, n);
-                    let g_a = s.t * f - s.suffix / one_minus;
-                    s.suffix += w * f;
-                    let g_color = w * s.g_rgb;
-                    let g_n = w * s.g_normal;
-                    terms.c += vec4f(g_color.z, g_n);
-                    terms.d += w * s.g_depth_sum + select(0.0, s.g_median, k == s.median);
-                    // α = o·exp(power), power = −½ dᵀ Q d, d = pixel − mean2d; a clamped α has
-                    // no gradient to opacity, mean or conic.
-                    if !e.clamped {
-                        let g_power = g_a * e.alpha;
-                        let d = e.d;
-                        terms.a += vec4f(
-                            (q.x * d.x + q.y * d.y) * g_power,
-                            (q.y * d.x + q.z * d.y) * g_power,
-                            -0.5 * g_power * d.x * d.x,
-                            -g_power * d.x * d.y, // G01 + G10
-                        );
-                        terms.b += vec4f(-0.5 * g_power * d.y * d.y, g_a * e.gauss, g_color.xy);
-                    } else {
-                        terms.b += vec4f(0.0, 0.0, g_color.xy);
-                    }
-                    px[r] = s;
+                let g = Rec(batch_a[j], bb, c, vec3f(bb.w, c.w, batch_nz[j]));
+                if (rows & 0x00000001u) != 0u {
+                    live = pixel_terms(&p0, &terms, vec2f(fx, fy + 0.0), g, k, q) || live;
+                }
+                if (rows & 0x00000004u) != 0u {
+                    live = pixel_terms(&p1, &terms, vec2f(fx, fy + 1.0), g, k, q) || live;
+                }
+                if (rows & 0x00000010u) != 0u {
+                    live = pixel_terms(&p2, &terms, vec2f(fx, fy + 2.0), g, k, q) || live;
+                }
+                if (rows & 0x00000040u) != 0u {
+                    live = pixel_terms(&p3, &terms, vec2f(fx, fy + 3.0), g, k, q) || live;
+                }
+                if (rows & 0x00000100u) != 0u {
+                    live = pixel_terms(&p4, &terms, vec2f(fx, fy + 4.0), g, k, q) || live;
+                }
+                if (rows & 0x00000400u) != 0u {
+                    live = pixel_terms(&p5, &terms, vec2f(fx, fy + 5.0), g, k, q) || live;
+                }
+                if (rows & 0x00001000u) != 0u {
+                    live = pixel_terms(&p6, &terms, vec2f(fx, fy + 6.0), g, k, q) || live;
+                }
+                if (rows & 0x00004000u) != 0u {
+                    live = pixel_terms(&p7, &terms, vec2f(fx, fy + 7.0), g, k, q) || live;
+                }
+                if (rows & 0x00010000u) != 0u {
+                    live = pixel_terms(&p8, &terms, vec2f(fx, fy + 8.0), g, k, q) || live;
+                }
+                if (rows & 0x00040000u) != 0u {
+                    live = pixel_terms(&p9, &terms, vec2f(fx, fy + 9.0), g, k, q) || live;
+                }
+                if (rows & 0x00100000u) != 0u {
+                    live = pixel_terms(&p10, &terms, vec2f(fx, fy + 10.0), g, k, q) || live;
+                }
+                if (rows & 0x00400000u) != 0u {
+                    live = pixel_terms(&p11, &terms, vec2f(fx, fy + 11.0), g, k, q) || live;
+                }
+                if (rows & 0x01000000u) != 0u {
+                    live = pixel_terms(&p12, &terms, vec2f(fx, fy + 12.0), g, k, q) || live;
+                }
+                if (rows & 0x04000000u) != 0u {
+                    live = pixel_terms(&p13, &terms, vec2f(fx, fy + 13.0), g, k, q) || live;
+                }
+                if (rows & 0x10000000u) != 0u {
+                    live = pixel_terms(&p14, &terms, vec2f(fx, fy + 14.0), g, k, q) || live;
+                }
+                if (rows & 0x40000000u) != 0u {
+                    live = pixel_terms(&p15, &terms, vec2f(fx, fy + 15.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000001u) != 0u {
+                    live = pixel_terms(&q0, &terms, vec2f(fx1, fy + 0.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000004u) != 0u {
+                    live = pixel_terms(&q1, &terms, vec2f(fx1, fy + 1.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000010u) != 0u {
+                    live = pixel_terms(&q2, &terms, vec2f(fx1, fy + 2.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000040u) != 0u {
+                    live = pixel_terms(&q3, &terms, vec2f(fx1, fy + 3.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000100u) != 0u {
+                    live = pixel_terms(&q4, &terms, vec2f(fx1, fy + 4.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00000400u) != 0u {
+                    live = pixel_terms(&q5, &terms, vec2f(fx1, fy + 5.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00001000u) != 0u {
+                    live = pixel_terms(&q6, &terms, vec2f(fx1, fy + 6.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00004000u) != 0u {
+                    live = pixel_terms(&q7, &terms, vec2f(fx1, fy + 7.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00010000u) != 0u {
+                    live = pixel_terms(&q8, &terms, vec2f(fx1, fy + 8.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00040000u) != 0u {
+                    live = pixel_terms(&q9, &terms, vec2f(fx1, fy + 9.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00100000u) != 0u {
+                    live = pixel_terms(&q10, &terms, vec2f(fx1, fy + 10.0), g, k, q) || live;
+                }
+                if (rows1 & 0x00400000u) != 0u {
+                    live = pixel_terms(&q11, &terms, vec2f(fx1, fy + 11.0), g, k, q) || live;
+                }
+                if (rows1 & 0x01000000u) != 0u {
+                    live = pixel_terms(&q12, &terms, vec2f(fx1, fy + 12.0), g, k, q) || live;
+                }
+                if (rows1 & 0x04000000u) != 0u {
+                    live = pixel_terms(&q13, &terms, vec2f(fx1, fy + 13.0), g, k, q) || live;
+                }
+                if (rows1 & 0x10000000u) != 0u {
+                    live = pixel_terms(&q14, &terms, vec2f(fx1, fy + 14.0), g, k, q) || live;
+                }
+                if (rows1 & 0x40000000u) != 0u {
+                    live = pixel_terms(&q15, &terms, vec2f(fx1, fy + 15.0), g, k, q) || live;
                 }
             }
             acc_terms(j, live, terms);
