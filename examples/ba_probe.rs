@@ -29,12 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     write_model(&args[2], &model, ModelFormat::Text)?;
     let gt = read_ground_truth(std::path::Path::new(&args[5]))?;
-    let estimate: Vec<_> = model
-        .images
-        .values()
-        .map(|i| (i.name.clone(), i.cam_from_world))
-        .collect();
-    let c = compare_poses(&gt, &estimate, &PoseMetricsOptions::default())?;
+    let c = compare_poses(&gt, &model.named_poses(), &PoseMetricsOptions::default())?;
     let extent = glomesh::train::trainer::scene_extent(&gt.iter().map(|g| g.1).collect::<Vec<_>>());
     println!(
         "vs GT: rotation mean {:.3}° median {:.3}° max {:.3}°, ATE {:.5} ({:.3}% of extent \

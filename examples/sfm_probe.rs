@@ -241,12 +241,7 @@ fn main() {
             }
         };
         let secs = t.elapsed().as_secs_f64();
-        let est: Vec<(String, Isometry3<f64>)> = r
-            .model
-            .images
-            .values()
-            .map(|im| (im.name.clone(), im.cam_from_world))
-            .collect();
+        let est = r.model.named_poses();
         let cmp = compare_poses(&gt_list, &est, &PoseMetricsOptions::default()).unwrap();
         println!(
             "== {label}: {secs:.2}s {} images {} points {:.3}px, rot mean {:.3} max {:.3}, centre mean {:.3}, cams {:?}",

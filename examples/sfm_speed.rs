@@ -158,12 +158,7 @@ fn main() {
                 }
                 None => continue,
             };
-            let est: Vec<(String, Isometry3<f64>)> = r
-                .model
-                .images
-                .values()
-                .map(|im| (im.name.clone(), im.cam_from_world))
-                .collect();
+            let est = r.model.named_poses();
             let rot = match &reference {
                 Some(reference) => {
                     match compare_poses(reference, &est, &PoseMetricsOptions::default()) {

@@ -212,12 +212,7 @@ fn map_with(spec: &Spec, options: &SfmOptions) -> (Scene, Result<SfmResult, SfmE
 }
 
 fn estimated_poses(result: &SfmResult) -> Vec<(String, Isometry3<f64>)> {
-    result
-        .model
-        .images
-        .values()
-        .map(|im| (im.name.clone(), im.cam_from_world))
-        .collect()
+    result.model.named_poses()
 }
 
 /// RMS distance of the ground-truth centres to their mean (the scale `compare_poses` uses).

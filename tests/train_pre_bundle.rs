@@ -116,14 +116,6 @@ fn scene(seed: u64) -> Scene {
     }
 }
 
-fn poses(model: &SparseModel) -> Vec<(String, Isometry3<f64>)> {
-    model
-        .images
-        .values()
-        .map(|i| (i.name.clone(), i.cam_from_world))
-        .collect()
-}
-
 fn spread(model: &SparseModel) -> f64 {
     let c: Vec<Vector3<f64>> = model
         .images
@@ -143,13 +135,14 @@ fn recovers_poses_drops_displaced_observations_and_keeps_the_gauge() {
         observations,
     } = scene(7);
     let options = PreBundleOptions::default();
-    let start = compare_poses(&truth, &poses(&model), &PoseMetricsOptions::default()).unwrap();
+    let start =
+        compare_poses(&truth, &model.named_poses(), &PoseMetricsOptions::default()).unwrap();
     assert!(start.rotation_error_deg.mean > 1.0, "{start:?}");
     let (first_before, spread_before) = (model.images[&ImageId(1)].cam_from_world, spread(&model));
 
     let report = bundle_adjust_model(&mut model, &options).unwrap();
 
-    let end = compare_poses(&truth, &poses(&model), &PoseMetricsOptions::default()).unwrap();
+    let end = compare_poses(&truth, &model.named_poses(), &PoseMetricsOptions::default()).unwrap();
     assert!(
         end.rotation_error_deg.mean < 0.04 && end.rotation_error_deg.max < 0.1,
         "rotation error {:?}",

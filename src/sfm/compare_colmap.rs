@@ -146,14 +146,6 @@ pub fn gps_centres(
     )
 }
 
-fn poses(model: &SparseModel) -> Vec<(String, nalgebra::Isometry3<f64>)> {
-    model
-        .images
-        .values()
-        .map(|im| (im.name.clone(), im.cam_from_world))
-        .collect()
-}
-
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> CompareError + '_ {
     move |source| CompareError::Io {
         path: path.to_path_buf(),
@@ -273,7 +265,7 @@ pub fn read_ground_truth(
     Ok(if is_json {
         read_nerf_transforms(path)?
     } else {
-        poses(&read_model(path)?)
+        read_model(path)?.named_poses()
     })
 }
 
@@ -321,7 +313,7 @@ pub fn compare_with_colmap(
         let mut alignment_failures = Vec::new();
         let mut align =
             |reference: &[(String, nalgebra::Isometry3<f64>)], model: &SparseModel, what: &str| {
-                match compare_poses(reference, &poses(model), &options.pose_metrics) {
+                match compare_poses(reference, &model.named_poses(), &options.pose_metrics) {
                     Ok(p) => Some(p),
                     Err(e) => {
                         alignment_failures.push(format!("{what}: {e}"));
@@ -331,7 +323,7 @@ pub fn compare_with_colmap(
             };
         let ours_vs_colmap = colmap
             .as_ref()
-            .and_then(|c| align(&poses(c), &ours.model, "ours vs colmap"));
+            .and_then(|c| align(&c.named_poses(), &ours.model, "ours vs colmap"));
         let (ours_vs_ground_truth, colmap_vs_ground_truth) = match &reference {
             None => (None, None),
             Some(reference) => (
@@ -344,10 +336,10 @@ pub fn compare_with_colmap(
         let (ours_vs_gps, colmap_vs_gps) = match &gps {
             None => (None, None),
             Some(reference) => (
-                compare_poses(reference, &poses(&ours.model), &options.pose_metrics).ok(),
-                colmap
-                    .as_ref()
-                    .and_then(|c| compare_poses(reference, &poses(c), &options.pose_metrics).ok()),
+                compare_poses(reference, &ours.model.named_poses(), &options.pose_metrics).ok(),
+                colmap.as_ref().and_then(|c| {
+                    compare_poses(reference, &c.named_poses(), &options.pose_metrics).ok()
+                }),
             ),
         };
         Ok(ColmapComparison {

@@ -144,7 +144,7 @@ fn restore_scale(
 /// Refines `model`'s poses and points in place (intrinsics kept), drops the observations above
 /// the threshold after every round from the tracks and the images' keypoint links, and removes
 /// the points left with fewer than two observations. Images keep their order; the first is the
-/// gauge, and the scale is brought back to the input's ([`restore_scale`]).
+/// gauge, and the scale is brought back to the input's (the first pose fixes no scale).
 pub fn bundle_adjust_model(
     model: &mut SparseModel,
     options: &PreBundleOptions,

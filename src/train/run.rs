@@ -161,7 +161,7 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
         None
     };
     let poses_vs_ground_truth_at_start = match &ground_truth {
-        Some(gt) => Some(pose_metrics(gt, &model_poses(&model))?),
+        Some(gt) => Some(pose_metrics(gt, &model.named_poses())?),
         None => None,
     };
     let views = load_views(&model, &run.images, &run.views)?;
@@ -254,7 +254,7 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
         write_model(&dir, &refined, format)?;
     }
     let poses_vs_ground_truth = match &ground_truth {
-        Some(gt) => Some(pose_metrics(gt, &model_poses(&refined))?),
+        Some(gt) => Some(pose_metrics(gt, &refined.named_poses())?),
         None => None,
     };
     let done = trainer.state.step - first_step;
@@ -305,15 +305,6 @@ pub fn scaled_model(model: &SparseModel, downscale: u32) -> SparseModel {
         }
     }
     out
-}
-
-/// Every image's name and pose.
-fn model_poses(model: &SparseModel) -> Vec<(String, nalgebra::Isometry3<f64>)> {
-    model
-        .images
-        .values()
-        .map(|image| (image.name.clone(), image.cam_from_world))
-        .collect()
 }
 
 fn pose_metrics(

@@ -291,6 +291,15 @@ impl SparseModel {
         }
     }
 
+    /// Every registered image's name and `cam_from_world`, in id order (what pose comparisons
+    /// match by name).
+    pub fn named_poses(&self) -> Vec<(String, Isometry3<f64>)> {
+        self.images
+            .values()
+            .map(|image| (image.name.clone(), image.cam_from_world))
+            .collect()
+    }
+
     /// COLMAP's `ComputeMeanObservationsPerRegImage` (0 without images).
     pub fn mean_observations_per_image(&self) -> f64 {
         if self.images.is_empty() {
