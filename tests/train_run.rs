@@ -113,14 +113,17 @@ fn resume_matches_uninterrupted_run() {
     assert_eq!(ca.pose_adam.step, resumed_ckpt.pose_adam.step);
     assert_eq!(ca.point_adam.step, resumed_ckpt.point_adam.step);
     assert_eq!(ca.pose_frozen, resumed_ckpt.pose_frozen);
-    // Measured on lavapipe (16 steps, 382 → 487 Gaussians), three runs of this test: two
-    // uninterrupted runs differ by 3e-4–1e-3 dB held-out PSNR and ≤ 1.4e-7 rad / 1.4e-8 units in
-    // the poses (float atomics in the backward, amplified by five refinements); the resumed run
-    // differs from the first by ≤ 3.6e-4 dB and ≤ 1.1e-7 rad. Not restoring the MCMC RNG (a
-    // mutation tried once) gives 0.56 dB and 7.2e-6 rad. Tolerances: 0.02 dB, 1e-6 rad / units.
+    // Measured on lavapipe (16 steps, 382 → 477 Gaussians), session 4's renderer, three runs:
+    // two uninterrupted runs differ by 3e-4–1e-3 dB held-out PSNR and ≤ 1.4e-7 rad / 1.4e-8 units
+    // in the poses (float atomics in the backward, amplified by five refinements); the resumed
+    // run differs from the first by ≤ 3.6e-4 dB and ≤ 1.1e-7 rad. With session 5's rasterizers
+    // (32 pixels per invocation, other summation orders) and the bundle adjustment before
+    // training, six runs: spread 2.4e-7–7.2e-7 rad, resume gap 1.9e-7–1.3e-6 rad. Not restoring
+    // the MCMC RNG (a mutation tried once) gives 0.56 dB and 7.2e-6 rad. Tolerances: 0.02 dB,
+    // 3e-6 rad / units.
     assert!(gap <= 0.02, "held-out PSNR gap {gap} dB after resume");
     assert!(
-        gap_r <= 1e-6 && gap_t <= 1e-6,
+        gap_r <= 3e-6 && gap_t <= 3e-6,
         "poses differ after resume: {gap_r} rad {gap_t}"
     );
     assert_eq!(ca.sh_degree, resumed_ckpt.sh_degree);
