@@ -195,7 +195,8 @@ pub struct PoseAdamOptions {
     /// they follow their gradients. Default 0 (from the first step, gsplat's pose module).
     /// Early photometric pose gradients come from Gaussians that are still blobs, and pull
     /// poses towards whatever explains the blobs (BARF's coarse-to-fine and CF-3DGS's staged
-    /// optimization start the poses late for the same reason).
+    /// optimization start the poses late for the same reason). On nerf-chair after the bundle
+    /// adjustment before training, starting at step 300 changed nothing measurable (README).
     pub start_step: u32,
     pub adam: AdamParams,
     /// `--freeze-poses`: no pose is ever updated (the SPEC §4 ablation "poses frozen after SfM").

@@ -1,4 +1,5 @@
-//! `glomesh train`: a training run from a COLMAP model and its images to a run directory —
+//! `glomesh train`: a training run from a COLMAP model and its images to a run directory (a joint
+//! run first bundle-adjusts the model's poses and track points, [`super::pre_bundle`]) —
 //! `splats.ply`, the refined model in `sparse/` (binary and text), `metrics.json`, and
 //! `checkpoints/latest.ckpt` (resumable with `--resume`).
 

@@ -41,10 +41,12 @@ use crate::splat::gpu::layout::{SceneArrays, SceneBuffers, SH_STRIDE};
 use crate::splat::gpu::raster::CotangentBuffers;
 use crate::splat::gpu::renderer::GpuRenderer;
 
+mod groups;
 mod options;
 mod phases;
 mod resume;
 
+use groups::{adam_states, group_buffer, group_values, GROUPS, GROUP_STRIDES};
 pub use options::TrainOptions;
 use phases::PhaseClock;
 pub use phases::PhaseTimes;
@@ -105,9 +107,6 @@ pub enum TrainingError {
         kind: checkpoint::CheckpointErrorKind,
     },
 }
-
-/// The parameter groups in the scene layout, in Adam order.
-const GROUPS: [&str; 5] = ["means", "log_scales", "quats", "opacity_logits", "sh"];
 
 /// Per-view GPU data that does not change during training.
 struct ViewBuffers {
@@ -176,51 +175,6 @@ pub fn scene_extent(cam_from_world: &[Isometry3<f64>]) -> f64 {
     } else {
         1.0
     }
-}
-
-fn group_buffer(scene: &SceneBuffers, group: usize) -> &wgpu::Buffer {
-    match group {
-        0 => &scene.means,
-        1 => &scene.log_scales,
-        2 => &scene.quats,
-        3 => &scene.opacity_logits,
-        _ => &scene.sh,
-    }
-}
-
-fn group_values(arrays: &mut SceneArrays, group: usize) -> &mut Vec<f32> {
-    match group {
-        0 => &mut arrays.means,
-        1 => &mut arrays.log_scales,
-        2 => &mut arrays.quats,
-        3 => &mut arrays.opacity_logits,
-        _ => &mut arrays.sh,
-    }
-}
-
-const GROUP_STRIDES: [usize; 5] = [3, 3, 4, 1, SH_STRIDE];
-
-fn adam_states(
-    ctx: &GpuContext,
-    n: usize,
-    moments: Option<(&SceneArrays, &SceneArrays)>,
-) -> Vec<AdamState> {
-    (0..GROUPS.len())
-        .map(|g| {
-            let state = AdamState::new(ctx, (n * GROUP_STRIDES[g]) as u32);
-            if let Some((m, v)) = moments {
-                let (mut m, mut v) = (m.clone(), v.clone());
-                let (mv, vv) = (group_values(&mut m, g), group_values(&mut v, g));
-                if !mv.is_empty() {
-                    ctx.queue()
-                        .write_buffer(state.exp_avg(), 0, bytemuck::cast_slice(mv));
-                    ctx.queue()
-                        .write_buffer(state.exp_avg_sq(), 0, bytemuck::cast_slice(vv));
-                }
-            }
-            state
-        })
-        .collect()
 }
 
 impl<'a> Trainer<'a> {

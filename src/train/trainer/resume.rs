@@ -4,7 +4,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::super::checkpoint::{self, Checkpoint, RngState, SceneAdamState, VecAdamState};
-use super::{adam_states, TrainOptions, Trainer, TrainingError};
+use super::groups::adam_states;
+use super::{TrainOptions, Trainer, TrainingError};
 use crate::splat::gpu::layout::SceneBuffers;
 
 impl Trainer<'_> {
