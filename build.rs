@@ -28,5 +28,6 @@ fn main() {
         println!("cargo:rerun-if-changed={path}");
     }
     println!("cargo:rerun-if-changed=cpp/ceres_bridge.h");
+    println!("cargo:rerun-if-changed=cpp/ceres_costs.h");
     println!("cargo:rerun-if-changed=cpp/cgal_bridge.h");
 }
