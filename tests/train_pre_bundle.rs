@@ -7,7 +7,7 @@ use support::{gaussian, look_at};
 
 use glomesh::camera::{Camera, CameraModel};
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
-use glomesh::geometry::centre;
+use glomesh::geometry::{centre, rms_spread};
 use glomesh::ids::{CameraId, ImageId, Point3DId};
 use glomesh::io::colmap_model::{Image, Point2D, Point3D, SparseModel};
 use glomesh::train::pre_bundle::{bundle_adjust_model, PreBundleError, PreBundleOptions};
@@ -117,13 +117,12 @@ fn scene(seed: u64) -> Scene {
 }
 
 fn spread(model: &SparseModel) -> f64 {
-    let c: Vec<Vector3<f64>> = model
+    let c: Vec<_> = model
         .images
         .values()
-        .map(|i| centre(&i.cam_from_world).coords)
+        .map(|i| centre(&i.cam_from_world))
         .collect();
-    let mean = c.iter().sum::<Vector3<f64>>() / c.len() as f64;
-    (c.iter().map(|x| (x - mean).norm_squared()).sum::<f64>() / c.len() as f64).sqrt()
+    rms_spread(&c)
 }
 
 #[test]

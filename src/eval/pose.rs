@@ -4,7 +4,9 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
 
-use crate::geometry::{centre, pose_from_rotation_centre, robust_umeyama, Sim3, Sim3Error};
+use crate::geometry::{
+    centre, pose_from_rotation_centre, rms_spread, robust_umeyama, Sim3, Sim3Error,
+};
 
 #[derive(Clone, Debug)]
 pub struct PoseMetricsOptions {
@@ -117,17 +119,7 @@ pub fn compare_poses<K: Ord + Clone>(
 
     let reference_centres: Vec<Point3<f64>> = matched.iter().map(|(r, _)| centre(r)).collect();
     let estimate_centres: Vec<Point3<f64>> = matched.iter().map(|(_, e)| centre(e)).collect();
-    let mean = reference_centres
-        .iter()
-        .map(|c| c.coords)
-        .sum::<Vector3<f64>>()
-        / reference_centres.len().max(1) as f64;
-    let extent = (reference_centres
-        .iter()
-        .map(|c| (c.coords - mean).norm_squared())
-        .sum::<f64>()
-        / reference_centres.len().max(1) as f64)
-        .sqrt();
+    let extent = rms_spread(&reference_centres);
     let (sim3, inliers) = robust_umeyama(
         &estimate_centres,
         &reference_centres,

@@ -13,6 +13,6 @@ pub mod sim3;
 pub mod triangulation;
 
 pub use essential::{Correspondence, EssentialEstimator};
-pub use pose::{centre, pose_from_qvec_tvec, pose_from_rotation_centre, qvec};
+pub use pose::{centre, pose_from_qvec_tvec, pose_from_rotation_centre, qvec, rms_spread};
 pub use ransac::{ransac, Estimator, RansacOptions, RansacReport};
 pub use sim3::{robust_umeyama, umeyama, Sim3, Sim3Error};

@@ -23,6 +23,18 @@ pub fn centre(cam_from_world: &Isometry3<f64>) -> Point3<f64> {
     cam_from_world.inverse_transform_point(&Point3::origin())
 }
 
+/// Root-mean-square distance of `points` from their mean (0 for none).
+pub fn rms_spread(points: &[Point3<f64>]) -> f64 {
+    let n = points.len().max(1) as f64;
+    let mean = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n;
+    (points
+        .iter()
+        .map(|p| (p.coords - mean).norm_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt()
+}
+
 /// The pose with rotation `cam_from_world_rotation` whose centre is `centre_world`.
 pub fn pose_from_rotation_centre(
     cam_from_world_rotation: UnitQuaternion<f64>,

@@ -18,7 +18,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::bridge::bundle_adjustment::{bundle_adjust, BundleAdjustmentOptions, Observation};
 use crate::bridge::solver::{Loss, SolverError};
-use crate::geometry::centre;
+use crate::geometry::{centre, pose_from_rotation_centre, rms_spread};
 use crate::ids::{CameraId, ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
 
@@ -93,24 +93,12 @@ pub enum PreBundleError {
     Solver(#[from] SolverError),
 }
 
-fn model_centres(model: &SparseModel) -> Vec<Vector3<f64>> {
+fn model_centres(model: &SparseModel) -> Vec<Point3<f64>> {
     model
         .images
         .values()
-        .map(|image| centre(&image.cam_from_world).coords)
+        .map(|image| centre(&image.cam_from_world))
         .collect()
-}
-
-/// Root-mean-square distance of `centres` from their mean.
-fn rms_spread(centres: &[Vector3<f64>]) -> f64 {
-    let n = centres.len().max(1) as f64;
-    let mean = centres.iter().sum::<Vector3<f64>>() / n;
-    (centres
-        .iter()
-        .map(|c| (c - mean).norm_squared())
-        .sum::<f64>()
-        / n)
-        .sqrt()
 }
 
 /// Scales the solution about the first camera centre so that the camera centres spread as
@@ -119,11 +107,11 @@ fn rms_spread(centres: &[Vector3<f64>]) -> f64 {
 /// first camera, which would put the whole scene inside the renderer's near plane and make
 /// every rate given in scene units (means, pose translations) 128× too large.
 fn restore_scale(
-    before: &[Vector3<f64>],
+    before: &[Point3<f64>],
     cam_from_world: &mut [Isometry3<f64>],
     points_world: &mut [Vector3<f64>],
 ) {
-    let after: Vec<Vector3<f64>> = cam_from_world.iter().map(|p| centre(p).coords).collect();
+    let after: Vec<Point3<f64>> = cam_from_world.iter().map(centre).collect();
     let (spread_before, spread_after) = (rms_spread(before), rms_spread(&after));
     let Some(first) = after.first().copied() else {
         return;
@@ -133,11 +121,10 @@ fn restore_scale(
     }
     let s = spread_before / spread_after;
     for (pose, c) in cam_from_world.iter_mut().zip(&after) {
-        let scaled = first + s * (c - first);
-        pose.translation.vector = -(pose.rotation * scaled);
+        *pose = pose_from_rotation_centre(pose.rotation, &(first + s * (c - first)));
     }
     for x in points_world.iter_mut() {
-        *x = first + s * (*x - first);
+        *x = first.coords + s * (*x - first.coords);
     }
 }
 
