@@ -28,6 +28,8 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
                 o.early_round_function_tolerance = o.bundle_adjustment.solver.function_tolerance;
             }
             "staged" => o.staged_bundle_adjustment = true,
+            "noreg" => o.registration.enabled = false,
+            "norerun" => o.focal_reruns = 0,
             "unstaged" => o.staged_bundle_adjustment = false,
             "track3" => o.bundle_adjustment_min_track_length = 3,
             "fixintr" => {

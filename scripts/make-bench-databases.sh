@@ -6,10 +6,16 @@
 #                (issue 6's perturbed-pose run; not in the default list: ≈ 20 min on 2 cores).
 #   sacre-coeur: the 10 internet photos as they are, one camera per image (unknown intrinsics).
 #   lund:        the 29 photos, 1024×768, one shared camera.
+#   nerf-chair-noprior: nerf-chair's 40 renders with one shared camera and no focal prior.
+#   spot-render: the 48 exact-pose renders with the GT intrinsics as the prior;
+#   spot-render-noprior: the same without the prior.
+#   ethiopian-head: every second of the 66 photos (33), one shared camera, no prior.
+#   statue, british_museum, cake, ET: sfm-dev's sets, one shared camera, no prior.
 # Usage: scripts/make-bench-databases.sh SHARED_DATA_DIR OUT_DIR [scene ...]
 set -euo pipefail
 data=${1:?shared data dir}; out=${2:?output dir}; shift 2
-scenes=("$@"); [ ${#scenes[@]} -gt 0 ] || scenes=(nerf-chair sacre-coeur lund)
+scenes=("$@"); [ ${#scenes[@]} -gt 0 ] || scenes=(nerf-chair nerf-chair-noprior spot-render
+  spot-render-noprior sacre-coeur lund ethiopian-head statue british_museum cake ET)
 export QT_QPA_PLATFORM=offscreen
 mkdir -p "$out"
 
@@ -25,10 +31,10 @@ extract_and_match() { # dir, extra feature_extractor args...
 for scene in "${scenes[@]}"; do
   dir="$out/$scene"; mkdir -p "$dir/images"
   case "$scene" in
-    nerf-chair|nerf-chair-800)
+    nerf-chair|nerf-chair-800|nerf-chair-noprior)
       # nerf-chair: 40 frames at 400×400 (the SfM benchmark); nerf-chair-800: all 100 at their
       # 800×800 (the tracks of issue 6's perturbed-pose training run), at most 4,096 SIFT each.
-      if [ "$scene" = nerf-chair ]; then frames=40 size=400 extra=(); else
+      if [ "$scene" != nerf-chair-800 ]; then frames=40 size=400 extra=(); else
         frames=100 size=800 extra=(--SiftExtraction.max_num_features 4096); fi
       python3 - "$data/nerf-chair" "$dir" "$frames" "$size" <<'PY'
 import json, math, sys
@@ -51,8 +57,37 @@ json.dump({"camera_angle_x": meta["camera_angle_x"],
            "frames": [dict(f, file_path=f["file_path"]) for f in frames]},
           open(f"{dst}/transforms_gt.json", "w"), indent=1)
 PY
-      extract_and_match "$dir" --ImageReader.single_camera 1 --ImageReader.camera_model PINHOLE \
-        --ImageReader.camera_params "$(cat "$dir/camera_params.txt")" "${extra[@]}"
+      if [ "$scene" = nerf-chair-noprior ]; then
+        extract_and_match "$dir" --ImageReader.single_camera 1
+      else
+        extract_and_match "$dir" --ImageReader.single_camera 1 --ImageReader.camera_model PINHOLE \
+          --ImageReader.camera_params "$(cat "$dir/camera_params.txt")" "${extra[@]}"
+      fi
+      ;;
+    spot-render|spot-render-noprior)
+      cp "$data/spot-render/images/"*.png "$dir/images/"
+      rm -rf "$dir/gt"; cp -r "$data/spot-render/sparse_gt" "$dir/gt"
+      if [ "$scene" = spot-render ]; then
+        extract_and_match "$dir" --ImageReader.single_camera 1 --ImageReader.camera_model PINHOLE \
+          --ImageReader.camera_params 320.78029864690876,320.78029864690876,200,200
+      else
+        extract_and_match "$dir" --ImageReader.single_camera 1
+      fi
+      ;;
+    ethiopian-head)
+      # Every second photo (33 of 66): COLMAP 3.8 registers all of them.
+      ls "$data/ethiopian-head/images" | sort | awk 'NR % 2 == 1' |
+        while read -r f; do cp "$data/ethiopian-head/images/$f" "$dir/images/"; done
+      extract_and_match "$dir" --ImageReader.single_camera 1
+      ;;
+    british_museum)
+      # Internet photos of different sizes: one camera per image (single_camera would skip them).
+      cp "$data/sfm-dev/$scene/images/"* "$dir/images/"
+      extract_and_match "$dir"
+      ;;
+    statue|cake|ET)
+      cp "$data/sfm-dev/$scene/images/"* "$dir/images/"
+      extract_and_match "$dir" --ImageReader.single_camera 1
       ;;
     sacre-coeur)
       cp "$data/sacre-coeur/mapping/"*.jpg "$dir/images/"

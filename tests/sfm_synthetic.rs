@@ -38,6 +38,12 @@ struct Spec {
     /// Focal stored in the database and whether it is a prior.
     db_focal: f64,
     prior_focal_length: bool,
+    /// The point image k looks at.
+    target: fn(usize, &mut ChaCha8Rng) -> Vector3<f64>,
+    /// Store each verified pair's true fundamental matrix (what focal calibration reads).
+    fundamental: bool,
+    /// At most this many true matches are kept for the pair a < b.
+    match_cap: fn(usize, usize) -> usize,
 }
 
 impl Default for Spec {
@@ -52,6 +58,9 @@ impl Default for Spec {
             geometries: true,
             db_focal: FOCAL,
             prior_focal_length: true,
+            target: |_, rng| Vector3::from_fn(|_, _| rng.gen_range(-0.3..0.3)),
+            fundamental: false,
+            match_cap: |_, _| usize::MAX,
         }
     }
 }
@@ -109,7 +118,7 @@ fn write_scene(path: &Path, spec: &Spec) -> Scene {
     let mut keypoint_of: Vec<std::collections::HashMap<usize, u32>> = Vec::new();
     for k in 0..n {
         let centre = (spec.centre)(k, n, &mut rng);
-        let target = Vector3::from_fn(|_, _| rng.gen_range(-0.3..0.3));
+        let target = (spec.target)(k, &mut rng);
         let pose = look_at(centre, target);
         let mut entries: Vec<(Option<usize>, Vector2<f64>)> = Vec::new();
         for (p, x) in points.iter().enumerate() {
@@ -161,6 +170,13 @@ fn write_scene(path: &Path, spec: &Spec) -> Scene {
                 .filter_map(|(p, &ka)| keypoint_of[b].get(p).map(|&kb| [ka, kb]))
                 .collect();
             matches.sort_unstable();
+            let cap = (spec.match_cap)(a, b);
+            if cap < matches.len() {
+                // A random subset: each pair keeps other features of the image.
+                matches.shuffle(&mut rng);
+                matches.truncate(cap);
+                matches.sort_unstable();
+            }
             if matches.is_empty() {
                 continue;
             }
@@ -176,18 +192,20 @@ fn write_scene(path: &Path, spec: &Spec) -> Scene {
             let (ia, ib) = (ImageId(a as u32 + 1), ImageId(b as u32 + 1));
             writer.add_matches(ia, ib, &matches).unwrap();
             if spec.geometries {
-                writer
-                    .add_two_view_geometry(&verified_pair(
-                        ia,
-                        ib,
-                        if (spec.ambiguous)(a, b) {
-                            TwoViewConfig::PlanarOrPanoramic
-                        } else {
-                            TwoViewConfig::Calibrated
-                        },
-                        matches,
-                    ))
-                    .unwrap();
+                let mut geometry = verified_pair(
+                    ia,
+                    ib,
+                    if (spec.ambiguous)(a, b) {
+                        TwoViewConfig::PlanarOrPanoramic
+                    } else {
+                        TwoViewConfig::Calibrated
+                    },
+                    matches,
+                );
+                if spec.fundamental {
+                    geometry.f = Some(fundamental(&truth, &poses[a].1, &poses[b].1));
+                }
+                writer.add_two_view_geometry(&geometry).unwrap();
             }
         }
     }
@@ -196,6 +214,22 @@ fn write_scene(path: &Path, spec: &Spec) -> Scene {
         poses,
         keypoint_point,
     }
+}
+
+/// F with x_bᵀ·F·x_a = 0 in pixels for two poses of `camera` (no distortion term: the
+/// fixture's k = 0.01 moves a pixel by well under the calibration's tolerance).
+fn fundamental(
+    camera: &Camera,
+    cam_a_from_world: &Isometry3<f64>,
+    cam_b_from_world: &Isometry3<f64>,
+) -> nalgebra::Matrix3<f64> {
+    let b_from_a = cam_b_from_world * cam_a_from_world.inverse();
+    let t = b_from_a.translation.vector;
+    let essential = t.cross_matrix() * b_from_a.rotation.to_rotation_matrix().matrix();
+    let (f, cx, cy) = (camera.params[0], camera.params[1], camera.params[2]);
+    let k = nalgebra::Matrix3::new(f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0);
+    let k_inv = k.try_inverse().unwrap();
+    k_inv.transpose() * essential * k_inv
 }
 
 fn map(spec: &Spec) -> (Scene, Result<SfmResult, SfmError>) {
@@ -362,7 +396,7 @@ fn disconnected_view_graph_registers_the_largest_component() {
             .stats
             .warnings
             .iter()
-            .any(|w| w.contains("8 matched images lie outside the largest connected component")),
+            .any(|w| w.contains("8 matched images are not registered")),
         "{:?}",
         result.stats.warnings
     );
@@ -372,8 +406,10 @@ fn disconnected_view_graph_registers_the_largest_component() {
 fn a_planar_or_panoramic_bridge_is_not_trusted() {
     // Two clusters (0..12 and 12..20) joined only by the pair (11, 12), which COLMAP would have
     // called PLANAR_OR_PANORAMIC. Its essential-matrix pose is ambiguous (on nerf-chair such a
-    // pair was 32° off) and no cycle can check it, so the mapper keeps the larger cluster only;
-    // the same pair stored as CALIBRATED, or inside a cluster, is used.
+    // pair was 32° off) and no cycle can check it, so the global stages keep the larger cluster
+    // only; the same pair stored as CALIBRATED, or inside a cluster, is used. The other cluster
+    // then joins by absolute pose against the points its matches see, which needs no relative
+    // pose.
     let spec = Spec {
         num_cameras: 20,
         num_points: 300,
@@ -390,7 +426,8 @@ fn a_planar_or_panoramic_bridge_is_not_trusted() {
         .values()
         .map(|im| im.name[..3].parse().unwrap())
         .collect();
-    assert_eq!(names, (0..12).collect::<Vec<_>>());
+    assert_eq!(names, (0..20).collect::<Vec<_>>());
+    assert_eq!(result.stats.registration.registered, 8);
     assert_eq!(
         result
             .stats
@@ -550,5 +587,115 @@ fn missing_focal_prior_still_runs() {
     assert!(
         (focal - FOCAL).abs() < 0.25 * (1.2 * WIDTH as f64 - FOCAL),
         "focal {focal}"
+    );
+}
+
+/// An object-centric capture without a focal prior: every optical axis through the object's
+/// centre (the configuration in which F does not determine the focal), the start COLMAP's guess
+/// 1.2·max(w, h) = 768 px for a true 450 px (70% off).
+fn object_ring() -> Spec {
+    Spec {
+        num_cameras: 30,
+        num_points: 800,
+        seed: 21,
+        db_focal: 1.2 * WIDTH as f64,
+        prior_focal_length: false,
+        target: |_, _| Vector3::zeros(),
+        fundamental: true,
+        ..Spec::default()
+    }
+}
+
+#[test]
+fn object_centric_ring_without_a_focal_prior_recovers_the_focal_and_keeps_its_scale() {
+    let spec = object_ring();
+    let (scene, result) = map(&spec);
+    let result = result.unwrap();
+    let stats = &result.stats;
+    let focal = result.model.cameras.values().next().unwrap().params[0];
+    eprintln!(
+        "object ring: {} of {} images, focal {focal:.2} px (true {FOCAL}), runs {:?}, {:.3} px, \
+         health {:?}",
+        stats.registered_images,
+        spec.num_cameras,
+        stats.focal_runs,
+        stats.mean_reprojection_error_px,
+        stats.health
+    );
+    assert_eq!(stats.registered_images, spec.num_cameras);
+    assert!((focal / FOCAL - 1.0).abs() < 0.02, "focal {focal}");
+    let comparison = compare_poses(
+        &scene.poses,
+        &estimated_poses(&result),
+        &PoseMetricsOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        comparison.rotation_error_deg.max < 0.5,
+        "{:?}",
+        comparison.rotation_error_deg
+    );
+    // No collapse: COLMAP's normalization (10–90% box of the centres, diagonal 10) puts a ring of
+    // radius 5 at a spread of ≈ 2.5–3.5 units.
+    let spread = extent(&estimated_poses(&result));
+    assert!((1.0..10.0).contains(&spread), "camera spread {spread}");
+    // Every bundle adjustment kept the scale.
+    assert!(!stats.bundle_adjustment_camera_spreads.is_empty());
+    for [before, after] in &stats.bundle_adjustment_camera_spreads {
+        assert!(
+            ((after - before) / before).abs() < 1e-9,
+            "spread {before} -> {after}"
+        );
+    }
+}
+
+#[test]
+fn an_image_whose_pairs_are_all_too_weak_is_added_by_absolute_pose() {
+    // Image 0 keeps 28 true matches per pair (+ 7 outliers): below the 30 inliers a relative
+    // pose needs, so the global stages never see it; its 6 pairs together still give enough 2D–3D
+    // correspondences with the model's points.
+    let spec = Spec {
+        match_cap: |a, _| if a == 0 { 28 } else { usize::MAX },
+        ..Spec::default()
+    };
+    let (scene, result) = map(&spec);
+    let result = result.unwrap();
+    let stats = &result.stats;
+    eprintln!("weak image: {:?}", stats.registration);
+    assert!(stats
+        .rejected_pairs
+        .get("relative pose: too few inliers")
+        .is_some_and(|&n| n >= 6));
+    assert_eq!(stats.registered_images, spec.num_cameras);
+    assert!(
+        stats.registration.registered >= 1,
+        "{:?}",
+        stats.registration
+    );
+    assert!(result.model.images.values().any(|i| i.name == "000.png"));
+    let comparison = compare_poses(
+        &scene.poses,
+        &estimated_poses(&result),
+        &PoseMetricsOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        comparison.rotation_error_deg.max < 0.5,
+        "{:?}",
+        comparison.rotation_error_deg
+    );
+
+    // Without the step, the image is lost.
+    let options = SfmOptions {
+        registration: glomesh::sfm::registration::RegistrationOptions {
+            enabled: false,
+            ..Default::default()
+        },
+        ..SfmOptions::default()
+    };
+    let (_, without) = map_with(&spec, &options);
+    assert_eq!(
+        without.unwrap().stats.registered_images,
+        spec.num_cameras - 1
     );
 }

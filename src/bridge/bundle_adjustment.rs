@@ -2,11 +2,11 @@
 //! `cam_from_world` (x_cam = R·x_world + t, SPEC §0), one intrinsics block per entry of `cameras`
 //! (share a camera between images by pointing several images at it).
 
-use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Point3, Quaternion, UnitQuaternion, Vector2, Vector3};
 
 use super::solver::{BlockId, Loss, Problem, SolverError, SolverOptions, SolverSummary};
 use crate::camera::Camera;
-use crate::geometry::centre;
+use crate::geometry::{centre, pose_from_rotation_centre, rms_spread};
 
 /// One 2D observation of a 3D point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,8 +24,15 @@ pub struct Observation {
 pub enum Gauge {
     /// Nothing fixed by this wrapper (the caller holds poses or points constant).
     Free,
-    /// First pose fixed (rotation and translation), SPEC §2.5 / GLOMAP. The scale stays free: a
-    /// one-dimensional null space that Levenberg–Marquardt's damping keeps still.
+    /// First pose fixed (rotation and translation), SPEC §2.5 / GLOMAP, and the scale restored
+    /// after the solve: the solution is scaled about the first camera's centre so that the RMS
+    /// spread of the camera centres equals the input's (no residual changes: a similarity moves
+    /// no projection). The scale is a one-dimensional null space in the solve, which
+    /// Levenberg–Marquardt's damping only slows: three pre-training rounds on nerf-chair shrank
+    /// the scene 128×, and an object-centric capture without a focal prior collapsed every
+    /// camera and point into 1.4e-6 units. Holding it inside the solve instead
+    /// ([`Gauge::FirstPoseAndScale`]) costs 4× per linear solve (Ceres' dynamic Schur path).
+    /// Not restored when other poses are held constant (they already fix the scale).
     FirstPose,
     /// First pose fixed, and the scale held by one coordinate of another pose's translation (as
     /// COLMAP's incremental mapper does with its second image): the pose whose centre is farthest
@@ -140,6 +147,7 @@ pub fn bundle_adjust(
         }
     }
 
+    let centres_before: Vec<Point3<f64>> = cams_from_world.iter().map(centre).collect();
     let mut problem = Problem::new();
     let mut camera_blocks = Vec::with_capacity(cameras.len());
     for camera in cameras.iter() {
@@ -266,7 +274,35 @@ pub fn bundle_adjust(
         let p = problem.values(block)?;
         *point = Vector3::new(p[0], p[1], p[2]);
     }
+    if options.gauge == Gauge::FirstPose && options.constant_poses.is_empty() {
+        restore_scale(rms_spread(&centres_before), cams_from_world, points_world);
+    }
     Ok(summary)
+}
+
+/// Scales the scene about the first camera's centre so that the camera centres' RMS spread is
+/// `spread`; the first pose is left untouched (bit for bit). Nothing changes when either spread
+/// is zero or not finite (one camera, or a solve that already failed its own checks).
+pub fn restore_scale(
+    spread: f64,
+    cams_from_world: &mut [Isometry3<f64>],
+    points_world: &mut [Vector3<f64>],
+) {
+    let centres: Vec<Point3<f64>> = cams_from_world.iter().map(centre).collect();
+    let Some(&first) = centres.first() else {
+        return;
+    };
+    let now = rms_spread(&centres);
+    if !(spread > 0.0 && spread.is_finite() && now > 0.0 && now.is_finite()) {
+        return;
+    }
+    let s = spread / now;
+    for (pose, c) in cams_from_world.iter_mut().zip(&centres).skip(1) {
+        *pose = pose_from_rotation_centre(pose.rotation, &(first + s * (c - first)));
+    }
+    for x in points_world.iter_mut() {
+        *x = first.coords + s * (*x - first.coords);
+    }
 }
 
 /// Coordinates of `camera`'s intrinsics that `options` refine.

@@ -9,8 +9,10 @@ use crate::bridge::bundle_adjustment::{bundle_adjust, BundleAdjustmentOptions, O
 use crate::bridge::solver::{SolverError, SolverSummary};
 use crate::camera::Camera;
 use crate::geometry::triangulation::{max_triangulation_angle_deg, triangulate};
+use crate::geometry::{centre, pose_from_rotation_centre, rms_spread};
 
 use super::mapper::SfmOptions;
+use super::sanity::{normalization, SanityOptions};
 
 /// A track's 3D point and the track features that observe it: (image, keypoint index).
 #[derive(Clone, Debug)]
@@ -37,6 +39,9 @@ pub struct Reconstruction {
     pub tracks: Vec<Vec<(usize, u32)>>,
     /// Per track: its point, if it has one.
     pub points: Vec<Option<TrackPoint>>,
+    /// RMS spread of the registered camera centres before and after each bundle adjustment
+    /// (equal: the gauge holds the scale, see [`crate::bridge::bundle_adjustment::Gauge`]).
+    pub camera_spreads: Vec<[f64; 2]>,
 }
 
 /// What one filtering pass removed.
@@ -64,6 +69,32 @@ impl Reconstruction {
             (Some(projected), Some(observed)) => (projected - observed).norm(),
             _ => f64::INFINITY,
         }
+    }
+
+    /// Centres of the registered images, world frame.
+    pub fn registered_centres(&self) -> Vec<Point3<f64>> {
+        (0..self.images.len())
+            .filter(|&i| self.registered[i])
+            .map(|i| centre(&self.cams_from_world[i]))
+            .collect()
+    }
+
+    /// Moves the gauge as COLMAP's `Reconstruction::Normalize` does ([`normalization`]): the
+    /// registered centres' percentile box centred at the origin with diagonal
+    /// `options.extent`. Reprojection errors do not change. Returns false (and changes nothing)
+    /// when the centres span no box.
+    pub fn normalize(&mut self, options: &SanityOptions) -> bool {
+        let Some((origin, scale)) = normalization(&self.registered_centres(), options) else {
+            return false;
+        };
+        for pose in &mut self.cams_from_world {
+            let c = centre(pose);
+            *pose = pose_from_rotation_centre(pose.rotation, &Point3::from(scale * (c - origin)));
+        }
+        for point in self.points.iter_mut().flatten() {
+            point.xyz = scale * (point.xyz - origin);
+        }
+        true
     }
 
     /// Observations of all points.
@@ -171,6 +202,7 @@ impl Reconstruction {
         if points_world.is_empty() {
             return Ok(None);
         }
+        let spread_before = rms_spread(&self.registered_centres());
         let summary = bundle_adjust(
             &mut cameras,
             &image_camera,
@@ -195,6 +227,8 @@ impl Reconstruction {
                 point.xyz = xyz;
             }
         }
+        self.camera_spreads
+            .push([spread_before, rms_spread(&self.registered_centres())]);
         Ok(Some(summary))
     }
 

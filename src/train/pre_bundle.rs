@@ -14,11 +14,10 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::Point3;
 
 use crate::bridge::bundle_adjustment::{bundle_adjust, BundleAdjustmentOptions, Observation};
 use crate::bridge::solver::{Loss, SolverError};
-use crate::geometry::{centre, pose_from_rotation_centre, rms_spread};
 use crate::ids::{CameraId, ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
 
@@ -93,45 +92,10 @@ pub enum PreBundleError {
     Solver(#[from] SolverError),
 }
 
-fn model_centres(model: &SparseModel) -> Vec<Point3<f64>> {
-    model
-        .images
-        .values()
-        .map(|image| centre(&image.cam_from_world))
-        .collect()
-}
-
-/// Scales the solution about the first camera centre so that the camera centres spread as
-/// `before` did. The reprojection error is blind to the scale and the first-pose gauge leaves it
-/// free; Ceres does not keep it still: on nerf-chair three rounds shrank the scene 128× about the
-/// first camera, which would put the whole scene inside the renderer's near plane and make
-/// every rate given in scene units (means, pose translations) 128× too large.
-fn restore_scale(
-    before: &[Point3<f64>],
-    cam_from_world: &mut [Isometry3<f64>],
-    points_world: &mut [Vector3<f64>],
-) {
-    let after: Vec<Point3<f64>> = cam_from_world.iter().map(centre).collect();
-    let (spread_before, spread_after) = (rms_spread(before), rms_spread(&after));
-    let Some(first) = after.first().copied() else {
-        return;
-    };
-    if !(spread_before > 0.0 && spread_after > 0.0) {
-        return;
-    }
-    let s = spread_before / spread_after;
-    for (pose, c) in cam_from_world.iter_mut().zip(&after) {
-        *pose = pose_from_rotation_centre(pose.rotation, &(first + s * (c - first)));
-    }
-    for x in points_world.iter_mut() {
-        *x = first.coords + s * (*x - first.coords);
-    }
-}
-
 /// Refines `model`'s poses and points in place (intrinsics kept), drops the observations above
 /// the threshold after every round from the tracks and the images' keypoint links, and removes
 /// the points left with fewer than two observations. Images keep their order; the first is the
-/// gauge, and the scale is brought back to the input's (the first pose fixes no scale).
+/// gauge, and every round keeps the input's scale ([`Gauge::FirstPose`](crate::bridge::bundle_adjustment::Gauge::FirstPose) restores it).
 pub fn bundle_adjust_model(
     model: &mut SparseModel,
     options: &PreBundleOptions,
@@ -254,7 +218,6 @@ pub fn bundle_adjust_model(
         }
     }
 
-    restore_scale(&model_centres(model), &mut poses, &mut points);
     for (image, pose) in model.images.values_mut().zip(&poses) {
         image.cam_from_world = *pose;
     }

@@ -9,7 +9,7 @@ mod options;
 mod stats;
 
 pub use options::SfmOptions;
-pub use stats::{SfmStats, StageTime};
+pub use stats::{FocalRun, SfmStats, StageTime};
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -31,8 +31,10 @@ use super::focal_calibration::{
     calibrate_focals, CalibrationPair, FocalCalibration, FocalCalibrationOptions,
 };
 use super::output::{unmatched_points2d, GREY};
+use super::registration::register_remaining_images;
 use super::relative_pose::{estimate_relative_poses, PairRejection};
 use super::rotation_averaging::{average_rotations, RelativeRotation, RotationAveragingError};
+use super::sanity::check_model;
 use super::tracks::{build_tracks, TrackStats};
 use super::view_graph::{bridges, load_view_graph, ViewGraphError, ViewGraphInput};
 
@@ -61,7 +63,15 @@ pub enum SfmError {
         database: String,
         source: RotationAveragingError,
     },
-    #[error("{database}: no track spans {min_views} or more registered images ({stats:?})")]
+    #[error(
+        "{database}: no track spans {min_views} or more registered images: of {} candidate \
+         tracks {} are shorter, {} longer than the maximum and {} inconsistent (the matched \
+         pairs share too few features, as in a short chain of frames)",
+        stats.candidate_tracks,
+        stats.too_short,
+        stats.too_long,
+        stats.inconsistent
+    )]
     NoTracks {
         database: String,
         min_views: usize,
@@ -128,14 +138,20 @@ impl Stages {
         self.bar.set_message(stage);
     }
 
+    /// Adds the current stage's time to its entry (a stage of a rerun adds to the first's).
     fn finish_stage(&mut self) {
-        if !self.current.is_empty() {
-            self.times.push(StageTime {
-                stage: self.current,
-                seconds: self.stage_started.elapsed().as_secs_f64(),
-            });
-            self.current = "";
+        if self.current.is_empty() {
+            return;
         }
+        let seconds = self.stage_started.elapsed().as_secs_f64();
+        match self.times.iter_mut().find(|t| t.stage == self.current) {
+            Some(time) => time.seconds += seconds,
+            None => self.times.push(StageTime {
+                stage: self.current,
+                seconds,
+            }),
+        }
+        self.current = "";
     }
 }
 
@@ -176,7 +192,10 @@ fn calibrate_view_graph(
     calibrate_focals(&mut input.cameras, &free, &pairs, options)
 }
 
-/// Runs the whole global mapper on `database`.
+/// Runs the whole global mapper on `database`. Cameras without a focal prior are mapped again
+/// from the focal that bundle adjustment found, while it moved by more than
+/// [`SfmOptions::focal_rerun_min_change`] (see there); the run that registers the most images
+/// is kept.
 pub fn run_global_sfm(
     database: &ColmapDatabase,
     options: &SfmOptions,
@@ -187,6 +206,79 @@ pub fn run_global_sfm(
 
     stages.start("load");
     let mut input = load_view_graph(database)?;
+    let mut best = map_view_graph(input.clone(), &db_name, options, &mut stages)?;
+    let mut runs = vec![focal_run(&input, &best)];
+    for _ in 0..options.focal_reruns {
+        let change = runs.last().map_or(0.0, |r| r.max_relative_change());
+        if change <= options.focal_rerun_min_change {
+            break;
+        }
+        // Start from the adjusted focal, and do not let the pairs' F move it again: bundle
+        // adjustment over the whole model knows it better than any pair.
+        for (camera, &prior) in input.cameras.iter_mut().zip(&input.prior_focal_length) {
+            if let Some(adjusted) = best.model.cameras.get(&camera.id).filter(|_| !prior) {
+                let scale = adjusted.mean_focal() / camera.mean_focal();
+                for f in camera
+                    .params
+                    .iter_mut()
+                    .take(camera.model.num_focal_params())
+                {
+                    *f *= scale;
+                }
+            }
+        }
+        let rerun_options = SfmOptions {
+            focal_calibration: FocalCalibrationOptions {
+                enabled: false,
+                ..options.focal_calibration.clone()
+            },
+            ..options.clone()
+        };
+        let Ok(result) = map_view_graph(input.clone(), &db_name, &rerun_options, &mut stages)
+        else {
+            break;
+        };
+        runs.push(focal_run(&input, &result));
+        let key = |r: &SfmResult| (r.stats.registered_images, r.stats.points);
+        if key(&result) < key(&best) {
+            break;
+        }
+        best = result;
+    }
+    stages.finish_stage();
+    best.stats.focal_runs = runs;
+    best.stats.stage_seconds = std::mem::take(&mut stages.times);
+    best.stats.wall_seconds = stages.started.elapsed().as_secs_f64();
+    Ok(best)
+}
+
+/// The start and adjusted focal of every camera without a prior in one mapping run.
+fn focal_run(input: &ViewGraphInput, result: &SfmResult) -> FocalRun {
+    let cameras = input
+        .cameras
+        .iter()
+        .zip(&input.prior_focal_length)
+        .filter(|(_, &prior)| !prior)
+        .filter_map(|(camera, _)| {
+            let adjusted = result.model.cameras.get(&camera.id)?;
+            Some((camera.id.0, camera.mean_focal(), adjusted.mean_focal()))
+        })
+        .collect();
+    FocalRun {
+        cameras,
+        registered_images: result.stats.registered_images,
+        points: result.stats.points,
+    }
+}
+
+/// One mapping run of `input` (already loaded), from its cameras' focals.
+fn map_view_graph(
+    mut input: ViewGraphInput,
+    db_name: &str,
+    options: &SfmOptions,
+    stages: &mut Stages,
+) -> Result<SfmResult, SfmError> {
+    let db_name = db_name.to_string();
     let mut warnings = input.warnings.clone();
     let mut rejected_pairs: BTreeMap<String, usize> = input.skipped_pairs.clone();
 
@@ -297,16 +389,6 @@ pub fn run_global_sfm(
         }
         seen
     };
-    let left_out = (0..input.images.len())
-        .filter(|&i| with_matches[i] && rotations.cams_from_world[i].is_none())
-        .count();
-    if left_out > 0 {
-        warnings.push(format!(
-            "{left_out} matched images lie outside the largest connected component of the view \
-             graph and are not registered"
-        ));
-    }
-
     stages.start("tracks");
     // Registered images get compact indices; tracks are built in those.
     let registered: Vec<usize> = (0..input.images.len())
@@ -453,7 +535,11 @@ pub fn run_global_sfm(
             .collect(),
         tracks,
         points: track_points,
+        camera_spreads: Vec::new(),
     };
+    // Positioning fixes no scale (its first scale only); COLMAP normalizes here and keeps its
+    // numbers in that range from then on.
+    reconstruction.normalize(&options.sanity);
 
     stages.start("bundle adjustment");
     let mut small_angle_points_before_bundle_adjustment = 0;
@@ -515,6 +601,19 @@ pub fn run_global_sfm(
             break;
         }
     }
+    stages.start("registration");
+    let registration = register_remaining_images(&mut reconstruction, &input, options, |r| {
+        run_ba(
+            r,
+            &mut ba_iterations,
+            false,
+            options.early_round_max_iterations,
+            options.early_round_function_tolerance,
+        )?;
+        filters.push(r.filter(options));
+        Ok(())
+    })
+    .map_err(ba_error)?;
     let mut retriangulated = 0;
     if options.retriangulate {
         stages.start("retriangulation");
@@ -533,6 +632,7 @@ pub fn run_global_sfm(
     reconstruction.drop_weak_images(options.min_observations_per_image);
 
     stages.start("model");
+    reconstruction.normalize(&options.sanity);
     let model = to_model(&input, &reconstruction);
     if model.points.is_empty() || model.images.len() < 2 {
         return Err(SfmError::Degenerate {
@@ -546,11 +646,31 @@ pub fn run_global_sfm(
             ),
         });
     }
+    let health = check_model(&model, &options.sanity).map_err(|what| SfmError::Degenerate {
+        database: db_name.clone(),
+        stage: "model check",
+        what: format!(
+            "{what} ({} images, {} points); no model written",
+            model.images.len(),
+            model.points.len()
+        ),
+    })?;
+    let left_out = input
+        .images
+        .iter()
+        .enumerate()
+        .filter(|(i, image)| with_matches[*i] && !model.images.contains_key(&image.id))
+        .count();
+    if left_out > 0 {
+        warnings.push(format!(
+            "{left_out} matched images are not registered (outside the view graph's largest \
+             component, or no absolute pose against the model's points)"
+        ));
+    }
     let observations_total = model.num_observations();
     // COLMAP's `ComputeMeanReprojectionError`: the mean over points of each point's error.
     let mean_error =
         model.points.values().map(|p| p.error).sum::<f64>() / model.points.len().max(1) as f64;
-    stages.finish_stage();
     let stats = SfmStats {
         database: db_name,
         input_images: input.images.len(),
@@ -573,8 +693,12 @@ pub fn run_global_sfm(
         bundle_adjustment_iterations: ba_iterations,
         retriangulated_points: retriangulated,
         calibrated_cameras,
-        stage_seconds: std::mem::take(&mut stages.times),
-        wall_seconds: stages.started.elapsed().as_secs_f64(),
+        registration,
+        bundle_adjustment_camera_spreads: std::mem::take(&mut reconstruction.camera_spreads),
+        health,
+        focal_runs: Vec::new(),
+        stage_seconds: Vec::new(),
+        wall_seconds: 0.0,
         warnings,
     };
     Ok(SfmResult { model, stats })

@@ -4,8 +4,10 @@ use crate::bridge::bundle_adjustment::BundleAdjustmentOptions;
 use crate::bridge::global_positioning::GlobalPositioningOptions;
 use crate::bridge::solver::SolverOptions;
 use crate::sfm::focal_calibration::FocalCalibrationOptions;
+use crate::sfm::registration::RegistrationOptions;
 use crate::sfm::relative_pose::RelativePoseOptions;
 use crate::sfm::rotation_averaging::RotationAveragingOptions;
+use crate::sfm::sanity::SanityOptions;
 use crate::sfm::tracks::TrackOptions;
 
 /// Every stage's options. Defaults are GLOMAP's unless a field says otherwise.
@@ -129,6 +131,25 @@ pub struct SfmOptions {
     /// (GLOMAP has no such rule): true, after nerf-chair, where one such bridge joined two
     /// clusters with a 32° error and left every camera ≈ 3° off after bundle adjustment.
     pub drop_ambiguous_bridges: bool,
+    /// Mapping runs after the first, each from the focals that the previous run's bundle
+    /// adjustment found for cameras without a prior, while one of them moved by more than
+    /// `focal_rerun_min_change` (the run registering the most images is kept). *Chosen*: 2
+    /// (Theia's `calibrate_camera_intrinsics` feeds the intrinsics back the same way). Why: on
+    /// object-centric captures every optical axis passes near the object's centre, the
+    /// configuration in which fundamental matrices do not determine the focal (Bougnoux); the
+    /// start (COLMAP's guess 1.2·max(w, h)) is then 10–60% off, and at 1 px the relative poses
+    /// lose their inliers and the view graph breaks apart, while bundle adjustment over the
+    /// images that do register recovers the focal.
+    pub focal_reruns: usize,
+    /// See `focal_reruns`; relative change of a focal. *Chosen*: 0.02.
+    pub focal_rerun_min_change: f64,
+    /// Images the global stages left out, added by absolute pose after the BA rounds
+    /// ([`crate::sfm::registration`]).
+    pub registration: RegistrationOptions,
+    /// The gauge of the written model (COLMAP's normalization: camera centres' 10–90% box,
+    /// diagonal 10, applied after positioning and before writing) and the checks that refuse a
+    /// degenerate model.
+    pub sanity: SanityOptions,
     /// Seed of the random positioning start (relative-pose MSAC has its own in `relative_pose`).
     pub seed: u64,
 }
@@ -169,6 +190,10 @@ impl Default for SfmOptions {
             min_observations_per_image: 6,
             retriangulate: true,
             drop_ambiguous_bridges: true,
+            focal_reruns: 2,
+            focal_rerun_min_change: 0.02,
+            registration: RegistrationOptions::default(),
+            sanity: SanityOptions::default(),
             seed: 0,
         }
     }

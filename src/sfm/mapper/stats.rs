@@ -5,6 +5,8 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use crate::sfm::filtering::FilterCounts;
+use crate::sfm::registration::RegistrationStats;
+use crate::sfm::sanity::ModelHealth;
 use crate::sfm::tracks::TrackStats;
 use crate::sfm::view_graph::PairSource;
 
@@ -13,6 +15,25 @@ use crate::sfm::view_graph::PairSource;
 pub struct StageTime {
     pub stage: &'static str,
     pub seconds: f64,
+}
+
+/// One mapping run's focal lengths: per camera without a prior (id, start px, after bundle
+/// adjustment px), and what the run registered.
+#[derive(Clone, Debug, Serialize)]
+pub struct FocalRun {
+    pub cameras: Vec<(u32, f64, f64)>,
+    pub registered_images: usize,
+    pub points: usize,
+}
+
+impl FocalRun {
+    /// The largest |adjusted / start − 1| over the cameras (0 with none).
+    pub fn max_relative_change(&self) -> f64 {
+        self.cameras
+            .iter()
+            .map(|&(_, start, adjusted)| (adjusted / start - 1.0).abs())
+            .fold(0.0, f64::max)
+    }
 }
 
 /// What `sfm.json` holds.
@@ -52,6 +73,16 @@ pub struct SfmStats {
     pub retriangulated_points: usize,
     /// Cameras whose focal length the view-graph calibration set (see `focal_calibration`).
     pub calibrated_cameras: usize,
+    /// Images added by absolute pose after the global stages.
+    pub registration: RegistrationStats,
+    /// RMS spread of the registered camera centres before and after each bundle adjustment, in
+    /// order (equal: the gauge holds the scale).
+    pub bundle_adjustment_camera_spreads: Vec<[f64; 2]>,
+    /// The written model's checks (camera spread over depth, points in front, median angle).
+    pub health: ModelHealth,
+    /// The mapping runs in order: the first from the database's (or calibrated) focals, each
+    /// rerun from the previous run's adjusted focals (see `SfmOptions::focal_reruns`).
+    pub focal_runs: Vec<FocalRun>,
     pub stage_seconds: Vec<StageTime>,
     pub wall_seconds: f64,
     pub warnings: Vec<String>,
@@ -73,6 +104,13 @@ impl std::fmt::Display for SfmStats {
         )?;
         for (reason, count) in &self.rejected_pairs {
             writeln!(f, "  rejected   {count} {reason}")?;
+        }
+        if self.registration.registered > 0 {
+            writeln!(
+                f,
+                "  by absolute pose {} of {} left out by the global stages",
+                self.registration.registered, self.registration.candidates
+            )?;
         }
         writeln!(
             f,
