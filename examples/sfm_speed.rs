@@ -68,6 +68,10 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
                 o.bundle_adjustment.solver.num_threads = 2;
                 o.positioning.solver.num_threads = 2;
             }
+            p if p.starts_with("rpmin") => match p[5..].parse() {
+                Ok(n) => o.relative_pose.min_inliers = n,
+                Err(_) => return false,
+            },
             p if p.starts_with("rptrials") => match p[8..].parse() {
                 Ok(n) => o.relative_pose.min_trials = n,
                 Err(_) => return false,

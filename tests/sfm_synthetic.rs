@@ -651,11 +651,12 @@ fn object_centric_ring_without_a_focal_prior_recovers_the_focal_and_keeps_its_sc
 
 #[test]
 fn an_image_whose_pairs_are_all_too_weak_is_added_by_absolute_pose() {
-    // Image 0 keeps 28 true matches per pair (+ 7 outliers): below the 30 inliers a relative
-    // pose needs, so the global stages never see it; its 6 pairs together still give enough 2D–3D
+    // Image 0 keeps 12 true matches per pair (+ 3 outliers): below the 15 inliers a relative
+    // pose needs, so the global stages never see it; its 12 pairs together still give enough 2D–3D
     // correspondences with the model's points.
     let spec = Spec {
-        match_cap: |a, _| if a == 0 { 28 } else { usize::MAX },
+        paired: |a, b, n| ring_neighbours(a, b, n) || (a == 0 && (b <= 6 || b >= n - 6)),
+        match_cap: |a, _| if a == 0 { 12 } else { usize::MAX },
         ..Spec::default()
     };
     let (scene, result) = map(&spec);
@@ -665,7 +666,7 @@ fn an_image_whose_pairs_are_all_too_weak_is_added_by_absolute_pose() {
     assert!(stats
         .rejected_pairs
         .get("relative pose: too few inliers")
-        .is_some_and(|&n| n >= 6));
+        .is_some_and(|&n| n >= 12));
     assert_eq!(stats.registered_images, spec.num_cameras);
     assert!(
         stats.registration.registered >= 1,

@@ -31,7 +31,13 @@ pub struct ImagePair {
 pub struct RelativePoseOptions {
     /// Sampson inlier threshold in pixels, scaled by ½(1/f_i + 1/f_j) (GLOMAP: 1 px).
     pub max_error_px: f64,
-    /// Pairs with fewer inliers are dropped from the view graph (GLOMAP: 30).
+    /// Pairs with fewer inliers are dropped from the view graph. GLOMAP: 30; *chosen*: 15,
+    /// COLMAP's floor for a verified pair (`TwoViewGeometry` `min_num_inliers`). Object-centric
+    /// sets of few features keep their view graph in one piece: measured (release,
+    /// 2026-12-19, `sfm_speed default,rpmin15`), nerf-chair 13 → 40 of 40 images registered
+    /// (1.17° mean from the exact poses), without its focal prior 11 → 40 (0.81°), where COLMAP
+    /// registers 18; ET 0.29° → 0.03° from COLMAP's model, statue, british_museum, sacre-coeur
+    /// and lund within 0.03° of before.
     pub min_inliers: usize,
     /// Pairs with a lower inlier ratio are dropped (GLOMAP: 0.25).
     pub min_inlier_ratio: f64,
@@ -45,7 +51,7 @@ impl Default for RelativePoseOptions {
     fn default() -> Self {
         RelativePoseOptions {
             max_error_px: 1.0,
-            min_inliers: 30,
+            min_inliers: 15,
             min_inlier_ratio: 0.25,
             min_trials: 100,
             max_trials: 10_000,

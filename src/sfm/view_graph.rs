@@ -16,25 +16,34 @@ use crate::io::colmap_db::{ColmapDatabase, DbError, DbImage, TwoViewConfig};
 
 use super::relative_pose::ImagePair;
 
-/// Two-view configurations whose inliers seed the view graph (GLOMAP reads the same set: every
-/// configuration with a geometry, i.e. not UNDEFINED, DEGENERATE, WATERMARK or MULTIPLE).
-pub const USABLE_CONFIGS: [TwoViewConfig; 5] = [
+/// Two-view configurations whose inliers seed the view graph: every configuration with a
+/// geometry, i.e. not UNDEFINED, DEGENERATE or MULTIPLE. GLOMAP also leaves WATERMARK out;
+/// *chosen*: in, as COLMAP's mapper reads it (`Mapper.ignore_watermarks` defaults to false).
+/// COLMAP calls a pair WATERMARK when its inliers fit a pure image translation in the border
+/// region, which is also what a camera orbiting an object in front of a plain background gives:
+/// ethiopian-head has 354 such pairs of 528, real motion (median shifts of 10–135 px along x),
+/// and without them the mapper ended 14–20° from COLMAP's model.
+pub const USABLE_CONFIGS: [TwoViewConfig; 6] = [
     TwoViewConfig::Calibrated,
     TwoViewConfig::Uncalibrated,
     TwoViewConfig::Planar,
     TwoViewConfig::Panoramic,
     TwoViewConfig::PlanarOrPanoramic,
+    TwoViewConfig::Watermark,
 ];
 
-/// Configurations in which a homography explains the pair's inliers (COLMAP: the H inliers are
-/// more than `max_H_inlier_ratio` = 0.8 of the E inliers): the scene is planar or the motion a pure
-/// rotation, and the pose decomposed from the essential matrix is ambiguous. On nerf-chair a
-/// PLANAR_OR_PANORAMIC pair with 41 inliers gave a relative rotation 32° from the truth that fits
-/// its matches better (36 Sampson inliers at 1 px) than the true pose (33).
-pub const AMBIGUOUS_CONFIGS: [TwoViewConfig; 3] = [
+/// Configurations whose essential-matrix pose is not to be trusted on its own: those in which a
+/// homography explains the pair's inliers (COLMAP: the H inliers are more than
+/// `max_H_inlier_ratio` = 0.8 of the E inliers), where the scene is planar or the motion a pure
+/// rotation and the pose decomposed from E is ambiguous, and WATERMARK, whose inliers may be a
+/// mark fixed in the image frame. On nerf-chair a PLANAR_OR_PANORAMIC pair with 41 inliers gave
+/// a relative rotation 32° from the truth that fits its matches better (36 Sampson inliers at
+/// 1 px) than the true pose (33).
+pub const AMBIGUOUS_CONFIGS: [TwoViewConfig; 4] = [
     TwoViewConfig::Planar,
     TwoViewConfig::Panoramic,
     TwoViewConfig::PlanarOrPanoramic,
+    TwoViewConfig::Watermark,
 ];
 
 /// Per edge `(i, j)` of an undirected multigraph on `num_images` vertices: whether it is a bridge,

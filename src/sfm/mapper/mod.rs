@@ -381,6 +381,18 @@ fn map_view_graph(
         }
     }
     let view_graph_pairs = rotations.edge_kept.iter().filter(|&&k| k).count();
+    let mut kept_residuals: Vec<f64> = rotations
+        .edge_error_deg
+        .iter()
+        .zip(&rotations.edge_kept)
+        .filter(|(e, &k)| k && e.is_finite())
+        .map(|(e, _)| *e)
+        .collect();
+    kept_residuals.sort_by(f64::total_cmp);
+    let rotation_residual_median_deg = kept_residuals
+        .get(kept_residuals.len() / 2)
+        .copied()
+        .unwrap_or(0.0);
     let with_matches: Vec<bool> = {
         let mut seen = vec![false; input.images.len()];
         for p in &input.pairs {
@@ -682,6 +694,7 @@ fn map_view_graph(
         pair_source: input.pair_source,
         input_pairs: input.pairs.len(),
         view_graph_pairs,
+        rotation_residual_median_deg,
         rejected_pairs,
         tracks: track_stats,
         positioning_observations: observations.len(),

@@ -52,6 +52,9 @@ pub struct SfmStats {
     pub input_pairs: usize,
     /// Pairs in the final view graph (kept by rotation averaging).
     pub view_graph_pairs: usize,
+    /// Median over the kept pairs of the angle between the pair's relative rotation and the
+    /// averaged rotations', degrees.
+    pub rotation_residual_median_deg: f64,
     /// Pairs left out, by reason: while loading (two-view configuration), by relative-pose
     /// estimation, and by rotation averaging.
     pub rejected_pairs: BTreeMap<String, usize>,
