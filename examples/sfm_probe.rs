@@ -52,7 +52,8 @@ fn pairwise(est: &[(String, Isometry3<f64>)], gt: &BTreeMap<String, Isometry3<f6
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let db = ColmapDatabase::open(&args[1]).unwrap();
-    let gt_list = glomesh::sfm::compare_colmap::read_ground_truth(std::path::Path::new(&args[2])).unwrap();
+    let gt_list =
+        glomesh::sfm::compare_colmap::read_ground_truth(std::path::Path::new(&args[2])).unwrap();
     let gt: BTreeMap<String, Isometry3<f64>> = gt_list.iter().cloned().collect();
     let input = load_view_graph(&db).unwrap();
     let name = |i: usize| input.images[i].name.clone();

@@ -4,6 +4,7 @@
 pub mod compare_colmap;
 pub mod filtering;
 pub mod focal_calibration;
+pub mod incremental;
 pub mod mapper;
 pub mod output;
 pub mod registration;

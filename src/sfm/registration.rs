@@ -144,12 +144,22 @@ fn link_registered_matches(
     started
 }
 
+/// How many images a pass may add before its bundle adjustment, and how many passes there are.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Schedule {
+    pub max_passes: usize,
+    /// A pass adds at most this fraction of the registered images (at least one); `None`: all
+    /// it can.
+    pub growth: Option<f64>,
+}
+
 /// Registers the input images that `reconstruction` lacks (or dropped) by absolute pose, in
 /// passes; `adjust` runs after each pass that added an image (bundle adjustment and filtering).
 pub fn register_remaining_images(
     reconstruction: &mut Reconstruction,
     input: &ViewGraphInput,
     options: &SfmOptions,
+    schedule: Schedule,
     mut adjust: impl FnMut(&mut Reconstruction) -> Result<(), SolverError>,
 ) -> Result<RegistrationStats, SolverError> {
     let registration = &options.registration;
@@ -184,7 +194,7 @@ pub fn register_remaining_images(
         reconstruction.retriangulate(options);
     }
 
-    while stats.passes < registration.max_passes && !candidates.is_empty() {
+    while stats.passes < schedule.max_passes && !candidates.is_empty() {
         stats.passes += 1;
         // Per candidate, its (keypoint, track with a point) correspondences, most first: the
         // image that sees the most of the model is the safest to add (COLMAP's order).
@@ -216,8 +226,15 @@ pub fn register_remaining_images(
             .collect();
         ranked.sort_by_key(|(i, found)| (std::cmp::Reverse(found.len()), *i));
 
+        let registered_now = reconstruction.registered.iter().filter(|&&r| r).count();
+        let limit = schedule.growth.map_or(usize::MAX, |g| {
+            ((g * registered_now as f64).ceil() as usize).max(1)
+        });
         let mut added = 0;
         for (i, found) in ranked {
+            if added >= limit {
+                break;
+            }
             stats.attempts += 1;
             let camera = &reconstruction.cameras[input.image_camera[i]];
             let keypoints = &input.keypoints[i];

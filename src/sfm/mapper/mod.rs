@@ -5,6 +5,7 @@
 //! Stages keep their own modules; this one only orchestrates them and owns the reconstruction
 //! state ([`Reconstruction`] in [`super::filtering`]) between bundle adjustments.
 
+mod adjust;
 mod options;
 mod stats;
 
@@ -12,6 +13,8 @@ pub use options::SfmOptions;
 pub use stats::{FocalRun, SfmStats, StageTime};
 
 use std::collections::BTreeMap;
+
+use adjust::Adjuster;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -30,13 +33,17 @@ use super::filtering::{Reconstruction, TrackPoint};
 use super::focal_calibration::{
     calibrate_focals, CalibrationPair, FocalCalibration, FocalCalibrationOptions,
 };
+use super::incremental::seed_reconstruction;
 use super::output::{unmatched_points2d, GREY};
-use super::registration::register_remaining_images;
+use super::registration::{register_remaining_images, Schedule};
 use super::relative_pose::{estimate_relative_poses, PairRejection};
 use super::rotation_averaging::{average_rotations, RelativeRotation, RotationAveragingError};
 use super::sanity::check_model;
 use super::tracks::{build_tracks, TrackStats};
 use super::view_graph::{bridges, load_view_graph, ViewGraphError, ViewGraphInput};
+
+/// The incremental fallback refines intrinsics only once this many images are registered.
+const INTRINSICS_FROM_IMAGES: usize = 5;
 
 /// Whether to draw a spinner per stage on stderr (hidden anyway when stderr is not a terminal).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -559,87 +566,66 @@ fn map_view_graph(
         small_angle_points_before_bundle_adjustment =
             reconstruction.drop_small_angle_points(options.min_triangulation_angle_deg);
     }
-    let mut ba_options = options.bundle_adjustment.clone();
-    if registered.len() <= options.dense_schur_max_images {
-        ba_options.solver.linear_solver = LinearSolver::DenseSchur;
-    }
-    let mut filters = Vec::new();
-    let mut ba_iterations = Vec::new();
     let ba_error = |source| SfmError::Solver {
         database: db_name.clone(),
         stage: "bundle adjustment",
         source,
     };
-    let run_ba = |reconstruction: &mut Reconstruction,
-                  ba_iterations: &mut Vec<usize>,
-                  staged: bool,
-                  max_iterations: usize,
-                  function_tolerance: f64|
-     -> Result<(), SolverError> {
-        let mut stage_options = ba_options.clone();
-        stage_options.solver.max_iterations = max_iterations;
-        stage_options.solver.function_tolerance = function_tolerance;
-        // Staged (GLOMAP): positions first with the rotations held, then everything.
-        let stages: &[bool] = if staged { &[false, true] } else { &[true] };
-        for &refine_rotations in stages {
-            stage_options.refine_rotations = refine_rotations && ba_options.refine_rotations;
-            let summary = reconstruction.bundle_adjust(
-                &stage_options,
-                options.min_observations_per_image,
-                options.bundle_adjustment_min_track_length,
-            )?;
-            ba_iterations.extend(summary.map(|s| s.iterations));
-        }
-        Ok(())
+    let mut adjuster = Adjuster::new(options, registered.len(), 0);
+    adjuster.rounds(&mut reconstruction).map_err(ba_error)?;
+
+    stages.start("registration");
+    let matched = with_matches.iter().filter(|&&m| m).count();
+    let global_schedule = Schedule {
+        max_passes: options.registration.max_passes,
+        growth: None,
     };
-    for _ in 0..options.bundle_adjustment_rounds {
-        run_ba(
-            &mut reconstruction,
-            &mut ba_iterations,
-            options.staged_bundle_adjustment,
-            options.early_round_max_iterations,
-            options.early_round_function_tolerance,
-        )
+    let mut registration =
+        register_remaining_images(&mut reconstruction, &input, options, global_schedule, |r| {
+            adjuster.adjust_and_filter(r)
+        })
         .map_err(ba_error)?;
-        let observations_before = reconstruction.num_observations();
-        let counts = reconstruction.filter(options);
-        // GLOMAP stops the rounds once the reprojection filter removes almost nothing: the next
-        // BA would start at (nearly) its own optimum. Points dropped for a small triangulation
-        // angle do not count, as in GLOMAP, which applies that filter only after the rounds;
-        // removing such weak points barely moves the others.
-        let removed = counts.observations_reprojection as f64;
-        filters.push(counts);
-        if removed <= options.min_filtered_fraction_for_next_round * observations_before as f64 {
-            break;
+    let positioning_converged =
+        positioning.summary.iterations < positioning_options.solver.max_iterations;
+    let mut incremental = false;
+    if options.incremental.enabled
+        && ((registered.len() as f64) < options.incremental.min_global_fraction * matched as f64
+            || !positioning_converged)
+    {
+        stages.start("incremental");
+        if let Some(mut seed) = seed_reconstruction(&input, &relative_poses, &options.incremental) {
+            seed.retriangulate(options);
+            let mut seed_adjuster = Adjuster::new(options, matched, INTRINSICS_FROM_IMAGES);
+            seed_adjuster
+                .adjust_and_filter(&mut seed)
+                .map_err(ba_error)?;
+            let schedule = Schedule {
+                max_passes: 4 * matched,
+                growth: Some(options.incremental.growth_per_bundle_adjustment),
+            };
+            let seed_registration =
+                register_remaining_images(&mut seed, &input, options, schedule, |r| {
+                    seed_adjuster.adjust_and_filter(r)
+                })
+                .map_err(ba_error)?;
+            let count = |r: &Reconstruction| r.registered.iter().filter(|&&x| x).count();
+            if count(&seed) >= count(&reconstruction) {
+                reconstruction = seed;
+                registration = seed_registration;
+                adjuster = seed_adjuster;
+                incremental = true;
+            }
         }
     }
-    stages.start("registration");
-    let registration = register_remaining_images(&mut reconstruction, &input, options, |r| {
-        run_ba(
-            r,
-            &mut ba_iterations,
-            false,
-            options.early_round_max_iterations,
-            options.early_round_function_tolerance,
-        )?;
-        filters.push(r.filter(options));
-        Ok(())
-    })
-    .map_err(ba_error)?;
     let mut retriangulated = 0;
     if options.retriangulate {
         stages.start("retriangulation");
         retriangulated = reconstruction.retriangulate(options);
         stages.start("bundle adjustment (final)");
-        run_ba(
-            &mut reconstruction,
-            &mut ba_iterations,
-            false,
-            ba_options.solver.max_iterations,
-            ba_options.solver.function_tolerance,
-        )
-        .map_err(ba_error)?;
-        filters.push(reconstruction.filter(options));
+        adjuster
+            .solve(&mut reconstruction, false, true)
+            .map_err(ba_error)?;
+        adjuster.filters.push(reconstruction.filter(options));
     }
     reconstruction.drop_weak_images(options.min_observations_per_image);
 
@@ -699,14 +685,15 @@ fn map_view_graph(
         tracks: track_stats,
         positioning_observations: observations.len(),
         positioning_dropped_observations: dropped,
-        bundle_adjustment_filters: filters,
+        bundle_adjustment_filters: std::mem::take(&mut adjuster.filters),
         small_angle_points_before_bundle_adjustment,
         positioning_iterations: positioning.summary.iterations,
         positioning_linear_start: linear_start_used,
-        bundle_adjustment_iterations: ba_iterations,
+        bundle_adjustment_iterations: std::mem::take(&mut adjuster.iterations),
         retriangulated_points: retriangulated,
         calibrated_cameras,
         registration,
+        incremental,
         bundle_adjustment_camera_spreads: std::mem::take(&mut reconstruction.camera_spreads),
         health,
         focal_runs: Vec::new(),

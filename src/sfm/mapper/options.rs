@@ -4,6 +4,7 @@ use crate::bridge::bundle_adjustment::BundleAdjustmentOptions;
 use crate::bridge::global_positioning::GlobalPositioningOptions;
 use crate::bridge::solver::SolverOptions;
 use crate::sfm::focal_calibration::FocalCalibrationOptions;
+use crate::sfm::incremental::IncrementalOptions;
 use crate::sfm::registration::RegistrationOptions;
 use crate::sfm::relative_pose::RelativePoseOptions;
 use crate::sfm::rotation_averaging::RotationAveragingOptions;
@@ -146,6 +147,10 @@ pub struct SfmOptions {
     /// Images the global stages left out, added by absolute pose after the BA rounds
     /// ([`crate::sfm::registration`]).
     pub registration: RegistrationOptions,
+    /// The incremental fallback when the global stages hold too little of the capture
+    /// ([`crate::sfm::incremental`]); its model is kept when it registers at least as many
+    /// images.
+    pub incremental: IncrementalOptions,
     /// The gauge of the written model (COLMAP's normalization: camera centres' 10–90% box,
     /// diagonal 10, applied after positioning and before writing) and the checks that refuse a
     /// degenerate model.
@@ -193,6 +198,7 @@ impl Default for SfmOptions {
             focal_reruns: 2,
             focal_rerun_min_change: 0.02,
             registration: RegistrationOptions::default(),
+            incremental: IncrementalOptions::default(),
             sanity: SanityOptions::default(),
             seed: 0,
         }

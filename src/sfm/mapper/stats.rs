@@ -76,8 +76,11 @@ pub struct SfmStats {
     pub retriangulated_points: usize,
     /// Cameras whose focal length the view-graph calibration set (see `focal_calibration`).
     pub calibrated_cameras: usize,
-    /// Images added by absolute pose after the global stages.
+    /// Images added by absolute pose after the global stages (or, with `incremental`, after
+    /// the seed pair).
     pub registration: RegistrationStats,
+    /// Whether the model comes from the incremental fallback (`SfmOptions::incremental`).
+    pub incremental: bool,
     /// RMS spread of the registered camera centres before and after each bundle adjustment, in
     /// order (equal: the gauge holds the scale).
     pub bundle_adjustment_camera_spreads: Vec<[f64; 2]>,
