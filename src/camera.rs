@@ -37,6 +37,12 @@ pub enum CameraError {
         expected: usize,
         got: usize,
     },
+    #[error("size {width}x{height}: width and height must be > 0")]
+    EmptySize { width: u64, height: u64 },
+    #[error("parameter {name} is {value} (not finite)")]
+    NonFiniteParam { name: &'static str, value: f64 },
+    #[error("focal length {name} is {value}, must be > 0")]
+    Focal { name: &'static str, value: f64 },
 }
 
 impl CameraModel {
@@ -113,6 +119,17 @@ impl CameraModel {
         !self.extra_param_range().is_empty()
     }
 
+    /// COLMAP's parameter names in order (`CameraModel::params_info`), for error messages.
+    pub fn param_names(self) -> &'static [&'static str] {
+        match self {
+            CameraModel::SimplePinhole => &["f", "cx", "cy"],
+            CameraModel::Pinhole => &["fx", "fy", "cx", "cy"],
+            CameraModel::SimpleRadial => &["f", "cx", "cy", "k"],
+            CameraModel::Radial => &["f", "cx", "cy", "k1", "k2"],
+            CameraModel::OpenCv => &["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"],
+        }
+    }
+
     /// COLMAP's default parameters for an image of `width`×`height` pixels and focal `focal` px:
     /// principal point at the image centre, zero distortion.
     pub fn default_params(self, focal: f64, width: u64, height: u64) -> Vec<f64> {
@@ -162,6 +179,31 @@ impl Camera {
             height,
             params,
         })
+    }
+
+    /// Checks what every projection relies on: a non-empty image, finite parameters and
+    /// positive focal lengths. [`Camera::new`] does not, since tests and writers build cameras
+    /// freely; the readers of files (sparse models, databases) call this so that a 0×0 or NaN
+    /// camera is refused at the file boundary instead of turning into NaN poses, divisions by
+    /// zero or a Ceres abort far downstream.
+    pub fn check(&self) -> Result<(), CameraError> {
+        if self.width == 0 || self.height == 0 {
+            return Err(CameraError::EmptySize {
+                width: self.width,
+                height: self.height,
+            });
+        }
+        let names = self.model.param_names();
+        for (i, &value) in self.params.iter().enumerate() {
+            let name = names.get(i).copied().unwrap_or("?");
+            if !value.is_finite() {
+                return Err(CameraError::NonFiniteParam { name, value });
+            }
+            if i < self.model.num_focal_params() && value <= 0.0 {
+                return Err(CameraError::Focal { name, value });
+            }
+        }
+        Ok(())
     }
 
     /// Focal lengths (fx, fy) in pixels.
@@ -367,5 +409,37 @@ mod tests {
         let pixel = camera.normalized_to_image(Vector2::new(u, v));
         assert!((pixel.x - (510.0 * (u + du) + 321.0)).abs() < 1e-12);
         assert!((pixel.y - (490.0 * (v + dv) + 239.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn check_refuses_empty_size_non_finite_params_and_non_positive_focal() {
+        for camera in cameras() {
+            assert_eq!(camera.check(), Ok(()));
+            assert_eq!(camera.model.param_names().len(), camera.model.num_params());
+        }
+        let good = &cameras()[1];
+        let with = |f: &dyn Fn(&mut Camera)| {
+            let mut c = good.clone();
+            f(&mut c);
+            c.check().unwrap_err().to_string()
+        };
+        assert_eq!(
+            with(&|c| c.width = 0),
+            "size 0x480: width and height must be > 0"
+        );
+        assert!(with(&|c| c.height = 0).contains("640x0"));
+        assert_eq!(
+            with(&|c| c.params[1] = 0.0),
+            "focal length fy is 0, must be > 0"
+        );
+        assert!(with(&|c| c.params[0] = -5.0).contains("fx is -5"));
+        assert_eq!(
+            with(&|c| c.params[0] = f64::NAN),
+            "parameter fx is NaN (not finite)"
+        );
+        assert!(with(&|c| c.params[3] = f64::INFINITY).contains("cy is inf"));
+        let mut distorted = cameras()[4].clone();
+        distorted.params[7] = f64::NAN;
+        assert!(distorted.check().unwrap_err().to_string().contains("p2"));
     }
 }

@@ -9,7 +9,64 @@ pub mod nerf_transforms;
 pub mod summary;
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Reads a whole input file. `std::fs::read` reports a directory as "Is a directory (os error
+/// 21)", or on some systems reads it as garbage; this says "is a directory, expected a file",
+/// so every reader words that case alike. Other errors are the OS's own.
+pub fn read_input(path: &Path) -> std::io::Result<Vec<u8>> {
+    check_input_file(path)?;
+    std::fs::read(path)
+}
+
+/// The check of [`read_input`] without reading, for readers that open the file themselves.
+pub fn check_input_file(path: &Path) -> std::io::Result<()> {
+    if path.is_dir() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory, expected a file",
+        ));
+    }
+    Ok(())
+}
+
+/// `path` made absolute, `.` and `..` applied (lexically), and symlinks resolved as far as it
+/// exists, so that paths that do not exist yet (outputs) compare with ones that do.
+pub fn resolve_path(path: &Path) -> std::io::Result<PathBuf> {
+    use std::path::Component;
+    let mut lexical = PathBuf::new();
+    for part in std::env::current_dir()?.join(path).components() {
+        match part {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                lexical.pop();
+            }
+            other => lexical.push(other),
+        }
+    }
+    let mut existing = lexical.as_path();
+    let mut rest = Vec::new();
+    let mut resolved = loop {
+        if let Ok(p) = existing.canonicalize() {
+            break p;
+        }
+        match (existing.parent(), existing.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_owned());
+                existing = parent;
+            }
+            _ => break existing.to_path_buf(),
+        }
+    };
+    resolved.extend(rest.iter().rev());
+    Ok(resolved)
+}
+
+/// True when `path` is `dir` or lies inside it (both resolved with [`resolve_path`]). Writers
+/// use it to refuse an output that would overwrite their own input.
+pub fn is_same_or_inside(path: &Path, dir: &Path) -> std::io::Result<bool> {
+    Ok(resolve_path(path)?.starts_with(resolve_path(dir)?))
+}
 
 /// Writes `bytes` to `path` atomically: a temp file in the same directory, then a rename, so a
 /// reader never sees a half-written file.
@@ -34,4 +91,38 @@ pub fn temp_sibling(path: &Path) -> std::path::PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn read_input_says_directory_plainly() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = read_input(dir.path()).unwrap_err();
+        assert_eq!(err.kind(), std::io::ErrorKind::IsADirectory);
+        assert_eq!(err.to_string(), "is a directory, expected a file");
+        let err = read_input(&dir.path().join("missing")).unwrap_err();
+        assert_eq!(err.kind(), std::io::ErrorKind::NotFound);
+        std::fs::write(dir.path().join("f"), b"x").unwrap();
+        assert_eq!(read_input(&dir.path().join("f")).unwrap(), b"x");
+    }
+
+    #[test]
+    fn same_or_inside_resolves_dots_links_and_missing_tails() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path().join("model");
+        std::fs::create_dir(&model).unwrap();
+        let inside = |p: &Path| is_same_or_inside(p, &model).unwrap();
+        assert!(inside(&model));
+        assert!(inside(&model.join(".")));
+        assert!(inside(&model.join("new/deeper")));
+        assert!(inside(&dir.path().join("other/../model/x")));
+        assert!(!inside(&dir.path().join("model2")));
+        assert!(!inside(&dir.path().join("model/../out")));
+        assert!(!inside(dir.path()));
+        std::os::unix::fs::symlink(&model, dir.path().join("link")).unwrap();
+        assert!(inside(&dir.path().join("link/out")));
+    }
 }

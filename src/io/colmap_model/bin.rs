@@ -4,9 +4,12 @@ use std::path::Path;
 
 use nalgebra::{Vector2, Vector3};
 
-use super::{ordered, Image, ModelError, ModelErrorKind, Point2D, Point3D, SparseModel};
+use super::{
+    check_point, checked_camera, checked_pose, ordered, Image, ModelError, ModelErrorKind, Point2D,
+    Point3D, SparseModel,
+};
 use crate::camera::{Camera, CameraModel};
-use crate::geometry::{pose_from_qvec_tvec, qvec};
+use crate::geometry::qvec;
 use crate::ids::{CameraId, ImageId, Point3DId};
 
 /// `kInvalidPoint3DId`: a keypoint that observes no 3D point.
@@ -101,6 +104,12 @@ impl<'a> Reader<'a> {
         )
     }
 
+    /// A record whose bytes parsed but whose values are unusable: the message names the
+    /// element, which says more than the offset.
+    fn element(&self, what: String) -> ModelError {
+        ModelError::new(self.path, ModelErrorKind::Invalid(what))
+    }
+
     fn finish(&self) -> Result<(), ModelError> {
         let left = self.bytes.len() - self.offset;
         if left > 0 {
@@ -132,6 +141,7 @@ pub(super) fn read_cameras(
             .collect::<Result<Vec<_>, _>>()?;
         let camera = Camera::new(id, camera_model, width, height, params)
             .map_err(|e| r.invalid(format!("camera {id}: {e}")))?;
+        let camera = checked_camera(camera).map_err(|what| r.element(what))?;
         if model.cameras.insert(id, camera).is_some() {
             return Err(r.invalid(format!("camera {id} appears twice")));
         }
@@ -169,11 +179,13 @@ pub(super) fn read_images(
                 point3d_id: (point3d != INVALID_POINT3D_ID).then_some(Point3DId(point3d)),
             });
         }
+        let cam_from_world = checked_pose(qvec, tvec)
+            .map_err(|what| r.element(format!("image {id} (name {name}): {what}")))?;
         let image = Image {
             id,
             camera_id,
             name,
-            cam_from_world: pose_from_qvec_tvec(qvec, tvec),
+            cam_from_world,
             points2d,
         };
         if model.images.insert(id, image).is_some() {
@@ -201,8 +213,10 @@ pub(super) fn read_points(
         for _ in 0..len {
             track.push((ImageId(r.u32()?), r.u32()?));
         }
+        let xyz = Vector3::from(xyz);
+        check_point(id, &xyz).map_err(|what| r.element(what))?;
         let point = Point3D {
-            xyz: Vector3::from(xyz),
+            xyz,
             rgb,
             error,
             track,

@@ -131,6 +131,60 @@ impl ModelError {
     }
 }
 
+/// Below this norm a quaternion names no rotation: normalizing it would divide by (nearly) zero,
+/// and Ceres' quaternion manifold aborts the process on the NaN that follows.
+pub const MIN_QUATERNION_NORM: f64 = 1e-12;
+
+/// A quaternion whose norm is this close to 1 is kept bit for bit (every file COLMAP or glomesh
+/// writes: their quaternions are unit to rounding), so models still round-trip byte for byte;
+/// any other is normalized, as COLMAP's readers do (`NormalizeQvec`), since nalgebra's
+/// `UnitQuaternion` assumes a unit norm and would otherwise scale points by |q|².
+const UNIT_NORM_TOLERANCE: f64 = 1e-12;
+
+/// `(a, b, c)` with Rust's float formatting, for messages.
+fn tuple(values: &[f64]) -> String {
+    let parts: Vec<String> = values.iter().map(|v| v.to_string()).collect();
+    format!("({})", parts.join(", "))
+}
+
+/// Checks a pose as read (COLMAP's qvec w, x, y, z and tvec) and builds `cam_from_world`;
+/// the error says what is wrong without the element's name (the readers add it).
+pub(crate) fn checked_pose(qvec: [f64; 4], tvec: [f64; 3]) -> Result<Isometry3<f64>, String> {
+    let norm = qvec.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(qvec.iter().all(|v| v.is_finite()) && norm > MIN_QUATERNION_NORM) {
+        return Err(format!("quaternion {} is not a rotation", tuple(&qvec)));
+    }
+    if !tvec.iter().all(|v| v.is_finite()) {
+        return Err(format!("translation {} is not finite", tuple(&tvec)));
+    }
+    let qvec = if (norm - 1.0).abs() <= UNIT_NORM_TOLERANCE {
+        qvec
+    } else {
+        qvec.map(|v| v / norm)
+    };
+    Ok(crate::geometry::pose_from_qvec_tvec(qvec, tvec))
+}
+
+/// Checks a camera as read (see [`Camera::check`]); the error names the camera.
+pub(crate) fn checked_camera(camera: Camera) -> Result<Camera, String> {
+    match camera.check() {
+        Ok(()) => Ok(camera),
+        Err(e) => Err(format!("camera {}: {e}", camera.id)),
+    }
+}
+
+/// Checks a point's position as read; the error names the point.
+pub(crate) fn check_point(id: Point3DId, xyz: &Vector3<f64>) -> Result<(), String> {
+    if xyz.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(format!(
+            "point {id}: position {} is not finite",
+            tuple(xyz.as_slice())
+        ))
+    }
+}
+
 fn file_names(format: ModelFormat) -> [String; 3] {
     let ext = format.extension();
     ["cameras", "images", "points3D"].map(|name| format!("{name}.{ext}"))
@@ -139,12 +193,17 @@ fn file_names(format: ModelFormat) -> [String; 3] {
 /// Which format the model in `dir` has (binary preferred if both are present).
 pub fn detect_format(dir: &Path) -> Result<ModelFormat, ModelError> {
     if !dir.is_dir() {
+        let (kind, what) = if dir.exists() {
+            (
+                std::io::ErrorKind::NotADirectory,
+                "is a file, expected a sparse model directory",
+            )
+        } else {
+            (std::io::ErrorKind::NotFound, "no such directory")
+        };
         return Err(ModelError::new(
             dir,
-            ModelErrorKind::Io(std::io::Error::new(
-                std::io::ErrorKind::NotFound,
-                "no such directory",
-            )),
+            ModelErrorKind::Io(std::io::Error::new(kind, what)),
         ));
     }
     [ModelFormat::Binary, ModelFormat::Text]
@@ -154,7 +213,7 @@ pub fn detect_format(dir: &Path) -> Result<ModelFormat, ModelError> {
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, ModelError> {
-    std::fs::read(path).map_err(|e| ModelError::new(path, e.into()))
+    super::read_input(path).map_err(|e| ModelError::new(path, e.into()))
 }
 
 /// Reads the model in `dir` (binary or text, detected) and checks that it is consistent.
@@ -190,6 +249,24 @@ pub fn read_model_as(dir: &Path, format: ModelFormat) -> Result<SparseModel, Mod
 fn validate(model: &SparseModel, images_path: &Path, points_path: &Path) -> Result<(), ModelError> {
     let invalid = |path: &Path, what: String| ModelError::new(path, ModelErrorKind::Invalid(what));
     for image in model.images.values() {
+        // An observation's pixel is a residual's target in bundle adjustment; a NaN there makes
+        // every solve fail. Keypoints that observe nothing are never used, so they may be
+        // anything.
+        if let Some((k, p)) =
+            image.points2d.iter().enumerate().find(|(_, p)| {
+                p.point3d_id.is_some() && !(p.xy.x.is_finite() && p.xy.y.is_finite())
+            })
+        {
+            return Err(invalid(
+                images_path,
+                format!(
+                    "image {} (name {}): keypoint {k} at {} observes a point but is not finite",
+                    image.id,
+                    image.name,
+                    tuple(p.xy.as_slice())
+                ),
+            ));
+        }
         if !model.cameras.contains_key(&image.camera_id) {
             return Err(invalid(
                 images_path,
@@ -317,6 +394,52 @@ impl SparseModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn checked_pose_refuses_nan_zero_and_non_finite_translation() {
+        let err = checked_pose([f64::NAN, 0.0, 0.0, 0.0], [0.0; 3]).unwrap_err();
+        assert_eq!(err, "quaternion (NaN, 0, 0, 0) is not a rotation");
+        let err = checked_pose([0.0; 4], [0.0; 3]).unwrap_err();
+        assert_eq!(err, "quaternion (0, 0, 0, 0) is not a rotation");
+        assert!(checked_pose([1e-13, 0.0, 0.0, 0.0], [0.0; 3]).is_err());
+        let err = checked_pose([1.0, 0.0, 0.0, 0.0], [1.0, f64::INFINITY, 0.0]).unwrap_err();
+        assert_eq!(err, "translation (1, inf, 0) is not finite");
+    }
+
+    #[test]
+    fn checked_pose_normalizes_only_what_is_not_unit_already() {
+        // Unit to rounding: kept bit for bit (files round-trip).
+        let q = [0.5, -0.5, 0.5, 0.5 + 1e-16];
+        let pose = checked_pose(q, [1.0, 2.0, 3.0]).unwrap();
+        assert_eq!(crate::geometry::qvec(&pose), q);
+        // A scaled quaternion becomes the rotation it names.
+        let pose = checked_pose([2.0, 0.0, 0.0, 2.0], [0.0; 3]).unwrap();
+        let [w, x, y, z] = crate::geometry::qvec(&pose);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((w - h).abs() < 1e-15 && x == 0.0 && y == 0.0 && (z - h).abs() < 1e-15);
+        let p = pose * nalgebra::Point3::new(1.0, 0.0, 0.0);
+        assert!(
+            (p.coords - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-15,
+            "{p}"
+        );
+    }
+
+    #[test]
+    fn checked_camera_and_point_name_the_element() {
+        let camera = Camera::new(
+            CameraId(4),
+            crate::camera::CameraModel::SimplePinhole,
+            0,
+            0,
+            vec![100.0, 0.0, 0.0],
+        )
+        .unwrap();
+        let err = checked_camera(camera).unwrap_err();
+        assert_eq!(err, "camera 4: size 0x0: width and height must be > 0");
+        let err = check_point(Point3DId(9), &Vector3::new(1.0, f64::NAN, 2.0)).unwrap_err();
+        assert_eq!(err, "point 9: position (1, NaN, 2) is not finite");
+        assert!(check_point(Point3DId(9), &Vector3::zeros()).is_ok());
+    }
 
     #[test]
     fn ordered_puts_file_order_first_then_ascending() {

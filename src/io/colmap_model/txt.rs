@@ -6,9 +6,12 @@ use std::path::Path;
 
 use nalgebra::{Vector2, Vector3};
 
-use super::{ordered, Image, ModelError, ModelErrorKind, Point2D, Point3D, SparseModel};
+use super::{
+    check_point, checked_camera, checked_pose, ordered, Image, ModelError, ModelErrorKind, Point2D,
+    Point3D, SparseModel,
+};
 use crate::camera::{Camera, CameraModel};
-use crate::geometry::{pose_from_qvec_tvec, qvec};
+use crate::geometry::qvec;
 use crate::ids::{CameraId, ImageId, Point3DId};
 
 /// `x` as C's `printf("%.17g", x)` (and a C++ stream at precision 17) prints it: 17 significant
@@ -148,6 +151,7 @@ pub(super) fn read_cameras(
             .collect::<Result<Vec<f64>, _>>()?;
         let camera = Camera::new(id, camera_model, width, height, params)
             .map_err(|e| lines.error(no, e.to_string()))?;
+        let camera = checked_camera(camera).map_err(|what| lines.error(no, what))?;
         if model.cameras.insert(id, camera).is_some() {
             return Err(lines.error(no, format!("camera {id} appears twice")));
         }
@@ -194,11 +198,13 @@ pub(super) fn read_images(
                 point3d_id,
             });
         }
+        let cam_from_world = checked_pose([v[0], v[1], v[2], v[3]], [v[4], v[5], v[6]])
+            .map_err(|what| lines.error(no, format!("image {id} (name {name}): {what}")))?;
         let image = Image {
             id,
             camera_id,
             name,
-            cam_from_world: pose_from_qvec_tvec([v[0], v[1], v[2], v[3]], [v[4], v[5], v[6]]),
+            cam_from_world,
             points2d,
         };
         if model.images.insert(id, image).is_some() {
@@ -223,6 +229,7 @@ pub(super) fn read_points(
             parse(&lines, no, f[2], "Y")?,
             parse(&lines, no, f[3], "Z")?,
         );
+        check_point(id, &xyz).map_err(|what| lines.error(no, what))?;
         let rgb = [
             parse(&lines, no, f[4], "R")?,
             parse(&lines, no, f[5], "G")?,
