@@ -560,11 +560,18 @@ fn bounds_constants_and_linear_solvers() {
         );
     }
 
-    // Non-finite values make Ceres fail the solve, not abort the process.
+    // Non-finite values never reach Ceres (under a manifold they abort the process there):
+    // the block is refused.
     let mut problem = Problem::new();
+    assert!(matches!(
+        problem.add_block(&[f64::NAN, 0.0, 1.0]),
+        Err(glomesh::bridge::solver::SolverError::InvalidInput(_))
+    ));
+    // A residual that turns non-finite (a point at the camera centre, depth 0) makes Ceres
+    // fail the solve, not abort the process.
     let quat = problem.add_block(&[1.0, 0.0, 0.0, 0.0]).unwrap();
     let t = problem.add_block(&[0.0, 0.0, 1.0]).unwrap();
-    let x = problem.add_block(&[f64::NAN, 0.0, 1.0]).unwrap();
+    let x = problem.add_block(&[0.0, 0.0, -1.0]).unwrap();
     let k = problem.add_block(&[500.0, 320.0, 240.0]).unwrap();
     problem
         .add_reprojection(
@@ -579,7 +586,7 @@ fn bounds_constants_and_linear_solvers() {
         .unwrap();
     match problem.solve(&solver(LinearSolver::DenseQr)) {
         Ok(summary) => assert!(!summary.usable, "{summary:?}"),
-        Err(err) => println!("NaN start: {err}"),
+        Err(err) => println!("depth 0 start: {err}"),
     }
 }
 

@@ -138,6 +138,38 @@ pub fn bundle_adjust(
                 camera.model.num_params()
             )));
         }
+        if let Some(v) = camera.params.iter().find(|v| !v.is_finite()) {
+            return Err(invalid(format!(
+                "camera {} has a parameter {v} (not finite)",
+                camera.id
+            )));
+        }
+    }
+    // [`Problem`] refuses these too; checking here names the image or point instead of a block.
+    for (i, pose) in cams_from_world.iter().enumerate() {
+        let q = quaternion_wxyz(&pose.rotation);
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(q.iter().all(|v| v.is_finite()) && norm > super::solver::MIN_QUATERNION_NORM) {
+            return Err(invalid(format!(
+                "image {i}: quaternion {q:?} is not a rotation"
+            )));
+        }
+        if !pose.translation.vector.iter().all(|v| v.is_finite()) {
+            return Err(invalid(format!(
+                "image {i}: translation {:?} is not finite",
+                pose.translation.vector.as_slice()
+            )));
+        }
+    }
+    if let Some((j, p)) = points_world
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !p.iter().all(|v| v.is_finite()))
+    {
+        return Err(invalid(format!(
+            "point {j}: position {:?} is not finite",
+            p.as_slice()
+        )));
     }
 
     let mut problem = Problem::new();

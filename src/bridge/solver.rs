@@ -1,8 +1,10 @@
 //! A safe, generic Ceres problem: parameter blocks owned on the C++ side, residual blocks of the
 //! kinds glomesh needs (pixel reprojection for bundle adjustment, bearing for global positioning),
 //! Levenberg–Marquardt solving and read-back. Indices are checked here before they cross the bridge
-//! so that no Ceres `CHECK` can abort the process; anything the C++ side still throws comes back as
-//! [`SolverError::Cpp`].
+//! so that no Ceres `CHECK` can abort the process; so are values: every parameter block must be
+//! finite and every quaternion block nonzero (a NaN or zero quaternion under Ceres'
+//! `QuaternionManifold` trips `CHECK(UpdatePlusJacobian())` in `parameter_block.h` and aborts).
+//! Anything the C++ side still throws comes back as [`SolverError::Cpp`].
 //!
 //! With the environment variable `GLOMESH_CERES_DEBUG` set, every solve prints Ceres'
 //! per-iteration progress (stdout) and its full report (stderr): where the time goes (Jacobian,
@@ -21,6 +23,35 @@ use crate::camera::CameraModel;
 /// lets every camera-side block of a bundle adjustment have the same tangent size (3), which is
 /// what Ceres needs to pick its fixed-size Schur eliminator instead of the dynamic one.
 pub const MAX_INTRINSICS_PADDING: usize = 2;
+
+/// A quaternion block must have at least this norm: below it the manifold's normalization
+/// divides by (nearly) zero.
+pub const MIN_QUATERNION_NORM: f64 = 1e-12;
+
+/// Refuses values that Ceres would turn into an abort or a meaningless solve: a parameter block
+/// must be finite everywhere (Ceres checks this only in debug builds, and a NaN reaching a
+/// manifold's Jacobian aborts the process).
+fn check_finite(what: &str, values: &[f64]) -> Result<(), SolverError> {
+    match values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        None => Ok(()),
+        Some((k, v)) => Err(SolverError::InvalidInput(format!(
+            "{what}: value {k} is {v} (not finite)"
+        ))),
+    }
+}
+
+/// Refuses a quaternion (w, x, y, z) that is not finite or has (nearly) zero norm.
+fn check_quaternion(what: &str, q: &[f64]) -> Result<(), SolverError> {
+    check_finite(what, q)?;
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if norm > MIN_QUATERNION_NORM {
+        Ok(())
+    } else {
+        Err(SolverError::InvalidInput(format!(
+            "{what}: quaternion {q:?} has norm {norm}, not a rotation"
+        )))
+    }
+}
 
 /// A parameter block of a [`Problem`] (index in insertion order).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -181,6 +212,8 @@ fn cpp(context: &'static str) -> impl FnOnce(cxx::Exception) -> SolverError {
 pub struct Problem {
     inner: UniquePtr<ffi::CeresProblem>,
     block_sizes: Vec<usize>,
+    /// Whether each block carries a quaternion manifold (its values must keep a nonzero norm).
+    quaternion_blocks: Vec<bool>,
     /// Offset into the flat residual vector and length, per residual block.
     residual_ranges: Vec<Range<usize>>,
 }
@@ -201,6 +234,7 @@ impl Problem {
         Problem {
             inner: ffi::new_problem(),
             block_sizes: Vec::new(),
+            quaternion_blocks: Vec::new(),
             residual_ranges: Vec::new(),
         }
     }
@@ -249,18 +283,24 @@ impl Problem {
         Ok(())
     }
 
-    /// Copies `values` into a new parameter block (variable, no manifold, unbounded).
+    /// Copies `values` into a new parameter block (variable, no manifold, unbounded). Every value
+    /// must be finite.
     pub fn add_block(&mut self, values: &[f64]) -> Result<BlockId, SolverError> {
         if values.is_empty() {
             return Err(SolverError::InvalidInput(
                 "a parameter block needs at least one value".into(),
             ));
         }
+        check_finite(
+            &format!("parameter block {}", self.block_sizes.len()),
+            values,
+        )?;
         let index = self
             .inner()
             .add_block(values)
             .map_err(cpp("adding a parameter block"))?;
         self.block_sizes.push(values.len());
+        self.quaternion_blocks.push(false);
         Ok(BlockId(index))
     }
 
@@ -285,9 +325,13 @@ impl Problem {
             .map_err(cpp("setting a block constant"))
     }
 
-    /// Ceres `QuaternionManifold` on a 4-value block holding w, x, y, z (COLMAP order).
+    /// Ceres `QuaternionManifold` on a 4-value block holding w, x, y, z (COLMAP order); the block
+    /// must hold a nonzero quaternion (Ceres aborts on a NaN Jacobian here).
     pub fn set_quaternion_manifold(&mut self, block: BlockId) -> Result<(), SolverError> {
         self.check_size(block, 4, "quaternion")?;
+        let values = self.values(block)?;
+        check_quaternion(&format!("parameter block {}", block.0), &values)?;
+        self.quaternion_blocks[block.0] = true;
         self.inner()
             .set_quaternion_manifold(block.0)
             .map_err(cpp("setting a quaternion manifold"))
@@ -327,6 +371,7 @@ impl Problem {
         value: f64,
     ) -> Result<(), SolverError> {
         self.check_coord(block, coord)?;
+        Self::check_bound(value)?;
         self.inner()
             .set_lower_bound(block.0, coord, value)
             .map_err(cpp("setting a lower bound"))
@@ -340,9 +385,18 @@ impl Problem {
         value: f64,
     ) -> Result<(), SolverError> {
         self.check_coord(block, coord)?;
+        Self::check_bound(value)?;
         self.inner()
             .set_upper_bound(block.0, coord, value)
             .map_err(cpp("setting an upper bound"))
+    }
+
+    /// A bound may be infinite (no bound) but not NaN, which makes every comparison false.
+    fn check_bound(value: f64) -> Result<(), SolverError> {
+        if value.is_nan() {
+            return Err(SolverError::InvalidInput("a bound is NaN".into()));
+        }
+        Ok(())
     }
 
     fn check_coord(&self, block: BlockId, coord: usize) -> Result<(), SolverError> {
@@ -394,6 +448,7 @@ impl Problem {
             });
         }
         Self::check_distinct(&[rotation, translation, point_world, intrinsics])?;
+        check_finite("observed pixel", observed.as_slice())?;
         let (kind, scale) = loss.ffi()?;
         let index = self
             .inner()
@@ -426,6 +481,7 @@ impl Problem {
         self.check_size(point, 3, "point")?;
         self.check_size(scale, 1, "scale")?;
         Self::check_distinct(&[centre, point, scale])?;
+        check_finite("bearing", bearing_world.as_slice())?;
         let (kind, loss_scale) = loss.ffi()?;
         let index = self
             .inner()
@@ -458,6 +514,7 @@ impl Problem {
         self.check_size(centre, 3, "centre")?;
         self.check_size(point, 3, "point")?;
         Self::check_distinct(&[centre, point])?;
+        check_finite("bearing", bearing_world.as_slice())?;
         if !(min_scale.is_finite() && min_scale >= 0.0) {
             return Err(SolverError::InvalidInput(format!(
                 "min_scale must be finite and ≥ 0, got {min_scale}"
@@ -531,9 +588,16 @@ impl Problem {
             .map_err(cpp("reading a block"))
     }
 
-    /// Overwrites the values of `block` (same size).
+    /// Overwrites the values of `block` (same size; finite, and a nonzero quaternion where the
+    /// block has a quaternion manifold).
     pub fn set_values(&mut self, block: BlockId, values: &[f64]) -> Result<(), SolverError> {
         self.check_size(block, values.len(), "new values for")?;
+        let what = format!("new values for parameter block {}", block.0);
+        if self.quaternion_blocks[block.0] {
+            check_quaternion(&what, values)?;
+        } else {
+            check_finite(&what, values)?;
+        }
         self.inner()
             .set_block_values(block.0, values)
             .map_err(cpp("writing a block"))
@@ -610,3 +674,6 @@ pub fn analytic_jacobian_discrepancy(
     ffi::analytic_jacobian_discrepancy(model_id, values, observed.x, observed.y, observed.z)
         .map_err(cpp("comparing Jacobians"))
 }
+
+#[cfg(test)]
+mod tests;
