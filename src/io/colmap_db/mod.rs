@@ -52,8 +52,19 @@ pub struct DbError {
 pub enum DbErrorKind {
     #[error("no such file")]
     NotFound,
+    #[error("is a directory, expected a COLMAP database file")]
+    IsDirectory,
     #[error("sqlite: {0}")]
     Sqlite(#[from] rusqlite::Error),
+    /// An SQLite error while reading one table (a column of the wrong type, a missing column):
+    /// the message names the table and, once the row's key decoded, the row.
+    #[error("table {table}{}: sqlite: {source}", row_label(*.row))]
+    SqliteIn {
+        table: &'static str,
+        /// The key column and its value.
+        row: Option<(&'static str, i64)>,
+        source: rusqlite::Error,
+    },
     #[error("not a COLMAP database: no table {0:?}")]
     MissingTable(&'static str),
     #[error("table {table}, {key} {id}: {what}")]
@@ -71,6 +82,11 @@ pub enum DbErrorKind {
     Exists,
     #[error("{0}")]
     Io(#[from] std::io::Error),
+}
+
+fn row_label(row: Option<(&'static str, i64)>) -> String {
+    row.map(|(key, id)| format!(", {key} {id}"))
+        .unwrap_or_default()
 }
 
 /// `pair_id` for two images in either order (COLMAP puts the smaller id first).
@@ -170,6 +186,9 @@ impl ColmapDatabase {
             path: path.clone(),
             kind,
         };
+        if path.is_dir() {
+            return Err(err(DbErrorKind::IsDirectory));
+        }
         if !path.is_file() {
             return Err(err(DbErrorKind::NotFound));
         }
@@ -208,8 +227,34 @@ impl ColmapDatabase {
         }
     }
 
-    fn sql(&self, e: rusqlite::Error) -> DbError {
-        self.err(DbErrorKind::Sqlite(e))
+    /// An SQLite error reading `table` (at the row with key `row`, where known).
+    fn sql_in(
+        &self,
+        table: &'static str,
+        row: Option<(&'static str, i64)>,
+    ) -> impl Fn(rusqlite::Error) -> DbError + '_ {
+        move |source| self.err(DbErrorKind::SqliteIn { table, row, source })
+    }
+
+    /// Runs `sql` on `table`, whose first column is the table's integer key `key`, decodes the
+    /// other columns of each row with `decode` and hands them to `visit`, one row at a time
+    /// (blobs are not all held at once). SQLite's decoding errors name the table and the row.
+    fn each_row<T>(
+        &self,
+        table: &'static str,
+        key: &'static str,
+        sql: &str,
+        decode: impl Fn(&rusqlite::Row<'_>) -> rusqlite::Result<T>,
+        mut visit: impl FnMut(i64, T) -> Result<(), DbError>,
+    ) -> Result<(), DbError> {
+        let mut stmt = self.conn.prepare(sql).map_err(self.sql_in(table, None))?;
+        let mut rows = stmt.query([]).map_err(self.sql_in(table, None))?;
+        while let Some(row) = rows.next().map_err(self.sql_in(table, None))? {
+            let id: i64 = row.get(0).map_err(self.sql_in(table, None))?;
+            let value = decode(row).map_err(self.sql_in(table, Some((key, id))))?;
+            visit(id, value)?;
+        }
+        Ok(())
     }
 
     fn bad(&self, table: &'static str, key: &'static str, id: i64, what: String) -> DbError {
@@ -226,84 +271,86 @@ impl ColmapDatabase {
     }
 
     pub fn cameras(&self) -> Result<BTreeMap<CameraId, DbCamera>, DbError> {
-        let mut stmt = self
-            .conn
-            .prepare(
-                "SELECT camera_id, model, width, height, params, prior_focal_length FROM cameras",
-            )
-            .map_err(|e| self.sql(e))?;
-        let rows = stmt
-            .query_map([], |row| {
+        let mut cameras = BTreeMap::new();
+        self.each_row(
+            "cameras",
+            "camera_id",
+            "SELECT camera_id, model, width, height, params, prior_focal_length FROM cameras",
+            |row| {
                 Ok((
-                    row.get::<_, i64>(0)?,
                     row.get::<_, i64>(1)?,
                     row.get::<_, i64>(2)?,
                     row.get::<_, i64>(3)?,
                     row.get::<_, Option<Vec<u8>>>(4)?,
                     row.get::<_, i64>(5)?,
                 ))
-            })
-            .map_err(|e| self.sql(e))?;
-        let mut cameras = BTreeMap::new();
-        for row in rows {
-            let (id, model, width, height, params, prior) = row.map_err(|e| self.sql(e))?;
-            let bad = |what: String| self.bad("cameras", "camera_id", id, what);
-            let model = CameraModel::from_id(model).map_err(|e| bad(e.to_string()))?;
-            let params = f64s(&params.unwrap_or_default())
-                .ok_or_else(|| bad("params blob is not a whole number of f64".into()))?;
-            let (width, height) = match (u64::try_from(width), u64::try_from(height)) {
-                (Ok(w), Ok(h)) => (w, h),
-                _ => return Err(bad(format!("negative size {width}x{height}"))),
-            };
-            let camera_id = CameraId(self.id_u32("cameras", "camera_id", id)?);
-            let camera = Camera::new(camera_id, model, width, height, params)
-                .map_err(|e: CameraError| bad(e.to_string()))?;
-            cameras.insert(
-                camera_id,
-                DbCamera {
-                    camera,
-                    prior_focal_length: prior != 0,
-                },
-            );
-        }
+            },
+            |id, (model, width, height, params, prior)| {
+                let bad = |what: String| self.bad("cameras", "camera_id", id, what);
+                let model = CameraModel::from_id(model).map_err(|e| bad(e.to_string()))?;
+                let params = f64s(&params.unwrap_or_default())
+                    .ok_or_else(|| bad("params blob is not a whole number of f64".into()))?;
+                let (width, height) = match (u64::try_from(width), u64::try_from(height)) {
+                    (Ok(w), Ok(h)) => (w, h),
+                    _ => return Err(bad(format!("negative size {width}x{height}"))),
+                };
+                let camera_id = CameraId(self.id_u32("cameras", "camera_id", id)?);
+                let camera = Camera::new(camera_id, model, width, height, params)
+                    .map_err(|e: CameraError| bad(e.to_string()))?;
+                // A 0×0 or NaN-focal camera would pass through SfM into the output model (and
+                // divide by zero on the way): refuse it here, naming the camera.
+                camera.check().map_err(|e| bad(e.to_string()))?;
+                cameras.insert(
+                    camera_id,
+                    DbCamera {
+                        camera,
+                        prior_focal_length: prior != 0,
+                    },
+                );
+                Ok(())
+            },
+        )?;
         Ok(cameras)
     }
 
     pub fn images(&self) -> Result<BTreeMap<ImageId, DbImage>, DbError> {
-        let mut stmt = self
-            .conn
-            .prepare(
-                "SELECT image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, \
-                 prior_tx, prior_ty, prior_tz FROM images",
-            )
-            .map_err(|e| self.sql(e))?;
-        let rows = stmt
-            .query_map([], |row| {
+        let mut images = BTreeMap::new();
+        self.each_row(
+            "images",
+            "image_id",
+            "SELECT image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, \
+             prior_tx, prior_ty, prior_tz FROM images",
+            |row| {
                 Ok((
-                    row.get::<_, i64>(0)?,
                     row.get::<_, String>(1)?,
                     row.get::<_, i64>(2)?,
                     [row.get(3)?, row.get(4)?, row.get(5)?, row.get(6)?],
                     [row.get(7)?, row.get(8)?, row.get(9)?],
                 ))
-            })
-            .map_err(|e| self.sql(e))?;
-        let mut images = BTreeMap::new();
-        for row in rows {
-            let (id, name, camera_id, prior_q, prior_t) = row.map_err(|e| self.sql(e))?;
-            let image_id = ImageId(self.id_u32("images", "image_id", id)?);
-            let camera_id = CameraId(self.id_u32("images", "image_id", camera_id)?);
-            images.insert(
-                image_id,
-                DbImage {
-                    id: image_id,
-                    name,
-                    camera_id,
-                    prior_q,
-                    prior_t,
-                },
-            );
-        }
+            },
+            |id, (name, camera_id, prior_q, prior_t)| {
+                let image_id = ImageId(self.id_u32("images", "image_id", id)?);
+                let camera_id = CameraId(u32::try_from(camera_id).map_err(|_| {
+                    self.bad(
+                        "images",
+                        "image_id",
+                        id,
+                        format!("camera_id {camera_id} out of range"),
+                    )
+                })?);
+                images.insert(
+                    image_id,
+                    DbImage {
+                        id: image_id,
+                        name,
+                        camera_id,
+                        prior_q,
+                        prior_t,
+                    },
+                );
+                Ok(())
+            },
+        )?;
         Ok(images)
     }
 
@@ -348,7 +395,7 @@ impl ColmapDatabase {
                 |row| Ok((row.get(0)?, row.get(1)?, row.get(2)?)),
             )
             .optional()
-            .map_err(|e| self.sql(e))?;
+            .map_err(self.sql_in("keypoints", Some(("image_id", image_id.0.into()))))?;
         row.map(|(rows, cols, data)| {
             self.keypoints_from_row(i64::from(image_id.0), rows, cols, data)
         })
@@ -356,21 +403,18 @@ impl ColmapDatabase {
     }
 
     pub fn all_keypoints(&self) -> Result<BTreeMap<ImageId, Keypoints>, DbError> {
-        let mut stmt = self
-            .conn
-            .prepare("SELECT image_id, rows, cols, data FROM keypoints")
-            .map_err(|e| self.sql(e))?;
-        let rows = stmt
-            .query_map([], |row| {
-                Ok((row.get(0)?, row.get(1)?, row.get(2)?, row.get(3)?))
-            })
-            .map_err(|e| self.sql(e))?;
         let mut all = BTreeMap::new();
-        for row in rows {
-            let (id, rows, cols, data) = row.map_err(|e| self.sql(e))?;
-            let image_id = ImageId(self.id_u32("keypoints", "image_id", id)?);
-            all.insert(image_id, self.keypoints_from_row(id, rows, cols, data)?);
-        }
+        self.each_row(
+            "keypoints",
+            "image_id",
+            "SELECT image_id, rows, cols, data FROM keypoints",
+            |row| Ok((row.get(1)?, row.get(2)?, row.get(3)?)),
+            |id, (rows, cols, data)| {
+                let image_id = ImageId(self.id_u32("keypoints", "image_id", id)?);
+                all.insert(image_id, self.keypoints_from_row(id, rows, cols, data)?);
+                Ok(())
+            },
+        )?;
         Ok(all)
     }
 
@@ -384,7 +428,7 @@ impl ColmapDatabase {
                 |row| Ok((row.get(0)?, row.get(1)?, row.get(2)?)),
             )
             .optional()
-            .map_err(|e| self.sql(e))?;
+            .map_err(self.sql_in("descriptors", Some(("image_id", image_id.0.into()))))?;
         let Some((rows, cols, data)) = row else {
             return Ok(None);
         };
@@ -441,43 +485,37 @@ impl ColmapDatabase {
 
     /// All rows of `matches` (empty ones included), by pair.
     pub fn matches(&self) -> Result<Vec<PairMatches>, DbError> {
-        let mut stmt = self
-            .conn
-            .prepare("SELECT pair_id, rows, cols, data FROM matches ORDER BY pair_id")
-            .map_err(|e| self.sql(e))?;
-        let rows = stmt
-            .query_map([], |row| {
-                Ok((row.get(0)?, row.get(1)?, row.get(2)?, row.get(3)?))
-            })
-            .map_err(|e| self.sql(e))?;
         let mut all = Vec::new();
-        for row in rows {
-            let (pair, rows, cols, data) = row.map_err(|e| self.sql(e))?;
-            let ((image_id1, image_id2), matches) =
-                self.pair_rows("matches", rows, cols, pair, data)?;
-            all.push(PairMatches {
-                image_id1,
-                image_id2,
-                matches,
-            });
-        }
+        self.each_row(
+            "matches",
+            "pair_id",
+            "SELECT pair_id, rows, cols, data FROM matches ORDER BY pair_id",
+            |row| Ok((row.get(1)?, row.get(2)?, row.get(3)?)),
+            |pair, (rows, cols, data)| {
+                let ((image_id1, image_id2), matches) =
+                    self.pair_rows("matches", rows, cols, pair, data)?;
+                all.push(PairMatches {
+                    image_id1,
+                    image_id2,
+                    matches,
+                });
+                Ok(())
+            },
+        )?;
         Ok(all)
     }
 
     /// All rows of `two_view_geometries`, by pair.
     pub fn two_view_geometries(&self) -> Result<Vec<TwoViewGeometry>, DbError> {
-        type Row = (i64, i64, i64, Option<Vec<u8>>, i64, [Option<Vec<u8>>; 5]);
-        let mut stmt = self
-            .conn
-            .prepare(
-                "SELECT pair_id, rows, cols, data, config, F, E, H, qvec, tvec \
-                 FROM two_view_geometries ORDER BY pair_id",
-            )
-            .map_err(|e| self.sql(e))?;
-        let rows = stmt
-            .query_map([], |row| -> rusqlite::Result<Row> {
+        type Row = (i64, i64, Option<Vec<u8>>, i64, [Option<Vec<u8>>; 5]);
+        let mut all = Vec::new();
+        self.each_row(
+            "two_view_geometries",
+            "pair_id",
+            "SELECT pair_id, rows, cols, data, config, F, E, H, qvec, tvec \
+             FROM two_view_geometries ORDER BY pair_id",
+            |row| -> rusqlite::Result<Row> {
                 Ok((
-                    row.get(0)?,
                     row.get(1)?,
                     row.get(2)?,
                     row.get(3)?,
@@ -490,62 +528,60 @@ impl ColmapDatabase {
                         row.get(9)?,
                     ],
                 ))
-            })
-            .map_err(|e| self.sql(e))?;
-        let mut all = Vec::new();
-        for row in rows {
-            let (pair, rows, cols, data, config, [f, e, h, q, t]) = row.map_err(|e| self.sql(e))?;
-            let ((image_id1, image_id2), inlier_matches) =
-                self.pair_rows("two_view_geometries", rows, cols, pair, data)?;
-            let bad = |what: String| self.bad("two_view_geometries", "pair_id", pair, what);
-            let config = TwoViewConfig::from_id(config)
-                .ok_or_else(|| bad(format!("unknown config {config} (known: 0..=8)")))?;
-            let fixed = |blob: Option<Vec<u8>>, n: usize, name: &str| -> Result<_, DbError> {
-                match blob {
-                    None => Ok(None),
-                    Some(b) if b.is_empty() => Ok(None),
-                    Some(b) if b.len() == n * 8 => Ok(f64s(&b)),
-                    Some(b) => Err(bad(format!(
-                        "{name} has {} bytes, expected {n} f64",
-                        b.len()
-                    ))),
-                }
-            };
-            let matrix = |blob, name| -> Result<Option<Matrix3<f64>>, DbError> {
-                Ok(fixed(blob, 9, name)?.map(|v| Matrix3::from_row_slice(&v)))
-            };
-            all.push(TwoViewGeometry {
-                image_id1,
-                image_id2,
-                config,
-                inlier_matches,
-                f: matrix(f, "F")?,
-                e: matrix(e, "E")?,
-                h: matrix(h, "H")?,
-                qvec: fixed(q, 4, "qvec")?.map(|v| [v[0], v[1], v[2], v[3]]),
-                tvec: fixed(t, 3, "tvec")?.map(|v| Vector3::new(v[0], v[1], v[2])),
-            });
-        }
+            },
+            |pair, (rows, cols, data, config, [f, e, h, q, t])| {
+                let ((image_id1, image_id2), inlier_matches) =
+                    self.pair_rows("two_view_geometries", rows, cols, pair, data)?;
+                let bad = |what: String| self.bad("two_view_geometries", "pair_id", pair, what);
+                let config = TwoViewConfig::from_id(config)
+                    .ok_or_else(|| bad(format!("unknown config {config} (known: 0..=8)")))?;
+                let fixed = |blob: Option<Vec<u8>>, n: usize, name: &str| -> Result<_, DbError> {
+                    match blob {
+                        None => Ok(None),
+                        Some(b) if b.is_empty() => Ok(None),
+                        Some(b) if b.len() == n * 8 => Ok(f64s(&b)),
+                        Some(b) => Err(bad(format!(
+                            "{name} has {} bytes, expected {n} f64",
+                            b.len()
+                        ))),
+                    }
+                };
+                let matrix = |blob, name| -> Result<Option<Matrix3<f64>>, DbError> {
+                    Ok(fixed(blob, 9, name)?.map(|v| Matrix3::from_row_slice(&v)))
+                };
+                all.push(TwoViewGeometry {
+                    image_id1,
+                    image_id2,
+                    config,
+                    inlier_matches,
+                    f: matrix(f, "F")?,
+                    e: matrix(e, "E")?,
+                    h: matrix(h, "H")?,
+                    qvec: fixed(q, 4, "qvec")?.map(|v| [v[0], v[1], v[2], v[3]]),
+                    tvec: fixed(t, 3, "tvec")?.map(|v| Vector3::new(v[0], v[1], v[2])),
+                });
+                Ok(())
+            },
+        )?;
         Ok(all)
     }
 
     /// Keypoints per image (the `rows` column), without decoding blobs.
     pub fn keypoint_counts(&self) -> Result<BTreeMap<ImageId, usize>, DbError> {
-        let mut stmt = self
-            .conn
-            .prepare("SELECT image_id, rows FROM keypoints")
-            .map_err(|e| self.sql(e))?;
-        let rows = stmt
-            .query_map([], |row| Ok((row.get::<_, i64>(0)?, row.get::<_, i64>(1)?)))
-            .map_err(|e| self.sql(e))?;
         let mut counts = BTreeMap::new();
-        for row in rows {
-            let (id, n) = row.map_err(|e| self.sql(e))?;
-            let image_id = ImageId(self.id_u32("keypoints", "image_id", id)?);
-            let n = usize::try_from(n)
-                .map_err(|_| self.bad("keypoints", "image_id", id, format!("rows is {n}")))?;
-            counts.insert(image_id, n);
-        }
+        self.each_row(
+            "keypoints",
+            "image_id",
+            "SELECT image_id, rows FROM keypoints",
+            |row| row.get::<_, i64>(1),
+            |id, n| {
+                let image_id = ImageId(self.id_u32("keypoints", "image_id", id)?);
+                let n = usize::try_from(n)
+                    .map_err(|_| self.bad("keypoints", "image_id", id, format!("rows is {n}")))?;
+                counts.insert(image_id, n);
+                Ok(())
+            },
+        )?;
         Ok(counts)
     }
 
@@ -583,11 +619,11 @@ impl ColmapDatabase {
         Ok(())
     }
 
-    fn count(&self, sql: &str) -> Result<u64, DbError> {
+    fn count(&self, table: &'static str, sql: &str) -> Result<u64, DbError> {
         let n: Option<i64> = self
             .conn
             .query_row(sql, [], |row| row.get(0))
-            .map_err(|e| self.sql(e))?;
+            .map_err(self.sql_in(table, None))?;
         Ok(n.unwrap_or(0).max(0) as u64)
     }
 
@@ -597,15 +633,16 @@ impl ColmapDatabase {
             .iter()
             .map(|c| (c.name().to_string(), 0))
             .collect();
+        let table = "two_view_geometries";
         let mut stmt = self
             .conn
             .prepare("SELECT config, COUNT(*) FROM two_view_geometries GROUP BY config")
-            .map_err(|e| self.sql(e))?;
+            .map_err(self.sql_in(table, None))?;
         let rows = stmt
             .query_map([], |row| Ok((row.get::<_, i64>(0)?, row.get::<_, i64>(1)?)))
-            .map_err(|e| self.sql(e))?;
+            .map_err(self.sql_in(table, None))?;
         for row in rows {
-            let (config, n) = row.map_err(|e| self.sql(e))?;
+            let (config, n) = row.map_err(self.sql_in(table, None))?;
             let name = TwoViewConfig::from_id(config)
                 .map(|c| c.name())
                 .ok_or_else(|| {
@@ -619,43 +656,19 @@ impl ColmapDatabase {
             *two_view_geometries.entry(name.to_string()).or_insert(0) += n.max(0) as u64;
         }
         Ok(DbCounts {
-            cameras: self.count("SELECT COUNT(*) FROM cameras")?,
-            images: self.count("SELECT COUNT(*) FROM images")?,
-            keypoints: self.count("SELECT SUM(rows) FROM keypoints")?,
-            matched_pairs: self.count("SELECT COUNT(*) FROM matches WHERE rows > 0")?,
-            matches: self.count("SELECT SUM(rows) FROM matches")?,
+            cameras: self.count("cameras", "SELECT COUNT(*) FROM cameras")?,
+            images: self.count("images", "SELECT COUNT(*) FROM images")?,
+            keypoints: self.count("keypoints", "SELECT SUM(rows) FROM keypoints")?,
+            matched_pairs: self.count("matches", "SELECT COUNT(*) FROM matches WHERE rows > 0")?,
+            matches: self.count("matches", "SELECT SUM(rows) FROM matches")?,
             two_view_geometries,
-            inlier_matches: self.count("SELECT SUM(rows) FROM two_view_geometries")?,
+            inlier_matches: self.count(
+                "two_view_geometries",
+                "SELECT SUM(rows) FROM two_view_geometries",
+            )?,
         })
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn pair_ids_round_trip_and_order() {
-        let (a, b) = (ImageId(7), ImageId(3));
-        assert_eq!(pair_id(a, b), pair_id(b, a));
-        assert_eq!(pair_id(b, a), 2_147_483_647 * 3 + 7);
-        assert_eq!(image_ids_from_pair_id(pair_id(a, b)), (b, a));
-        let big = (ImageId(2_147_483_646), ImageId(2_147_483_645));
-        assert_eq!(
-            image_ids_from_pair_id(pair_id(big.0, big.1)),
-            (big.1, big.0)
-        );
-    }
-
-    #[test]
-    fn config_ids() {
-        for (i, c) in TwoViewConfig::ALL.iter().enumerate() {
-            assert_eq!(TwoViewConfig::from_id(i as i64), Some(*c));
-        }
-        assert_eq!(TwoViewConfig::from_id(9), None);
-        assert_eq!(
-            TwoViewConfig::PlanarOrPanoramic.name(),
-            "PLANAR_OR_PANORAMIC"
-        );
-    }
-}
+mod tests;
