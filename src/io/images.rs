@@ -17,6 +17,8 @@ pub struct ImageError {
 pub enum ImageErrorKind {
     #[error("no such file")]
     NotFound,
+    #[error("is a directory, expected an image file")]
+    IsDirectory,
     #[error("cannot decode: {}", one_line(&.0.to_string()))]
     Decode(#[from] image::ImageError),
     #[error("image is {width}x{height} but camera {camera_id} is {camera_width}x{camera_height}")]
@@ -49,6 +51,8 @@ fn error(path: &Path, kind: ImageErrorKind) -> ImageError {
 fn exists(path: &Path) -> Result<(), ImageError> {
     if path.is_file() {
         Ok(())
+    } else if path.is_dir() {
+        Err(error(path, ImageErrorKind::IsDirectory))
     } else {
         Err(error(path, ImageErrorKind::NotFound))
     }

@@ -105,10 +105,12 @@ pub fn read_nerf_transforms(
     path: impl AsRef<Path>,
 ) -> Result<Vec<(String, Isometry3<f64>)>, NerfError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| NerfError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::io::check_input_file(path)
+        .and_then(|()| std::fs::read_to_string(path))
+        .map_err(|source| NerfError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
     parse_nerf_transforms(&text).map_err(|e| match e {
         ParseError::Json(source) => NerfError::Json {
             path: path.to_path_buf(),

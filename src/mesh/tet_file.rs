@@ -31,10 +31,12 @@ fn parse_err(path: &Path, line: usize, message: impl std::fmt::Display) -> MeshE
 /// unparsable or non-finite numbers, indices past the last vertex, no tets.
 pub fn read_tet_file(path: impl AsRef<Path>) -> Result<TetMesh, MeshError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::io::check_input_file(path)
+        .and_then(|()| std::fs::read_to_string(path))
+        .map_err(|source| MeshError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
     let mut mesh = TetMesh::default();
     let mut tet_lines = Vec::new();
     for (i, line) in text.lines().enumerate() {

@@ -40,12 +40,56 @@ pub enum PlyFormatError {
         needed: usize,
         found: usize,
     },
-    #[error("Gaussian {gaussian}: property `{property}` is {value} (not finite)")]
+    #[error(
+        "vertex {gaussian} (Gaussian {gaussian}): property `{property}` is {value} (not finite)"
+    )]
     NonFinite {
         gaussian: usize,
         property: String,
         value: f32,
     },
+    #[error("vertex {gaussian} (Gaussian {gaussian}): rot_0..3 is {quat:?}, not a rotation")]
+    ZeroQuaternion { gaussian: usize, quat: [f32; 4] },
+    #[error(
+        "vertex {gaussian} (Gaussian {gaussian}): `{property}` is {value}, a log scale above \
+         {MAX_LOG_SCALE} (a standard deviation over e^{MAX_LOG_SCALE})"
+    )]
+    Scale {
+        gaussian: usize,
+        property: String,
+        value: f32,
+    },
+}
+
+/// Largest log-scale a file may hold: e^20 ≈ 4.9e8 scene units is no splat of any scene, but
+/// its square overflows the f32 covariance on the GPU (NaN pixels) and wrecks tile bounds.
+pub const MAX_LOG_SCALE: f64 = 20.0;
+
+/// Below this norm a quaternion is no rotation (normalizing it divides by zero).
+const MIN_QUAT_NORM: f64 = 1e-12;
+
+/// The checks on one Gaussian's values that the reader and the writer share, so that every file
+/// the writer accepts reads back. `scale_names[k]` names log-scale k in messages.
+fn check_gaussian(
+    gaussian: usize,
+    log_scale: &Vector3<f64>,
+    quat: &[f64; 4],
+    scale_names: [&str; 3],
+) -> Result<(), PlyFormatError> {
+    if let Some(k) = (0..3).find(|&k| log_scale[k] > MAX_LOG_SCALE) {
+        return Err(PlyFormatError::Scale {
+            gaussian,
+            property: scale_names[k].to_string(),
+            value: log_scale[k] as f32,
+        });
+    }
+    if quat.iter().map(|v| v * v).sum::<f64>().sqrt() <= MIN_QUAT_NORM {
+        return Err(PlyFormatError::ZeroQuaternion {
+            gaussian,
+            quat: quat.map(|v| v as f32),
+        });
+    }
+    Ok(())
 }
 
 /// Error reading or writing a 3DGS PLY file.
@@ -70,7 +114,7 @@ pub enum PlyError {
 
 /// Reads a 3DGS PLY file.
 pub fn read_ply(path: &Path) -> Result<Gaussians, PlyError> {
-    let bytes = std::fs::read(path).map_err(|source| PlyError::Io {
+    let bytes = crate::io::read_input(path).map_err(|source| PlyError::Io {
         path: path.into(),
         source,
     })?;
@@ -81,7 +125,8 @@ pub fn read_ply(path: &Path) -> Result<Gaussians, PlyError> {
 }
 
 /// Writes `gaussians` as a 3DGS PLY file, atomically (temp file in the same folder, then rename).
-/// Values are rounded to f32; non-finite values are refused so that the file reads back.
+/// Values are rounded to f32; non-finite values, zero quaternions and log-scales above
+/// [`MAX_LOG_SCALE`] are refused so that the file reads back.
 pub fn write_ply(path: &Path, gaussians: &Gaussians) -> Result<(), PlyError> {
     gaussians.check().map_err(|source| PlyError::Scene {
         path: path.into(),
@@ -131,6 +176,14 @@ pub fn encode_ply(g: &Gaussians) -> Result<Vec<u8>, PlyFormatError> {
         record.push(g.opacity_logits[i]);
         record.extend(g.log_scales[i].iter().copied());
         record.extend(g.quats[i]);
+        // On the f32 values, as the reader will see them.
+        let f = |v: f64| f64::from(v as f32);
+        check_gaussian(
+            i,
+            &g.log_scales[i].map(f),
+            &g.quats[i].map(f),
+            ["scale_0", "scale_1", "scale_2"],
+        )?;
         for (value, name) in record.iter().zip(&names) {
             let v = *value as f32;
             if !v.is_finite() {
@@ -311,9 +364,11 @@ pub fn parse_ply(bytes: &[u8]) -> Result<Gaussians, PlyFormatError> {
     };
     let rest_per_channel = rest.len() / 3;
 
+    // The count comes from the header: bound it by the bytes present before trusting it for
+    // anything (it sizes no allocation, but the message should say what is wrong).
     let needed = n
         .checked_mul(stride)
-        .ok_or_else(|| header_err("vertex count overflows"))?;
+        .ok_or_else(|| header_err(&format!("vertex count {n} overflows")))?;
     if data.len() < needed {
         return Err(PlyFormatError::Truncated {
             vertices: n,
@@ -323,9 +378,42 @@ pub fn parse_ply(bytes: &[u8]) -> Result<Gaussians, PlyFormatError> {
         });
     }
 
+    // Every float property is checked, the ignored ones too (normals, extras): a NaN anywhere
+    // says the file is damaged.
+    let floats: Vec<(&str, usize, bool)> = props
+        .iter()
+        .filter_map(|p| match p.ty.as_str() {
+            "float" | "float32" => Some((p.name.as_str(), p.offset, false)),
+            "double" | "float64" => Some((p.name.as_str(), p.offset, true)),
+            _ => None,
+        })
+        .collect();
+    let scale_names = [
+        scale[0].0.as_str(),
+        scale[1].0.as_str(),
+        scale[2].0.as_str(),
+    ];
     let mut g = Gaussians::empty(degree);
     for i in 0..n {
         let record = &data[i * stride..(i + 1) * stride];
+        for &(name, offset, double) in &floats {
+            let value = if double {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(&record[offset..offset + 8]);
+                f64::from_le_bytes(b)
+            } else {
+                let mut b = [0u8; 4];
+                b.copy_from_slice(&record[offset..offset + 4]);
+                f64::from(f32::from_le_bytes(b))
+            };
+            if !value.is_finite() {
+                return Err(PlyFormatError::NonFinite {
+                    gaussian: i,
+                    property: name.to_string(),
+                    value: value as f32,
+                });
+            }
+        }
         let read = |(name, offset): &(String, usize)| -> Result<f64, PlyFormatError> {
             let mut b = [0u8; 4];
             b.copy_from_slice(&record[*offset..*offset + 4]);
@@ -347,6 +435,7 @@ pub fn parse_ply(bytes: &[u8]) -> Result<Gaussians, PlyFormatError> {
             read(&rot[2])?,
             read(&rot[3])?,
         ];
+        check_gaussian(i, &log_scale, &quat, scale_names)?;
         let logit = read(&opacity)?;
         let mut sh = [[0.0; 3]; SH_COEFFS_MAX];
         for c in 0..3 {
@@ -358,4 +447,91 @@ pub fn parse_ply(bytes: &[u8]) -> Result<Gaussians, PlyFormatError> {
         g.push(mean, log_scale, quat, logit, sh);
     }
     Ok(g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One Gaussian of degree 0 with the given log-scale and quaternion.
+    fn scene(log_scale: [f64; 3], quat: [f64; 4]) -> Gaussians {
+        let mut g = Gaussians::empty(0);
+        g.push(
+            Vector3::zeros(),
+            Vector3::from(log_scale),
+            quat,
+            0.0,
+            [[0.0; 3]; SH_COEFFS_MAX],
+        );
+        g
+    }
+
+    /// The PLY of `g`, written without the writer's checks (the reader must catch what a
+    /// foreign writer lets through).
+    fn unchecked_bytes(g: &Gaussians) -> Vec<u8> {
+        let mut bytes = encode_ply(&scene([0.0; 3], [1.0, 0.0, 0.0, 0.0])).unwrap();
+        let names = property_names(0);
+        let record = bytes.len() - names.len() * 4;
+        let mut put = |name: &str, v: f64| {
+            let at = record + 4 * names.iter().position(|n| n == name).unwrap();
+            bytes[at..at + 4].copy_from_slice(&(v as f32).to_le_bytes());
+        };
+        for k in 0..3 {
+            put(&format!("scale_{k}"), g.log_scales[0][k]);
+        }
+        for k in 0..4 {
+            put(&format!("rot_{k}"), g.quats[0][k]);
+        }
+        bytes
+    }
+
+    #[test]
+    fn zero_quaternions_and_huge_scales_are_refused_both_ways() {
+        let zero = scene([0.0; 3], [0.0; 4]);
+        let err = parse_ply(&unchecked_bytes(&zero)).unwrap_err();
+        assert!(matches!(
+            err,
+            PlyFormatError::ZeroQuaternion { gaussian: 0, .. }
+        ));
+        assert!(err
+            .to_string()
+            .starts_with("vertex 0 (Gaussian 0): rot_0..3"));
+        assert!(encode_ply(&zero).is_err());
+
+        let huge = scene([0.0, 25.0, 0.0], [1.0, 0.0, 0.0, 0.0]);
+        let err = parse_ply(&unchecked_bytes(&huge)).unwrap_err();
+        assert!(err.to_string().contains("`scale_1` is 25"), "{err}");
+        assert!(encode_ply(&huge).is_err());
+
+        // At the bound, and tiny or negative log-scales, are fine.
+        let ok = scene([20.0, -30.0, 0.0], [0.0, 0.0, 0.0, 0.5]);
+        assert_eq!(parse_ply(&encode_ply(&ok).unwrap()).unwrap(), ok);
+    }
+
+    #[test]
+    fn a_nan_in_an_ignored_property_is_refused() {
+        let mut bytes = encode_ply(&scene([0.0; 3], [1.0, 0.0, 0.0, 0.0])).unwrap();
+        let names = property_names(0);
+        let at = bytes.len() - names.len() * 4 + 4 * 4; // ny, which the reader ignores
+        bytes[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+        let err = parse_ply(&bytes).unwrap_err().to_string();
+        assert!(err.contains("vertex 0") && err.contains("`ny`"), "{err}");
+    }
+
+    #[test]
+    fn a_vertex_count_beyond_the_data_is_refused() {
+        let bytes = encode_ply(&scene([0.0; 3], [1.0, 0.0, 0.0, 0.0])).unwrap();
+        let line = b"element vertex 1\n";
+        let at = bytes.windows(line.len()).position(|w| w == line).unwrap();
+        for count in [2, usize::MAX / 2, usize::MAX] {
+            let mut bad = bytes[..at].to_vec();
+            bad.extend(format!("element vertex {count}\n").bytes());
+            bad.extend(&bytes[at + line.len()..]);
+            let err = parse_ply(&bad).unwrap_err().to_string();
+            assert!(
+                err.contains("truncated") || err.contains("overflows"),
+                "{count}: {err}"
+            );
+        }
+    }
 }

@@ -14,6 +14,9 @@ use ply::read_ply;
 /// case-insensitive).
 pub fn read_mesh(path: impl AsRef<Path>) -> Result<TriMesh, MeshError> {
     let path = path.as_ref();
+    // "is a directory" before any reader (tobj and gltf open files themselves and word this
+    // case each their own way, or not at all).
+    crate::io::check_input_file(path).map_err(io_err(path))?;
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -211,8 +214,22 @@ fn read_off(path: &Path) -> Result<TriMesh, MeshError> {
         return Err(parse_err(path, format!("OFF: negative counts {nv} {nf}")));
     }
     let (nv, nf) = (nv as usize, nf as usize);
+    // The counts size allocations and loops: bound them by the text first. A vertex line takes
+    // at least 6 bytes ("0 0 0\n"), a face line 8 ("3 0 1 2\n"; the last newline may be
+    // missing).
+    let needed = (nv as u128) * 6 + (nf as u128) * 8;
+    if needed > text.len() as u128 + 1 {
+        return Err(parse_err(
+            path,
+            format!(
+                "OFF: truncated: the header declares {nv} vertices and {nf} faces, which need \
+                 at least {needed} bytes; the file has {}",
+                text.len()
+            ),
+        ));
+    }
     let mut mesh = TriMesh::default();
-    mesh.positions.reserve(nv.min(1 << 26));
+    mesh.positions.reserve(nv);
     for i in 0..nv {
         let line = tok
             .next_line()
@@ -411,5 +428,85 @@ fn transform_dir(m: &[[f64; 4]; 4], v: [f32; 3]) -> [f64; 3] {
         d.map(|c| c / l)
     } else {
         d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read_bytes(name: &str, bytes: &[u8]) -> Result<TriMesh, MeshError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        read_mesh(&path)
+    }
+
+    const TRIANGLE_PLY: &str = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n\
+        property float y\nproperty float z\nelement face 1\nproperty list uchar int \
+        vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2";
+
+    #[test]
+    fn ply_counts_beyond_the_body_fail_before_allocating() {
+        assert_eq!(
+            read_bytes("t.ply", TRIANGLE_PLY.as_bytes())
+                .unwrap()
+                .faces
+                .len(),
+            1
+        );
+        for (from, to) in [
+            ("element vertex 3", "element vertex 1000000000000"),
+            ("element face 1", "element face 5"),
+            (
+                "format ascii 1.0\nelement vertex 3",
+                "format binary_little_endian 1.0\nelement vertex 400000000",
+            ),
+        ] {
+            let err = read_bytes("t.ply", TRIANGLE_PLY.replace(from, to).as_bytes())
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("PLY: truncated: the header declares"),
+                "{to}: {err}"
+            );
+        }
+        let empty = TRIANGLE_PLY.replace(
+            "element face 1",
+            "element junk 1000000000000\nelement face 1",
+        );
+        let err = read_bytes("t.ply", empty.as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("element junk has 1000000000000 records but no properties"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn off_counts_beyond_the_text_fail_before_allocating() {
+        let off = "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2";
+        assert_eq!(read_bytes("t.off", off.as_bytes()).unwrap().faces.len(), 1);
+        for bad in [
+            "OFF\n1000000000000 1 0\n",
+            "OFF\n3 9000000000 0\n0 0 0\n1 0 0\n0 1 0\n",
+        ] {
+            let err = read_bytes("t.off", bad.as_bytes()).unwrap_err().to_string();
+            assert!(err.contains("OFF: truncated: the header declares"), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_directory_is_named_as_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mesh.obj");
+        std::fs::create_dir(&path).unwrap();
+        let err = read_mesh(&path).unwrap_err().to_string();
+        assert!(err.ends_with("is a directory, expected a file"), "{err}");
+        let err = read_mesh(dir.path().join("none.off"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("No such file"), "{err}");
     }
 }

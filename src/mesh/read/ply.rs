@@ -104,6 +104,56 @@ impl PlyBody<'_> {
     }
 }
 
+/// The fewest bytes one record of `el` takes: its scalars at their sizes and each list's count
+/// (binary), or one character and a separator per value (ASCII).
+fn min_record_bytes(el: &PlyElement, format: PlyFormat) -> usize {
+    el.properties
+        .iter()
+        .map(|p| match (format, p) {
+            (PlyFormat::Ascii, _) => 2,
+            (_, PlyProperty::Scalar { ty, .. }) => ty.size(),
+            (_, PlyProperty::List { count, .. }) => count.size(),
+        })
+        .sum()
+}
+
+/// Header counts size allocations and loops: refuses any that the body cannot hold, before
+/// anything is allocated (a 100-byte file may claim 10¹² vertices).
+fn check_counts(
+    path: &Path,
+    elements: &[PlyElement],
+    format: PlyFormat,
+    body_len: usize,
+) -> Result<(), MeshError> {
+    let mut needed: u128 = 0;
+    for el in elements {
+        let min = min_record_bytes(el, format);
+        if min == 0 && el.count > 0 {
+            return Err(parse_err(
+                path,
+                format!(
+                    "PLY: element {} has {} records but no properties",
+                    el.name, el.count
+                ),
+            ));
+        }
+        needed += el.count as u128 * min as u128;
+        // The last ASCII value may end the file without a separator.
+        let slack = u128::from(format == PlyFormat::Ascii);
+        if needed > body_len as u128 + slack {
+            return Err(parse_err(
+                path,
+                format!(
+                    "PLY: truncated: the header declares {} {} records of at least {min} bytes \
+                     each, more than the {body_len} bytes of data hold",
+                    el.count, el.name
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub(super) fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
     let data = std::fs::read(path).map_err(io_err(path))?;
     const END: &[u8] = b"end_header";
@@ -183,6 +233,7 @@ pub(super) fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
     }
     let format = format.ok_or_else(|| parse_err(path, "PLY: no format line"))?;
     let body = &data[body_start..];
+    check_counts(path, &elements, format, body.len())?;
     let ascii_text;
     let mut reader = PlyBody {
         format,
@@ -218,7 +269,8 @@ pub(super) fn read_ply(path: &Path) -> Result<TriMesh, MeshError> {
                 return Err(parse_err(path, "PLY: vertex element lacks x, y or z"));
             }
             nv = el.count;
-            mesh.positions.reserve(el.count.min(1 << 26));
+            // Bounded by the body's size (`check_counts`).
+            mesh.positions.reserve(el.count);
         }
         let inormal = [find("nx"), find("ny"), find("nz")];
         let icolor = [find("red"), find("green"), find("blue")];
