@@ -4,6 +4,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod options;
+use options::{above_zero, at_least_one, check_triangulate_output, non_negative, positive};
+
 #[derive(Parser)]
 #[command(
     name = "glomesh",
@@ -325,6 +328,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             json,
         } => {
             use glomesh::sfm::triangulate_known as tk;
+            above_zero("max-reprojection-error", max_reprojection_error)?;
+            non_negative("min-triangulation-angle", Some(min_triangulation_angle))?;
+            check_triangulate_output(&output, &model, text)?;
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
             let input = glomesh::io::colmap_model::read_model(&model)?;
             let options = tk::TriangulateOptions {
@@ -379,6 +385,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             near,
         } => {
             use glomesh::splat::render_views::{render_views, CpuReference, RenderViewsOptions};
+            // NaN culls nothing and ≤ 0 keeps splats at and behind the camera plane, where the
+            // projection divides by zero.
+            positive("near", near)?;
             let sparse = glomesh::io::colmap_model::read_model(&model)?;
             let gaussians = match &splats {
                 Some(path) => glomesh::splat::ply::read_ply(path)?,
@@ -455,6 +464,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             bench,
             json,
         } => {
+            // A cap of 0 leaves MCMC nothing to keep; a downscale of 0 divides by zero.
+            at_least_one(
+                "max-gaussians",
+                max_gaussians as u64,
+                "must be at least 1 (the cap on the Gaussian count)",
+            )?;
+            at_least_one("downscale", downscale.into(), "must be at least 1")?;
+            non_negative("pose-lr-rotation", pose_lr_rotation)?;
+            non_negative("pose-lr-translation", pose_lr_translation)?;
+            non_negative("pose-lr-final-fraction", pose_lr_final_fraction)?;
+            non_negative("ba-weight", ba_weight)?;
             let background = if white_background { [1.0; 3] } else { [0.0; 3] };
             let mut options = glomesh::train::trainer::TrainOptions {
                 steps,
@@ -493,8 +513,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ground_truth: gt,
                 progress: true,
             };
+            // Inputs first (model, images, the Ceres bundle adjustment), the GPU after: bad
+            // input is reported before any GPU work.
+            let prepared = glomesh::train::run::prepare_training(&run)?;
             let ctx = glomesh::gpu::GpuContext::new()?;
-            let report = glomesh::train::run::run_training(&ctx, &run)?;
+            let report = glomesh::train::run::train_prepared(&ctx, &run, prepared)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
@@ -621,13 +644,25 @@ fn parse_rgb(text: &str) -> Result<[f64; 3], String> {
 }
 
 fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // Only the commands that create a wgpu instance need it.
+    let uses_gpu = matches!(
+        cli.command,
+        Command::Train { .. } | Command::GpuInfo { .. } | Command::Render { cpu: false, .. }
+    );
+    // Before any thread exists (see the function's docs for why).
+    let _runtime_dir = if uses_gpu {
+        glomesh::gpu::runtime_dir::ensure_runtime_dir()
+    } else {
+        None
+    };
     // wgpu probes every backend; on machines without a GL driver its EGL probe logs an error that
     // means nothing when Vulkan is present. RUST_LOG still overrides.
     env_logger::Builder::from_env(
         env_logger::Env::default().default_filter_or("warn,wgpu_hal::gles=off"),
     )
     .init();
-    match run(Cli::parse()) {
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // One line: the library's errors already read "<file>: <what>"; fold any message

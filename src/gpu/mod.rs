@@ -3,6 +3,7 @@
 //! - [`context`]: adapter choice (env `GLOMESH_ADAPTER`, `WGPU_BACKEND`), feature probing,
 //!   buffer/pipeline helpers and the CPU↔GPU sync counter.
 //! - [`prefix_sum`]: exclusive scan of `u32` (tile offsets, compaction).
+//! - [`runtime_dir`]: a private `XDG_RUNTIME_DIR` where none is set, so Mesa stays quiet.
 //!
 //! # Parameters are read-only storage buffers, not uniforms
 //! Every kernel's small parameter block (render uniforms with the camera pose, Adam's step and
@@ -19,6 +20,7 @@
 
 pub mod context;
 pub mod prefix_sum;
+pub mod runtime_dir;
 
 pub use context::{
     buffer_entry, workgroup_grid, AdapterReport, GpuContext, GpuError, GpuFeatures, GpuLimits,

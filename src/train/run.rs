@@ -104,6 +104,23 @@ pub enum TrainRunError {
     },
     #[error("--resume: no checkpoint at {}", .0.display())]
     NoCheckpoint(PathBuf),
+    #[error(
+        "{}: none of the model's {points} 3D points has a track (observations in 2 or more \
+         images), and the bundle adjustment before training keeps only tracked points; use a \
+         model with tracks (e.g. from `glomesh triangulate`) or --pre-ba-rounds 0",
+        model.display()
+    )]
+    NoTracks { model: PathBuf, points: usize },
+    #[error(
+        "{}: the bundle adjustment before training dropped all {tracked} tracked 3D points \
+         (every observation beyond {max_error_px} px); try --pre-ba-rounds 0",
+        model.display()
+    )]
+    AllPointsDropped {
+        model: PathBuf,
+        tracked: usize,
+        max_error_px: f64,
+    },
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainRunError + '_ {
@@ -143,8 +160,48 @@ pub fn initial_gaussians(
     Ok(gaussians_from_points(&points, &colors, options)?)
 }
 
+/// The CPU half of a run: the model read and checked, the bundle adjustment before training
+/// done, the images loaded, the initial Gaussians built. `glomesh train` builds it before it
+/// creates a GPU context, so bad input is reported before any GPU work (and on machines where
+/// the GPU would fail first, the input's error is the one shown).
+pub struct PreparedRun {
+    model: SparseModel,
+    ground_truth: Option<Vec<(String, nalgebra::Isometry3<f64>)>>,
+    pre_bundle: Option<PreBundleReport>,
+    poses_vs_ground_truth_at_start: Option<PoseComparison>,
+    views: Vec<super::views::TrainingView>,
+    tracks: TrackObservations,
+    gaussians: crate::splat::Gaussians,
+}
+
+/// A directory argument that exists must be a directory (`what` says which argument).
+fn check_dir(path: &Path, must_exist: bool, what: &str) -> Result<(), TrainRunError> {
+    use std::io::{Error, ErrorKind};
+    let problem = if path.is_dir() {
+        return Ok(());
+    } else if path.exists() {
+        Error::new(
+            ErrorKind::NotADirectory,
+            format!("is a file, expected {what}"),
+        )
+    } else if must_exist {
+        Error::new(ErrorKind::NotFound, "no such directory")
+    } else {
+        return Ok(());
+    };
+    Err(io_err(path)(problem))
+}
+
 /// Runs `run` to the end (module docs).
 pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, TrainRunError> {
+    let prepared = prepare_training(run)?;
+    train_prepared(ctx, run, prepared)
+}
+
+/// The CPU half of [`run_training`] (see [`PreparedRun`]).
+pub fn prepare_training(run: &TrainRun) -> Result<PreparedRun, TrainRunError> {
+    check_dir(&run.images, true, "the images directory")?;
+    check_dir(&run.output, false, "a run directory")?;
     let mut model = pinhole_model(&read_model(&run.model)?);
     if model.images.is_empty() {
         return Err(TrainingError::NoViews(0).into());
@@ -156,11 +213,29 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
     // Deterministic, so a resumed run rebuilds the same tracks before its checkpoint's poses
     // and points replace the values.
     let options = &run.options;
+    let points_before = model.points.len();
+    let tracked = model.points.values().filter(|p| p.track.len() >= 2).count();
     let pre_bundle = if options.joint_ba_enabled && !options.pose.freeze_all {
         Some(bundle_adjust_model(&mut model, &options.pre_bundle)?)
     } else {
         None
     };
+    // The bundle adjustment keeps only points with tracks; had it removed them all, the next
+    // error would say "no 3D points" of a model that has them. Say what is really missing.
+    if model.points.is_empty() && points_before > 0 {
+        return Err(if tracked == 0 {
+            TrainRunError::NoTracks {
+                model: run.model.clone(),
+                points: points_before,
+            }
+        } else {
+            TrainRunError::AllPointsDropped {
+                model: run.model.clone(),
+                tracked,
+                max_error_px: options.pre_bundle.max_reprojection_error_px,
+            }
+        });
+    }
     let poses_vs_ground_truth_at_start = match &ground_truth {
         Some(gt) => Some(pose_metrics(gt, &model.named_poses())?),
         None => None,
@@ -168,6 +243,32 @@ pub fn run_training(ctx: &GpuContext, run: &TrainRun) -> Result<TrainReport, Tra
     let views = load_views(&model, &run.images, &run.views)?;
     let tracks = TrackObservations::from_model(&scaled_model(&model, run.views.downscale))?;
     let gaussians = initial_gaussians(&model, &run.init)?;
+    Ok(PreparedRun {
+        model,
+        ground_truth,
+        pre_bundle,
+        poses_vs_ground_truth_at_start,
+        views,
+        tracks,
+        gaussians,
+    })
+}
+
+/// The GPU half of [`run_training`]: trains from `prepared` and writes the run directory.
+pub fn train_prepared(
+    ctx: &GpuContext,
+    run: &TrainRun,
+    prepared: PreparedRun,
+) -> Result<TrainReport, TrainRunError> {
+    let PreparedRun {
+        model,
+        ground_truth,
+        pre_bundle,
+        poses_vs_ground_truth_at_start,
+        views,
+        tracks,
+        gaussians,
+    } = prepared;
     let rss_before_training = peak_rss_mib();
     let mut trainer = Trainer::new(ctx, run.options.clone(), views, tracks, &gaussians)?;
 

@@ -1,0 +1,106 @@
+//! Checks of command-line values that parse but cannot be used, for `main.rs` (part of the
+//! binary, not the library): they run before any file is read, any solver runs or any GPU
+//! context exists, and each error is one line naming the option.
+
+use std::path::{Path, PathBuf};
+
+/// A command-line value that parses but cannot be used; checked before any file is read, any
+/// solver runs or any GPU context exists.
+#[derive(Debug, thiserror::Error)]
+pub enum OptionError {
+    #[error("--{option} {value}: {what}")]
+    Value {
+        option: &'static str,
+        value: String,
+        what: &'static str,
+    },
+    #[error("--output {}: {what} --model {}", output.display(), model.display())]
+    OutputOverwritesInput {
+        output: PathBuf,
+        model: PathBuf,
+        what: &'static str,
+    },
+}
+
+/// `value` must be finite and > 0.
+pub fn positive(option: &'static str, value: f64) -> Result<f64, OptionError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(OptionError::Value {
+            option,
+            value: value.to_string(),
+            what: "must be a finite number > 0",
+        })
+    }
+}
+
+/// `value` must be > 0 (+∞ allowed: a threshold that filters nothing).
+pub fn above_zero(option: &'static str, value: f64) -> Result<f64, OptionError> {
+    if value > 0.0 {
+        Ok(value)
+    } else {
+        Err(OptionError::Value {
+            option,
+            value: value.to_string(),
+            what: "must be > 0",
+        })
+    }
+}
+
+/// `value` must be at least 1 (a count or factor where 0 means nothing sensible).
+pub fn at_least_one(
+    option: &'static str,
+    value: u64,
+    what: &'static str,
+) -> Result<u64, OptionError> {
+    if value >= 1 {
+        Ok(value)
+    } else {
+        Err(OptionError::Value {
+            option,
+            value: value.to_string(),
+            what,
+        })
+    }
+}
+
+/// `value`, where given, must be finite and ≥ 0.
+pub fn non_negative(option: &'static str, value: Option<f64>) -> Result<Option<f64>, OptionError> {
+    match value {
+        Some(v) if !(v.is_finite() && v >= 0.0) => Err(OptionError::Value {
+            option,
+            value: v.to_string(),
+            what: "must be a finite number >= 0",
+        }),
+        _ => Ok(value),
+    }
+}
+
+/// Refuses a triangulation output (and its `-txt` twin with --text) that is the input model's
+/// directory or lies inside it: the writer would replace the very files it reads, and a
+/// failed run would leave the input half overwritten.
+pub fn check_triangulate_output(output: &Path, model: &Path, text: bool) -> anyhow::Result<()> {
+    let mut outputs = vec![output.to_path_buf()];
+    if text {
+        let mut name = output.as_os_str().to_owned();
+        name.push("-txt");
+        outputs.push(PathBuf::from(name));
+    }
+    for out in outputs {
+        if glomesh::io::is_same_or_inside(&out, model)? {
+            let what = if glomesh::io::resolve_path(&out)? == glomesh::io::resolve_path(model)? {
+                "is the input model directory"
+            } else {
+                "lies inside the input model directory"
+            };
+            return Err(OptionError::OutputOverwritesInput {
+                output: out,
+                model: model.to_path_buf(),
+                what,
+            }
+            .into());
+        }
+    }
+    Ok(())
+}
