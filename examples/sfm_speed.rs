@@ -30,7 +30,7 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
             "staged" => o.staged_bundle_adjustment = true,
             "noreg" => o.registration.enabled = false,
             "noinc" => o.incremental.enabled = false,
-            "inc" => o.incremental.min_global_fraction = 2.0,
+            "inc" => o.incremental.always = true,
             "norerun" => o.focal_reruns = 0,
             "unstaged" => o.staged_bundle_adjustment = false,
             "track3" => o.bundle_adjustment_min_track_length = 3,

@@ -18,6 +18,14 @@ struct Cli {
     command: Command,
 }
 
+/// Which mapper `glomesh sfm` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum MapperChoice {
+    Auto,
+    Global,
+    Incremental,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Summarize a COLMAP database (file) or sparse model (directory, bin or txt).
@@ -73,6 +81,10 @@ enum Command {
         /// Print sfm.json's statistics instead of the summary.
         #[arg(long)]
         json: bool,
+        /// `auto`: global, with the incremental fallback when the global stages hold under 75%
+        /// of the images; `global` or `incremental` forces one.
+        #[arg(long, value_enum, default_value_t = MapperChoice::Auto)]
+        mapper: MapperChoice,
     },
     /// Triangulate a database's verified matches with a model's fixed cameras and poses (COLMAP's
     /// `point_triangulator`): writes OUTPUT (binary model with tracks), OUTPUT-txt with --text.
@@ -298,9 +310,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             output,
             text,
             json,
+            mapper,
         } => {
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
-            let options = glomesh::sfm::SfmOptions::default();
+            let mut options = glomesh::sfm::SfmOptions::default();
+            match mapper {
+                MapperChoice::Auto => {}
+                MapperChoice::Global => options.incremental.enabled = false,
+                MapperChoice::Incremental => options.incremental.always = true,
+            }
             let mut result =
                 glomesh::sfm::run_global_sfm(&database, &options, glomesh::sfm::Progress::Stderr)?;
             if let Some(dir) = images {

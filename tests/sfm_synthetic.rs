@@ -700,3 +700,30 @@ fn an_image_whose_pairs_are_all_too_weak_is_added_by_absolute_pose() {
         spec.num_cameras - 1
     );
 }
+
+#[test]
+fn the_incremental_mapper_recovers_the_ring_from_a_seed_pair() {
+    let spec = Spec::default();
+    let mut options = SfmOptions::default();
+    options.incremental.always = true;
+    let (scene, result) = map_with(&spec, &options);
+    let result = result.unwrap();
+    let stats = &result.stats;
+    eprintln!("incremental: {:?}", stats.registration);
+    assert!(stats.incremental);
+    assert_eq!(stats.registered_images, spec.num_cameras);
+    assert_eq!(stats.registration.registered, spec.num_cameras - 2);
+    let comparison = compare_poses(
+        &scene.poses,
+        &estimated_poses(&result),
+        &PoseMetricsOptions::default(),
+    )
+    .unwrap();
+    eprintln!("incremental: {:?}", comparison.rotation_error_deg);
+    assert!(
+        comparison.rotation_error_deg.max < 0.5,
+        "{:?}",
+        comparison.rotation_error_deg
+    );
+    assert!(pure_fraction(&scene, &result) > 0.97);
+}

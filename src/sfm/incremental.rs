@@ -24,6 +24,8 @@ use super::view_graph::ViewGraphInput;
 pub struct IncrementalOptions {
     /// Try it at all; default true.
     pub enabled: bool,
+    /// Run it and keep its model whatever the global stages gave; default false.
+    pub always: bool,
     /// It is tried when rotation averaging kept fewer than this fraction of the matched images
     /// (or global positioning did not converge). *Chosen*: 0.75.
     pub min_global_fraction: f64,
@@ -41,6 +43,7 @@ impl Default for IncrementalOptions {
     fn default() -> Self {
         IncrementalOptions {
             enabled: true,
+            always: false,
             min_global_fraction: 0.75,
             min_seed_angle_deg: 8.0,
             growth_per_bundle_adjustment: 0.1,
@@ -109,9 +112,6 @@ pub fn seed_reconstruction(
             .then(a.2.total_cmp(&b.2))
             .then((b.3.i, b.3.j).cmp(&(a.3.i, a.3.j)))
     })?;
-    if std::env::var("GLOMESH_DEBUG_SEED").is_ok() {
-        eprintln!("seed {} {} inliers {} angle {:?} rot {:.2}", input.images[seed.i].name, input.images[seed.j].name, seed.inlier_matches.len(), median_triangulation_angle(input, seed), seed.cam_j_from_cam_i.rotation.angle().to_degrees());
-    }
     let images = vec![seed.i, seed.j];
     Some(Reconstruction {
         registered: vec![true; 2],

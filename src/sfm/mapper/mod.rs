@@ -6,41 +6,43 @@
 //! state ([`Reconstruction`] in [`super::filtering`]) between bundle adjustments.
 
 mod adjust;
+mod error;
+mod model;
 mod options;
+mod stages;
 mod stats;
 
+pub use error::SfmError;
 pub use options::SfmOptions;
 pub use stats::{FocalRun, SfmStats, StageTime};
 
 use std::collections::BTreeMap;
 
 use adjust::Adjuster;
-use std::time::Instant;
+use model::to_model;
+use stages::Stages;
 
-use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 
 use crate::bridge::global_positioning::{
     global_positioning, linear_positions, random_positions, BearingObservation,
 };
-use crate::bridge::solver::{LinearSolver, SolverError};
+use crate::bridge::solver::LinearSolver;
 use crate::geometry::pose_from_rotation_centre;
-use crate::ids::Point3DId;
 use crate::io::colmap_db::ColmapDatabase;
-use crate::io::colmap_model::{Image, Point3D, SparseModel};
+use crate::io::colmap_model::SparseModel;
 
 use super::filtering::{Reconstruction, TrackPoint};
 use super::focal_calibration::{
     calibrate_focals, CalibrationPair, FocalCalibration, FocalCalibrationOptions,
 };
 use super::incremental::seed_reconstruction;
-use super::output::{unmatched_points2d, GREY};
 use super::registration::{register_remaining_images, Schedule};
 use super::relative_pose::{estimate_relative_poses, PairRejection};
-use super::rotation_averaging::{average_rotations, RelativeRotation, RotationAveragingError};
+use super::rotation_averaging::{average_rotations, RelativeRotation};
 use super::sanity::check_model;
-use super::tracks::{build_tracks, TrackStats};
-use super::view_graph::{bridges, load_view_graph, ViewGraphError, ViewGraphInput};
+use super::tracks::build_tracks;
+use super::view_graph::{bridges, load_view_graph, ViewGraphInput};
 
 /// The incremental fallback refines intrinsics only once this many images are registered.
 const INTRINSICS_FROM_IMAGES: usize = 5;
@@ -52,120 +54,12 @@ pub enum Progress {
     Stderr,
 }
 
-/// Why the mapper stopped without a model.
-#[derive(Debug, thiserror::Error)]
-pub enum SfmError {
-    #[error(transparent)]
-    Input(#[from] ViewGraphError),
-    #[error(
-        "{database}: the view graph is empty: {loaded} image pairs loaded, none kept ({reasons})"
-    )]
-    EmptyViewGraph {
-        database: String,
-        loaded: usize,
-        reasons: String,
-    },
-    #[error("{database}: rotation averaging: {source}")]
-    RotationAveraging {
-        database: String,
-        source: RotationAveragingError,
-    },
-    #[error(
-        "{database}: no track spans {min_views} or more registered images: of {} candidate \
-         tracks {} are shorter, {} longer than the maximum and {} inconsistent (the matched \
-         pairs share too few features, as in a short chain of frames)",
-        stats.candidate_tracks,
-        stats.too_short,
-        stats.too_long,
-        stats.inconsistent
-    )]
-    NoTracks {
-        database: String,
-        min_views: usize,
-        stats: TrackStats,
-    },
-    #[error("{database}: {stage}: {source}")]
-    Solver {
-        database: String,
-        stage: &'static str,
-        source: SolverError,
-    },
-    #[error("{database}: {stage}: {what}")]
-    Degenerate {
-        database: String,
-        stage: &'static str,
-        what: String,
-    },
-}
-
 /// The model (registered images only, grey points; see [`super::output::colour_points`]) and its
 /// statistics.
 #[derive(Clone, Debug)]
 pub struct SfmResult {
     pub model: SparseModel,
     pub stats: SfmStats,
-}
-
-struct Stages {
-    bar: ProgressBar,
-    started: Instant,
-    stage_started: Instant,
-    current: &'static str,
-    times: Vec<StageTime>,
-}
-
-impl Stages {
-    fn new(progress: Progress) -> Self {
-        let bar = match progress {
-            Progress::Hidden => ProgressBar::hidden(),
-            Progress::Stderr => {
-                let bar = ProgressBar::new_spinner();
-                if let Ok(style) = ProgressStyle::with_template("{spinner} sfm: {msg} ({elapsed})")
-                {
-                    bar.set_style(style);
-                }
-                bar.enable_steady_tick(std::time::Duration::from_millis(200));
-                bar
-            }
-        };
-        let now = Instant::now();
-        Stages {
-            bar,
-            started: now,
-            stage_started: now,
-            current: "",
-            times: Vec::new(),
-        }
-    }
-
-    fn start(&mut self, stage: &'static str) {
-        self.finish_stage();
-        self.current = stage;
-        self.stage_started = Instant::now();
-        self.bar.set_message(stage);
-    }
-
-    /// Adds the current stage's time to its entry (a stage of a rerun adds to the first's).
-    fn finish_stage(&mut self) {
-        if self.current.is_empty() {
-            return;
-        }
-        let seconds = self.stage_started.elapsed().as_secs_f64();
-        match self.times.iter_mut().find(|t| t.stage == self.current) {
-            Some(time) => time.seconds += seconds,
-            None => self.times.push(StageTime {
-                stage: self.current,
-                seconds,
-            }),
-        }
-        self.current = "";
-    }
-}
-
-impl Drop for Stages {
-    fn drop(&mut self) {
-        self.bar.finish_and_clear();
-    }
 }
 
 fn rejection_name(r: PairRejection) -> &'static str {
@@ -588,9 +482,10 @@ fn map_view_graph(
     let positioning_converged =
         positioning.summary.iterations < positioning_options.solver.max_iterations;
     let mut incremental = false;
+    let too_small =
+        (registered.len() as f64) < options.incremental.min_global_fraction * matched as f64;
     if options.incremental.enabled
-        && ((registered.len() as f64) < options.incremental.min_global_fraction * matched as f64
-            || !positioning_converged)
+        && (options.incremental.always || too_small || !positioning_converged)
     {
         stages.start("incremental");
         if let Some(mut seed) = seed_reconstruction(&input, &relative_poses, &options.incremental) {
@@ -609,7 +504,7 @@ fn map_view_graph(
                 })
                 .map_err(ba_error)?;
             let count = |r: &Reconstruction| r.registered.iter().filter(|&&x| x).count();
-            if count(&seed) >= count(&reconstruction) {
+            if options.incremental.always || count(&seed) >= count(&reconstruction) {
                 reconstruction = seed;
                 registration = seed_registration;
                 adjuster = seed_adjuster;
@@ -702,65 +597,4 @@ fn map_view_graph(
         warnings,
     };
     Ok(SfmResult { model, stats })
-}
-
-/// The sparse model of the registered images: every keypoint as a `Point2D`, points numbered from
-/// 1 in track order, each point's error its mean reprojection error.
-fn to_model(input: &ViewGraphInput, reconstruction: &Reconstruction) -> SparseModel {
-    let mut model = SparseModel::default();
-    let mut points2d = unmatched_points2d(&reconstruction.keypoints);
-    let mut next_id = 1u64;
-    for point in reconstruction.points.iter().flatten() {
-        let observations: Vec<_> = point
-            .observations
-            .iter()
-            .filter(|(image, _)| reconstruction.registered[*image])
-            .copied()
-            .collect();
-        if observations.len() < 2 {
-            continue;
-        }
-        let id = Point3DId(next_id);
-        next_id += 1;
-        let error = observations
-            .iter()
-            .map(|&(image, k)| reconstruction.reprojection_error(image, k, &point.xyz))
-            .sum::<f64>()
-            / observations.len() as f64;
-        let mut track = Vec::with_capacity(observations.len());
-        for &(image, k) in &observations {
-            if let Some(p) = points2d[image].get_mut(k as usize) {
-                p.point3d_id = Some(id);
-            }
-            track.push((input.images[reconstruction.images[image]].id, k));
-        }
-        model.points.insert(
-            id,
-            Point3D {
-                xyz: Vector3::from(point.xyz),
-                rgb: GREY,
-                error,
-                track,
-            },
-        );
-    }
-    for (k, &i) in reconstruction.images.iter().enumerate() {
-        if !reconstruction.registered[k] {
-            continue;
-        }
-        let db_image = &input.images[i];
-        let camera = &reconstruction.cameras[reconstruction.image_camera[k]];
-        model.cameras.insert(camera.id, camera.clone());
-        model.images.insert(
-            db_image.id,
-            Image {
-                id: db_image.id,
-                camera_id: db_image.camera_id,
-                name: db_image.name.clone(),
-                cam_from_world: reconstruction.cams_from_world[k],
-                points2d: std::mem::take(&mut points2d[k]),
-            },
-        );
-    }
-    model
 }
