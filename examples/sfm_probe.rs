@@ -1,11 +1,12 @@
-//! Stage-by-stage probe of the global mapper against ground-truth poses (a NeRF transforms file):
+//! Stage-by-stage probe of the global mapper against reference poses (a NeRF transforms file or a
+//! COLMAP model):
 //! relative poses, rotation averaging, and the whole mapper with variants of its options.
-//! `cargo run --release --example sfm_probe -- DB TRANSFORMS.json`
+//! `cargo run --release --example sfm_probe -- DB TRANSFORMS.json|MODEL_DIR`
 use std::collections::BTreeMap;
 
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
 use glomesh::io::colmap_db::ColmapDatabase;
-use glomesh::io::nerf_transforms::read_nerf_transforms;
+use glomesh::sfm::compare_colmap::read_ground_truth;
 use glomesh::sfm::relative_pose::{estimate_relative_poses, RelativePoseOptions};
 use glomesh::sfm::rotation_averaging::{
     average_rotations, RelativeRotation, RotationAveragingOptions,
@@ -52,8 +53,7 @@ fn pairwise(est: &[(String, Isometry3<f64>)], gt: &BTreeMap<String, Isometry3<f6
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let db = ColmapDatabase::open(&args[1]).unwrap();
-    let gt_list =
-        glomesh::sfm::compare_colmap::read_ground_truth(std::path::Path::new(&args[2])).unwrap();
+    let gt_list = read_ground_truth(std::path::Path::new(&args[2])).unwrap();
     let gt: BTreeMap<String, Isometry3<f64>> = gt_list.iter().cloned().collect();
     let input = load_view_graph(&db).unwrap();
     let name = |i: usize| input.images[i].name.clone();

@@ -418,7 +418,15 @@ fn a_planar_or_panoramic_bridge_is_not_trusted() {
         ambiguous: |a, b| (a, b) == (11, 12) || (a, b) == (2, 3),
         ..Spec::default()
     };
-    let (scene, result) = map(&spec);
+    // The global stages (the incremental fallback would start elsewhere: they keep 12 of 20).
+    let global = SfmOptions {
+        incremental: glomesh::sfm::incremental::IncrementalOptions {
+            enabled: false,
+            ..Default::default()
+        },
+        ..SfmOptions::default()
+    };
+    let (scene, result) = map_with(&spec, &global);
     let result = result.unwrap();
     let names: Vec<usize> = result
         .model
@@ -453,7 +461,7 @@ fn a_planar_or_panoramic_bridge_is_not_trusted() {
     // scene is not planar).
     let options = SfmOptions {
         drop_ambiguous_bridges: false,
-        ..SfmOptions::default()
+        ..global
     };
     let (_, result) = map_with(&spec, &options);
     assert_eq!(result.unwrap().stats.registered_images, 20);

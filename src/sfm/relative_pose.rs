@@ -295,7 +295,7 @@ mod tests {
         let few = ImagePair {
             i: 0,
             j: 1,
-            matches: (0..20u32).map(|k| (k, k)).collect(),
+            matches: (0..12u32).map(|k| (k, k)).collect(),
             ambiguous: false,
             fundamental: None,
         };

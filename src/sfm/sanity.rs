@@ -35,6 +35,11 @@ pub struct SanityOptions {
     /// below COLMAP's 1.5° point filter, so that only a model whose points the filters should
     /// have dropped fails it.
     pub min_median_triangulation_angle_deg: f64,
+    /// A model needs at least this many points. *Chosen*: 100, COLMAP's floor for the inliers of
+    /// its initial pair (`init_min_num_inliers`): fewer points than one good pair gives do not
+    /// pin a model (spot-render, 48 texture-poor renders: 6 images on 58 points, 7.9° from the
+    /// exact poses, where COLMAP makes no model at all).
+    pub min_points: usize,
 }
 
 impl Default for SanityOptions {
@@ -45,6 +50,7 @@ impl Default for SanityOptions {
             min_spread_over_depth: 1e-3,
             min_in_front_fraction: 0.99,
             min_median_triangulation_angle_deg: 1.0,
+            min_points: 100,
         }
     }
 }
@@ -130,6 +136,15 @@ pub fn check_model(model: &SparseModel, options: &SanityOptions) -> Result<Model
     if depths.is_empty() {
         return Err("no point is observed by a registered image".into());
     }
+    if model.points.len() < options.min_points {
+        return Err(format!(
+            "only {} points hold the {} images together (at least {}): the matches are too few \
+             to pin a model",
+            model.points.len(),
+            centres.len(),
+            options.min_points
+        ));
+    }
     let median = |values: &mut Vec<f64>| {
         values.sort_by(f64::total_cmp);
         values[values.len() / 2]
@@ -211,7 +226,12 @@ mod tests {
 
     #[test]
     fn a_sound_ring_passes_and_degenerate_models_are_refused() {
-        let options = SanityOptions::default();
+        let options = SanityOptions {
+            min_points: 20,
+            ..SanityOptions::default()
+        };
+        let error = check_model(&ring_model(1.0, 3.0), &SanityOptions::default()).unwrap_err();
+        assert!(error.contains("only 20 points"), "{error}");
         let health = check_model(&ring_model(1.0, 3.0), &options).unwrap();
         assert!(health.camera_spread_over_depth > 0.2, "{health:?}");
         assert_eq!(health.in_front_fraction, 1.0);

@@ -542,11 +542,7 @@ fn map_view_graph(
     let health = check_model(&model, &options.sanity).map_err(|what| SfmError::Degenerate {
         database: db_name.clone(),
         stage: "model check",
-        what: format!(
-            "{what} ({} images, {} points); no model written",
-            model.images.len(),
-            model.points.len()
-        ),
+        what: format!("{what}; no model written"),
     })?;
     let left_out = input
         .images

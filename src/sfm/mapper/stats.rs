@@ -111,10 +111,36 @@ impl std::fmt::Display for SfmStats {
         for (reason, count) in &self.rejected_pairs {
             writeln!(f, "  rejected   {count} {reason}")?;
         }
-        if self.registration.registered > 0 {
+        // Each camera without a prior: its focal through the runs, and the last run's change as
+        // how well the focal is determined (a focal the data pins comes back to itself).
+        if let Some(first) = self.focal_runs.first() {
+            for (k, &(id, start, _)) in first.cameras.iter().enumerate() {
+                let steps: Vec<String> = self
+                    .focal_runs
+                    .iter()
+                    .filter_map(|run| run.cameras.get(k))
+                    .map(|&(_, _, adjusted)| format!("{adjusted:.1}"))
+                    .collect();
+                let last = self.focal_runs.last().and_then(|r| r.cameras.get(k));
+                let change = last.map_or(0.0, |&(_, s, a)| 100.0 * (a / s - 1.0).abs());
+                writeln!(
+                    f,
+                    "focal        camera {id}: {start:.1} -> {} px (last run moved it {change:.1}%)",
+                    steps.join(" -> ")
+                )?;
+            }
+        }
+        if self.incremental {
             writeln!(
                 f,
-                "  by absolute pose {} of {} left out by the global stages",
+                "mapper       incremental (the global stages kept too few images): {} images by \
+                 absolute pose after the seed pair",
+                self.registration.registered
+            )?;
+        } else if self.registration.registered > 0 {
+            writeln!(
+                f,
+                "registered   {} of the {} images the global stages left out, by absolute pose",
                 self.registration.registered, self.registration.candidates
             )?;
         }
