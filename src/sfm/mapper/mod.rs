@@ -7,6 +7,7 @@
 
 mod adjust;
 mod error;
+mod global;
 mod model;
 mod options;
 mod stages;
@@ -19,29 +20,22 @@ pub use stats::{FocalRun, SfmStats, StageTime};
 use std::collections::BTreeMap;
 
 use adjust::Adjuster;
+use global::{global_stages, GlobalSummary};
 use model::to_model;
 use stages::Stages;
 
-use nalgebra::Point3;
-
-use crate::bridge::global_positioning::{
-    global_positioning, linear_positions, random_positions, BearingObservation,
-};
-use crate::bridge::solver::LinearSolver;
-use crate::geometry::pose_from_rotation_centre;
+use crate::bridge::solver::SolverError;
 use crate::io::colmap_db::ColmapDatabase;
 use crate::io::colmap_model::SparseModel;
 
-use super::filtering::{Reconstruction, TrackPoint};
+use super::filtering::Reconstruction;
 use super::focal_calibration::{
     calibrate_focals, CalibrationPair, FocalCalibration, FocalCalibrationOptions,
 };
-use super::incremental::seed_reconstruction;
-use super::registration::{register_remaining_images, Schedule};
-use super::relative_pose::{estimate_relative_poses, PairRejection};
-use super::rotation_averaging::{average_rotations, RelativeRotation};
+use super::incremental::{seed_reconstruction, IncrementalOptions};
+use super::registration::{register_remaining_images, RegistrationStats, Schedule};
+use super::relative_pose::{estimate_relative_poses, PairRejection, RelativePose};
 use super::sanity::check_model;
-use super::tracks::build_tracks;
 use super::view_graph::{bridges, load_view_graph, ViewGraphInput};
 
 /// The incremental fallback refines intrinsics only once this many images are registered.
@@ -128,10 +122,16 @@ pub fn run_global_sfm(
                 }
             }
         }
+        // A run that needed the incremental model needs it again: the global stages would
+        // only repeat what was not kept.
         let rerun_options = SfmOptions {
             focal_calibration: FocalCalibrationOptions {
                 enabled: false,
                 ..options.focal_calibration.clone()
+            },
+            incremental: IncrementalOptions {
+                always: options.incremental.always || best.stats.incremental,
+                ..options.incremental.clone()
             },
             ..options.clone()
         };
@@ -256,44 +256,6 @@ fn map_view_graph(
         }
     }
 
-    stages.start("rotation averaging");
-    let edges: Vec<RelativeRotation> = relative_poses
-        .iter()
-        .map(|p| RelativeRotation {
-            i: p.i,
-            j: p.j,
-            cam_j_from_cam_i: p.cam_j_from_cam_i.rotation,
-            weight: p.inlier_matches.len() as f64,
-        })
-        .collect();
-    let rotations = average_rotations(input.images.len(), &edges, &options.rotation_averaging)
-        .map_err(|source| SfmError::RotationAveraging {
-            database: db_name.clone(),
-            source,
-        })?;
-    for (kept, error) in rotations.edge_kept.iter().zip(&rotations.edge_error_deg) {
-        if !kept {
-            let reason = if error.is_finite() {
-                "rotation averaging: residual above threshold"
-            } else {
-                "rotation averaging: outside the largest component"
-            };
-            *rejected_pairs.entry(reason.into()).or_default() += 1;
-        }
-    }
-    let view_graph_pairs = rotations.edge_kept.iter().filter(|&&k| k).count();
-    let mut kept_residuals: Vec<f64> = rotations
-        .edge_error_deg
-        .iter()
-        .zip(&rotations.edge_kept)
-        .filter(|(e, &k)| k && e.is_finite())
-        .map(|(e, _)| *e)
-        .collect();
-    kept_residuals.sort_by(f64::total_cmp);
-    let rotation_residual_median_deg = kept_residuals
-        .get(kept_residuals.len() / 2)
-        .copied()
-        .unwrap_or(0.0);
     let with_matches: Vec<bool> = {
         let mut seen = vec![false; input.images.len()];
         for p in &input.pairs {
@@ -302,216 +264,71 @@ fn map_view_graph(
         }
         seen
     };
-    stages.start("tracks");
-    // Registered images get compact indices; tracks are built in those.
-    let registered: Vec<usize> = (0..input.images.len())
-        .filter(|&i| rotations.cams_from_world[i].is_some())
-        .collect();
-    let mut compact = vec![usize::MAX; input.images.len()];
-    for (k, &i) in registered.iter().enumerate() {
-        compact[i] = k;
-    }
-    let matches = relative_poses
-        .iter()
-        .zip(&rotations.edge_kept)
-        .filter(|(_, &kept)| kept)
-        .flat_map(|(p, _)| {
-            let (a, b) = (compact[p.i], compact[p.j]);
-            p.inlier_matches.iter().map(move |&(x, y)| ((a, x), (b, y)))
-        });
-    let keypoint = |(image, k): (usize, u32)| {
-        registered
-            .get(image)
-            .and_then(|&i| input.keypoints[i].get(k as usize))
-            .copied()
-    };
-    let (tracks, track_stats) = build_tracks(matches, keypoint, &options.tracks);
-    if tracks.is_empty() {
-        return Err(SfmError::NoTracks {
-            database: db_name,
-            min_views: options.tracks.min_views,
-            stats: track_stats,
-        });
-    }
-
-    stages.start("global positioning");
-    let rotations_reg: Vec<_> = registered
-        .iter()
-        .filter_map(|&i| rotations.cams_from_world[i])
-        .collect();
-    let mut observations = Vec::new();
-    for (t, track) in tracks.iter().enumerate() {
-        for &(image, k) in track {
-            let Some(pixel) = keypoint((image, k)) else {
-                continue;
-            };
-            let camera = cameras[registered[image]];
-            observations.push(BearingObservation {
-                image,
-                point: t,
-                bearing_world: rotations_reg[image].inverse() * camera.unproject(pixel),
-            });
-        }
-    }
-    let mut positioning_options = options.positioning.clone();
-    let linear_start = (options.positioning_linear_start
-        && registered.len() <= options.positioning_linear_start_max_images)
-        .then(|| linear_positions(registered.len(), tracks.len(), &observations, 0.9))
-        .flatten();
-    let linear_start_used = linear_start.is_some();
-    let (mut centres, mut points) = match linear_start {
-        Some(start) => {
-            positioning_options.scales_from_start = true;
-            if options.linear_start_eliminates_scales {
-                positioning_options.eliminate_scales = true;
-            }
-            start
-        }
-        None => (
-            random_positions(
-                registered.len(),
-                options.positioning_init_half_extent,
-                options.seed,
-            ),
-            random_positions(
-                tracks.len(),
-                options.positioning_init_half_extent,
-                options.seed.wrapping_add(1),
-            ),
-        ),
-    };
-    if registered.len() <= options.dense_schur_max_images {
-        positioning_options.eliminated_linear_solver = LinearSolver::DenseSchur;
-    }
-    let positioning = global_positioning(
-        &mut centres,
-        &mut points,
-        &observations,
-        &positioning_options,
-    )
-    .map_err(|source| SfmError::Solver {
-        database: db_name.clone(),
-        stage: "global positioning",
-        source,
-    })?;
-    if !positioning.summary.usable {
-        return Err(SfmError::Degenerate {
-            database: db_name,
-            stage: "global positioning",
-            what: format!("no usable solution ({})", positioning.summary.message),
-        });
-    }
-    let max_angle = options.max_angular_error_deg.to_radians();
-    let mut kept_observations: Vec<Vec<(usize, u32)>> = vec![Vec::new(); tracks.len()];
-    let mut dropped = 0;
-    for obs in &observations {
-        let ray = points[obs.point] - centres[obs.image];
-        let angle = if ray.norm() > 0.0 {
-            ray.angle(&obs.bearing_world)
-        } else {
-            f64::INFINITY
-        };
-        if angle <= max_angle {
-            let feature = tracks[obs.point].iter().find(|f| f.0 == obs.image).copied();
-            if let Some(f) = feature {
-                kept_observations[obs.point].push(f);
-            }
-        } else {
-            dropped += 1;
-        }
-    }
-
-    let cams_from_world = rotations_reg
-        .iter()
-        .zip(&centres)
-        .map(|(r, c)| pose_from_rotation_centre(*r, &Point3::from(*c)))
-        .collect();
-    let track_points: Vec<Option<TrackPoint>> = points
-        .iter()
-        .zip(kept_observations)
-        .map(|(xyz, observations)| {
-            (observations.len() >= 2).then_some(TrackPoint {
-                xyz: *xyz,
-                observations,
-            })
-        })
-        .collect();
-    let mut reconstruction = Reconstruction {
-        images: registered.clone(),
-        registered: vec![true; registered.len()],
-        cams_from_world,
-        cameras: input.cameras.clone(),
-        image_camera: registered.iter().map(|&i| input.image_camera[i]).collect(),
-        keypoints: registered
-            .iter()
-            .map(|&i| input.keypoints[i].clone())
-            .collect(),
-        tracks,
-        points: track_points,
-        camera_spreads: Vec::new(),
-    };
-    // Positioning fixes no scale (its first scale only); COLMAP normalizes here and keeps its
-    // numbers in that range from then on.
-    reconstruction.normalize(&options.sanity);
-
-    stages.start("bundle adjustment");
-    let mut small_angle_points_before_bundle_adjustment = 0;
-    if options.drop_small_angle_points_before_bundle_adjustment {
-        small_angle_points_before_bundle_adjustment =
-            reconstruction.drop_small_angle_points(options.min_triangulation_angle_deg);
-    }
+    let matched = with_matches.iter().filter(|&&m| m).count();
     let ba_error = |source| SfmError::Solver {
         database: db_name.clone(),
         stage: "bundle adjustment",
         source,
     };
-    let mut adjuster = Adjuster::new(options, registered.len(), 0);
-    adjuster.rounds(&mut reconstruction).map_err(ba_error)?;
-
-    stages.start("registration");
-    let matched = with_matches.iter().filter(|&&m| m).count();
-    let global_schedule = Schedule {
-        max_passes: options.registration.max_passes,
-        growth: None,
+    // `--mapper incremental` skips the global stages altogether.
+    let global = if options.incremental.enabled && options.incremental.always {
+        None
+    } else {
+        Some(global_stages(
+            &input,
+            &cameras,
+            &relative_poses,
+            options,
+            stages,
+            &db_name,
+            &mut rejected_pairs,
+        )?)
     };
-    let mut registration =
-        register_remaining_images(&mut reconstruction, &input, options, global_schedule, |r| {
-            adjuster.adjust_and_filter(r)
-        })
-        .map_err(ba_error)?;
-    let positioning_converged =
-        positioning.summary.iterations < positioning_options.solver.max_iterations;
+    let too_small = global.as_ref().is_none_or(|g| {
+        (g.summary.rotation_averaging_images as f64)
+            < options.incremental.min_global_fraction * matched as f64
+            || !g.summary.positioning_converged
+    });
     let mut incremental = false;
-    let too_small =
-        (registered.len() as f64) < options.incremental.min_global_fraction * matched as f64;
-    if options.incremental.enabled
-        && (options.incremental.always || too_small || !positioning_converged)
-    {
+    let (mut reconstruction, mut adjuster, mut registration, summary) = match global {
+        Some(g) => (
+            Some(g.reconstruction),
+            Some(g.adjuster),
+            g.registration,
+            g.summary,
+        ),
+        None => (
+            None,
+            None,
+            RegistrationStats::default(),
+            GlobalSummary::default(),
+        ),
+    };
+    if options.incremental.enabled && (options.incremental.always || too_small) {
         stages.start("incremental");
-        if let Some(mut seed) = seed_reconstruction(&input, &relative_poses, &options.incremental) {
-            seed.retriangulate(options);
-            let mut seed_adjuster = Adjuster::new(options, matched, INTRINSICS_FROM_IMAGES);
-            seed_adjuster
-                .adjust_and_filter(&mut seed)
-                .map_err(ba_error)?;
-            let schedule = Schedule {
-                max_passes: 4 * matched,
-                growth: Some(options.incremental.growth_per_bundle_adjustment),
-            };
-            let seed_registration =
-                register_remaining_images(&mut seed, &input, options, schedule, |r| {
-                    seed_adjuster.adjust_and_filter(r)
-                })
-                .map_err(ba_error)?;
+        if let Some((seed, seed_adjuster, seed_registration)) =
+            grow_incremental(&input, &relative_poses, options, matched).map_err(ba_error)?
+        {
             let count = |r: &Reconstruction| r.registered.iter().filter(|&&x| x).count();
-            if options.incremental.always || count(&seed) >= count(&reconstruction) {
-                reconstruction = seed;
+            if options.incremental.always
+                || reconstruction
+                    .as_ref()
+                    .is_none_or(|r| count(&seed) >= count(r))
+            {
+                reconstruction = Some(seed);
                 registration = seed_registration;
-                adjuster = seed_adjuster;
+                adjuster = Some(seed_adjuster);
                 incremental = true;
             }
         }
     }
+    let (Some(mut reconstruction), Some(mut adjuster)) = (reconstruction, adjuster) else {
+        return Err(SfmError::Degenerate {
+            database: db_name,
+            stage: "incremental",
+            what: "no image pair triangulates to seed a model".into(),
+        });
+    };
     let mut retriangulated = 0;
     if options.retriangulate {
         stages.start("retriangulation");
@@ -570,16 +387,17 @@ fn map_view_graph(
         mean_reprojection_error_px: mean_error,
         pair_source: input.pair_source,
         input_pairs: input.pairs.len(),
-        view_graph_pairs,
-        rotation_residual_median_deg,
+        view_graph_pairs: summary.view_graph_pairs,
+        rotation_residual_median_deg: summary.rotation_residual_median_deg,
         rejected_pairs,
-        tracks: track_stats,
-        positioning_observations: observations.len(),
-        positioning_dropped_observations: dropped,
+        tracks: summary.tracks,
+        positioning_observations: summary.positioning_observations,
+        positioning_dropped_observations: summary.positioning_dropped_observations,
         bundle_adjustment_filters: std::mem::take(&mut adjuster.filters),
-        small_angle_points_before_bundle_adjustment,
-        positioning_iterations: positioning.summary.iterations,
-        positioning_linear_start: linear_start_used,
+        small_angle_points_before_bundle_adjustment: summary
+            .small_angle_points_before_bundle_adjustment,
+        positioning_iterations: summary.positioning_iterations,
+        positioning_linear_start: summary.positioning_linear_start,
         bundle_adjustment_iterations: std::mem::take(&mut adjuster.iterations),
         retriangulated_points: retriangulated,
         calibrated_cameras,
@@ -593,4 +411,29 @@ fn map_view_graph(
         warnings,
     };
     Ok(SfmResult { model, stats })
+}
+
+/// The incremental model ([`crate::sfm::incremental`]): the seed pair triangulated and adjusted,
+/// then every image that absolute pose can add, with a bundle adjustment per 10% growth. `None`
+/// without a seed pair.
+fn grow_incremental<'a>(
+    input: &ViewGraphInput,
+    relative_poses: &[RelativePose],
+    options: &'a SfmOptions,
+    matched: usize,
+) -> Result<Option<(Reconstruction, Adjuster<'a>, RegistrationStats)>, SolverError> {
+    let Some(mut seed) = seed_reconstruction(input, relative_poses, &options.incremental) else {
+        return Ok(None);
+    };
+    seed.retriangulate(options);
+    let mut adjuster = Adjuster::new(options, matched, INTRINSICS_FROM_IMAGES);
+    adjuster.adjust_and_filter(&mut seed)?;
+    let schedule = Schedule {
+        max_passes: 4 * matched,
+        growth: Some(options.incremental.growth_per_bundle_adjustment),
+    };
+    let registration = register_remaining_images(&mut seed, input, options, schedule, |r| {
+        adjuster.adjust_and_filter(r)
+    })?;
+    Ok(Some((seed, adjuster, registration)))
 }
