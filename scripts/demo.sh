@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 cargo build --locked --bin glomesh
-glomesh=target/debug/glomesh
+glomesh="${CARGO_TARGET_DIR:-target}/debug/glomesh"
 scene=fixtures/lund-mini
 out="${GLOMESH_DEMO_OUT:-target/demo/lund-mini}"
 steps="${GLOMESH_DEMO_STEPS:-150}"
