@@ -104,3 +104,36 @@ fn a_failing_colmap_still_reports_ours() {
     assert!(table.contains("failed — "), "{table}");
     assert!(table.contains("ours vs ground truth") && !table.contains("ours vs colmap"));
 }
+
+#[test]
+fn a_failing_glomesh_still_runs_colmap() {
+    // A model check no model can pass makes ours fail; COLMAP's defaults fail on this fixture
+    // too ("No good initial image pair"): the one error line says what each mapper did.
+    let work = tempfile::tempdir().unwrap();
+    let mut options = CompareOptions {
+        work_dir: Some(work.path().to_path_buf()),
+        ..Default::default()
+    };
+    options.sfm.sanity.min_points = 1_000_000;
+    let error = compare_with_colmap(
+        &fixture().join("database.db"),
+        &fixture().join("images"),
+        None,
+        &options,
+    )
+    .unwrap_err();
+    if matches!(error, CompareError::Spawn { .. }) {
+        eprintln!("colmap not installed: skipped");
+        return;
+    }
+    let message = error.to_string();
+    assert!(
+        matches!(error, CompareError::OursFailed { .. }),
+        "{message}"
+    );
+    assert!(
+        message.contains("model check") && message.contains("COLMAP's mapper on the same database"),
+        "{message}"
+    );
+    assert_eq!(message.lines().count(), 1, "{message}");
+}

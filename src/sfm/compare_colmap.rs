@@ -51,6 +51,10 @@ pub enum CompareError {
     Database(#[from] DbError),
     #[error(transparent)]
     Sfm(#[from] SfmError),
+    /// Our mapper gave no model; COLMAP's mapper was still run on the same database, so that the
+    /// one line says what each did.
+    #[error("{ours} (COLMAP's mapper on the same database: {colmap})")]
+    OursFailed { ours: SfmError, colmap: String },
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
@@ -290,7 +294,26 @@ pub fn compare_with_colmap(
         let input_images = db_images.len();
         let gps = gps_centres(&db_images).filter(|g| g.len() >= 3);
         let started = Instant::now();
-        let ours = run_global_sfm(&db, &options.sfm, Progress::Stderr)?;
+        let ours = match run_global_sfm(&db, &options.sfm, Progress::Stderr) {
+            Ok(ours) => ours,
+            Err(ours) => {
+                drop(db);
+                let colmap = match run_colmap(database, images, &work, options)? {
+                    ColmapRun::Mapped { model, seconds, .. } => format!(
+                        "{} images, {} points in {seconds:.2} s",
+                        model.images.len(),
+                        model.points.len()
+                    ),
+                    ColmapRun::Failed(failure) => {
+                        format!(
+                            "failed — {} ({:.2} s)",
+                            failure.reason, failure.wall_seconds
+                        )
+                    }
+                };
+                return Err(CompareError::OursFailed { ours, colmap });
+            }
+        };
         let ours_seconds = started.elapsed().as_secs_f64();
         drop(db);
         // Read before COLMAP runs, so a bad ground truth fails fast.
