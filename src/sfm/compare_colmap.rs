@@ -54,7 +54,7 @@ pub enum CompareError {
     /// Our mapper gave no model; COLMAP's mapper was still run on the same database, so that the
     /// one line says what each did.
     #[error("{ours} (COLMAP's mapper on the same database: {colmap})")]
-    OursFailed { ours: SfmError, colmap: String },
+    OursFailed { ours: Box<SfmError>, colmap: String },
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
@@ -311,7 +311,10 @@ pub fn compare_with_colmap(
                         )
                     }
                 };
-                return Err(CompareError::OursFailed { ours, colmap });
+                return Err(CompareError::OursFailed {
+                    ours: Box::new(ours),
+                    colmap,
+                });
             }
         };
         let ours_seconds = started.elapsed().as_secs_f64();
