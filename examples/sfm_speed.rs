@@ -70,6 +70,14 @@ fn variant(name: &str, o: &mut SfmOptions) -> bool {
                 o.bundle_adjustment.solver.num_threads = 2;
                 o.positioning.solver.num_threads = 2;
             }
+            p if p.starts_with("incgrowth") => match p[9..].parse() {
+                Ok(v) => o.incremental.growth_per_bundle_adjustment = v,
+                Err(_) => return false,
+            },
+            p if p.starts_with("seedangle") => match p[9..].parse() {
+                Ok(v) => o.incremental.min_seed_angle_deg = v,
+                Err(_) => return false,
+            },
             p if p.starts_with("rpmin") => match p[5..].parse() {
                 Ok(n) => o.relative_pose.min_inliers = n,
                 Err(_) => return false,
@@ -166,6 +174,23 @@ fn main() {
                 }
                 None => continue,
             };
+            // SFM_SPEED_WRITE=DIR keeps each variant's model in DIR/VARIANT (binary).
+            if let Ok(dir) = std::env::var("SFM_SPEED_WRITE") {
+                let out = std::path::Path::new(&dir).join(name);
+                let written = std::fs::create_dir_all(&out)
+                    .map_err(|e| e.to_string())
+                    .and_then(|_| {
+                        glomesh::io::colmap_model::write_model(
+                            &out,
+                            &r.model,
+                            glomesh::io::colmap_model::ModelFormat::Binary,
+                        )
+                        .map_err(|e| e.to_string())
+                    });
+                if let Err(e) = written {
+                    eprintln!("{}: {e}", out.display());
+                }
+            }
             let est = r.model.named_poses();
             let rot = match &reference {
                 Some(reference) => {
