@@ -245,6 +245,21 @@ fn map_with(spec: &Spec, options: &SfmOptions) -> (Scene, Result<SfmResult, SfmE
     (scene, result)
 }
 
+/// The model's rotations are within `max_deg` of the ground truth after Sim(3) alignment.
+fn assert_rotations_within(scene: &Scene, result: &SfmResult, max_deg: f64) {
+    let comparison = compare_poses(
+        &scene.poses,
+        &estimated_poses(result),
+        &PoseMetricsOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        comparison.rotation_error_deg.max < max_deg,
+        "{:?}",
+        comparison.rotation_error_deg
+    );
+}
+
 fn estimated_poses(result: &SfmResult) -> Vec<(String, Isometry3<f64>)> {
     result.model.named_poses()
 }
@@ -357,19 +372,9 @@ fn raw_matches_without_geometries_still_map_with_a_warning() {
         "{:?}",
         result.stats.warnings
     );
-    let comparison = compare_poses(
-        &scene.poses,
-        &estimated_poses(&result),
-        &PoseMetricsOptions::default(),
-    )
-    .unwrap();
     // A smaller scene than the ring test (20 images, 300 points): its noise-limited error is
     // larger (0.11° max measured), so the bound here is 0.2°; the ring test holds the 0.1° one.
-    assert!(
-        comparison.rotation_error_deg.max < 0.2,
-        "{:?}",
-        comparison.rotation_error_deg
-    );
+    assert_rotations_within(&scene, &result, 0.2);
 }
 
 #[test]
@@ -445,17 +450,7 @@ fn a_planar_or_panoramic_bridge_is_not_trusted() {
         "{:?}",
         result.stats.rejected_pairs
     );
-    let comparison = compare_poses(
-        &scene.poses,
-        &estimated_poses(&result),
-        &PoseMetricsOptions::default(),
-    )
-    .unwrap();
-    assert!(
-        comparison.rotation_error_deg.max < 0.2,
-        "{:?}",
-        comparison.rotation_error_deg
-    );
+    assert_rotations_within(&scene, &result, 0.2);
 
     // With the rule off, the bridge joins both clusters (here its pose is right: the synthetic
     // scene is not planar).
@@ -632,17 +627,7 @@ fn object_centric_ring_without_a_focal_prior_recovers_the_focal_and_keeps_its_sc
     );
     assert_eq!(stats.registered_images, spec.num_cameras);
     assert!((focal / FOCAL - 1.0).abs() < 0.02, "focal {focal}");
-    let comparison = compare_poses(
-        &scene.poses,
-        &estimated_poses(&result),
-        &PoseMetricsOptions::default(),
-    )
-    .unwrap();
-    assert!(
-        comparison.rotation_error_deg.max < 0.5,
-        "{:?}",
-        comparison.rotation_error_deg
-    );
+    assert_rotations_within(&scene, &result, 0.5);
     // No collapse: COLMAP's normalization (10–90% box of the centres, diagonal 10) puts a ring of
     // radius 5 at a spread of ≈ 2.5–3.5 units.
     let spread = extent(&estimated_poses(&result));
@@ -682,17 +667,7 @@ fn an_image_whose_pairs_are_all_too_weak_is_added_by_absolute_pose() {
         stats.registration
     );
     assert!(result.model.images.values().any(|i| i.name == "000.png"));
-    let comparison = compare_poses(
-        &scene.poses,
-        &estimated_poses(&result),
-        &PoseMetricsOptions::default(),
-    )
-    .unwrap();
-    assert!(
-        comparison.rotation_error_deg.max < 0.5,
-        "{:?}",
-        comparison.rotation_error_deg
-    );
+    assert_rotations_within(&scene, &result, 0.5);
 
     // Without the step, the image is lost.
     let options = SfmOptions {
@@ -721,17 +696,6 @@ fn the_incremental_mapper_recovers_the_ring_from_a_seed_pair() {
     assert!(stats.incremental);
     assert_eq!(stats.registered_images, spec.num_cameras);
     assert_eq!(stats.registration.registered, spec.num_cameras - 2);
-    let comparison = compare_poses(
-        &scene.poses,
-        &estimated_poses(&result),
-        &PoseMetricsOptions::default(),
-    )
-    .unwrap();
-    eprintln!("incremental: {:?}", comparison.rotation_error_deg);
-    assert!(
-        comparison.rotation_error_deg.max < 0.5,
-        "{:?}",
-        comparison.rotation_error_deg
-    );
+    assert_rotations_within(&scene, &result, 0.5);
     assert!(pure_fraction(&scene, &result) > 0.97);
 }

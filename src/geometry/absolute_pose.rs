@@ -15,7 +15,7 @@ use nalgebra::{
     UnitQuaternion, Vector2, Vector3, Vector6,
 };
 
-use super::ransac::{msac_score, ransac, Estimator, RansacOptions};
+use super::ransac::{bounded_msac_score, msac_score, ransac, Estimator, RansacOptions};
 use crate::camera::Camera;
 
 /// A world point and where one image observed it.
@@ -106,20 +106,9 @@ impl Estimator for AbsolutePoseEstimator<'_> {
         bound: f64,
         _residuals: &mut [f64],
     ) -> Option<(f64, usize)> {
-        let (mut cost, mut count) = (0.0, 0);
-        for c in samples {
-            let r = squared_reprojection_error(self.camera, pose, c);
-            if r <= threshold {
-                cost += r;
-                count += 1;
-            } else {
-                cost += threshold;
-            }
-            if cost >= bound {
-                return None;
-            }
-        }
-        Some((cost, count))
+        bounded_msac_score(samples, threshold, bound, |c| {
+            squared_reprojection_error(self.camera, pose, c)
+        })
     }
 
     fn refine(

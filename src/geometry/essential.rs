@@ -10,7 +10,7 @@ use nalgebra::{
 };
 
 use super::polynomial::{characteristic_polynomial_10, real_roots};
-use super::ransac::Estimator;
+use super::ransac::{bounded_msac_score, Estimator};
 use super::triangulation::triangulate_two_view;
 
 /// One correspondence in normalized image coordinates.
@@ -360,20 +360,9 @@ impl Estimator for EssentialEstimator {
         bound: f64,
         _residuals: &mut [f64],
     ) -> Option<(f64, usize)> {
-        let (mut cost, mut count) = (0.0, 0);
-        for c in samples {
-            let r = squared_sampson_error(essential, c);
-            if r <= threshold {
-                cost += r;
-                count += 1;
-            } else {
-                cost += threshold;
-            }
-            if cost >= bound {
-                return None;
-            }
-        }
-        Some((cost, count))
+        bounded_msac_score(samples, threshold, bound, |c| {
+            squared_sampson_error(essential, c)
+        })
     }
 
     fn refine(

@@ -102,6 +102,31 @@ pub fn msac_score(residuals: &[f64], threshold: f64) -> (f64, usize) {
     })
 }
 
+/// [`msac_score`] of the squared residuals `residual(sample)` in sample order, stopping with
+/// `None` once the partial cost reaches `bound` (every term is ≥ 0, so the model cannot win):
+/// the early exit [`Estimator::bounded_score`] may take.
+pub fn bounded_msac_score<S>(
+    samples: &[S],
+    threshold: f64,
+    bound: f64,
+    residual: impl Fn(&S) -> f64,
+) -> Option<(f64, usize)> {
+    let (mut cost, mut count) = (0.0, 0);
+    for sample in samples {
+        let r = residual(sample);
+        if r <= threshold {
+            cost += r;
+            count += 1;
+        } else {
+            cost += threshold;
+        }
+        if cost >= bound {
+            return None;
+        }
+    }
+    Some((cost, count))
+}
+
 /// MSAC: the model minimizing Σ min(r², max_error²), then refined on its inliers.
 /// `None` when there are fewer samples than the minimal solver needs or no trial gave a model.
 pub fn ransac<E: Estimator>(
