@@ -14,7 +14,8 @@ use crate::sfm::tracks::TrackOptions;
 /// Every stage's options. Defaults are GLOMAP's unless a field says otherwise.
 #[derive(Clone, Debug)]
 pub struct SfmOptions {
-    /// Five-point MSAC and the view-graph filter (GLOMAP: 1 px, 30 inliers, ratio 0.25).
+    /// Five-point MSAC and the view-graph filter (GLOMAP: 1 px, ratio 0.25; 15 inliers, COLMAP's
+    /// floor, where GLOMAP has 30).
     pub relative_pose: RelativePoseOptions,
     /// Focal lengths of cameras without a prior from the pairs' fundamental matrices (GLOMAP's
     /// view-graph calibration: Cauchy 0.01; focal ratio bounds 0.25..4 where GLOMAP has 0.1..10).
