@@ -238,13 +238,19 @@ pub fn register_remaining_images(
             stats.attempts += 1;
             let camera = &reconstruction.cameras[input.image_camera[i]];
             let keypoints = &input.keypoints[i];
-            let (pixels, points): (Vec<_>, Vec<_>) = found
-                .iter()
-                .filter_map(|&(k, t)| {
-                    let xyz = reconstruction.points[t].as_ref()?.xyz;
-                    Some((*keypoints.get(k as usize)?, xyz))
-                })
-                .unzip();
+            // Only correspondences with a keypoint and a point, so that the pose's inlier flags
+            // line up with `found`.
+            let (mut kept, mut pixels, mut points) = (Vec::new(), Vec::new(), Vec::new());
+            for &(k, t) in &found {
+                if let (Some(&pixel), Some(point)) =
+                    (keypoints.get(k as usize), reconstruction.points[t].as_ref())
+                {
+                    kept.push((k, t));
+                    pixels.push(pixel);
+                    points.push(point.xyz);
+                }
+            }
+            let found = kept;
             let Some(pose) =
                 estimate_absolute_pose(camera, &pixels, &points, &registration.absolute_pose)
             else {
