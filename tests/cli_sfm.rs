@@ -75,3 +75,72 @@ fn sfm_on_a_missing_database_is_one_error_line() {
     );
     assert!(!out.path().join("sparse").exists());
 }
+
+fn sfm(output: &Path, text: bool) -> std::process::Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_glomesh"));
+    command
+        .arg("sfm")
+        .arg("--database")
+        .arg(fixture().join("database.db"))
+        .arg("--output")
+        .arg(output);
+    if text {
+        command.arg("--text");
+    }
+    command.output().unwrap()
+}
+
+/// Every file under `dir` with its bytes, sorted by path.
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(d) = pending.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                pending.push(path);
+            } else {
+                files.push((path.clone(), std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn a_rerun_replaces_all_outputs_or_none() {
+    let out = tempfile::tempdir().unwrap();
+    assert!(sfm(out.path(), true).status.success());
+
+    // A user's file inside the model directory: refused, nothing touched, no temp left.
+    std::fs::write(out.path().join("0/notes.txt"), b"mine").unwrap();
+    let before = snapshot(out.path());
+    let refused = sfm(out.path(), true);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("notes.txt") && stderr.contains("not part of a COLMAP model"));
+    assert_eq!(snapshot(out.path()), before);
+    std::fs::remove_file(out.path().join("0/notes.txt")).unwrap();
+
+    // sfm.json taken by a directory: refused before any model is moved into place.
+    std::fs::remove_file(out.path().join("sfm.json")).unwrap();
+    std::fs::create_dir(out.path().join("sfm.json")).unwrap();
+    let before = snapshot(out.path());
+    let refused = sfm(out.path(), true);
+    assert!(!refused.status.success());
+    assert_eq!(snapshot(out.path()), before);
+    std::fs::remove_dir(out.path().join("sfm.json")).unwrap();
+
+    // A run without --text removes the text model of the earlier one (it would describe
+    // another model) and leaves no temp behind.
+    assert!(sfm(out.path(), false).status.success());
+    assert!(!out.path().join("0-txt").exists());
+    let names: Vec<String> = std::fs::read_dir(out.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let mut names = names;
+    names.sort();
+    assert_eq!(names, ["0", "sfm.json"]);
+}

@@ -111,25 +111,122 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
     }
 }
 
-/// Writes `dir` as a whole model directory atomically: into a temp sibling, then renamed over any
-/// old one (a reader sees the old model or the new one, never a mix).
-pub(crate) fn write_model_dir(
-    dir: &Path,
-    model: &SparseModel,
-    format: ModelFormat,
-) -> Result<(), OutputError> {
-    let tmp = crate::io::temp_sibling(dir);
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io_error(&tmp))?;
+/// Files a COLMAP model directory holds (what `write_model` writes, and COLMAP's
+/// `project.ini`); anything else in a model directory about to be replaced is a user's file.
+const MODEL_FILES: [&str; 7] = [
+    "cameras.bin",
+    "images.bin",
+    "points3D.bin",
+    "cameras.txt",
+    "images.txt",
+    "points3D.txt",
+    "project.ini",
+];
+
+/// Refuses to replace `dir` when it holds anything but a model's files: replacing it would
+/// delete them.
+fn check_replaceable(dir: &Path) -> Result<(), OutputError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(()); // absent (or not a directory: the rename will say so)
+    };
+    for entry in entries {
+        let entry = entry.map_err(io_error(dir))?;
+        let name = entry.file_name();
+        if !MODEL_FILES.iter().any(|f| name == *f) {
+            return Err(OutputError::Io {
+                path: dir.to_path_buf(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::AlreadyExists,
+                    format!(
+                        "holds {}, which is not part of a COLMAP model and would be deleted by \
+                         replacing the model; move it or choose another output",
+                        name.to_string_lossy()
+                    ),
+                ),
+            });
+        }
     }
-    write_model(&tmp, model, format)?;
-    if dir.exists() {
-        std::fs::remove_dir_all(dir).map_err(io_error(dir))?;
-    }
-    std::fs::rename(&tmp, dir).map_err(io_error(dir))
+    Ok(())
 }
 
-/// Writes `output/0` (binary), `output/0-txt` (text, when `text`), and `output/sfm.json`.
+/// A run's outputs, written to temp siblings first and moved into place together only when all
+/// of them were written: a failed run (a full disk included) leaves the previous run's files as
+/// they were and no temp file behind.
+#[derive(Default)]
+pub(crate) struct StagedOutputs {
+    /// (temp path, final path)
+    staged: Vec<(PathBuf, PathBuf)>,
+}
+
+impl StagedOutputs {
+    /// Stages a model directory for `dir` (refused when `dir` holds a user's files).
+    pub fn model(
+        &mut self,
+        dir: &Path,
+        model: &SparseModel,
+        format: ModelFormat,
+    ) -> Result<(), OutputError> {
+        check_replaceable(dir)?;
+        let tmp = crate::io::temp_sibling(dir);
+        self.staged.push((tmp.clone(), dir.to_path_buf()));
+        remove_path(&tmp).map_err(io_error(&tmp))?;
+        write_model(&tmp, model, format)?;
+        Ok(())
+    }
+
+    /// Stages a file for `path` (refused up front when `path` is a directory, so that the
+    /// commit does not stop half-way).
+    pub fn file(&mut self, path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+        if path.is_dir() {
+            return Err(OutputError::Io {
+                path: path.to_path_buf(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::IsADirectory,
+                    "is a directory, expected a file",
+                ),
+            });
+        }
+        let tmp = crate::io::temp_sibling(path);
+        self.staged.push((tmp.clone(), path.to_path_buf()));
+        std::fs::write(&tmp, bytes).map_err(io_error(path))
+    }
+
+    /// Moves every staged output into place, replacing what was there; on an error the ones not
+    /// yet moved are removed (by `Drop`).
+    pub fn commit(mut self) -> Result<(), OutputError> {
+        while let Some((tmp, path)) = self.staged.first().cloned() {
+            if path.is_dir() {
+                std::fs::remove_dir_all(&path).map_err(io_error(&path))?;
+            }
+            std::fs::rename(&tmp, &path).map_err(io_error(&path))?;
+            self.staged.remove(0);
+        }
+        Ok(())
+    }
+}
+
+impl Drop for StagedOutputs {
+    /// Whatever was staged and not committed (an error on the way) is removed.
+    fn drop(&mut self) {
+        for (tmp, _) in &self.staged {
+            let _ = remove_path(tmp);
+        }
+    }
+}
+
+/// Removes a file or directory tree; absent is fine.
+fn remove_path(path: &Path) -> std::io::Result<()> {
+    match std::fs::symlink_metadata(path) {
+        Ok(meta) if meta.is_dir() => std::fs::remove_dir_all(path),
+        Ok(_) => std::fs::remove_file(path),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+/// Writes `output/0` (binary), `output/0-txt` (text, when `text`), and `output/sfm.json`, all
+/// or none ([`StagedOutputs`]). Without `text`, a `0-txt` left by an earlier run is removed: it
+/// would describe another model.
 pub fn write_sfm_output(
     output: &Path,
     result: &SfmResult,
@@ -137,23 +234,27 @@ pub fn write_sfm_output(
 ) -> Result<OutputPaths, OutputError> {
     std::fs::create_dir_all(output).map_err(io_error(output))?;
     let model = output.join("0");
-    write_model_dir(&model, &result.model, ModelFormat::Binary)?;
-    let text_model = if text {
-        let dir = output.join("0-txt");
-        write_model_dir(&dir, &result.model, ModelFormat::Text)?;
-        Some(dir)
-    } else {
-        None
-    };
+    let text_dir = output.join("0-txt");
     let stats = output.join("sfm.json");
+    let mut staged = StagedOutputs::default();
+    staged.model(&model, &result.model, ModelFormat::Binary)?;
+    if text {
+        staged.model(&text_dir, &result.model, ModelFormat::Text)?;
+    } else {
+        check_replaceable(&text_dir)?;
+    }
     let json = serde_json::to_vec_pretty(&result.stats).map_err(|source| OutputError::Json {
         path: stats.clone(),
         source,
     })?;
-    crate::io::write_atomic(&stats, &json).map_err(io_error(&stats))?;
+    staged.file(&stats, &json)?;
+    staged.commit()?;
+    if !text && text_dir.is_dir() {
+        std::fs::remove_dir_all(&text_dir).map_err(io_error(&text_dir))?;
+    }
     Ok(OutputPaths {
         model,
-        text_model,
+        text_model: text.then_some(text_dir),
         stats,
     })
 }

@@ -22,7 +22,7 @@ use crate::ids::{ImageId, Point3DId};
 use crate::io::colmap_db::ColmapDatabase;
 use crate::io::colmap_model::{ModelFormat, Point3D, SparseModel};
 
-use super::output::{unmatched_points2d, write_model_dir, OutputError, GREY};
+use super::output::{unmatched_points2d, OutputError, StagedOutputs, GREY};
 use super::tracks::{build_tracks, TrackOptions, TrackStats};
 use super::view_graph::{load_view_graph, PairSource, ViewGraphError};
 
@@ -389,7 +389,7 @@ pub struct TriangulatedPaths {
 }
 
 /// Writes the model to `output` (binary, like `glomesh sfm`'s `OUTPUT/0`) and, with `text`, to
-/// the sibling `<output>-txt`; each directory is replaced atomically.
+/// the sibling `<output>-txt`, both or neither (a failed write leaves the old ones).
 pub fn write_triangulated(
     output: &Path,
     model: &SparseModel,
@@ -401,16 +401,18 @@ pub fn write_triangulated(
             source,
         })?;
     }
-    write_model_dir(output, model, ModelFormat::Binary)?;
+    let mut staged = StagedOutputs::default();
+    staged.model(output, model, ModelFormat::Binary)?;
     let text_model = if text {
         let mut name = output.as_os_str().to_owned();
         name.push("-txt");
         let dir = PathBuf::from(name);
-        write_model_dir(&dir, model, ModelFormat::Text)?;
+        staged.model(&dir, model, ModelFormat::Text)?;
         Some(dir)
     } else {
         None
     };
+    staged.commit()?;
     Ok(TriangulatedPaths {
         model: output.to_path_buf(),
         text_model,
