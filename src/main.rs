@@ -313,6 +313,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             mapper,
         } => {
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
+            // Held until OUTPUT is complete: a second run into it is refused.
+            let _lock = glomesh::io::lock::OutputLock::acquire(&output)?;
             let mut options = glomesh::sfm::SfmOptions::default();
             match mapper {
                 MapperChoice::Auto => {}
@@ -534,6 +536,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // Inputs first (model, images, the Ceres bundle adjustment), the GPU after: bad
             // input is reported before any GPU work.
             let prepared = glomesh::train::run::prepare_training(&run)?;
+            // Held until the run directory is complete: a second run into it is refused.
+            let _lock = glomesh::io::lock::OutputLock::acquire(&run.output)?;
             let ctx = glomesh::gpu::GpuContext::new()?;
             let report = glomesh::train::run::train_prepared(&ctx, &run, prepared)?;
             if json {

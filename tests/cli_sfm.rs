@@ -144,3 +144,38 @@ fn a_rerun_replaces_all_outputs_or_none() {
     names.sort();
     assert_eq!(names, ["0", "sfm.json"]);
 }
+
+#[test]
+fn a_second_run_into_a_locked_output_is_refused() {
+    // This test process stands in for a running glomesh: its pid is alive.
+    let out = tempfile::tempdir().unwrap();
+    let lock = out.path().join(".glomesh.lock");
+    std::fs::write(&lock, std::process::id().to_string()).unwrap();
+    let expected = format!("another glomesh run (pid {})", std::process::id());
+
+    let refused = sfm(out.path(), false);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(&expected), "{stderr}");
+    assert!(!out.path().join("0").exists());
+
+    let train = Command::new(env!("CARGO_BIN_EXE_glomesh"))
+        .arg("train")
+        .arg("--model")
+        .arg(fixture().join("sparse/0"))
+        .arg("--images")
+        .arg(fixture().join("images"))
+        .arg("--output")
+        .arg(out.path())
+        .args(["--steps", "1", "--downscale", "8"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&train.stderr);
+    assert_eq!(train.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(&expected), "{stderr}");
+    // The holder's lock is left alone; a lock whose holder is gone is taken over.
+    assert!(lock.exists());
+    std::fs::write(&lock, "0").unwrap();
+    assert!(sfm(out.path(), false).status.success());
+    assert!(!lock.exists());
+}

@@ -5,6 +5,7 @@
 pub mod colmap_db;
 pub mod colmap_model;
 pub mod images;
+pub mod lock;
 pub mod nerf_transforms;
 pub mod summary;
 
