@@ -82,7 +82,8 @@ enum Command {
         #[arg(long)]
         json: bool,
         /// `auto`: global, with the incremental fallback when the global stages hold under 75%
-        /// of the images; `global` or `incremental` forces one.
+        /// of the images (or positioning does not converge); `global` or `incremental` forces
+        /// one (`incremental` is young: on fixtures/lund-mini it registers 4 of 12 images).
         #[arg(long, value_enum, default_value_t = MapperChoice::Auto)]
         mapper: MapperChoice,
     },

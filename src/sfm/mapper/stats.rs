@@ -133,8 +133,7 @@ impl std::fmt::Display for SfmStats {
         if self.incremental {
             writeln!(
                 f,
-                "mapper       incremental (the global stages kept too few images): {} images by \
-                 absolute pose after the seed pair",
+                "mapper       incremental: {} images by absolute pose after the seed pair",
                 self.registration.registered
             )?;
         } else if self.registration.registered > 0 {
