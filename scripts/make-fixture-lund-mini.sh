@@ -3,7 +3,7 @@
 # Not run by CI: the fixture is committed. COLMAP 3.8's CPU matching is not deterministic here
 # (two runs, even with --SiftMatching.num_threads 1, gave 3606 and 3587 matches), so a rerun
 # gives a similar fixture, not the committed bytes; the tests read only the committed files. Needs colmap 3.8 and python3 with Pillow.
-# Usage: scripts/make-fixture-lund-mini.sh /work/shared/data/lund [OUT_DIR]
+# Usage: scripts/make-fixture-lund-mini.sh ../shared/data/lund [OUT_DIR]
 set -euo pipefail
 LUND=${1:?usage: $0 LUND_DATA_DIR [OUT_DIR]}
 OUT=${2:-"$(cd "$(dirname "$0")/.." && pwd)/fixtures/lund-mini"}

@@ -315,7 +315,7 @@ pub fn bundle_adjust(
 /// Scales the scene about the first camera's centre so that the camera centres' RMS spread is
 /// `spread`; the first pose is left untouched (bit for bit). Nothing changes when either spread
 /// is zero or not finite (one camera, or a solve that already failed its own checks).
-pub fn restore_scale(
+fn restore_scale(
     spread: f64,
     cams_from_world: &mut [Isometry3<f64>],
     points_world: &mut [Vector3<f64>],

@@ -54,7 +54,8 @@ pub struct RegistrationStats {
     /// Absolute-pose estimations tried (an image may be tried in several passes).
     pub attempts: usize,
     pub passes: usize,
-    /// Tracks created from the new images' matches.
+    /// Two-view tracks started from verified matches that no track held (the registered
+    /// images' unused matches, then each new image's).
     pub new_tracks: usize,
 }
 
@@ -136,8 +137,9 @@ fn link_registered_matches(
     feature_track: &mut HashMap<(usize, u32), usize>,
 ) -> usize {
     let mut started = 0;
-    for (slot, &i) in reconstruction.images.clone().iter().enumerate() {
+    for slot in 0..reconstruction.images.len() {
         if reconstruction.registered[slot] {
+            let i = reconstruction.images[slot];
             started += link_matches(reconstruction, &adjacent[i], slot, slot_of, feature_track);
         }
     }

@@ -95,7 +95,8 @@ pub enum PreBundleError {
 /// Refines `model`'s poses and points in place (intrinsics kept), drops the observations above
 /// the threshold after every round from the tracks and the images' keypoint links, and removes
 /// the points left with fewer than two observations. Images keep their order; the first is the
-/// gauge, and every round keeps the input's scale ([`Gauge::FirstPose`](crate::bridge::bundle_adjustment::Gauge::FirstPose) restores it).
+/// gauge, and every round keeps the input's scale (the bundle adjustment's
+/// [`Gauge::FirstPose`](crate::bridge::bundle_adjustment::Gauge::FirstPose) restores it).
 pub fn bundle_adjust_model(
     model: &mut SparseModel,
     options: &PreBundleOptions,

@@ -1,0 +1,263 @@
+//! The command line's arguments (clap): one variant per subcommand, with their checks.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "glomesh",
+    version,
+    about = "Photos to lean, clean, measured meshes"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Which mapper `glomesh sfm` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum MapperChoice {
+    Auto,
+    Global,
+    Incremental,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Summarize a COLMAP database (file) or sparse model (directory, bin or txt).
+    ColmapInfo {
+        /// `database.db` or a sparse model directory such as `sparse/0`.
+        path: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Also check that every image exists in this directory with its camera's size.
+        #[arg(long, value_name = "DIR")]
+        images: Option<PathBuf>,
+    },
+    /// Quality report of a triangle mesh (OBJ, PLY, OFF, glTF): S3, degenerate faces by class,
+    /// gradation, topology; optionally cross-checked face by face against CGAL.
+    Quality {
+        /// The mesh file.
+        mesh: PathBuf,
+        /// Cross-check every face's collinear/needle/cap flags with CGAL's PMP predicates.
+        #[arg(long)]
+        cgal: bool,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Also write a self-contained HTML page (rendering, charts, table).
+        #[arg(long, value_name = "OUT.html")]
+        html: Option<PathBuf>,
+        /// A tet mesh in `.tet` text ("v x y z" / "t a b c d", 0-based): tet mean ratio stats.
+        #[arg(long, value_name = "FILE")]
+        tets: Option<PathBuf>,
+        /// Needle threshold: longest/shortest edge >= this.
+        #[arg(long, value_name = "R", default_value_t = 10.0)]
+        needle_ratio: f64,
+        /// Cap threshold: largest angle >= this, degrees in [90, 180].
+        #[arg(long, value_name = "DEG", default_value_t = 160.0)]
+        cap_angle: f64,
+    },
+    /// Global SfM (GLOMAP's pipeline) from a COLMAP database: writes the model to OUTPUT/0
+    /// (binary, like `colmap mapper`), OUTPUT/0-txt with --text, and OUTPUT/sfm.json.
+    Sfm {
+        /// COLMAP `database.db` with keypoints and (verified) matches.
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        /// Photos, to colour the points (grey without).
+        #[arg(long, value_name = "DIR")]
+        images: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        output: PathBuf,
+        /// Also write the model as text into OUTPUT/0-txt.
+        #[arg(long)]
+        text: bool,
+        /// Print sfm.json's statistics instead of the summary.
+        #[arg(long)]
+        json: bool,
+        /// `auto`: global, with the incremental fallback when the global stages hold under 75%
+        /// of the images (or positioning does not converge); `global` or `incremental` forces
+        /// one (`incremental` is young: on fixtures/lund-mini it registers 4 of 12 images).
+        #[arg(long, value_enum, default_value_t = MapperChoice::Auto)]
+        mapper: MapperChoice,
+    },
+    /// Triangulate a database's verified matches with a model's fixed cameras and poses (COLMAP's
+    /// `point_triangulator`): writes OUTPUT (binary model with tracks), OUTPUT-txt with --text.
+    /// Images are matched by name.
+    Triangulate {
+        /// COLMAP `database.db` with keypoints and verified matches.
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        /// Sparse model directory (bin or txt) whose cameras and poses are kept.
+        #[arg(long, value_name = "SPARSE_DIR")]
+        model: PathBuf,
+        /// Output model directory.
+        #[arg(long, value_name = "DIR")]
+        output: PathBuf,
+        /// Photos, to colour the points (grey without).
+        #[arg(long, value_name = "DIR")]
+        images: Option<PathBuf>,
+        /// Observations farther from their keypoint are dropped, pixels (COLMAP's 4; raise it
+        /// for perturbed poses).
+        #[arg(long, value_name = "PX", default_value_t = 4.0)]
+        max_reprojection_error: f64,
+        /// Points with a smaller largest ray angle are dropped, degrees (COLMAP's 1.5).
+        #[arg(long, value_name = "DEG", default_value_t = 1.5)]
+        min_triangulation_angle: f64,
+        /// Also write the model as text into OUTPUT-txt.
+        #[arg(long)]
+        text: bool,
+        /// Print the statistics as JSON instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Map a database with `glomesh sfm` and with COLMAP 3.8's `mapper` (same run, a copy of the
+    /// database), and print one table: models, wall times, pose agreement.
+    CompareColmap {
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        #[arg(long, value_name = "DIR")]
+        images: PathBuf,
+        /// Ground truth to compare both against: a COLMAP sparse model directory or a NeRF
+        /// `transforms*.json` (camera-to-world in OpenGL axes).
+        #[arg(long, value_name = "MODEL|JSON")]
+        gt: Option<PathBuf>,
+        /// One extra `colmap mapper` argument (repeat), e.g. `--colmap-arg=--Mapper.tri_min_angle=0.5`.
+        #[arg(long = "colmap-arg", value_name = "ARG", allow_hyphen_values = true)]
+        colmap_args: Vec<String>,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render splats from every camera of a COLMAP model (PINHOLE / SIMPLE_PINHOLE) to PNGs:
+    /// `<image>.png`, with --depth `<image>.depth.png` (median depth, colour-mapped) and with
+    /// --normals `<image>.normal.png` (camera-frame normals).
+    Render {
+        /// 3DGS PLY splats; without it, one Gaussian per model point (the training init).
+        #[arg(long, value_name = "X.ply")]
+        splats: Option<PathBuf>,
+        /// Sparse model directory (cameras and poses; points for the init).
+        #[arg(long, value_name = "SPARSE_DIR")]
+        model: PathBuf,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        #[arg(long)]
+        depth: bool,
+        #[arg(long)]
+        normals: bool,
+        /// Use the f64 CPU reference renderer (slow) instead of the GPU.
+        #[arg(long)]
+        cpu: bool,
+        /// Background colour, e.g. `1,1,1` for white.
+        #[arg(long, value_name = "R,G,B", value_parser = parse_rgb, default_value = "0,0,0")]
+        background: [f64; 3],
+        /// gsplat's anti-aliased mode (Mip-Splatting opacity compensation).
+        #[arg(long)]
+        antialiased: bool,
+        /// Gaussians nearer than this (camera-frame depth, scene units) are culled.
+        #[arg(long, default_value_t = 0.01)]
+        near: f64,
+    },
+    /// Joint pose–appearance training (GloSplat): splats, refined poses and track points.
+    /// Writes OUTPUT/splats.ply, OUTPUT/sparse (+ sparse_txt), OUTPUT/metrics.json and
+    /// OUTPUT/checkpoints/latest.ckpt.
+    Train {
+        /// Sparse model directory (e.g. from `glomesh sfm`).
+        #[arg(long, value_name = "SPARSE_DIR")]
+        model: PathBuf,
+        /// The model's images.
+        #[arg(long, value_name = "DIR")]
+        images: PathBuf,
+        /// Run directory.
+        #[arg(long, value_name = "RUN_DIR")]
+        output: PathBuf,
+        /// Optimizer steps.
+        #[arg(long, default_value_t = 3000)]
+        steps: u32,
+        /// Integer downscale of images and intrinsics.
+        #[arg(long, default_value_t = 1)]
+        downscale: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Cap on the Gaussian count (MCMC growth stops there).
+        #[arg(long, default_value_t = 300_000)]
+        max_gaussians: usize,
+        /// Composite transparent images onto white and render on white (NeRF-synthetic).
+        #[arg(long)]
+        white_background: bool,
+        /// Ablation: no Huber reprojection term (poses follow the photometric loss only).
+        #[arg(long)]
+        no_joint_ba: bool,
+        /// Ablation: poses stay at the model's.
+        #[arg(long)]
+        freeze_poses: bool,
+        /// Ablation: the track points are the Gaussian centres they started as (no separate X_k).
+        #[arg(long)]
+        merge_tracks: bool,
+        /// Checkpoint every this many steps (0: only at the end).
+        #[arg(long, default_value_t = 1000)]
+        checkpoint_every: u32,
+        /// Continue from OUTPUT/checkpoints/latest.ckpt.
+        #[arg(long)]
+        resume: bool,
+        /// Ground-truth poses (COLMAP model or NeRF transforms JSON) for pose metrics.
+        #[arg(long, value_name = "MODEL|JSON")]
+        gt: Option<PathBuf>,
+        /// Evaluate the held-out views every N steps (0: only at the end); the PSNR shows in
+        /// the progress bar, the curve goes to metrics.json.
+        #[arg(long, default_value_t = 500, value_name = "N")]
+        eval_every: u32,
+        /// Pose learning rate of the rotation, radians per step (default 1e-5, gsplat's).
+        #[arg(long, value_name = "RAD")]
+        pose_lr_rotation: Option<f64>,
+        /// Pose learning rate of the translation, scene units per step (default 1e-5, gsplat's).
+        #[arg(long, value_name = "UNITS")]
+        pose_lr_translation: Option<f64>,
+        /// Fraction the pose rates decay to over 30k steps (default 0.01; 1: constant).
+        #[arg(long, value_name = "F")]
+        pose_lr_final_fraction: Option<f64>,
+        /// Steps over which the pose rates decay (default 30000).
+        #[arg(long, value_name = "N")]
+        pose_lr_decay_steps: Option<u32>,
+        /// Poses stay fixed up to this step, then follow their gradients (default 0).
+        #[arg(long, value_name = "N")]
+        pose_start_step: Option<u32>,
+        /// Rounds of Ceres bundle adjustment (poses and track points, 4 px filtering) before a
+        /// joint run (default 3; 0: none).
+        #[arg(long, value_name = "N")]
+        pre_ba_rounds: Option<u32>,
+        /// λ_BA, the weight of the reprojection term (default 1).
+        #[arg(long, value_name = "W")]
+        ba_weight: Option<f64>,
+        /// Print steps/s and the time split per phase (waits for the GPU after each phase:
+        /// three more syncs per step).
+        #[arg(long)]
+        bench: bool,
+        /// Print metrics.json instead of the summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
+    /// features and limits.
+    GpuInfo {
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// `R,G,B` with each in [0, 1].
+fn parse_rgb(text: &str) -> Result<[f64; 3], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("{v:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match values[..] {
+        [r, g, b] if values.iter().all(|v| (0.0..=1.0).contains(v)) => Ok([r, g, b]),
+        _ => Err(format!("expected R,G,B in [0, 1], got {text:?}")),
+    }
+}
