@@ -661,6 +661,44 @@ impl<'a> Trainer<'a> {
         Ok(out)
     }
 
+    /// Test hook (refactor guard): FNV-1a hashes of the last rendered RGBA image and of each
+    /// gradient buffer (means, log-scales, quats, opacity logits, SH), of the poses and of the
+    /// track points, bit for bit (one sync).
+    #[doc(hidden)]
+    pub fn fingerprint(&self) -> Result<Vec<u64>, TrainingError> {
+        let n = self.state.scene.num_gaussians;
+        let images = self.renderer.images();
+        let mut reads: Vec<(&wgpu::Buffer, u64)> = vec![(images.rgba, images.rgba.size() / 4)];
+        for g in 0..GROUPS.len() {
+            reads.push((
+                group_buffer(&self.state.grads, g),
+                (n * GROUP_STRIDES[g]) as u64,
+            ));
+        }
+        let raw = self
+            .ctx
+            .submit_and_read::<u32>(self.ctx.encoder("fingerprint"), &reads)?;
+        let fnv = |words: &mut dyn Iterator<Item = u64>| {
+            words.fold(0xcbf2_9ce4_8422_2325_u64, |h, w| {
+                (h ^ w).wrapping_mul(0x0000_0100_0000_01b3)
+            })
+        };
+        let mut out: Vec<u64> = raw
+            .iter()
+            .map(|words| fnv(&mut words.iter().map(|&w| u64::from(w))))
+            .collect();
+        out.push(fnv(&mut self.state.cam_from_world.iter().flat_map(|p| {
+            let (q, t) = (p.rotation.coords, p.translation.vector);
+            [q[0], q[1], q[2], q[3], t[0], t[1], t[2]].map(f64::to_bits)
+        })));
+        out.push(fnv(&mut self
+            .state
+            .points_world
+            .iter()
+            .flat_map(|x| [x[0], x[1], x[2]].map(f64::to_bits))));
+        Ok(out)
+    }
+
     /// The scene as it stands (one sync).
     pub fn gaussians(&self) -> Result<Gaussians, TrainingError> {
         Ok(self
