@@ -109,7 +109,7 @@ fn resume_matches_uninterrupted_run() {
     // The integer state is exact: the MCMC stream position (two refinements before the
     // checkpoint, three after), the Adam step counters and the frozen poses.
     assert_eq!(ca.rng, resumed_ckpt.rng);
-    assert_eq!(ca.scene_adam.step, resumed_ckpt.scene_adam.step);
+    assert_eq!(ca.groups_adam_step, resumed_ckpt.groups_adam_step);
     assert_eq!(ca.pose_adam.step, resumed_ckpt.pose_adam.step);
     assert_eq!(ca.point_adam.step, resumed_ckpt.point_adam.step);
     assert_eq!(ca.pose_frozen, resumed_ckpt.pose_frozen);
@@ -328,8 +328,10 @@ fn nan_parameter_stops_training_and_keeps_the_last_good_checkpoint() {
         ));
         let good = checkpoint::load(&path).unwrap();
         assert_eq!(good.step, 3);
-        assert!(good.scene.log_scales.iter().all(|v| v.is_finite()));
-        assert!(good.scene.sh.iter().all(|v| v.is_finite()));
+        assert!(good
+            .groups
+            .iter()
+            .all(|g| g.values.iter().all(|v| v.is_finite())));
     }
 }
 

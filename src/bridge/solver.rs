@@ -62,7 +62,8 @@ pub struct BlockId(pub usize);
 pub struct ResidualId(pub usize);
 
 /// Robust loss ρ applied to the squared residual norm s, with Ceres' definitions.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Loss {
     /// ρ(s) = s.
     Trivial,

@@ -10,7 +10,8 @@ use super::gaussians::{logit, Gaussians};
 use super::sh::{rgb_to_dc, SH_COEFFS_MAX, SH_DEGREE_MAX};
 
 /// Options for [`gaussians_from_points`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct InitOptions {
     /// SH degree of the scene (coefficients above DC start at 0). 3DGS default 3.
     pub sh_degree: usize,

@@ -22,7 +22,8 @@ const ADAM_WGSL: &str = include_str!("../../shaders/adam.wgsl");
 const WORKGROUP: u32 = 256;
 
 /// Adam's constants (one optimizer for every parameter group, as in 3DGS).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct AdamOptions {
     /// Decay of the first moment; unitless. torch default `betas[0] = 0.9` (3DGS and gsplat keep
     /// it); SPEC §4.

@@ -1,18 +1,18 @@
-//! Training checkpoints: everything needed to resume bit for bit (step, scene, every Adam state,
-//! poses, track points, the RNG position, a hash of the options).
+//! Training checkpoints: everything needed to resume bit for bit (step, every parameter group
+//! with its Adam state, poses, track points, the RNG position, every option of the run).
 //!
-//! # Format (version 1, little-endian)
+//! # Format (version 2, little-endian)
 //! ```text
 //! magic    8 bytes  "GLOMCKPT"
-//! version  u32      1
+//! version  u32      2
 //! hlen     u64      length of the header
-//! header   hlen     JSON (`Header`): step, options hash, SH degree, counts N (Gaussians),
-//!                   I (images), P (track points), Adam step counters, image ids, frozen
-//!                   flags, RNG state
+//! header   hlen     JSON (`Header`): step, the run's options (JSON), SH degree, the parameter
+//!                   groups (name, stride s_g), counts N (Gaussians), I (images), P (track
+//!                   points), Adam step counters, image ids, frozen flags, RNG state
 //! arrays, in this order, lengths from the counts:
-//!   scene          f32: means 3N, log_scales 3N, quats 4N, opacity_logits N, sh 48N
-//!   scene Adam m   f32: the same five arrays
-//!   scene Adam v   f32: the same five arrays
+//!   groups         f32: each group's values, s_g·N each, in the header's order
+//!   group Adam m   f32: the same arrays
+//!   group Adam v   f32: the same arrays
 //!   poses          f64: 7I (qw qx qy qz tx ty tz, the quaternion exactly as held)
 //!   pose Adam      f64: m 6I, v 6I
 //!   point ids      u64: P
@@ -33,14 +33,11 @@ use serde::{Deserialize, Serialize};
 
 use super::pose_update::{AdamParams, VecAdam};
 use crate::ids::{ImageId, Point3DId};
-use crate::splat::gpu::layout::{
-    SceneArrays, LOG_SCALE_STRIDE, MEAN_STRIDE, OPACITY_STRIDE, QUAT_STRIDE, SH_STRIDE,
-};
 
 /// First bytes of every checkpoint.
 pub const CHECKPOINT_MAGIC: [u8; 8] = *b"GLOMCKPT";
 /// The format version this code writes and reads.
-pub const CHECKPOINT_VERSION: u32 = 1;
+pub const CHECKPOINT_VERSION: u32 = 2;
 
 /// A checkpoint error, naming the file.
 #[derive(Debug, thiserror::Error)]
@@ -72,9 +69,18 @@ pub enum CheckpointErrorKind {
     #[error("inconsistent checkpoint: {0}")]
     Inconsistent(String),
     #[error(
-        "written with options hash {found:#018x}, the current options hash to {expected:#018x}"
+        "written with {option} = {found}, this run has {option} = {expected}; resume with the \
+         checkpoint's value or start a new run directory"
     )]
-    OptionsMismatch { found: u64, expected: u64 },
+    OptionChanged {
+        option: String,
+        found: String,
+        expected: String,
+    },
+    #[error(
+        "its parameter groups are {found}, this run's are {expected}; start a new run directory"
+    )]
+    GroupsDiffer { found: String, expected: String },
 }
 
 /// The position of a `ChaCha8Rng` stream: restoring it continues the same numbers.
@@ -104,13 +110,16 @@ impl RngState {
     }
 }
 
-/// Moments and step of an Adam over the scene arrays (one group per array; SH DC and rest share
-/// the `sh` array, their rates differ but not their moments' layout).
+/// One parameter group's values and Adam moments ([`super::params`]; SH DC and rest share the
+/// `sh` group: their rates differ, not their moments' layout).
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct SceneAdamState {
-    pub step: u64,
-    pub m: SceneArrays,
-    pub v: SceneArrays,
+pub struct GroupState {
+    pub name: String,
+    /// f32 per Gaussian.
+    pub stride: usize,
+    pub values: Vec<f32>,
+    pub m: Vec<f32>,
+    pub v: Vec<f32>,
 }
 
 /// Moments and step of a [`VecAdam`] (its hyper-parameters live in the options).
@@ -145,11 +154,13 @@ impl<const N: usize> VecAdamState<N> {
 pub struct Checkpoint {
     /// Optimizer steps taken.
     pub step: u64,
-    /// [`options_hash`] of the options the run was started with.
-    pub options_hash: u64,
+    /// Every option of the run that wrote it (JSON), so that a resume can name a changed one.
+    pub options: serde_json::Value,
     pub sh_degree: u32,
-    pub scene: SceneArrays,
-    pub scene_adam: SceneAdamState,
+    /// Every parameter group, in the run's table order.
+    pub groups: Vec<GroupState>,
+    /// The step count of the groups' Adam (bias corrections).
+    pub groups_adam_step: u64,
     /// Image `j`'s id; poses, pose moments and frozen flags follow this order.
     pub image_ids: Vec<ImageId>,
     pub cam_from_world: Vec<Isometry3<f64>>,
@@ -162,23 +173,17 @@ pub struct Checkpoint {
     pub rng: RngState,
 }
 
-/// FNV-1a (64 bit) of a canonical serialization of the options (e.g. their JSON), so a resume
-/// with different options is caught.
-pub fn options_hash(canonical: &[u8]) -> u64 {
-    canonical.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
 #[derive(Serialize, Deserialize)]
 struct Header {
     step: u64,
-    options_hash: u64,
+    options: serde_json::Value,
     sh_degree: u32,
+    /// `(name, stride)` of each group.
+    groups: Vec<(String, u64)>,
     num_gaussians: u64,
     num_images: u64,
     num_points: u64,
-    scene_adam_step: u64,
+    groups_adam_step: u64,
     pose_adam_step: u64,
     point_adam_step: u64,
     image_ids: Vec<u32>,
@@ -189,38 +194,30 @@ struct Header {
     rng_word_pos: String,
 }
 
-const SCENE_STRIDES: [(&str, usize); 5] = [
-    ("means", MEAN_STRIDE),
-    ("log_scales", LOG_SCALE_STRIDE),
-    ("quats", QUAT_STRIDE),
-    ("opacity_logits", OPACITY_STRIDE),
-    ("sh", SH_STRIDE),
-];
-
-fn scene_fields(s: &SceneArrays) -> [&Vec<f32>; 5] {
-    [&s.means, &s.log_scales, &s.quats, &s.opacity_logits, &s.sh]
-}
-
 impl Checkpoint {
-    fn num_gaussians(&self) -> usize {
-        self.scene.opacity_logits.len()
+    /// The Gaussian count (from the first group).
+    pub fn num_gaussians(&self) -> usize {
+        match self.groups.first() {
+            Some(g) if g.stride > 0 => g.values.len() / g.stride,
+            _ => 0,
+        }
     }
 
     /// Checks that every array length agrees with the counts.
     pub fn validate(&self) -> Result<(), CheckpointErrorKind> {
         let n = self.num_gaussians();
         let bad = |what: String| Err(CheckpointErrorKind::Inconsistent(what));
-        for (label, arrays) in [
-            ("scene", &self.scene),
-            ("scene Adam m", &self.scene_adam.m),
-            ("scene Adam v", &self.scene_adam.v),
-        ] {
-            for ((name, stride), values) in SCENE_STRIDES.iter().zip(scene_fields(arrays)) {
-                if values.len() != n * stride {
+        if self.groups.is_empty() {
+            return bad("no parameter groups".to_string());
+        }
+        for g in &self.groups {
+            for (label, values) in [("values", &g.values), ("Adam m", &g.m), ("Adam v", &g.v)] {
+                if values.len() != n * g.stride {
                     return bad(format!(
-                        "{label} {name} has {} f32, {n} Gaussians need {}",
+                        "group {} {label} has {} f32, {n} Gaussians need {}",
+                        g.name,
                         values.len(),
-                        n * stride
+                        n * g.stride
                     ));
                 }
             }
@@ -249,29 +246,22 @@ impl Checkpoint {
         Ok(())
     }
 
-    /// An error unless the checkpoint was written with options hashing to `expected`.
-    pub fn check_options(&self, expected: u64) -> Result<(), CheckpointErrorKind> {
-        if self.options_hash == expected {
-            Ok(())
-        } else {
-            Err(CheckpointErrorKind::OptionsMismatch {
-                found: self.options_hash,
-                expected,
-            })
-        }
-    }
-
     /// The file's bytes (format in the module docs).
     pub fn to_bytes(&self) -> Result<Vec<u8>, CheckpointErrorKind> {
         self.validate()?;
         let header = Header {
             step: self.step,
-            options_hash: self.options_hash,
+            options: self.options.clone(),
             sh_degree: self.sh_degree,
+            groups: self
+                .groups
+                .iter()
+                .map(|g| (g.name.clone(), g.stride as u64))
+                .collect(),
             num_gaussians: self.num_gaussians() as u64,
             num_images: self.image_ids.len() as u64,
             num_points: self.point_ids.len() as u64,
-            scene_adam_step: self.scene_adam.step,
+            groups_adam_step: self.groups_adam_step,
             pose_adam_step: self.pose_adam.step,
             point_adam_step: self.point_adam.step,
             image_ids: self.image_ids.iter().map(|id| id.0).collect(),
@@ -284,15 +274,16 @@ impl Checkpoint {
             serde_json::to_vec(&header).map_err(|e| CheckpointErrorKind::Header(e.to_string()))?;
         let n = self.num_gaussians();
         let (i, p) = (self.image_ids.len(), self.point_ids.len());
-        let array_bytes = 4 * 3 * 59 * n + 8 * (19 * i + 10 * p);
+        let strides: usize = self.groups.iter().map(|g| g.stride).sum();
+        let array_bytes = 4 * 3 * strides * n + 8 * (19 * i + 10 * p);
         let mut out = Vec::with_capacity(20 + header.len() + array_bytes);
         out.extend_from_slice(&CHECKPOINT_MAGIC);
         out.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
         out.extend_from_slice(&(header.len() as u64).to_le_bytes());
         out.extend_from_slice(&header);
-        for arrays in [&self.scene, &self.scene_adam.m, &self.scene_adam.v] {
-            for values in scene_fields(arrays) {
-                extend_f32_le(&mut out, values);
+        for part in 0..3 {
+            for g in &self.groups {
+                extend_f32_le(&mut out, [&g.values, &g.m, &g.v][part]);
             }
         }
         let mut f64s = |values: &mut dyn Iterator<Item = f64>| {
@@ -359,19 +350,25 @@ impl Checkpoint {
         let word_pos: u128 = header.rng_word_pos.parse().map_err(|_| {
             CheckpointErrorKind::Header(format!("RNG word position {:?}", header.rng_word_pos))
         })?;
-        let mut scene_set = |label: &'static str| -> Result<SceneArrays, CheckpointErrorKind> {
-            let mut field = |stride: usize| r.f32s(label, n.saturating_mul(stride));
-            Ok(SceneArrays {
-                means: field(MEAN_STRIDE)?,
-                log_scales: field(LOG_SCALE_STRIDE)?,
-                quats: field(QUAT_STRIDE)?,
-                opacity_logits: field(OPACITY_STRIDE)?,
-                sh: field(SH_STRIDE)?,
-            })
-        };
-        let scene = scene_set("scene arrays")?;
-        let scene_m = scene_set("scene Adam first moments")?;
-        let scene_v = scene_set("scene Adam second moments")?;
+        let mut groups: Vec<GroupState> = Vec::with_capacity(header.groups.len());
+        for (name, stride) in &header.groups {
+            let stride = count("group stride", *stride)?;
+            groups.push(GroupState {
+                name: name.clone(),
+                stride,
+                ..Default::default()
+            });
+        }
+        for (label, part) in [
+            ("group values", 0),
+            ("group Adam first moments", 1),
+            ("group Adam second moments", 2),
+        ] {
+            for g in &mut groups {
+                let values = r.f32s(label, n.saturating_mul(g.stride))?;
+                *[&mut g.values, &mut g.m, &mut g.v][part] = values;
+            }
+        }
         let poses = r.f64s("poses", i.saturating_mul(7))?;
         let pose_m = r.f64s("pose Adam first moments", i.saturating_mul(6))?;
         let pose_v = r.f64s("pose Adam second moments", i.saturating_mul(6))?;
@@ -392,14 +389,10 @@ impl Checkpoint {
         };
         let checkpoint = Checkpoint {
             step: header.step,
-            options_hash: header.options_hash,
+            options: header.options,
             sh_degree: header.sh_degree,
-            scene,
-            scene_adam: SceneAdamState {
-                step: header.scene_adam_step,
-                m: scene_m,
-                v: scene_v,
-            },
+            groups,
+            groups_adam_step: header.groups_adam_step,
             image_ids: header.image_ids.iter().map(|&id| ImageId(id)).collect(),
             cam_from_world: poses
                 .chunks_exact(7)

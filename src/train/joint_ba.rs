@@ -68,7 +68,8 @@ pub enum JointBaError {
 }
 
 /// How the per-observation terms are combined.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum BaNormalization {
     /// `Σ ρ` (SPEC §4 as written).
     Sum,
@@ -77,7 +78,8 @@ pub enum BaNormalization {
 }
 
 /// Options of the joint-BA loss.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct JointBaOptions {
     /// Huber threshold δ on the pixel error, px: `ρ` is quadratic in the error up to δ and linear
     /// beyond (SPEC §4: δ = 1 px, Ceres `HuberLoss(1.0)`).

@@ -25,7 +25,8 @@ pub const SSIM_WINDOW: usize = 11;
 pub const SSIM_RADIUS: usize = SSIM_WINDOW / 2;
 
 /// Options of the photometric loss.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct LossOptions {
     /// Weight of the D-SSIM term, `λ` in `(1 − λ)·L1 + λ·(1 − SSIM)`; unitless. SPEC §4 (3DGS
     /// `lambda_dssim = 0.2`).

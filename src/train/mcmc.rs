@@ -39,13 +39,15 @@ use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 
 use super::mcmc_gpu::{normal_sample, NoiseDraw};
+use super::params::{LengthError, ParamArrays, LOG_SCALES, OPACITY_LOGITS};
 use crate::splat::gaussians::{normalize_quat, quat_to_rotation};
 use crate::splat::gpu::layout::{
     SceneArrays, LOG_SCALE_STRIDE, MEAN_STRIDE, OPACITY_STRIDE, QUAT_STRIDE, SH_STRIDE,
 };
 
 /// Options of MCMC densification (gsplat `MCMCStrategy` and `simple_trainer` MCMC defaults).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct McmcOptions {
     /// Largest number of Gaussians (SPEC §4 / gsplat `cap_max` 1,000,000).
     pub cap_max: usize,
@@ -91,9 +93,13 @@ impl Default for McmcOptions {
     }
 }
 
-/// Scene arrays whose lengths disagree.
+/// Scene arrays whose lengths disagree, or a parameter table without a group MCMC reads.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum McmcError {
+    #[error(transparent)]
+    GroupLength(#[from] LengthError),
+    #[error("the parameter table has no {0} group, which MCMC reads")]
+    MissingGroup(&'static str),
     #[error("{what}: {got} f32, expected {expected} for {num_gaussians} Gaussians")]
     Length {
         what: &'static str,
@@ -238,29 +244,6 @@ impl RefineReport {
     }
 }
 
-fn copy_row(values: &mut [f32], stride: usize, from: usize, to: usize) {
-    values.copy_within(from * stride..(from + 1) * stride, to * stride);
-}
-
-fn copy_gaussian(scene: &mut SceneArrays, from: usize, to: usize) {
-    copy_row(&mut scene.means, MEAN_STRIDE, from, to);
-    copy_row(&mut scene.log_scales, LOG_SCALE_STRIDE, from, to);
-    copy_row(&mut scene.quats, QUAT_STRIDE, from, to);
-    copy_row(&mut scene.opacity_logits, OPACITY_STRIDE, from, to);
-    copy_row(&mut scene.sh, SH_STRIDE, from, to);
-}
-
-fn push_copy(scene: &mut SceneArrays, from: usize) {
-    fn push(values: &mut Vec<f32>, stride: usize, from: usize) {
-        values.extend_from_within(from * stride..(from + 1) * stride);
-    }
-    push(&mut scene.means, MEAN_STRIDE, from);
-    push(&mut scene.log_scales, LOG_SCALE_STRIDE, from);
-    push(&mut scene.quats, QUAT_STRIDE, from);
-    push(&mut scene.opacity_logits, OPACITY_STRIDE, from);
-    push(&mut scene.sh, SH_STRIDE, from);
-}
-
 /// `count` indices drawn with replacement from `candidates` with probability ∝ `weights`
 /// (inverse CDF on f64 prefix sums; empty when the weights sum to zero).
 fn sample_proportional(
@@ -290,11 +273,11 @@ fn sample_proportional(
 /// Splits each sampled source's opacity and scale among itself and its copies; returns the
 /// sorted unique sources.
 fn update_sources(
-    scene: &mut SceneArrays,
+    scene: &mut ParamArrays,
     sampled: &[usize],
     options: &McmcOptions,
     binomials: &Binomials,
-) -> Vec<usize> {
+) -> Result<Vec<usize>, McmcError> {
     let mut sources = sampled.to_vec();
     sources.sort_unstable();
     let mut counted: Vec<(usize, usize)> = Vec::new();
@@ -305,38 +288,41 @@ fn update_sources(
         }
     }
     let max_opacity = 1.0 - f32::EPSILON as f64;
+    let (o, l) = (group(scene, OPACITY_LOGITS)?, group(scene, LOG_SCALES)?);
     for &(s, count) in &counted {
-        let opacity = sigmoid(scene.opacity_logits[s] as f64);
-        let ls = &mut scene.log_scales[s * LOG_SCALE_STRIDE..][..LOG_SCALE_STRIDE];
+        let opacity = sigmoid(scene.values[o][s] as f64);
+        let ls = &mut scene.values[l][s * LOG_SCALE_STRIDE..][..LOG_SCALE_STRIDE];
         let scales = [ls[0], ls[1], ls[2]].map(|v| (v as f64).exp());
         let (new_opacity, new_scales) = relocation_update(opacity, scales, count + 1, binomials);
         let new_opacity = new_opacity.clamp(options.min_opacity, max_opacity);
         for (dst, s) in ls.iter_mut().zip(new_scales) {
             *dst = s.ln() as f32;
         }
-        scene.opacity_logits[s] = logit(new_opacity) as f32;
+        scene.values[o][s] = logit(new_opacity) as f32;
     }
-    counted.into_iter().map(|(s, _)| s).collect()
+    Ok(counted.into_iter().map(|(s, _)| s).collect())
+}
+
+/// The index of the group MCMC reads by name.
+fn group(scene: &ParamArrays, name: &'static str) -> Result<usize, McmcError> {
+    scene.index(name).ok_or(McmcError::MissingGroup(name))
 }
 
 /// Step 1 of a refinement (module docs); fills `relocations` and `relocation_sources`.
 pub fn relocate_dead(
-    scene: &mut SceneArrays,
+    scene: &mut ParamArrays,
     options: &McmcOptions,
     rng: &mut impl Rng,
     report: &mut RefineReport,
 ) -> Result<(), McmcError> {
-    let n = check_scene(scene)?;
-    let opacities: Vec<f64> = scene
-        .opacity_logits
-        .iter()
-        .map(|&l| sigmoid(l as f64))
-        .collect();
+    let n = scene.check()?;
+    let logits = &scene.values[group(scene, OPACITY_LOGITS)?];
+    let opacities: Vec<f64> = logits.iter().map(|&l| sigmoid(l as f64)).collect();
     let dead: Vec<usize> = (0..n)
-        .filter(|&i| !scene.opacity_logits[i].is_finite() || opacities[i] < options.min_opacity)
+        .filter(|&i| !logits[i].is_finite() || opacities[i] < options.min_opacity)
         .collect();
     let alive: Vec<usize> = (0..n)
-        .filter(|&i| scene.opacity_logits[i].is_finite() && opacities[i] >= options.min_opacity)
+        .filter(|&i| logits[i].is_finite() && opacities[i] >= options.min_opacity)
         .collect();
     if dead.is_empty() || alive.is_empty() {
         return Ok(());
@@ -347,9 +333,9 @@ pub fn relocate_dead(
         return Ok(());
     }
     let binomials = Binomials::new(options.max_ratio);
-    report.relocation_sources = update_sources(scene, &sampled, options, &binomials);
+    report.relocation_sources = update_sources(scene, &sampled, options, &binomials)?;
     for (&target, &source) in dead.iter().zip(&sampled) {
-        copy_gaussian(scene, source, target);
+        scene.copy_gaussian(source, target);
         report.relocations.push((target, source));
     }
     Ok(())
@@ -357,12 +343,12 @@ pub fn relocate_dead(
 
 /// Step 2 of a refinement (module docs); fills `growth_sources` and `added`.
 pub fn add_new(
-    scene: &mut SceneArrays,
+    scene: &mut ParamArrays,
     options: &McmcOptions,
     rng: &mut impl Rng,
     report: &mut RefineReport,
 ) -> Result<(), McmcError> {
-    let n = check_scene(scene)?;
+    let n = scene.check()?;
     report.added = n..n;
     let target = options
         .cap_max
@@ -372,8 +358,7 @@ pub fn add_new(
         return Ok(());
     }
     let all: Vec<usize> = (0..n).collect();
-    let weights: Vec<f64> = scene
-        .opacity_logits
+    let weights: Vec<f64> = scene.values[group(scene, OPACITY_LOGITS)?]
         .iter()
         .map(|&l| {
             if l.is_finite() {
@@ -385,9 +370,9 @@ pub fn add_new(
         .collect();
     let sampled = sample_proportional(&all, &weights, count, rng);
     let binomials = Binomials::new(options.max_ratio);
-    report.growth_sources = update_sources(scene, &sampled, options, &binomials);
+    report.growth_sources = update_sources(scene, &sampled, options, &binomials)?;
     for &source in &sampled {
-        push_copy(scene, source);
+        scene.push_copy(source);
     }
     report.added = n..n + sampled.len();
     Ok(())
@@ -395,7 +380,7 @@ pub fn add_new(
 
 /// One refinement: relocation, then growth (gsplat's order). Call at [`should_refine`] steps.
 pub fn refine(
-    scene: &mut SceneArrays,
+    scene: &mut ParamArrays,
     options: &McmcOptions,
     rng: &mut impl Rng,
 ) -> Result<RefineReport, McmcError> {
@@ -406,22 +391,10 @@ pub fn refine(
 }
 
 /// Zeroes the moments [`RefineReport::moments_to_reset`] names and grows `moments` (an Adam
-/// first- or second-moment array set in the scene layout) with zeros to the new count.
-pub fn reset_moments(moments: &mut SceneArrays, report: &RefineReport) -> Result<(), McmcError> {
-    check_scene(moments)?;
-    let zero_rows = |values: &mut Vec<f32>, stride: usize| {
-        for i in report.moments_to_reset() {
-            if let Some(row) = values.get_mut(i * stride..(i + 1) * stride) {
-                row.fill(0.0);
-            }
-        }
-        values.resize(report.num_gaussians() * stride, 0.0);
-    };
-    zero_rows(&mut moments.means, MEAN_STRIDE);
-    zero_rows(&mut moments.log_scales, LOG_SCALE_STRIDE);
-    zero_rows(&mut moments.quats, QUAT_STRIDE);
-    zero_rows(&mut moments.opacity_logits, OPACITY_STRIDE);
-    zero_rows(&mut moments.sh, SH_STRIDE);
+/// first- or second-moment table) with zeros to the new count.
+pub fn reset_moments(moments: &mut ParamArrays, report: &RefineReport) -> Result<(), McmcError> {
+    moments.check()?;
+    moments.zero_rows_and_grow(&report.moments_to_reset(), report.num_gaussians());
     Ok(())
 }
 

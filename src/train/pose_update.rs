@@ -78,7 +78,8 @@ pub fn se3_log(pose: &Isometry3<f64>) -> [f64; 6] {
 }
 
 /// Adam hyper-parameters shared by [`VecAdam`] users.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct AdamParams {
     /// First-moment decay (Adam paper / PyTorch default 0.9).
     pub beta1: f64,
@@ -170,7 +171,8 @@ impl<const N: usize> VecAdam<N> {
 }
 
 /// Options of the pose optimizer.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PoseAdamOptions {
     /// Learning rate of the translation part `ρ`, scene units per step. SPEC §4 leaves the
     /// extrinsics rate *choose*; default gsplat's pose-module rate 1e-5 (times the scene extent

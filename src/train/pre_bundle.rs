@@ -22,7 +22,8 @@ use crate::ids::{CameraId, ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
 
 /// Options of [`bundle_adjust_model`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PreBundleOptions {
     /// Rounds of BA, each followed by dropping the observations above
     /// [`Self::max_reprojection_error_px`]; 0 turns the stage off. Default 3 (SPEC §2.5: "3

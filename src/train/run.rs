@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use nalgebra::Vector3;
-use serde::Serialize;
 
 use super::joint_ba::TrackObservations;
 use super::pre_bundle::{bundle_adjust_model, PreBundleReport};
-use super::trainer::{HeldOutMetrics, PhaseTimes, TrainOptions, Trainer, TrainingError};
+pub use super::report::{peak_rss_mib, HeldOutPoint, TrainReport};
+use super::trainer::{TrainOptions, Trainer, TrainingError};
 use super::views::{load_views, pinhole_model, ViewOptions};
 use crate::eval::pose::{compare_poses, PoseComparison, PoseMetricsOptions};
 use crate::gpu::GpuContext;
@@ -33,47 +33,6 @@ pub struct TrainRun {
     pub ground_truth: Option<PathBuf>,
     /// Show a progress bar on stderr.
     pub progress: bool,
-}
-
-/// What a run reports (`metrics.json`).
-#[derive(Clone, Debug, Serialize)]
-pub struct TrainReport {
-    pub steps: u32,
-    pub resumed_from_step: Option<u32>,
-    pub wall_seconds: f64,
-    pub steps_per_second: f64,
-    pub phases: PhaseTimes,
-    pub num_gaussians: usize,
-    pub num_train_views: usize,
-    pub held_out: HeldOutMetrics,
-    /// Mean held-out PSNR and SSIM every `eval_every` steps (and at the end).
-    pub held_out_curve: Vec<HeldOutPoint>,
-    /// Wall time of the evaluations inside the loop (not in `wall_seconds`).
-    pub evaluation_seconds: f64,
-    pub final_loss: Option<f32>,
-    pub poses_vs_ground_truth: Option<PoseComparison>,
-    /// The poses training started from (after [`Self::pre_bundle`]) against the ground truth.
-    pub poses_vs_ground_truth_at_start: Option<PoseComparison>,
-    /// The bundle adjustment before training ([`bundle_adjust_model`]; joint runs only).
-    pub pre_bundle: Option<PreBundleReport>,
-    /// Peak resident memory of the process (lavapipe's buffers live there too), MiB.
-    pub peak_rss_mib: f64,
-    /// Peak resident memory before the trainer is built (GPU context, model, loaded images), MiB.
-    pub peak_rss_before_training_mib: f64,
-    /// `(peak_rss_mib − peak_rss_before_training_mib)` per million Gaussians at the end: the
-    /// memory that grows with the count (Gaussian buffers, optimizer state, tile lists).
-    pub peak_rss_mib_per_million_gaussians: f64,
-    pub adapter: String,
-}
-
-/// One point of the held-out curve.
-#[derive(Clone, Debug, Serialize)]
-pub struct HeldOutPoint {
-    pub step: u32,
-    /// Training wall time up to this step, seconds (evaluations excluded).
-    pub wall_seconds: f64,
-    pub mean_psnr: f64,
-    pub mean_ssim: f64,
 }
 
 /// Failures of `glomesh train` around the training loop itself.
@@ -128,19 +87,6 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainRunError + '_ {
         path: path.to_path_buf(),
         source,
     }
-}
-
-/// Peak resident set size of this process in MiB (`VmHWM`), 0 where /proc is missing.
-pub fn peak_rss_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).map(str::to_string))
-        })
-        .and_then(|kb| kb.parse::<f64>().ok())
-        .map_or(0.0, |kb| kb / 1024.0)
 }
 
 /// The initial Gaussians: one per model point (SPEC §4).

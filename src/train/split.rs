@@ -19,7 +19,8 @@
 use std::collections::BTreeSet;
 
 /// What happens to the poses of held-out images during training.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum HeldOutPoses {
     /// Refined by L_BA only (module docs). Default.
     #[default]
@@ -29,7 +30,8 @@ pub enum HeldOutPoses {
 }
 
 /// How the evaluation views are chosen.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SplitOptions {
     /// Hold out one image in `every` (SPEC §7: 8; 0 holds out nothing).
     pub every: usize,

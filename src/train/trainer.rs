@@ -2,13 +2,14 @@
 //! MCMC densification, while the camera poses and the SfM track points (kept apart from the
 //! Gaussians) follow the photometric pose gradient and a Huber reprojection loss.
 //!
-//! One step, for one training view:
+//! The parameters are a table of groups ([`super::params`], on the GPU as [`ParamBuffers`]);
+//! the losses are an ordered list of terms ([`terms`]). One step, for one training view:
 //! 1. GPU: project, bin (one sync: the intersection count), rasterize;
-//! 2. GPU: loss and its image gradient, render backward (scene and pose gradients), MCMC
-//!    regularizer gradients, Adam on every Gaussian parameter group, MCMC noise on the means;
-//!    one sync reads the 6-float pose gradient, the Adam non-finite flags and (when logged) the
-//!    loss;
-//! 3. CPU: L_BA and its gradients for every pose and track point; the view's photometric pose
+//! 2. GPU: the image terms (L1 + SSIM) write image cotangents, the render backward turns them
+//!    into Gaussian and pose gradients, the parameter terms (MCMC regularizers) add theirs, Adam
+//!    steps every group, MCMC noise moves the means; one sync reads back by name the 6-float
+//!    pose gradient, Adam's non-finite flags and (when logged) the terms' values;
+//! 3. CPU: the host terms (L_BA) add pose and track-point gradients; the view's photometric pose
 //!    gradient is added to its pose's; Adam on poses (by composition, first pose fixed) and on
 //!    track points.
 //!
@@ -16,109 +17,53 @@
 //! Held-out views never enter the photometric loss; their poses follow L_BA only (see
 //! [`super::split`]).
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Vector3};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
 
-use super::adam::{AdamGpu, AdamState, AdamStep, LearningRates, LrSplit, NonFinite};
-use super::checkpoint;
-use super::joint_ba::{self, TrackObservations};
-use super::loss::{psnr, ssim};
-use super::loss_gpu::PhotometricLoss;
+use super::adam::{AdamGpu, LearningRates};
+use super::joint_ba::TrackObservations;
 use super::mcmc;
-use super::mcmc_gpu::{McmcKernels, NoiseDraw};
+use super::mcmc_gpu::McmcKernels;
+use super::params::{ParamArrays, ParamGroup, GAUSSIAN_GROUPS};
 use super::pose_update::{PointAdam, PoseAdam};
 use super::split::Split;
 use super::views::TrainingView;
 use crate::gpu::GpuContext;
 use crate::splat::gaussians::Gaussians;
-use crate::splat::gpu::layout::{SceneArrays, SceneBuffers, SH_STRIDE};
-use crate::splat::gpu::raster::CotangentBuffers;
+use crate::splat::gpu::layout::SceneArrays;
 use crate::splat::gpu::renderer::GpuRenderer;
 
+mod builtin_terms;
+mod error;
 mod groups;
+mod inspect;
 mod options;
 mod phases;
 mod resume;
+pub mod terms;
+mod update;
 
-use groups::{adam_states, group_buffer, group_values, GROUPS, GROUP_STRIDES};
+pub use builtin_terms::{JointBa, McmcRegularizers, Photometric};
+pub use error::TrainingError;
+pub use groups::ParamBuffers;
+pub use inspect::HeldOutMetrics;
 pub use options::TrainOptions;
 use phases::PhaseClock;
 pub use phases::PhaseTimes;
+use terms::{add_term_time, GpuInputs, ImageCotangents, ReadResults, Readbacks, Term, TermStage};
 
-/// Failures of a training run.
-#[derive(Debug, thiserror::Error)]
-pub enum TrainingError {
-    #[error("no training view: the model has {0} registered images")]
-    NoViews(usize),
-    #[error("the model has no 3D points to start the Gaussians from")]
-    NoPoints,
-    #[error(
-        "non-finite gradient at step {step} in {group} (element {index}, Gaussian {gaussian}); \
-         training stopped, the last good checkpoint is kept"
-    )]
-    NonFinite {
-        step: u32,
-        group: &'static str,
-        index: u32,
-        gaussian: u32,
-    },
-    #[error(
-        "non-finite parameter at step {step} in {group} (element {index}, Gaussian {gaussian}); \
-         training stopped, the last good checkpoint is kept"
-    )]
-    NonFiniteParameter {
-        step: u32,
-        group: &'static str,
-        index: u32,
-        gaussian: u32,
-    },
-    #[error(
-        "--merge-tracks: the model has {points} track points but the scene only {gaussians} \
-         Gaussians"
-    )]
-    MergeTracks { points: usize, gaussians: usize },
-    #[error("non-finite pose gradient at step {step} (view {view}); training stopped")]
-    NonFinitePose { step: u32, view: String },
-    #[error(transparent)]
-    Gpu(#[from] crate::gpu::GpuError),
-    #[error(transparent)]
-    Splat(#[from] crate::splat::gpu::error::SplatGpuError),
-    #[error(transparent)]
-    Kernel(#[from] super::TrainError),
-    #[error(transparent)]
-    JointBa(#[from] joint_ba::JointBaError),
-    #[error(transparent)]
-    PoseUpdate(#[from] super::pose_update::PoseUpdateError),
-    #[error(transparent)]
-    Mcmc(#[from] mcmc::McmcError),
-    #[error(transparent)]
-    Split(#[from] super::split::SplitError),
-    #[error(transparent)]
-    Checkpoint(#[from] checkpoint::CheckpointError),
-    #[error("checkpoint {}: {kind}", path.display())]
-    Resume {
-        path: PathBuf,
-        kind: checkpoint::CheckpointErrorKind,
-    },
-}
-
-/// Per-view GPU data that does not change during training.
-struct ViewBuffers {
-    target: wgpu::Buffer,
-}
+/// Readback names of the step's own buffers (the terms read theirs under their names).
+const POSE_GRAD: &str = "pose_grad";
+const MERGED_MEANS: &str = "merged_means";
 
 /// Everything that changes during training (and goes into a checkpoint).
 pub struct TrainState {
     pub step: u32,
-    pub scene: SceneBuffers,
-    pub grads: SceneBuffers,
-    adam: Vec<AdamState>,
+    pub params: ParamBuffers,
     pub sh_degree: usize,
     pub cam_from_world: Vec<Isometry3<f64>>,
     pub points_world: Vec<Vector3<f64>>,
@@ -127,34 +72,26 @@ pub struct TrainState {
     pub rng: ChaCha8Rng,
 }
 
-/// Evaluation of the held-out views.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct HeldOutMetrics {
-    pub views: Vec<String>,
-    pub psnr: Vec<f64>,
-    pub ssim: Vec<f64>,
-    pub mean_psnr: f64,
-    pub mean_ssim: f64,
-}
-
 /// One training run over fixed views.
 pub struct Trainer<'a> {
     ctx: &'a GpuContext,
     pub options: TrainOptions,
+    /// Options of the run beyond the trainer's (views, initialization), recorded in
+    /// checkpoints so that a resume can refuse a changed one ([`Self::record_options`]).
+    recorded: serde_json::Map<String, serde_json::Value>,
     views: Vec<TrainingView>,
-    view_buffers: Vec<ViewBuffers>,
+    targets: Vec<wgpu::Buffer>,
     pub split: Split,
     tracks: TrackObservations,
     lr: LearningRates,
     renderer: GpuRenderer,
-    losses: Vec<((usize, usize), PhotometricLoss, wgpu::Buffer)>,
-    zero_depth: wgpu::Buffer,
-    zero_normal: wgpu::Buffer,
+    cotangents: ImageCotangents,
+    terms: Vec<Box<dyn Term>>,
     adam: AdamGpu,
-    mcmc_kernels: McmcKernels,
+    noise: McmcKernels,
     pub state: TrainState,
     pub times: PhaseTimes,
-    /// Loss of the last logged step.
+    /// Loss of the last logged step (the photometric term's value).
     pub last_loss: Option<f32>,
 }
 
@@ -175,6 +112,53 @@ pub fn scene_extent(cam_from_world: &[Isometry3<f64>]) -> f64 {
     } else {
         1.0
     }
+}
+
+/// The distinct view sizes, in first-seen order.
+fn view_sizes(views: &[TrainingView]) -> Vec<(usize, usize)> {
+    let mut sizes: Vec<(usize, usize)> = Vec::new();
+    for v in views {
+        let size = (v.camera.width, v.camera.height);
+        if !sizes.contains(&size) {
+            sizes.push(size);
+        }
+    }
+    sizes
+}
+
+fn image_cotangents(ctx: &GpuContext, sizes: &[(usize, usize)]) -> ImageCotangents {
+    let none = wgpu::BufferUsages::empty();
+    let max_pixels = sizes.iter().map(|s| s.0 * s.1).max().unwrap_or(1).max(1);
+    ImageCotangents {
+        rgba: sizes
+            .iter()
+            .map(|&s| {
+                let bytes = (s.0 * s.1 * 16) as u64;
+                (
+                    s,
+                    ctx.storage_buffer_zeroed("train image grad", bytes, none),
+                )
+            })
+            .collect(),
+        depth: ctx.storage_buffer_zeroed("depth cot", (max_pixels * 8) as u64, none),
+        normal: ctx.storage_buffer_zeroed("normal cot", (max_pixels * 16) as u64, none),
+    }
+}
+
+/// The default terms of a run with `options`, in step order.
+fn default_terms(
+    ctx: &GpuContext,
+    sizes: &[(usize, usize)],
+    options: &TrainOptions,
+) -> Result<Vec<Box<dyn Term>>, TrainingError> {
+    let mut terms: Vec<Box<dyn Term>> = vec![
+        Box::new(Photometric::new(ctx, sizes, &options.loss)?),
+        Box::new(McmcRegularizers::new(ctx, &options.mcmc)?),
+    ];
+    if options.joint_ba_enabled {
+        terms.push(Box::new(JointBa::new(&options.joint_ba)));
+    }
+    Ok(terms)
 }
 
 impl<'a> Trainer<'a> {
@@ -203,36 +187,12 @@ impl<'a> Trainer<'a> {
         let split = Split::by_name(&names, &options.split)?;
         let cam_from_world: Vec<Isometry3<f64>> = views.iter().map(|v| v.cam_from_world).collect();
         let lr = LearningRates::for_scene_extent(scene_extent(&cam_from_world));
-        let renderer = GpuRenderer::new(ctx)?;
         let none = wgpu::BufferUsages::empty();
-        let view_buffers = views
+        let targets = views
             .iter()
-            .map(|v| ViewBuffers {
-                target: ctx.storage_buffer_from_slice("train target", &v.target, none),
-            })
+            .map(|v| ctx.storage_buffer_from_slice("train target", &v.target, none))
             .collect();
-        let mut losses: Vec<((usize, usize), PhotometricLoss, wgpu::Buffer)> = Vec::new();
-        let mut max_pixels = 1;
-        for v in &views {
-            let size = (v.camera.width, v.camera.height);
-            max_pixels = max_pixels.max(size.0 * size.1);
-            if !losses.iter().any(|(s, _, _)| *s == size) {
-                let loss = PhotometricLoss::with_options(
-                    ctx,
-                    size.0 as u32,
-                    size.1 as u32,
-                    &options.loss,
-                )?;
-                let grad = ctx.storage_buffer_zeroed(
-                    "train image grad",
-                    (size.0 * size.1 * 16) as u64,
-                    none,
-                );
-                losses.push((size, loss, grad));
-            }
-        }
-        let arrays = SceneArrays::from_gaussians(gaussians);
-        let n = gaussians.len();
+        let sizes = view_sizes(&views);
         let mut pose_adam = PoseAdam::new(views.len(), options.pose.clone());
         for (frozen, held) in pose_adam
             .frozen
@@ -246,11 +206,10 @@ impl<'a> Trainer<'a> {
             lr.track_points.init,
             Default::default(),
         );
+        let arrays = ParamArrays::from_scene(SceneArrays::from_gaussians(gaussians));
         let state = TrainState {
             step: 0,
-            scene: SceneBuffers::upload(ctx, "train scene", &arrays),
-            grads: SceneBuffers::zeroed(ctx, "train grads", n),
-            adam: adam_states(ctx, n, None),
+            params: ParamBuffers::upload(ctx, &arrays, None)?,
             sh_degree: gaussians.sh_degree,
             cam_from_world,
             points_world: tracks.initial_points_world.clone(),
@@ -260,19 +219,15 @@ impl<'a> Trainer<'a> {
         };
         Ok(Self {
             ctx,
-            view_buffers,
+            recorded: serde_json::Map::new(),
+            targets,
             split,
             lr,
-            renderer,
-            losses,
-            zero_depth: ctx.storage_buffer_zeroed("zero depth cot", (max_pixels * 8) as u64, none),
-            zero_normal: ctx.storage_buffer_zeroed(
-                "zero normal cot",
-                (max_pixels * 16) as u64,
-                none,
-            ),
+            renderer: GpuRenderer::new(ctx)?,
+            cotangents: image_cotangents(ctx, &sizes),
+            terms: default_terms(ctx, &sizes, &options)?,
             adam: AdamGpu::with_options(ctx, options.adam)?,
-            mcmc_kernels: McmcKernels::new(ctx)?,
+            noise: McmcKernels::new(ctx)?,
             tracks,
             views,
             options,
@@ -292,7 +247,47 @@ impl<'a> Trainer<'a> {
     }
 
     pub fn num_gaussians(&self) -> usize {
-        self.state.scene.num_gaussians
+        self.state.params.num_gaussians
+    }
+
+    /// The parameter groups, in table order.
+    pub fn groups(&self) -> &[ParamGroup] {
+        &self.state.params.groups
+    }
+
+    /// The terms' names, in step order.
+    pub fn term_names(&self) -> Vec<&'static str> {
+        self.terms.iter().map(|t| t.name()).collect()
+    }
+
+    /// Records `value` under `key` with the options a checkpoint keeps (a resume refuses a
+    /// change, [`resume`]).
+    pub fn record_options(&mut self, key: &str, value: serde_json::Value) {
+        self.recorded.insert(key.to_string(), value);
+    }
+
+    /// Appends a parameter group with `values` (`stride` per Gaussian); before the first step.
+    pub fn add_group(&mut self, group: ParamGroup, values: Vec<f32>) -> Result<(), TrainingError> {
+        if self.state.step > 0 {
+            return Err(TrainingError::AfterStart(self.state.step));
+        }
+        if self.groups().iter().any(|g| g.name == group.name) {
+            return Err(TrainingError::DuplicateGroup(group.name));
+        }
+        let mut arrays = self.state.params.download(self.ctx)?;
+        arrays.push(group, values);
+        self.state.params = ParamBuffers::upload(self.ctx, &arrays, None)?;
+        Ok(())
+    }
+
+    /// Appends a term after the default ones of its stage; before the first step.
+    pub fn add_term(&mut self, term: Box<dyn Term>) -> Result<(), TrainingError> {
+        if self.state.step > 0 {
+            return Err(TrainingError::AfterStart(self.state.step));
+        }
+        self.terms.push(term);
+        self.terms.sort_by_key(|t| t.stage());
+        Ok(())
     }
 
     /// The training view of 1-based step `t`: epochs are seeded permutations of the training
@@ -309,174 +304,23 @@ impl<'a> Trainer<'a> {
 
     /// One optimizer step (module docs).
     pub fn step(&mut self) -> Result<(), TrainingError> {
-        let ctx = self.ctx;
         let t = self.state.step + 1;
         let view = self.view_of_step(t);
-        let camera = self.views[view].camera;
-        let mut render = self.options.render.clone();
-        let interval = self.options.sh_degree_interval.max(1);
-        render.max_sh_degree = ((t - 1) / interval) as usize;
-
+        self.render_forward(t, view)?;
         let start = Instant::now();
-        self.renderer.forward(
-            ctx,
-            &self.state.scene,
-            self.state.sh_degree,
-            &self.state.cam_from_world[view],
-            &camera,
-            &render,
-        )?;
-        let phase_syncs = self.options.phase_syncs;
-        if phase_syncs {
-            ctx.submit_and_wait(ctx.encoder("phase sync: rasterization"))?;
-        }
-        self.times.render_forward += start.elapsed().as_secs_f64();
-
-        let start = Instant::now();
-        let want_loss = t == 1 || t % self.options.log_every.max(1) == 0;
-        let size = (camera.width, camera.height);
-        let (_, loss, grad_image) = self
-            .losses
-            .iter()
-            .find(|(s, _, _)| *s == size)
-            .expect("a loss kernel for every view size (made in new)");
-        let mut encoder = ctx.encoder("train step");
-        loss.encode(
-            &mut encoder,
-            self.renderer.images().rgba,
-            &self.view_buffers[view].target,
-            grad_image,
-            want_loss,
-        )?;
-        let mut clock = PhaseClock::new(phase_syncs);
-        clock.lap(ctx, &mut encoder, &mut self.times.loss)?;
-        self.renderer.encode_backward(
-            ctx,
-            &mut encoder,
-            &self.state.scene,
-            CotangentBuffers {
-                rgba: grad_image,
-                depth: &self.zero_depth,
-                normal: &self.zero_normal,
-            },
-            &self.state.grads,
-        )?;
-        clock.lap(ctx, &mut encoder, &mut self.times.backward)?;
-        self.mcmc_kernels.encode_regularizer_grads(
-            ctx,
-            &mut encoder,
-            &self.state.scene,
-            &self.state.grads,
-            &self.options.mcmc,
-        );
-        let lr_means = self.lr.means_lr_at(t);
-        let rates = [
-            lr_means,
-            self.lr.scales,
-            self.lr.rotations,
-            self.lr.opacities,
-            self.lr.sh_dc,
-        ];
-        for (g, &lr) in rates.iter().enumerate() {
-            let step = AdamStep { step: t, lr };
-            let params = group_buffer(&self.state.scene, g);
-            let grads = group_buffer(&self.state.grads, g);
-            if g == 4 {
-                // SH: the DC coefficients (first 3 of each 48) at `sh_dc`, the rest at `sh_rest`.
-                let split = LrSplit {
-                    period: SH_STRIDE as u32,
-                    head: 3,
-                    tail_lr: self.lr.sh_rest,
-                };
-                self.adam.encode_step_split(
-                    ctx,
-                    &mut encoder,
-                    params,
-                    grads,
-                    &self.state.adam[g],
-                    step,
-                    split,
-                )?;
-            } else {
-                self.adam.encode_step(
-                    ctx,
-                    &mut encoder,
-                    params,
-                    grads,
-                    &self.state.adam[g],
-                    step,
-                )?;
-            }
-        }
-        self.mcmc_kernels.encode_perturb_means(
-            ctx,
-            &mut encoder,
-            &self.state.scene,
-            &self.state.grads,
-            NoiseDraw {
-                seed: self.options.seed as u32,
-                step: t,
-                lr_means,
-            },
-            &self.options.mcmc,
-        );
-        let mut reads: Vec<(&wgpu::Buffer, u64)> = vec![(self.renderer.pose_grad_buffer(), 6)];
-        for state in &self.state.adam {
-            reads.push((state.flags_buffer(), 3));
-        }
-        if want_loss {
-            reads.push((loss.value_buffer(), 1));
-        }
-        let merged = self.options.merge_tracks && self.options.joint_ba_enabled;
-        let num_means = 3 * self.state.scene.num_gaussians as u64;
-        if merged {
-            reads.push((&self.state.scene.means, num_means));
-        }
-        let mut raw = ctx.submit_and_read::<u32>(encoder, &reads)?;
-        let mut means: Vec<f32> = if merged {
-            raw.pop()
-                .unwrap_or_default()
-                .into_iter()
-                .map(f32::from_bits)
-                .collect()
-        } else {
-            Vec::new()
-        };
-        clock.stop(&mut self.times.adam);
+        let mut results = self.encode_gpu_step(t, view)?;
         self.times.loss_backward_adam += start.elapsed().as_secs_f64();
-        for (g, flags) in raw[1..1 + GROUPS.len()].iter().enumerate() {
-            if let Some(NonFinite { first_index, .. }) = AdamState::decode_flags(flags) {
-                return Err(TrainingError::NonFinite {
-                    step: t,
-                    group: GROUPS[g],
-                    index: first_index,
-                    gaussian: first_index / GROUP_STRIDES[g] as u32,
-                });
-            }
+        self.check_adam_flags(t, &results)?;
+        if let Some(loss) = results.scalar(Photometric::NAME) {
+            self.last_loss = Some(loss);
         }
-        if want_loss {
-            self.last_loss = raw
-                .last()
-                .and_then(|v| v.first())
-                .map(|&b| f32::from_bits(b));
-        }
-        let photometric_pose: [f64; 6] =
-            std::array::from_fn(|k| f32::from_bits(raw[0].get(k).copied().unwrap_or(0)) as f64);
-
+        let photometric_pose: [f64; 6] = std::array::from_fn(|k| {
+            let word = results.words(POSE_GRAD).and_then(|w| w.get(k));
+            f32::from_bits(word.copied().unwrap_or(0)) as f64
+        });
+        let merged = results.take(MERGED_MEANS);
         let start = Instant::now();
-        if merged {
-            self.points_from_means(&means);
-        }
-        self.update_poses_and_tracks(t, view, photometric_pose)?;
-        if merged {
-            for (k, x) in self.state.points_world.iter().enumerate() {
-                for c in 0..3 {
-                    means[3 * k + c] = x[c] as f32;
-                }
-            }
-            ctx.queue()
-                .write_buffer(&self.state.scene.means, 0, bytemuck::cast_slice(&means));
-        }
+        self.host_stage(t, view, photometric_pose, merged)?;
         self.times.bundle_adjustment += start.elapsed().as_secs_f64();
 
         self.state.step = t;
@@ -487,224 +331,121 @@ impl<'a> Trainer<'a> {
         }
         let every = self.options.finite_check_every;
         if every > 0 && t % every == 0 {
-            let scene = self.state.scene.download(ctx)?;
-            self.check_finite(&scene)?;
+            let params = self.state.params.download(self.ctx)?;
+            self.check_finite(&params)?;
         }
         Ok(())
     }
 
-    /// `--merge-tracks`: X_k ← the mean of Gaussian `k` (`means` packed xyz).
-    fn points_from_means(&mut self, means: &[f32]) {
-        for (k, x) in self.state.points_world.iter_mut().enumerate() {
-            if let Some(m) = means.get(3 * k..3 * k + 3) {
-                *x = Vector3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
-            }
-        }
-    }
-
-    /// The first non-finite scene parameter, as an error naming the step and the group.
-    fn check_finite(&self, scene: &SceneArrays) -> Result<(), TrainingError> {
-        let groups = [
-            &scene.means,
-            &scene.log_scales,
-            &scene.quats,
-            &scene.opacity_logits,
-            &scene.sh,
-        ];
-        for (g, values) in groups.iter().enumerate() {
-            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
-                return Err(TrainingError::NonFiniteParameter {
-                    step: self.state.step,
-                    group: GROUPS[g],
-                    index: index as u32,
-                    gaussian: (index / GROUP_STRIDES[g]) as u32,
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// Test hook (fault injection): sets element `index` of parameter group `group` (one of
-    /// "means", "log_scales", "quats", "opacity_logits", "sh") on the GPU.
-    #[doc(hidden)]
-    pub fn set_parameter(&mut self, group: &str, index: usize, value: f32) -> bool {
-        let Some(g) = GROUPS.iter().position(|name| *name == group) else {
-            return false;
-        };
-        if index >= self.state.scene.num_gaussians * GROUP_STRIDES[g] {
-            return false;
-        }
-        let buffer = group_buffer(&self.state.scene, g);
-        self.ctx
-            .queue()
-            .write_buffer(buffer, (index * 4) as u64, bytemuck::bytes_of(&value));
-        true
-    }
-
-    fn update_poses_and_tracks(
-        &mut self,
-        t: u32,
-        view: usize,
-        photometric_pose: [f64; 6],
-    ) -> Result<(), TrainingError> {
-        if !photometric_pose.iter().all(|v| v.is_finite()) {
-            return Err(TrainingError::NonFinitePose {
-                step: t,
-                view: self.views[view].name.clone(),
-            });
-        }
-        let use_ba = self.options.joint_ba_enabled && !self.tracks.observations.is_empty();
-        let mut pose_grads = vec![[0.0; 6]; self.views.len()];
-        let mut point_grads = None;
-        if use_ba {
-            let ba = joint_ba::evaluate(
-                &self.tracks,
-                &self.state.cam_from_world,
-                &self.state.points_world,
-                &self.options.joint_ba,
-            )?;
-            pose_grads = ba.grad_cam_from_world;
-            point_grads = Some(ba.grad_points_world);
-        }
-        for (g, p) in pose_grads[view].iter_mut().zip(photometric_pose) {
-            *g += p;
-        }
-        if t > self.state.pose_adam.options.start_step {
-            let pose_lr_scale = self.state.pose_adam.options.lr_scale_at(t);
-            self.state.pose_adam.step(
-                &mut self.state.cam_from_world,
-                &pose_grads,
-                pose_lr_scale,
-            )?;
-        }
-        if let Some(grads) = point_grads {
-            let schedule = self.lr.track_points;
-            let scale = schedule.lr_at(t) / schedule.init.max(f64::MIN_POSITIVE);
-            self.state
-                .point_adam
-                .step(&mut self.state.points_world, &grads, scale)?;
-        }
-        Ok(())
-    }
-
-    /// Downloads the scene and Adam moments, relocates and grows (MCMC), uploads them again.
-    fn refine(&mut self) -> Result<(), TrainingError> {
-        let ctx = self.ctx;
-        let (mut scene, mut m, mut v) = self.download_scene_and_moments()?;
-        let report = mcmc::refine(&mut scene, &self.options.mcmc, &mut self.state.rng)?;
-        mcmc::reset_moments(&mut m, &report)?;
-        mcmc::reset_moments(&mut v, &report)?;
-        let n = report.num_gaussians();
-        self.state.scene = SceneBuffers::upload(ctx, "train scene", &scene);
-        self.state.grads = SceneBuffers::zeroed(ctx, "train grads", n);
-        self.state.adam = adam_states(ctx, n, Some((&m, &v)));
-        if self.options.merge_tracks && self.options.joint_ba_enabled {
-            self.points_from_means(&scene.means);
-        }
-        Ok(())
-    }
-
-    fn download_scene_and_moments(
-        &self,
-    ) -> Result<(SceneArrays, SceneArrays, SceneArrays), TrainingError> {
-        let scene = self.state.scene.download(self.ctx)?;
-        let mut reads = Vec::new();
-        for state in &self.state.adam {
-            reads.push((state.exp_avg(), u64::from(state.len())));
-            reads.push((state.exp_avg_sq(), u64::from(state.len())));
-        }
-        let raw = self
-            .ctx
-            .submit_and_read::<f32>(self.ctx.encoder("moments download"), &reads)?;
-        let (mut m, mut v) = (SceneArrays::default(), SceneArrays::default());
-        for g in 0..GROUPS.len() {
-            *group_values(&mut m, g) = raw[2 * g].clone();
-            *group_values(&mut v, g) = raw[2 * g + 1].clone();
-        }
-        Ok((scene, m, v))
-    }
-
-    /// PSNR and SSIM of the held-out views at their current poses.
-    pub fn evaluate_held_out(&mut self) -> Result<HeldOutMetrics, TrainingError> {
-        let mut out = HeldOutMetrics::default();
+    /// Projection, binning and rasterization of step `t`'s view.
+    fn render_forward(&mut self, t: u32, view: usize) -> Result<(), TrainingError> {
         let mut render = self.options.render.clone();
-        render.max_sh_degree = self.state.sh_degree;
-        for &i in &self.split.test.clone() {
-            let v = &self.views[i];
-            self.renderer.forward(
-                self.ctx,
-                &self.state.scene,
-                self.state.sh_degree,
-                &self.state.cam_from_world[i],
-                &v.camera,
-                &render,
-            )?;
-            let images = self.renderer.read_images(self.ctx)?;
-            let rendered: Vec<[f64; 3]> = images
-                .rgba
-                .iter()
-                .map(|c| [0, 1, 2].map(|k| (c[k] as f64).clamp(0.0, 1.0)))
-                .collect();
-            let target: Vec<[f64; 3]> = v
-                .target
-                .iter()
-                .map(|c| [c[0] as f64, c[1] as f64, c[2] as f64])
-                .collect();
-            let (w, h) = (v.camera.width, v.camera.height);
-            out.views.push(v.name.clone());
-            out.psnr.push(psnr(&rendered, &target, w, h)?);
-            out.ssim.push(ssim(&rendered, &target, w, h)?);
+        let interval = self.options.sh_degree_interval.max(1);
+        render.max_sh_degree = ((t - 1) / interval) as usize;
+        let start = Instant::now();
+        self.renderer.forward(
+            self.ctx,
+            &self.state.params.scene,
+            self.state.sh_degree,
+            &self.state.cam_from_world[view],
+            &self.views[view].camera,
+            &render,
+        )?;
+        if self.options.phase_syncs {
+            let ctx = self.ctx;
+            ctx.submit_and_wait(ctx.encoder("phase sync: rasterization"))?;
         }
-        let n = out.psnr.len().max(1) as f64;
-        out.mean_psnr = out.psnr.iter().sum::<f64>() / n;
-        out.mean_ssim = out.ssim.iter().sum::<f64>() / n;
-        Ok(out)
+        self.times.render_forward += start.elapsed().as_secs_f64();
+        Ok(())
     }
 
-    /// Test hook (refactor guard): FNV-1a hashes of the last rendered RGBA image and of each
-    /// gradient buffer (means, log-scales, quats, opacity logits, SH), of the poses and of the
-    /// track points, bit for bit (one sync).
-    #[doc(hidden)]
-    pub fn fingerprint(&self) -> Result<Vec<u64>, TrainingError> {
-        let n = self.state.scene.num_gaussians;
-        let images = self.renderer.images();
-        let mut reads: Vec<(&wgpu::Buffer, u64)> = vec![(images.rgba, images.rgba.size() / 4)];
-        for g in 0..GROUPS.len() {
-            reads.push((
-                group_buffer(&self.state.grads, g),
-                (n * GROUP_STRIDES[g]) as u64,
-            ));
-        }
-        let raw = self
-            .ctx
-            .submit_and_read::<u32>(self.ctx.encoder("fingerprint"), &reads)?;
-        let fnv = |words: &mut dyn Iterator<Item = u64>| {
-            words.fold(0xcbf2_9ce4_8422_2325_u64, |h, w| {
-                (h ^ w).wrapping_mul(0x0000_0100_0000_01b3)
-            })
+    /// The GPU half of step `t` (image terms, backward, parameter terms, Adam, noise) up to its
+    /// one sync; returns the readbacks.
+    fn encode_gpu_step(&mut self, t: u32, view: usize) -> Result<ReadResults, TrainingError> {
+        let ctx = self.ctx;
+        let camera = &self.views[view].camera;
+        let size = (camera.width, camera.height);
+        let params = &self.state.params;
+        let inputs = GpuInputs {
+            ctx,
+            step: t,
+            view,
+            camera,
+            rendered: self.renderer.images(),
+            target: &self.targets[view],
+            cotangents: self.cotangents.for_size(size)?,
+            params,
+            log: t == 1 || t % self.options.log_every.max(1) == 0,
         };
-        let mut out: Vec<u64> = raw
+        let active: Vec<&dyn Term> = self
+            .terms
             .iter()
-            .map(|words| fnv(&mut words.iter().map(|&w| u64::from(w))))
+            .map(|t| t.as_ref())
+            .filter(|term| term.schedule().is_active(t))
             .collect();
-        out.push(fnv(&mut self.state.cam_from_world.iter().flat_map(|p| {
-            let (q, t) = (p.rotation.coords, p.translation.vector);
-            [q[0], q[1], q[2], q[3], t[0], t[1], t[2]].map(f64::to_bits)
-        })));
-        out.push(fnv(&mut self
-            .state
-            .points_world
-            .iter()
-            .flat_map(|x| [x[0], x[1], x[2]].map(f64::to_bits))));
-        Ok(out)
+        let mut encoder = ctx.encoder("train step");
+        let mut reads = Readbacks::default();
+        let mut clock = PhaseClock::new(self.options.phase_syncs);
+        if active.iter().any(|term| term.writes_depth_normal()) {
+            encoder.clear_buffer(&self.cotangents.depth, 0, None);
+            encoder.clear_buffer(&self.cotangents.normal, 0, None);
+        }
+        // Groups the backward does not write start every step at zero.
+        for g in GAUSSIAN_GROUPS.len()..params.groups.len() {
+            encoder.clear_buffer(&params.grads[g], 0, None);
+        }
+        let mut term_times = Vec::new();
+        let mut stage = |stage, encoder: &mut _, reads: &mut _, clock: &mut _| {
+            encode_terms(
+                &active,
+                stage,
+                &inputs,
+                encoder,
+                reads,
+                clock,
+                &mut term_times,
+            )
+        };
+        stage(TermStage::Image, &mut encoder, &mut reads, &mut clock)?;
+        self.renderer.encode_backward(
+            ctx,
+            &mut encoder,
+            &params.scene,
+            inputs.cotangents,
+            &params.scene_grads,
+        )?;
+        let mut backward = None;
+        clock.lap(ctx, &mut encoder, &mut backward)?;
+        stage(TermStage::Parameters, &mut encoder, &mut reads, &mut clock)?;
+        self.encode_optimizer(t, &mut encoder, &mut reads)?;
+        let results = reads.submit(ctx, encoder)?;
+        let mut adam = None;
+        clock.stop(&mut adam);
+        self.times.add_phases(backward, adam);
+        for (name, seconds) in term_times {
+            if let Some(seconds) = seconds {
+                add_term_time(&mut self.times.terms, name, seconds);
+            }
+        }
+        Ok(results)
     }
+}
 
-    /// The scene as it stands (one sync).
-    pub fn gaussians(&self) -> Result<Gaussians, TrainingError> {
-        Ok(self
-            .state
-            .scene
-            .download(self.ctx)?
-            .to_gaussians(self.state.sh_degree))
+/// Encodes the active terms of `stage` in order, each timed with phase syncs.
+fn encode_terms<'a>(
+    active: &[&'a dyn Term],
+    stage: TermStage,
+    inputs: &GpuInputs<'a>,
+    encoder: &mut wgpu::CommandEncoder,
+    reads: &mut Readbacks<'a>,
+    clock: &mut PhaseClock,
+    times: &mut Vec<(&'static str, Option<f64>)>,
+) -> Result<(), TrainingError> {
+    for term in active.iter().filter(|term| term.stage() == stage) {
+        term.encode(inputs, encoder, reads)?;
+        let mut seconds = None;
+        clock.lap(inputs.ctx, encoder, &mut seconds)?;
+        times.push((term.name(), seconds));
     }
+    Ok(())
 }

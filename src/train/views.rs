@@ -16,7 +16,8 @@ use crate::io::colmap_model::SparseModel;
 use crate::splat::reference::Pinhole;
 
 /// How images become training targets.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ViewOptions {
     /// Integer downscale factor of images and intrinsics (1 = full size).
     pub downscale: u32,

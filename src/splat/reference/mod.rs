@@ -71,7 +71,8 @@ impl Pinhole {
 }
 
 /// Rasterization options; the defaults are those of 3DGS / gsplat.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RenderOptions {
     /// Near plane in camera-frame depth units: Gaussians with mean `z < near` are culled
     /// (gsplat `near_plane` default 0.01).

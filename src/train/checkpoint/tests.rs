@@ -1,22 +1,31 @@
 use super::*;
+use crate::train::params::GAUSSIAN_GROUPS;
 use rand::{Rng, RngCore, SeedableRng};
 
 fn checkpoint() -> (Checkpoint, ChaCha8Rng) {
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     let n = 7;
-    let arrays = |rng: &mut ChaCha8Rng| SceneArrays {
-        means: (0..3 * n).map(|_| rng.gen_range(-1.0..1.0)).collect(),
-        log_scales: (0..3 * n).map(|_| rng.gen_range(-5.0..0.0)).collect(),
-        quats: (0..4 * n).map(|_| rng.gen()).collect(),
-        opacity_logits: (0..n).map(|_| rng.gen_range(-3.0..3.0)).collect(),
-        sh: (0..SH_STRIDE * n).map(|_| rng.gen()).collect(),
-    };
-    let scene = arrays(&mut rng);
-    let m = arrays(&mut rng);
-    let mut v = arrays(&mut rng);
+    let mut random =
+        |len: usize| -> Vec<f32> { (0..len).map(|_| rng.gen_range(-3.0..3.0)).collect() };
+    // The five Gaussian groups and one more (an SDF value per pivot, 9 per Gaussian).
+    let table: Vec<(&str, usize)> = GAUSSIAN_GROUPS
+        .iter()
+        .map(|g| (g.name, g.stride))
+        .chain([("sdf", 9)])
+        .collect();
+    let mut groups: Vec<GroupState> = table
+        .iter()
+        .map(|&(name, stride)| GroupState {
+            name: name.to_string(),
+            stride,
+            values: random(stride * n),
+            m: random(stride * n),
+            v: random(stride * n),
+        })
+        .collect();
     // NaN payloads and signed zeros survive.
-    v.sh[3] = f32::from_bits(0x7fc0_1234);
-    v.sh[4] = -0.0;
+    groups[4].v[3] = f32::from_bits(0x7fc0_1234);
+    groups[4].v[4] = -0.0;
     let poses: Vec<Isometry3<f64>> = (0..4)
         .map(|j| {
             Isometry3::new(
@@ -37,10 +46,10 @@ fn checkpoint() -> (Checkpoint, ChaCha8Rng) {
     }
     let checkpoint = Checkpoint {
         step: 1234,
-        options_hash: options_hash(b"{\"lr\":1e-5}"),
+        options: serde_json::json!({"train": {"steps": 10, "mcmc": {"cap_max": 7}}}),
         sh_degree: 3,
-        scene,
-        scene_adam: SceneAdamState { step: 1234, m, v },
+        groups,
+        groups_adam_step: 1234,
         image_ids: [3, 1, 7, 9].map(ImageId).to_vec(),
         cam_from_world: poses,
         pose_adam: VecAdamState::capture(&pose_adam),
@@ -68,7 +77,9 @@ fn round_trip_is_bit_identical_and_the_rng_continues() {
     let loaded = load(&path).unwrap();
     // PartialEq on f32 would fail on the NaN; compare bytes and the NaN's bits.
     assert_eq!(bits(&loaded), bits(&original));
-    assert_eq!(loaded.scene_adam.v.sh[3].to_bits(), 0x7fc0_1234);
+    assert_eq!(loaded.groups[4].v[3].to_bits(), 0x7fc0_1234);
+    assert_eq!(loaded.groups[5].name, "sdf");
+    assert_eq!(loaded.options, original.options);
     assert_eq!(loaded.cam_from_world, original.cam_from_world);
     assert_eq!(loaded.points_world, original.points_world);
     assert_eq!(loaded.pose_adam, original.pose_adam);
@@ -78,11 +89,6 @@ fn round_trip_is_bit_identical_and_the_rng_continues() {
     let expected: Vec<u64> = (0..10).map(|_| rng.next_u64()).collect();
     let got: Vec<u64> = (0..10).map(|_| restored.next_u64()).collect();
     assert_eq!(got, expected);
-    assert!(loaded.check_options(original.options_hash).is_ok());
-    assert!(matches!(
-        loaded.check_options(options_hash(b"{}")),
-        Err(CheckpointErrorKind::OptionsMismatch { .. })
-    ));
     // No temp file is left beside it.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }
@@ -118,13 +124,13 @@ fn truncated_and_foreign_files_are_clear_errors() {
         Err(CheckpointErrorKind::BadMagic(_))
     ));
     let mut future = bytes.clone();
-    future[8..12].copy_from_slice(&2u32.to_le_bytes());
+    future[8..12].copy_from_slice(&3u32.to_le_bytes());
     assert!(matches!(
         Checkpoint::from_bytes(&future),
-        Err(CheckpointErrorKind::Version { found: 2, .. })
+        Err(CheckpointErrorKind::Version { found: 3, .. })
     ));
     let mut inconsistent = original.clone();
-    inconsistent.scene_adam.m.sh.pop();
+    inconsistent.groups[5].m.pop();
     assert!(matches!(
         save(&path, &inconsistent).unwrap_err().kind,
         CheckpointErrorKind::Inconsistent(_)

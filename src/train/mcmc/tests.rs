@@ -1,4 +1,5 @@
 use super::*;
+use crate::train::params::ParamArrays;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -73,6 +74,71 @@ fn binomials_and_relocation_formula_on_hand_values() {
     }
 }
 
+/// Runs `f` on `s` as a parameter table (the five Gaussian groups).
+fn on_table<T>(s: &mut SceneArrays, f: impl FnOnce(&mut ParamArrays) -> T) -> T {
+    let mut table = ParamArrays::from_scene(std::mem::take(s));
+    let out = f(&mut table);
+    *s = table.to_scene();
+    out
+}
+
+/// A group beyond the five follows relocation and growth by its rule alone: `Copy` rows are
+/// their source's, `Reset` rows take the value; moments of both are zeroed and grown.
+#[test]
+fn extra_groups_follow_relocation_and_growth_by_their_rule() {
+    use crate::train::params::{LrRule, ParamGroup, Relocation};
+    let opacities = [0.9, 0.001, 0.5, 0.0001, 0.3, 0.002, 0.7, 0.8];
+    let n = opacities.len();
+    let mut table = ParamArrays::from_scene(scene(&opacities));
+    let copy = ParamGroup {
+        name: "dummy_copy",
+        stride: 2,
+        lr: LrRule::Constant(0.1),
+        relocation: Relocation::Copy,
+    };
+    let reset = ParamGroup {
+        name: "dummy_reset",
+        stride: 9,
+        relocation: Relocation::Reset(-1.0),
+        ..copy
+    };
+    table.push(copy, (0..2 * n).map(|i| i as f32).collect());
+    table.push(reset, (0..9 * n).map(|i| i as f32).collect());
+    let mut moments = table.clone();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let options = McmcOptions {
+        grow_rate: 0.5,
+        ..Default::default()
+    };
+    let report = refine(&mut table, &options, &mut rng).unwrap();
+    reset_moments(&mut moments, &report).unwrap();
+    let grown = report.num_gaussians();
+    assert!(grown > n && !report.relocations.is_empty());
+    assert_eq!(table.check().unwrap(), grown);
+    assert_eq!(moments.check().unwrap(), grown);
+    let (c, r) = (&table.values[5], &table.values[6]);
+    for &(target, source) in &report.relocations {
+        assert_eq!(
+            c[2 * target..2 * target + 2],
+            [2 * source, 2 * source + 1].map(|v| v as f32)
+        );
+        assert!(r[9 * target..9 * target + 9].iter().all(|&v| v == -1.0));
+    }
+    for i in report.added.clone() {
+        assert!(r[9 * i..9 * i + 9].iter().all(|&v| v == -1.0));
+        let row = &c[2 * i..2 * i + 2];
+        assert!((0..n).any(|j| row == [2 * j, 2 * j + 1].map(|v| v as f32)));
+    }
+    for i in report.moments_to_reset() {
+        assert!(moments.values[5][2 * i..2 * i + 2]
+            .iter()
+            .all(|&v| v == 0.0));
+        assert!(moments.values[6][9 * i..9 * i + 9]
+            .iter()
+            .all(|&v| v == 0.0));
+    }
+}
+
 #[test]
 fn relocation_revives_the_dead_onto_their_sources() {
     let opacities = [0.9, 0.001, 0.5, 0.0001, 0.3, 0.002, 0.7, 0.8];
@@ -81,7 +147,10 @@ fn relocation_revives_the_dead_onto_their_sources() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let options = McmcOptions::default();
     let mut report = RefineReport::default();
-    relocate_dead(&mut s, &options, &mut rng, &mut report).unwrap();
+    on_table(&mut s, |p| {
+        relocate_dead(p, &options, &mut rng, &mut report)
+    })
+    .unwrap();
     assert_eq!(check_scene(&s).unwrap(), opacities.len());
     let dead = [1, 3, 5];
     assert_eq!(
@@ -138,7 +207,7 @@ fn growth_respects_the_cap_and_is_deterministic_per_seed() {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut counts = Vec::new();
         for _ in 0..4 {
-            let report = refine(&mut s, &options, &mut rng).unwrap();
+            let report = on_table(&mut s, |p| refine(p, &options, &mut rng)).unwrap();
             counts.push(report.num_gaussians());
             assert_eq!(check_scene(&s).unwrap(), report.num_gaussians());
             for i in report.added.clone() {
@@ -161,8 +230,8 @@ fn growth_respects_the_cap_and_is_deterministic_per_seed() {
     let mut moments = scene(&opacities);
     let mut s = scene(&opacities);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let report = refine(&mut s, &options, &mut rng).unwrap();
-    reset_moments(&mut moments, &report).unwrap();
+    let report = on_table(&mut s, |p| refine(p, &options, &mut rng)).unwrap();
+    on_table(&mut moments, |m| reset_moments(m, &report)).unwrap();
     assert_eq!(check_scene(&moments).unwrap(), 105);
     assert!(moments.sh[100 * SH_STRIDE..].iter().all(|&v| v == 0.0));
 }

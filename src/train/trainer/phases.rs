@@ -12,18 +12,30 @@ pub struct PhaseTimes {
     /// Projection, binning (its sync) and rasterization submit; with
     /// [`TrainOptions::phase_syncs`](super::TrainOptions::phase_syncs) also the rasterization itself.
     pub render_forward: f64,
-    /// Loss, backward, regularizers, Adam, noise: encoded together, timed to their sync (without
+    /// The GPU terms, backward, Adam, noise: encoded together, timed to their sync (without
     /// phase syncs this also holds the forward's rasterization, which runs in the same wait).
     pub loss_backward_adam: f64,
-    /// With phase syncs only: the split of `loss_backward_adam` into the photometric loss and
-    /// its image gradient, the renderer backward, and the regularizers + Adam + noise + reads.
-    pub loss: Option<f64>,
+    /// Per term, in step order: GPU terms with phase syncs only (their share of
+    /// `loss_backward_adam`), host terms always (their share of `bundle_adjustment`).
+    pub terms: Vec<super::terms::TermTime>,
+    /// With phase syncs only: the renderer backward, and Adam + noise + the readbacks.
     pub backward: Option<f64>,
     pub adam: Option<f64>,
-    /// L_BA and the pose and track-point updates (CPU).
+    /// The host terms (L_BA) and the pose and track-point updates (CPU).
     pub bundle_adjustment: f64,
     pub densification: f64,
     pub checkpoints: f64,
+}
+
+impl PhaseTimes {
+    /// Adds the phase-sync times of one step's backward and optimizer.
+    pub(super) fn add_phases(&mut self, backward: Option<f64>, adam: Option<f64>) {
+        for (total, t) in [(&mut self.backward, backward), (&mut self.adam, adam)] {
+            if let Some(t) = t {
+                *total = Some(total.unwrap_or(0.0) + t);
+            }
+        }
+    }
 }
 
 /// Phase timing for [`TrainOptions::phase_syncs`]: each lap submits the phase's encoder and

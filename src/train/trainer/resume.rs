@@ -1,46 +1,112 @@
-//! Checkpoints of a [`Trainer`]: capture, atomic save, validated resume.
+//! Checkpoints of a [`Trainer`]: capture, atomic save, validated resume. A checkpoint keeps
+//! every option of the run; a resume refuses any changed one by name, except those that do not
+//! shape the trajectory ([`RESUMABLE`]).
 
 use std::path::Path;
 use std::time::Instant;
 
-use super::super::checkpoint::{self, Checkpoint, RngState, SceneAdamState, VecAdamState};
-use super::groups::adam_states;
-use super::{TrainOptions, Trainer, TrainingError};
-use crate::splat::gpu::layout::SceneBuffers;
+use serde_json::{Map, Value};
+
+use super::super::checkpoint::VecAdamState;
+use super::super::checkpoint::{self, Checkpoint, CheckpointErrorKind, GroupState, RngState};
+use super::super::params::ParamArrays;
+use super::groups::ParamBuffers;
+use super::{Trainer, TrainingError};
+
+/// Options a resumed run may change: the step count (a run of N/2 steps resumes to N) and the
+/// intervals of checkpoints, logs, evaluations and finite scans, and the phase syncs; none
+/// changes what a step computes.
+pub const RESUMABLE: [&str; 6] = [
+    "steps",
+    "checkpoint_every",
+    "log_every",
+    "eval_every",
+    "finite_check_every",
+    "phase_syncs",
+];
+
+/// `value` flattened to `dotted.path → JSON text` leaves.
+fn flatten(prefix: &str, value: &Value, out: &mut Vec<(String, String)>) {
+    match value {
+        Value::Object(map) => {
+            for (k, v) in map {
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&path, v, out);
+            }
+        }
+        leaf => out.push((prefix.to_string(), leaf.to_string())),
+    }
+}
+
+/// The first option (by path) that differs between `found` (a checkpoint's) and `expected`
+/// (this run's), outside [`RESUMABLE`].
+pub fn changed_option(found: &Value, expected: &Value) -> Option<CheckpointErrorKind> {
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    flatten("", found, &mut a);
+    flatten("", expected, &mut b);
+    let missing = || "(absent)".to_string();
+    let mut paths: Vec<&String> = a.iter().chain(&b).map(|(p, _)| p).collect();
+    paths.sort();
+    paths.dedup();
+    for path in paths {
+        if RESUMABLE.contains(&path.as_str()) {
+            continue;
+        }
+        let value = |list: &[(String, String)]| {
+            list.iter().find(|(p, _)| p == path).map(|(_, v)| v.clone())
+        };
+        let (f, e) = (value(&a), value(&b));
+        if f != e {
+            return Some(CheckpointErrorKind::OptionChanged {
+                option: path.clone(),
+                found: f.unwrap_or_else(missing),
+                expected: e.unwrap_or_else(missing),
+            });
+        }
+    }
+    None
+}
 
 impl Trainer<'_> {
-    /// Hash of the options that shape the trajectory: the step count, checkpoint, log,
-    /// evaluation and finite-check intervals and the phase syncs are left out, so a run of N/2
-    /// steps resumes to N.
-    fn options_hash(&self) -> u64 {
-        let defaults = TrainOptions::default();
-        let trajectory = TrainOptions {
-            steps: defaults.steps,
-            checkpoint_every: defaults.checkpoint_every,
-            log_every: defaults.log_every,
-            finite_check_every: defaults.finite_check_every,
-            eval_every: defaults.eval_every,
-            phase_syncs: defaults.phase_syncs,
-            ..self.options.clone()
+    /// Every option of the run (the trainer's and those recorded by the caller), as JSON.
+    pub fn recorded_options(&self) -> Value {
+        let mut map = match serde_json::to_value(&self.options) {
+            Ok(Value::Object(map)) => map,
+            _ => Map::new(),
         };
-        let canonical = serde_json::to_vec(&trajectory).unwrap_or_default();
-        checkpoint::options_hash(&canonical)
+        for (k, v) in &self.recorded {
+            map.insert(k.clone(), v.clone());
+        }
+        Value::Object(map)
     }
 
     /// Everything needed to resume.
     pub fn checkpoint(&self) -> Result<Checkpoint, TrainingError> {
-        let (scene, m, v) = self.download_scene_and_moments()?;
-        self.check_finite(&scene)?;
+        let params = self.state.params.download(self.ctx)?;
+        self.check_finite(&params)?;
+        let (m, v) = self.state.params.download_moments(self.ctx)?;
+        let groups = params
+            .groups
+            .iter()
+            .enumerate()
+            .map(|(g, group)| GroupState {
+                name: group.name.to_string(),
+                stride: group.stride,
+                values: params.values[g].clone(),
+                m: m.values[g].clone(),
+                v: v.values[g].clone(),
+            })
+            .collect();
         Ok(Checkpoint {
             step: u64::from(self.state.step),
-            options_hash: self.options_hash(),
+            options: self.recorded_options(),
             sh_degree: self.state.sh_degree as u32,
-            scene,
-            scene_adam: SceneAdamState {
-                step: u64::from(self.state.step),
-                m,
-                v,
-            },
+            groups,
+            groups_adam_step: u64::from(self.state.step),
             image_ids: self.views.iter().map(|v| v.image_id).collect(),
             cam_from_world: self.state.cam_from_world.clone(),
             pose_adam: VecAdamState::capture(&self.state.pose_adam.adam),
@@ -60,6 +126,39 @@ impl Trainer<'_> {
         Ok(())
     }
 
+    /// This run's groups with the checkpoint's values and moments, if the names and strides
+    /// agree with this run's table.
+    fn restored_groups(&self, ckpt: &Checkpoint) -> Result<[ParamArrays; 3], CheckpointErrorKind> {
+        let table = &self.state.params.groups;
+        let same = table.len() == ckpt.groups.len()
+            && table
+                .iter()
+                .zip(&ckpt.groups)
+                .all(|(a, b)| a.name == b.name && a.stride == b.stride);
+        if !same {
+            let list = |it: Vec<String>| it.join(", ");
+            return Err(CheckpointErrorKind::GroupsDiffer {
+                found: list(
+                    ckpt.groups
+                        .iter()
+                        .map(|g| format!("{}×{}", g.name, g.stride))
+                        .collect(),
+                ),
+                expected: list(
+                    table
+                        .iter()
+                        .map(|g| format!("{}×{}", g.name, g.stride))
+                        .collect(),
+                ),
+            });
+        }
+        let part = |f: fn(&GroupState) -> &Vec<f32>| ParamArrays {
+            groups: table.clone(),
+            values: ckpt.groups.iter().map(|g| f(g).clone()).collect(),
+        };
+        Ok([part(|g| &g.values), part(|g| &g.m), part(|g| &g.v)])
+    }
+
     /// Restores the state saved in `path` (made by a run with the same options and views).
     pub fn resume_from(&mut self, path: &Path) -> Result<(), TrainingError> {
         let ckpt = checkpoint::load(path)?;
@@ -67,21 +166,19 @@ impl Trainer<'_> {
             path: path.to_path_buf(),
             kind,
         };
-        ckpt.check_options(self.options_hash())
-            .map_err(resume_err)?;
+        if let Some(changed) = changed_option(&ckpt.options, &self.recorded_options()) {
+            return Err(resume_err(changed));
+        }
         let ids: Vec<_> = self.views.iter().map(|v| v.image_id).collect();
         if ckpt.image_ids != ids || ckpt.point_ids != self.tracks.point_ids {
-            return Err(resume_err(checkpoint::CheckpointErrorKind::Inconsistent(
+            return Err(resume_err(CheckpointErrorKind::Inconsistent(
                 "images or track points differ from this run's model".to_string(),
             )));
         }
-        let ctx = self.ctx;
-        let n = ckpt.scene.opacity_logits.len();
+        let [values, m, v] = self.restored_groups(&ckpt).map_err(resume_err)?;
         self.state.step = ckpt.step as u32;
         self.state.sh_degree = ckpt.sh_degree as usize;
-        self.state.scene = SceneBuffers::upload(ctx, "train scene", &ckpt.scene);
-        self.state.grads = SceneBuffers::zeroed(ctx, "train grads", n);
-        self.state.adam = adam_states(ctx, n, Some((&ckpt.scene_adam.m, &ckpt.scene_adam.v)));
+        self.state.params = ParamBuffers::upload(self.ctx, &values, Some((&m, &v)))?;
         self.state.cam_from_world = ckpt.cam_from_world;
         self.state.pose_adam.adam = ckpt.pose_adam.restore(self.state.pose_adam.options.adam);
         self.state.pose_adam.frozen = ckpt.pose_frozen;
