@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+pub mod train;
+
 #[derive(Parser)]
 #[command(
     name = "glomesh",
@@ -162,85 +164,8 @@ pub enum Command {
         #[arg(long, default_value_t = 0.01)]
         near: f64,
     },
-    /// Joint pose–appearance training (GloSplat): splats, refined poses and track points.
-    /// Writes OUTPUT/splats.ply, OUTPUT/sparse (+ sparse_txt), OUTPUT/metrics.json and
-    /// OUTPUT/checkpoints/latest.ckpt.
-    Train {
-        /// Sparse model directory (e.g. from `glomesh sfm`).
-        #[arg(long, value_name = "SPARSE_DIR")]
-        model: PathBuf,
-        /// The model's images.
-        #[arg(long, value_name = "DIR")]
-        images: PathBuf,
-        /// Run directory.
-        #[arg(long, value_name = "RUN_DIR")]
-        output: PathBuf,
-        /// Optimizer steps.
-        #[arg(long, default_value_t = 3000)]
-        steps: u32,
-        /// Integer downscale of images and intrinsics.
-        #[arg(long, default_value_t = 1)]
-        downscale: u32,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Cap on the Gaussian count (MCMC growth stops there).
-        #[arg(long, default_value_t = 300_000)]
-        max_gaussians: usize,
-        /// Composite transparent images onto white and render on white (NeRF-synthetic).
-        #[arg(long)]
-        white_background: bool,
-        /// Ablation: no Huber reprojection term (poses follow the photometric loss only).
-        #[arg(long)]
-        no_joint_ba: bool,
-        /// Ablation: poses stay at the model's.
-        #[arg(long)]
-        freeze_poses: bool,
-        /// Ablation: the track points are the Gaussian centres they started as (no separate X_k).
-        #[arg(long)]
-        merge_tracks: bool,
-        /// Checkpoint every this many steps (0: only at the end).
-        #[arg(long, default_value_t = 1000)]
-        checkpoint_every: u32,
-        /// Continue from OUTPUT/checkpoints/latest.ckpt.
-        #[arg(long)]
-        resume: bool,
-        /// Ground-truth poses (COLMAP model or NeRF transforms JSON) for pose metrics.
-        #[arg(long, value_name = "MODEL|JSON")]
-        gt: Option<PathBuf>,
-        /// Evaluate the held-out views every N steps (0: only at the end); the PSNR shows in
-        /// the progress bar, the curve goes to metrics.json.
-        #[arg(long, default_value_t = 500, value_name = "N")]
-        eval_every: u32,
-        /// Pose learning rate of the rotation, radians per step (default 1e-5, gsplat's).
-        #[arg(long, value_name = "RAD")]
-        pose_lr_rotation: Option<f64>,
-        /// Pose learning rate of the translation, scene units per step (default 1e-5, gsplat's).
-        #[arg(long, value_name = "UNITS")]
-        pose_lr_translation: Option<f64>,
-        /// Fraction the pose rates decay to over 30k steps (default 0.01; 1: constant).
-        #[arg(long, value_name = "F")]
-        pose_lr_final_fraction: Option<f64>,
-        /// Steps over which the pose rates decay (default 30000).
-        #[arg(long, value_name = "N")]
-        pose_lr_decay_steps: Option<u32>,
-        /// Poses stay fixed up to this step, then follow their gradients (default 0).
-        #[arg(long, value_name = "N")]
-        pose_start_step: Option<u32>,
-        /// Rounds of Ceres bundle adjustment (poses and track points, 4 px filtering) before a
-        /// joint run (default 3; 0: none).
-        #[arg(long, value_name = "N")]
-        pre_ba_rounds: Option<u32>,
-        /// λ_BA, the weight of the reprojection term (default 1).
-        #[arg(long, value_name = "W")]
-        ba_weight: Option<f64>,
-        /// Print steps/s and the time split per phase (waits for the GPU after each phase:
-        /// three more syncs per step).
-        #[arg(long)]
-        bench: bool,
-        /// Print metrics.json instead of the summary.
-        #[arg(long)]
-        json: bool,
-    },
+    #[command(long_about = None)]
+    Train(train::TrainArgs),
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {

@@ -1,14 +1,14 @@
 //! The glomesh command line: parse, call the library, print.
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches};
 
 mod cli;
 mod options;
 use cli::{Cli, Command, MapperChoice};
-use options::{above_zero, at_least_one, check_triangulate_output, non_negative, positive};
+use options::{above_zero, check_triangulate_output, non_negative, positive};
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match cli.command {
         Command::ColmapInfo { path, json, images } => {
             let summary = glomesh::io::summary::summarize(&path, images.as_deref())?;
@@ -214,93 +214,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 views.len()
             );
         }
-        Command::Train {
-            model,
-            images,
-            output,
-            steps,
-            downscale,
-            seed,
-            max_gaussians,
-            white_background,
-            no_joint_ba,
-            freeze_poses,
-            merge_tracks,
-            checkpoint_every,
-            resume,
-            gt,
-            eval_every,
-            pose_lr_rotation,
-            pose_lr_translation,
-            pose_lr_final_fraction,
-            pose_lr_decay_steps,
-            pose_start_step,
-            pre_ba_rounds,
-            ba_weight,
-            bench,
-            json,
-        } => {
-            // A cap of 0 leaves MCMC nothing to keep; a downscale of 0 divides by zero.
-            at_least_one(
-                "max-gaussians",
-                max_gaussians as u64,
-                "must be at least 1 (the cap on the Gaussian count)",
-            )?;
-            at_least_one("downscale", downscale.into(), "must be at least 1")?;
-            non_negative("pose-lr-rotation", pose_lr_rotation)?;
-            non_negative("pose-lr-translation", pose_lr_translation)?;
-            non_negative("pose-lr-final-fraction", pose_lr_final_fraction)?;
-            non_negative("ba-weight", ba_weight)?;
-            let background = if white_background { [1.0; 3] } else { [0.0; 3] };
-            let mut options = glomesh::train::trainer::TrainOptions {
-                steps,
-                seed,
-                joint_ba_enabled: !no_joint_ba,
-                merge_tracks,
-                checkpoint_every,
-                phase_syncs: bench,
-                eval_every,
-                ..Default::default()
-            };
-            options.render.background = background.map(f64::from);
-            options.mcmc.cap_max = max_gaussians;
-            options.pose.freeze_all = freeze_poses;
-            let pose = &mut options.pose;
-            pose.lr_rotation = pose_lr_rotation.unwrap_or(pose.lr_rotation);
-            pose.lr_translation = pose_lr_translation.unwrap_or(pose.lr_translation);
-            pose.lr_final_fraction = pose_lr_final_fraction.unwrap_or(pose.lr_final_fraction);
-            pose.lr_decay_steps = pose_lr_decay_steps.unwrap_or(pose.lr_decay_steps);
-            pose.start_step = pose_start_step.unwrap_or(pose.start_step);
-            let pre = &mut options.pre_bundle;
-            pre.rounds = pre_ba_rounds.unwrap_or(pre.rounds);
-            let ba = &mut options.joint_ba;
-            ba.weight = ba_weight.unwrap_or(ba.weight);
-            let run = glomesh::train::run::TrainRun {
-                model,
-                images,
-                output,
-                options,
-                views: glomesh::train::views::ViewOptions {
-                    downscale,
-                    background,
-                },
-                init: Default::default(),
-                resume,
-                ground_truth: gt,
-                progress: true,
-            };
-            // Inputs first (model, images, the Ceres bundle adjustment), the GPU after: bad
-            // input is reported before any GPU work.
-            let prepared = glomesh::train::run::prepare_training(&run)?;
-            // Held until the run directory is complete: a second run into it is refused.
-            let _lock = glomesh::io::lock::OutputLock::acquire(&run.output)?;
-            let ctx = glomesh::gpu::GpuContext::new()?;
-            let report = glomesh::train::run::train_prepared(&ctx, &run, prepared)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
-            } else {
-                println!("{report}");
-            }
+        Command::Train(args) => {
+            let matches = matches.subcommand_matches("train").unwrap_or(matches);
+            cli::train::run(args, matches)?;
         }
         Command::GpuInfo { json } => {
             let report = glomesh::gpu::GpuContext::new()?.report();
@@ -334,11 +250,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     // Only the commands that create a wgpu instance need it.
     let uses_gpu = matches!(
         cli.command,
-        Command::Train { .. } | Command::GpuInfo { .. } | Command::Render { cpu: false, .. }
+        Command::Train(_) | Command::GpuInfo { .. } | Command::Render { cpu: false, .. }
     );
     // Before any thread exists (see the function's docs for why).
     let _runtime_dir = if uses_gpu {
@@ -352,7 +272,7 @@ fn main() -> ExitCode {
         env_logger::Env::default().default_filter_or("warn,wgpu_hal::gles=off"),
     )
     .init();
-    match run(cli) {
+    match run(cli, &matches) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // One line: the library's errors already read "<file>: <what>"; fold any message

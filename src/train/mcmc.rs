@@ -49,7 +49,8 @@ use crate::splat::gpu::layout::{
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct McmcOptions {
-    /// Largest number of Gaussians (SPEC §4 / gsplat `cap_max` 1,000,000).
+    /// Largest number of Gaussians (`--max-gaussians`). SPEC §4 and gsplat say 1,000,000;
+    /// 300,000 is what a 2-core machine with lavapipe trains in minutes and holds in memory.
     pub cap_max: usize,
     /// Refinement happens at steps `refine_start < step < refine_stop` that are multiples of
     /// `refine_every` (gsplat 500, 25,000, 100; strict inequalities as in gsplat).
@@ -77,7 +78,7 @@ pub struct McmcOptions {
 impl Default for McmcOptions {
     fn default() -> Self {
         Self {
-            cap_max: 1_000_000,
+            cap_max: 300_000,
             refine_start: 500,
             refine_stop: 25_000,
             refine_every: 100,

@@ -19,6 +19,7 @@
 
 pub mod adam;
 pub mod checkpoint;
+pub mod config;
 pub mod joint_ba;
 pub mod loss;
 pub mod loss_gpu;

@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
+use super::config::TrainConfig;
 use super::joint_ba::TrackObservations;
 use super::pre_bundle::{bundle_adjust_model, PreBundleReport};
 pub use super::report::{peak_rss_mib, HeldOutPoint, TrainReport};
@@ -206,18 +207,16 @@ pub fn train_prepared(
     run: &TrainRun,
     prepared: PreparedRun,
 ) -> Result<TrainReport, TrainRunError> {
-    let PreparedRun {
-        model,
-        ground_truth,
-        pre_bundle,
-        poses_vs_ground_truth_at_start,
-        views,
-        tracks,
-        gaussians,
-    } = prepared;
     let rss_before_training = peak_rss_mib();
-    let mut trainer = Trainer::new(ctx, run.options.clone(), views, tracks, &gaussians)?;
-
+    let mut trainer = Trainer::new(
+        ctx,
+        run.options.clone(),
+        prepared.views,
+        prepared.tracks,
+        &prepared.gaussians,
+    )?;
+    trainer.record_options("views", to_json(&run.views));
+    trainer.record_options("init", to_json(&run.init));
     let checkpoint_dir = run.output.join("checkpoints");
     std::fs::create_dir_all(&checkpoint_dir).map_err(io_err(&checkpoint_dir))?;
     let checkpoint_path = checkpoint_dir.join("latest.ckpt");
@@ -229,79 +228,19 @@ pub fn train_prepared(
         trainer.resume_from(&checkpoint_path)?;
         resumed_from_step = Some(trainer.state.step);
     }
-
-    let steps = run.options.steps;
-    let bar = if run.progress {
-        indicatif::ProgressBar::new(u64::from(steps))
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "train {bar:30} {pos}/{len} {per_sec} eta {eta} {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar.set_position(u64::from(trainer.state.step));
-    let start = Instant::now();
     let first_step = trainer.state.step;
-    let mut curve = Vec::new();
-    let mut evaluation_seconds = 0.0;
-    let mut psnr_text = String::new();
-    while trainer.state.step < steps {
-        if let Err(error) = trainer.step() {
-            bar.abandon();
-            return Err(error.into());
-        }
-        let t = trainer.state.step;
-        if let Some(loss) = trainer.last_loss {
-            // L1-dominated loss ≈ mean |error|; PSNR of the training view needs the MSE, so the
-            // bar shows the loss and the Gaussian count.
-            bar.set_message(format!(
-                "loss {loss:.4}{psnr_text} gaussians {}",
-                trainer.num_gaussians()
-            ));
-        }
-        let every = run.options.eval_every;
-        if every > 0 && t % every == 0 && t < steps {
-            let eval_start = Instant::now();
-            let metrics = trainer.evaluate_held_out()?;
-            evaluation_seconds += eval_start.elapsed().as_secs_f64();
-            psnr_text = format!(" held-out PSNR {:.2} dB @{t}", metrics.mean_psnr);
-            curve.push(HeldOutPoint {
-                step: t,
-                wall_seconds: start.elapsed().as_secs_f64() - evaluation_seconds,
-                mean_psnr: metrics.mean_psnr,
-                mean_ssim: metrics.mean_ssim,
-            });
-        }
-        bar.set_position(u64::from(t));
-        let every = run.options.checkpoint_every;
-        if every > 0 && t % every == 0 && t < steps {
-            trainer.save_checkpoint(&checkpoint_path)?;
-        }
-    }
-    bar.finish_and_clear();
-    let wall_seconds = start.elapsed().as_secs_f64() - evaluation_seconds;
+    let looped = train_loop(&mut trainer, run, &checkpoint_path)?;
     trainer.save_checkpoint(&checkpoint_path)?;
-
     let held_out = trainer.evaluate_held_out()?;
+    let mut curve = looped.curve;
     curve.push(HeldOutPoint {
         step: trainer.state.step,
-        wall_seconds,
+        wall_seconds: looped.wall_seconds,
         mean_psnr: held_out.mean_psnr,
         mean_ssim: held_out.mean_ssim,
     });
-    let gaussians = trainer.gaussians()?;
-    crate::splat::ply::write_ply(&run.output.join("splats.ply"), &gaussians)?;
-    let refined = refined_model(&model, &trainer);
-    for (dir, format) in [
-        (run.output.join("sparse"), ModelFormat::Binary),
-        (run.output.join("sparse_txt"), ModelFormat::Text),
-    ] {
-        write_model(&dir, &refined, format)?;
-    }
-    let poses_vs_ground_truth = match &ground_truth {
+    let refined = write_outputs(&trainer, run, &prepared.model)?;
+    let poses_vs_ground_truth = match &prepared.ground_truth {
         Some(gt) => Some(pose_metrics(gt, &refined.named_poses())?),
         None => None,
     };
@@ -311,18 +250,18 @@ pub fn train_prepared(
     let report = TrainReport {
         steps: trainer.state.step,
         resumed_from_step,
-        wall_seconds,
-        steps_per_second: f64::from(done) / wall_seconds.max(1e-9),
+        wall_seconds: looped.wall_seconds,
+        steps_per_second: f64::from(done) / looped.wall_seconds.max(1e-9),
         phases: trainer.times.clone(),
         num_gaussians: n,
         num_train_views: trainer.split.train.len(),
         held_out,
         held_out_curve: curve,
-        evaluation_seconds,
+        evaluation_seconds: looped.evaluation_seconds,
         final_loss: trainer.last_loss,
         poses_vs_ground_truth,
-        poses_vs_ground_truth_at_start,
-        pre_bundle,
+        poses_vs_ground_truth_at_start: prepared.poses_vs_ground_truth_at_start,
+        pre_bundle: prepared.pre_bundle,
         peak_rss_mib: peak,
         peak_rss_before_training_mib: rss_before_training,
         peak_rss_mib_per_million_gaussians: (peak - rss_before_training).max(0.0)
@@ -333,6 +272,114 @@ pub fn train_prepared(
     let metrics = run.output.join("metrics.json");
     crate::io::write_atomic(&metrics, &json).map_err(io_err(&metrics))?;
     Ok(report)
+}
+
+fn to_json(value: &impl serde::Serialize) -> serde_json::Value {
+    serde_json::to_value(value).unwrap_or(serde_json::Value::Null)
+}
+
+/// What the loop measured besides the trainer's own state.
+struct LoopResult {
+    curve: Vec<HeldOutPoint>,
+    /// Training wall time, evaluations excluded.
+    wall_seconds: f64,
+    evaluation_seconds: f64,
+}
+
+/// Steps `trainer` to `run.options.steps` with a progress bar, held-out evaluations every
+/// `eval_every` steps and checkpoints every `checkpoint_every`.
+fn train_loop(
+    trainer: &mut Trainer<'_>,
+    run: &TrainRun,
+    checkpoint_path: &Path,
+) -> Result<LoopResult, TrainRunError> {
+    let steps = run.options.steps;
+    let bar = progress_bar(run.progress, steps, trainer.state.step);
+    let start = Instant::now();
+    let mut out = LoopResult {
+        curve: Vec::new(),
+        wall_seconds: 0.0,
+        evaluation_seconds: 0.0,
+    };
+    let mut psnr_text = String::new();
+    while trainer.state.step < steps {
+        if let Err(error) = trainer.step() {
+            bar.abandon();
+            return Err(error.into());
+        }
+        let t = trainer.state.step;
+        if let Some(loss) = trainer.last_loss {
+            // L1-dominated loss ≈ mean |error|; PSNR of the training view needs the MSE, so the
+            // bar shows the loss and the Gaussian count.
+            let n = trainer.num_gaussians();
+            bar.set_message(format!("loss {loss:.4}{psnr_text} gaussians {n}"));
+        }
+        let every = run.options.eval_every;
+        if every > 0 && t % every == 0 && t < steps {
+            let eval_start = Instant::now();
+            let metrics = trainer.evaluate_held_out()?;
+            out.evaluation_seconds += eval_start.elapsed().as_secs_f64();
+            psnr_text = format!(" held-out PSNR {:.2} dB @{t}", metrics.mean_psnr);
+            out.curve.push(HeldOutPoint {
+                step: t,
+                wall_seconds: start.elapsed().as_secs_f64() - out.evaluation_seconds,
+                mean_psnr: metrics.mean_psnr,
+                mean_ssim: metrics.mean_ssim,
+            });
+        }
+        bar.set_position(u64::from(t));
+        let every = run.options.checkpoint_every;
+        if every > 0 && t % every == 0 && t < steps {
+            trainer.save_checkpoint(checkpoint_path)?;
+        }
+    }
+    bar.finish_and_clear();
+    out.wall_seconds = start.elapsed().as_secs_f64() - out.evaluation_seconds;
+    Ok(out)
+}
+
+fn progress_bar(shown: bool, steps: u32, position: u32) -> indicatif::ProgressBar {
+    let bar = if shown {
+        indicatif::ProgressBar::new(u64::from(steps))
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "train {bar:30} {pos}/{len} {per_sec} eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_position(u64::from(position));
+    bar
+}
+
+/// Writes splats.ply, the refined model (binary and text) and config.toml; returns the model.
+fn write_outputs(
+    trainer: &Trainer<'_>,
+    run: &TrainRun,
+    model: &SparseModel,
+) -> Result<SparseModel, TrainRunError> {
+    let gaussians = trainer.gaussians()?;
+    crate::splat::ply::write_ply(&run.output.join("splats.ply"), &gaussians)?;
+    let refined = refined_model(model, trainer);
+    for (dir, format) in [
+        (run.output.join("sparse"), ModelFormat::Binary),
+        (run.output.join("sparse_txt"), ModelFormat::Text),
+    ] {
+        write_model(&dir, &refined, format)?;
+    }
+    let config = TrainConfig {
+        train: run.options.clone(),
+        views: run.views.clone(),
+        init: run.init.clone(),
+    };
+    let path = run.output.join("config.toml");
+    let text = config
+        .to_toml()
+        .map_err(|e| io_err(&path)(std::io::Error::other(e.to_string())))?;
+    crate::io::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
+    Ok(refined)
 }
 
 /// The pinhole model with intrinsics and keypoints divided by the downscale factor, so that

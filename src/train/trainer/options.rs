@@ -1,6 +1,6 @@
 //! [`TrainOptions`]: every option of a training run, with its default and source.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::super::adam::AdamOptions;
 use super::super::joint_ba::JointBaOptions;
@@ -11,30 +11,25 @@ use super::super::pre_bundle::PreBundleOptions;
 use super::super::split::SplitOptions;
 use crate::splat::reference::RenderOptions;
 
-/// Options of a training run; defaults are 3DGS / gsplat's unless a field says otherwise.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// Options of a training run; defaults are 3DGS / gsplat's unless a field says otherwise. The
+/// one source of the defaults: `glomesh train` takes its flags' defaults from here, and
+/// `glomesh train --dump-config` prints them ([`crate::train::config::TrainConfig`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrainOptions {
     /// Optimizer steps (3DGS trains 30k; a shorter default fits this machine's lavapipe).
     pub steps: u32,
     /// Seeds the view order, MCMC sampling and the mean noise.
     pub seed: u64,
-    #[serde(skip)]
     pub render: RenderOptions,
-    #[serde(skip)]
     pub loss: LossOptions,
-    #[serde(skip)]
     pub adam: AdamOptions,
-    #[serde(skip)]
     pub mcmc: McmcOptions,
-    #[serde(skip)]
     pub joint_ba: JointBaOptions,
-    #[serde(skip)]
     pub pose: PoseAdamOptions,
-    #[serde(skip)]
     pub split: SplitOptions,
     /// The Ceres bundle adjustment of poses and track points before a joint run
     /// ([`super::super::pre_bundle`]); not run with `--no-joint-ba` or `--freeze-poses`.
-    #[serde(skip)]
     pub pre_bundle: PreBundleOptions,
     /// `--no-joint-ba`: no L_BA; poses follow the photometric gradient alone.
     pub joint_ba_enabled: bool,
@@ -57,7 +52,8 @@ pub struct TrainOptions {
     /// Log the loss every this many steps (each log costs nothing extra: it rides the step's
     /// sync).
     pub log_every: u32,
-    /// `--eval-every`: evaluate the held-out views every this many steps (0: only at the end);
+    /// `--eval-every`: evaluate the held-out views every this many steps (0: only at the end;
+    /// one evaluation of a few views costs about as much as a few steps);
     /// the bar shows the last held-out PSNR and `metrics.json` the curve. Evaluation time is
     /// not training time (reported apart).
     pub eval_every: u32,
@@ -86,7 +82,7 @@ impl Default for TrainOptions {
             checkpoint_every: 1000,
             log_every: 10,
             phase_syncs: false,
-            eval_every: 0,
+            eval_every: 500,
         }
     }
 }

@@ -17,12 +17,12 @@ use super::{Trainer, TrainingError};
 /// intervals of checkpoints, logs, evaluations and finite scans, and the phase syncs; none
 /// changes what a step computes.
 pub const RESUMABLE: [&str; 6] = [
-    "steps",
-    "checkpoint_every",
-    "log_every",
-    "eval_every",
-    "finite_check_every",
-    "phase_syncs",
+    "train.steps",
+    "train.checkpoint_every",
+    "train.log_every",
+    "train.eval_every",
+    "train.finite_check_every",
+    "train.phase_syncs",
 ];
 
 /// `value` flattened to `dotted.path → JSON text` leaves.
@@ -72,12 +72,12 @@ pub fn changed_option(found: &Value, expected: &Value) -> Option<CheckpointError
 }
 
 impl Trainer<'_> {
-    /// Every option of the run (the trainer's and those recorded by the caller), as JSON.
+    /// Every option of the run as JSON: the trainer's under `train` (the layout of
+    /// [`crate::train::config::TrainConfig`]) and those recorded by the caller.
     pub fn recorded_options(&self) -> Value {
-        let mut map = match serde_json::to_value(&self.options) {
-            Ok(Value::Object(map)) => map,
-            _ => Map::new(),
-        };
+        let mut map = Map::new();
+        let train = serde_json::to_value(&self.options).unwrap_or(Value::Null);
+        map.insert("train".to_string(), train);
         for (k, v) in &self.recorded {
             map.insert(k.clone(), v.clone());
         }
