@@ -167,10 +167,10 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             let sparse = glomesh::io::colmap_model::read_model(&model)?;
             let gaussians = match &splats {
                 Some(path) => glomesh::splat::ply::read_ply(path)?,
-                None => glomesh::train::run::initial_gaussians(&sparse, &Default::default())?,
+                None => glomesh::splat::init::initial_gaussians(&sparse, &Default::default())?,
             };
             let options = RenderViewsOptions {
-                render: glomesh::splat::reference::RenderOptions {
+                render: glomesh::splat::camera::RenderOptions {
                     background,
                     antialiased,
                     near,

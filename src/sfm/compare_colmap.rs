@@ -13,7 +13,8 @@ use serde::Serialize;
 use crate::eval::{compare_poses, PoseComparison, PoseMetricsOptions};
 use crate::io::colmap_db::{ColmapDatabase, DbError};
 use crate::io::colmap_model::{read_model, ModelError, ModelStats, SparseModel};
-use crate::io::nerf_transforms::{read_nerf_transforms, NerfError};
+use crate::io::ground_truth::read_ground_truth;
+use crate::io::nerf_transforms::NerfError;
 
 use super::mapper::{run_global_sfm, Progress, SfmError, SfmOptions};
 
@@ -59,6 +60,8 @@ pub enum CompareError {
     Model(#[from] ModelError),
     #[error(transparent)]
     NerfTransforms(#[from] NerfError),
+    #[error(transparent)]
+    GroundTruth(#[from] crate::io::ground_truth::GroundTruthError),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -257,20 +260,6 @@ fn run_colmap(
             }),
         },
     )
-}
-
-/// Ground-truth poses from a COLMAP model directory or a NeRF `transforms*.json`.
-pub fn read_ground_truth(
-    path: &Path,
-) -> Result<Vec<(String, nalgebra::Isometry3<f64>)>, CompareError> {
-    let is_json = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
-    Ok(if is_json {
-        read_nerf_transforms(path)?
-    } else {
-        read_model(path)?.named_poses()
-    })
 }
 
 /// Maps `database` with ours and with `colmap mapper`, and compares (see the module doc).

@@ -46,6 +46,25 @@ pub enum InitError {
     TooFewPoints(usize),
     #[error("invalid options: {0}")]
     Options(String),
+    #[error("the model has no 3D points to start the Gaussians from")]
+    NoPoints,
+}
+
+/// The initial Gaussians of a training run: one per model point, coloured by its RGB (SPEC §4).
+pub fn initial_gaussians(
+    model: &crate::io::colmap_model::SparseModel,
+    options: &InitOptions,
+) -> Result<Gaussians, InitError> {
+    let points: Vec<Vector3<f64>> = model.points.values().map(|p| p.xyz).collect();
+    let colors: Vec<[f64; 3]> = model
+        .points
+        .values()
+        .map(|p| p.rgb.map(|c| c as f64 / 255.0))
+        .collect();
+    if points.is_empty() {
+        return Err(InitError::NoPoints);
+    }
+    gaussians_from_points(&points, &colors, options)
 }
 
 /// One Gaussian per point; `colors_rgb` in [0, 1].

@@ -7,9 +7,10 @@ use std::time::Instant;
 use nalgebra::Isometry3;
 use serde::Serialize;
 
+use super::camera::{Pinhole, RenderOptions};
 use super::gaussians::Gaussians;
 use super::images::{self, ColorMapOptions, ImageWriteError};
-use super::reference::{self, Pinhole, RenderOptions, RenderOutput};
+use super::reference::{self, RenderOutput};
 use crate::camera::Camera;
 use crate::io::colmap_model::SparseModel;
 

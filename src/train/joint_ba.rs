@@ -28,7 +28,7 @@ use nalgebra::{Isometry3, Matrix2x3, Vector2, Vector3};
 use crate::camera::Camera;
 use crate::ids::{CameraId, ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
-use crate::splat::reference::Pinhole;
+use crate::splat::camera::Pinhole;
 
 /// Bad input to the joint-BA loss.
 #[derive(Debug, thiserror::Error, PartialEq)]

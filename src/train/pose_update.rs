@@ -485,7 +485,7 @@ mod tests {
     #[test]
     fn adam_on_ba_alone_recovers_perturbed_poses_and_points() {
         use crate::ids::{ImageId, Point3DId};
-        use crate::splat::reference::Pinhole;
+        use crate::splat::camera::Pinhole;
         use crate::train::joint_ba::{evaluate, JointBaOptions, Observation, TrackObservations};
         use rand::{Rng, SeedableRng};
 

@@ -6,8 +6,6 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use nalgebra::Vector3;
-
 use super::config::TrainConfig;
 use super::joint_ba::TrackObservations;
 use super::pre_bundle::{bundle_adjust_model, PreBundleReport};
@@ -17,7 +15,9 @@ use super::views::{load_views, pinhole_model, ViewOptions};
 use crate::eval::pose::{compare_poses, PoseComparison, PoseMetricsOptions};
 use crate::gpu::GpuContext;
 use crate::io::colmap_model::{read_model, write_model, ModelFormat, SparseModel};
-use crate::splat::init::{gaussians_from_points, InitOptions};
+/// Kept here for callers of the training API; it lives with the other initializers.
+pub use crate::splat::init::initial_gaussians;
+use crate::splat::init::InitOptions;
 
 /// Everything `glomesh train` takes.
 #[derive(Clone, Debug)]
@@ -50,7 +50,7 @@ pub enum TrainRunError {
     #[error(transparent)]
     JointBa(#[from] super::joint_ba::JointBaError),
     #[error(transparent)]
-    GroundTruth(#[from] crate::sfm::compare_colmap::CompareError),
+    GroundTruth(#[from] crate::io::ground_truth::GroundTruthError),
     #[error(transparent)]
     PreBundle(#[from] super::pre_bundle::PreBundleError),
     #[error("pose comparison: {0}")]
@@ -88,23 +88,6 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> TrainRunError + '_ {
         path: path.to_path_buf(),
         source,
     }
-}
-
-/// The initial Gaussians: one per model point (SPEC §4).
-pub fn initial_gaussians(
-    model: &SparseModel,
-    options: &InitOptions,
-) -> Result<crate::splat::Gaussians, TrainRunError> {
-    let points: Vec<Vector3<f64>> = model.points.values().map(|p| p.xyz).collect();
-    let colors: Vec<[f64; 3]> = model
-        .points
-        .values()
-        .map(|p| p.rgb.map(|c| c as f64 / 255.0))
-        .collect();
-    if points.is_empty() {
-        return Err(TrainingError::NoPoints.into());
-    }
-    Ok(gaussians_from_points(&points, &colors, options)?)
 }
 
 /// The CPU half of a run: the model read and checked, the bundle adjustment before training
@@ -154,7 +137,7 @@ pub fn prepare_training(run: &TrainRun) -> Result<PreparedRun, TrainRunError> {
         return Err(TrainingError::NoViews(0).into());
     }
     let ground_truth = match &run.ground_truth {
-        Some(path) => Some(crate::sfm::compare_colmap::read_ground_truth(path)?),
+        Some(path) => Some(crate::io::ground_truth::read_ground_truth(path)?),
         None => None,
     };
     // Deterministic, so a resumed run rebuilds the same tracks before its checkpoint's poses

@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Vector2};
 
 use crate::camera::{Camera, CameraModel};
 use crate::io::colmap_model::SparseModel;
-use crate::splat::reference::Pinhole;
+use crate::splat::camera::Pinhole;
 
 /// How images become training targets.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

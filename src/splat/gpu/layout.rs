@@ -26,9 +26,10 @@ use bytemuck::{Pod, Zeroable};
 use nalgebra::{Isometry3, Vector3};
 
 use crate::gpu::GpuContext;
+use crate::splat::camera::{Pinhole, RenderOptions};
 use crate::splat::gaussians::Gaussians;
 use crate::splat::reference::project::Projected;
-use crate::splat::reference::{OutputGrads, Pinhole, RenderOptions, RenderOutput};
+use crate::splat::reference::{OutputGrads, RenderOutput};
 use crate::splat::sh::SH_COEFFS_MAX;
 
 /// Side of a square tile in pixels (3DGS / gsplat).

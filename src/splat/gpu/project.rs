@@ -38,8 +38,8 @@ use super::layout::{
 };
 use crate::gpu::GpuContext;
 use crate::gpu::{buffer_entry as entry, workgroup_grid as dispatch_grid};
+use crate::splat::camera::{Pinhole, RenderOptions};
 use crate::splat::gaussians::Gaussians;
-use crate::splat::reference::{Pinhole, RenderOptions};
 
 const COMMON_WGSL: &str = include_str!("../../../shaders/splat_project_common.wgsl");
 const FORWARD_WGSL: &str = include_str!("../../../shaders/splat_project.wgsl");

@@ -14,8 +14,9 @@ use super::layout::{
 use super::project::{ProjectKernels, ProjectScratch, POSE_GRAD_LEN};
 use super::raster::{AtomicsMode, BackwardSums, CotangentBuffers, RasterFrame, RasterKernels};
 use crate::gpu::GpuContext;
+use crate::splat::camera::{Pinhole, RenderOptions};
 use crate::splat::gaussians::Gaussians;
-use crate::splat::reference::{OutputGrads, Pinhole, RenderOptions, RenderOutput, SceneGrads};
+use crate::splat::reference::{OutputGrads, RenderOutput, SceneGrads};
 
 const PROJECTED_BYTES: u64 = std::mem::size_of::<ProjectedGpu>() as u64;
 

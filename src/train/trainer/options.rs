@@ -9,7 +9,7 @@ use super::super::mcmc::McmcOptions;
 use super::super::pose_update::PoseAdamOptions;
 use super::super::pre_bundle::PreBundleOptions;
 use super::super::split::SplitOptions;
-use crate::splat::reference::RenderOptions;
+use crate::splat::camera::RenderOptions;
 
 /// Options of a training run; defaults are 3DGS / gsplat's unless a field says otherwise. The
 /// one source of the defaults: `glomesh train` takes its flags' defaults from here, and

@@ -19,8 +19,8 @@ use nalgebra::{Isometry3, Vector3};
 use super::groups::ParamBuffers;
 use super::TrainingError;
 use crate::gpu::GpuContext;
+use crate::splat::camera::Pinhole;
 use crate::splat::gpu::raster::CotangentBuffers;
-use crate::splat::reference::Pinhole;
 use crate::train::joint_ba::TrackObservations;
 
 /// Steps `t` (1-based) with `start ≤ t < stop` and `(t − start) % every == 0`.
