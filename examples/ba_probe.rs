@@ -6,7 +6,7 @@
 //! (GT a COLMAP model or NeRF transforms JSON; ROUNDS 0: only compare MODEL's poses.)
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
 use glomesh::io::colmap_model::{read_model, write_model, ModelFormat};
-use glomesh::sfm::compare_colmap::read_ground_truth;
+use glomesh::io::ground_truth::read_ground_truth;
 use glomesh::train::pre_bundle::{bundle_adjust_model, PreBundleOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

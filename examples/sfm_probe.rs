@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
 use glomesh::io::colmap_db::ColmapDatabase;
-use glomesh::sfm::compare_colmap::read_ground_truth;
+use glomesh::io::ground_truth::read_ground_truth;
 use glomesh::sfm::relative_pose::{estimate_relative_poses, RelativePoseOptions};
 use glomesh::sfm::rotation_averaging::{
     average_rotations, RelativeRotation, RotationAveragingOptions,

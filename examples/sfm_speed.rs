@@ -10,7 +10,7 @@ use glomesh::bridge::bundle_adjustment::Gauge;
 use glomesh::bridge::solver::{LinearSolver, Loss};
 use glomesh::eval::{compare_poses, PoseMetricsOptions};
 use glomesh::io::colmap_db::ColmapDatabase;
-use glomesh::sfm::compare_colmap::read_ground_truth;
+use glomesh::io::ground_truth::read_ground_truth;
 use glomesh::sfm::{run_global_sfm, Progress, SfmOptions};
 use nalgebra::Isometry3;
 

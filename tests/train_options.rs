@@ -92,6 +92,19 @@ fn dump_config_is_the_config_a_run_uses() {
     assert!(!bad.status.success() && message.contains("c.toml") && message.contains("cap_maxx"));
 }
 
+/// README's table of defaults is `--dump-config`'s output, not a copy that can drift.
+#[test]
+fn readme_defaults_are_the_dumped_config() {
+    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md"));
+    let readme = readme.unwrap();
+    let block = readme
+        .split("<!-- dump-config: begin -->\n```toml\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```\n<!-- dump-config: end -->").next())
+        .expect("README has the dump-config block");
+    assert_eq!(block, TrainConfig::default().to_toml().unwrap());
+}
+
 fn base_run(output: &Path, steps: u32) -> TrainRun {
     TrainRun {
         model: fixture().join("sparse/0"),
