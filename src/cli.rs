@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+pub mod mesh;
 pub mod train;
 
 #[derive(Parser)]
@@ -166,6 +167,8 @@ pub enum Command {
     },
     #[command(long_about = None)]
     Train(train::TrainArgs),
+    #[command(long_about = None)]
+    Mesh(mesh::MeshArgs),
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {

@@ -13,6 +13,7 @@
 //! - [`train`]: the photometric loss (L1 + SSIM) and Adam, CPU references and GPU kernels.
 //! - [`eval`]: pose metrics against a reference.
 //! - [`train`]: joint pose–appearance training of the splats.
+//! - [`surface`]: the mesh of a trained scene (pivots, Delaunay, TSDF, marching tetrahedra).
 
 pub mod bridge;
 pub mod camera;
@@ -24,4 +25,5 @@ pub mod io;
 pub mod mesh;
 pub mod sfm;
 pub mod splat;
+pub mod surface;
 pub mod train;

@@ -214,6 +214,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
                 views.len()
             );
         }
+        Command::Mesh(args) => cli::mesh::run(args)?,
         Command::Train(args) => {
             let matches = matches.subcommand_matches("train").unwrap_or(matches);
             cli::train::run(args, matches)?;
@@ -258,7 +259,10 @@ fn main() -> ExitCode {
     // Only the commands that create a wgpu instance need it.
     let uses_gpu = matches!(
         cli.command,
-        Command::Train(_) | Command::GpuInfo { .. } | Command::Render { cpu: false, .. }
+        Command::Train(_)
+            | Command::Mesh(_)
+            | Command::GpuInfo { .. }
+            | Command::Render { cpu: false, .. }
     );
     // Before any thread exists (see the function's docs for why).
     let _runtime_dir = if uses_gpu {

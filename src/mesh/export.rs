@@ -61,6 +61,54 @@ pub fn write_obj(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError
     write_atomic(path, s.as_bytes())
 }
 
+/// Writes a binary little-endian PLY: `x y z` as double (bit-exact), `red green blue` as uchar
+/// (when the mesh has colours, sRGB-agnostic: the values × 255), and faces as `uchar count,
+/// int indices` (the layout meshlab, Open3D and CloudCompare read).
+pub fn write_ply_mesh(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError> {
+    let path = path.as_ref();
+    checked(mesh, path)?;
+    let mut header = String::from("ply\nformat binary_little_endian 1.0\ncomment glomesh\n");
+    let _ = writeln!(header, "element vertex {}", mesh.positions.len());
+    header.push_str("property double x\nproperty double y\nproperty double z\n");
+    if mesh.colors.is_some() {
+        header.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
+    }
+    let _ = writeln!(header, "element face {}", mesh.faces.len());
+    header.push_str("property list uchar int vertex_indices\nend_header\n");
+    let mut out = header.into_bytes();
+    for (i, p) in mesh.positions.iter().enumerate() {
+        p.iter()
+            .for_each(|c| out.extend_from_slice(&c.to_le_bytes()));
+        if let Some(colors) = &mesh.colors {
+            out.extend(colors[i].map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8));
+        }
+    }
+    for f in &mesh.faces {
+        out.push(3);
+        f.iter()
+            .for_each(|&v| out.extend_from_slice(&(v as i32).to_le_bytes()));
+    }
+    write_atomic(path, &out)
+}
+
+/// Writes `mesh` in the format its extension names: `.obj`, `.glb` or `.ply`.
+pub fn write_mesh(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<(), MeshError> {
+    let path = path.as_ref();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("obj") => write_obj(path, mesh),
+        Some("glb") => write_glb(path, mesh),
+        Some("ply") => write_ply_mesh(path, mesh),
+        _ => Err(MeshError::Input(format!(
+            "{}: write .obj, .glb or .ply",
+            path.display()
+        ))),
+    }
+}
+
 /// Writes a glTF 2.0 binary: one mesh, one triangle primitive with POSITION (f32, with the
 /// min/max the spec requires), NORMAL (the mesh's, else area-weighted; zero normals replaced
 /// by +z since glTF requires unit normals), COLOR_0 (f32 RGB, when present) and u32 indices.

@@ -31,7 +31,7 @@ pub mod trimesh;
 
 use std::path::PathBuf;
 
-pub use export::{write_glb, write_obj};
+pub use export::{write_glb, write_mesh, write_obj, write_ply_mesh};
 pub use marching_tets::{
     marching_tets, marching_tets_vjp, MarchingTetsOptions, MarchingTetsOutput,
 };

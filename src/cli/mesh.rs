@@ -1,0 +1,126 @@
+//! `glomesh mesh`: the mesh of a trained run, with its quality report beside it.
+
+use std::path::{Path, PathBuf};
+
+use glomesh::mesh::delaunay::DelaunayBackend;
+use glomesh::surface::SurfaceOptions;
+
+fn defaults() -> SurfaceOptions {
+    SurfaceOptions::default()
+}
+
+/// Which Delaunay `glomesh mesh` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DelaunayChoice {
+    Rust,
+    Cgal,
+}
+
+/// The mesh of a trained run (`glomesh train`'s RUN_DIR): the Gaussians' pivots, their Delaunay
+/// tetrahedralization, an SDF fused from the splats' median-depth renders, marching
+/// tetrahedra with the edge filter, vertex colours from the splats. Writes OUTPUT (.obj, .glb or
+/// .ply) and its quality report beside it (OUTPUT.quality.json, OUTPUT.quality.html). The SDF is
+/// not yet refined against the splats' depth and normals (the mesh-in-the-loop training phase).
+#[derive(clap::Args)]
+pub struct MeshArgs {
+    /// Run directory of `glomesh train` (splats.ply, sparse/, config.toml).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub run: PathBuf,
+    /// The mesh to write: .obj, .glb or .ply.
+    #[arg(long, value_name = "OUT.{obj,glb,ply}")]
+    pub output: PathBuf,
+    /// Most pivots (9 per Gaussian; the Gaussians of highest opacity are kept).
+    #[arg(long, value_name = "N", default_value_t = defaults().max_pivots)]
+    pub max_pivots: usize,
+    /// TSDF truncation, fraction of the camera radius.
+    #[arg(long, value_name = "F", default_value_t = defaults().truncation)]
+    pub truncation: f64,
+    /// Remove connected components of fewer faces than this (0: keep all).
+    #[arg(long, value_name = "N", default_value_t = defaults().min_component_faces)]
+    pub min_component_faces: usize,
+    /// Keep faces whose crossing edges span empty space (no GOF/MILo edge filter).
+    #[arg(long)]
+    pub no_edge_filter: bool,
+    /// Delaunay of the pivots: ours, or CGAL's (the reference).
+    #[arg(long, value_enum, default_value_t = DelaunayChoice::Rust)]
+    pub delaunay: DelaunayChoice,
+    /// Print the statistics as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `OUT.quality.EXT` beside `output`.
+fn beside(output: &Path, ext: &str) -> PathBuf {
+    let mut name = output.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".quality.{ext}"));
+    output.with_file_name(name)
+}
+
+/// `glomesh mesh` (see [`MeshArgs`]).
+pub fn run(args: MeshArgs) -> anyhow::Result<()> {
+    use glomesh::mesh::{report, report_html};
+    let ext = args.output.extension().and_then(|e| e.to_str());
+    if !matches!(ext, Some("obj" | "glb" | "ply")) {
+        anyhow::bail!(
+            "{}: --output must end in .obj, .glb or .ply",
+            args.output.display()
+        );
+    }
+    crate::options::positive("truncation", args.truncation)?;
+    let options = SurfaceOptions {
+        max_pivots: args.max_pivots.max(9),
+        truncation: args.truncation,
+        min_component_faces: args.min_component_faces,
+        edge_filter: !args.no_edge_filter,
+        delaunay: match args.delaunay {
+            DelaunayChoice::Rust => DelaunayBackend::Rust,
+            DelaunayChoice::Cgal => DelaunayBackend::Cgal,
+        },
+        ..Default::default()
+    };
+    let run = glomesh::surface::run_dir::read_run_dir(&args.run)?;
+    let ctx = glomesh::gpu::GpuContext::new()?;
+    let mut frames = glomesh::splat::gpu::renderer::GpuFrames {
+        ctx: &ctx,
+        renderer: glomesh::splat::gpu::renderer::GpuRenderer::new(&ctx)?,
+    };
+    let (mesh, stats) = glomesh::surface::extract_surface(
+        &run.gaussians,
+        &run.views,
+        &run.render,
+        &mut frames,
+        &options,
+    )?;
+    glomesh::mesh::write_mesh(&args.output, &mesh)?;
+    let quality_options = glomesh::mesh::QualityOptions {
+        gaussian_count: Some(run.gaussians.len()),
+        ..Default::default()
+    };
+    let doc = report::QualityDocument::new(
+        &args.output,
+        glomesh::mesh::quality_report(&mesh, &quality_options),
+    );
+    let json = serde_json::to_vec_pretty(&doc)?;
+    glomesh::io::write_atomic(&beside(&args.output, "json"), &json)?;
+    report_html::write_quality_html(&beside(&args.output, "html"), &doc, &mesh, &quality_options)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+    } else {
+        println!(
+            "{}: {} vertices, {} faces ({:.2} per Gaussian) from {} of {} Gaussians, {} pivots, \
+             {} tets, {} views; {} faces filtered",
+            args.output.display(),
+            stats.vertices,
+            stats.faces,
+            stats.faces_per_gaussian,
+            stats.gaussians_used,
+            stats.gaussians,
+            stats.pivots,
+            stats.tets,
+            stats.views,
+            stats.faces_filtered
+        );
+        println!("quality {}", beside(&args.output, "html").display());
+    }
+    Ok(())
+}

@@ -1,0 +1,351 @@
+//! The surface of a trained scene (`glomesh mesh`), MILo's extraction (SPEC §5) without the
+//! in-training SDF refinement (yet): the 9 pivots of each Gaussian (3D-filtered scales, the
+//! subset correction when a pivot budget keeps only part of the scene), their Delaunay
+//! tetrahedralization, an SDF per pivot by TSDF fusion of the splats' median-depth renders
+//! ([`tsdf`]), marching tetrahedra with the edge filter (a face is dropped where a crossing edge
+//! is longer than the sum of its pivots' Gaussians' largest 3σ extents), vertex colours from
+//! the Gaussians' base colour, and optionally small components removed.
+//!
+//! [`extract_surface`] works on any [`FrameRenderer`] (the GPU renderer in the CLI, the f64
+//! reference in tests), so every step below it is plain CPU code.
+
+pub mod run_dir;
+pub mod tsdf;
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::Serialize;
+
+use crate::mesh::delaunay::{DelaunayBackend, Tetrahedralizer};
+use crate::mesh::pivots::{gaussian_pivots, subset_log_scale_offset, PIVOTS_PER_GAUSSIAN};
+use crate::mesh::{marching_tets, MarchingTetsOptions, MeshError, TriMesh};
+use crate::splat::camera::{Pinhole, RenderOptions};
+use crate::splat::render_views::FrameRenderer;
+use crate::splat::sh::SH_C0;
+use crate::splat::Gaussians;
+use tsdf::{fuse_tsdf, DepthView, TsdfStats};
+
+/// Options of [`extract_surface`].
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SurfaceOptions {
+    /// Most pivots (9 per Gaussian); above it the Gaussians of highest opacity are kept. MILo's
+    /// `verylowres` is 270k (its `lowres` 540k); lavapipe-sized.
+    pub max_pivots: usize,
+    /// TSDF truncation as a fraction of the camera radius (the largest distance of a camera
+    /// centre from their mean). SPEC §5 (MILo) says 2e-3 for its dense pivots; the pivots of a
+    /// few thousand Gaussians are further apart than that, so the default is larger: a
+    /// truncation below the pivot spacing puts every crossing at an edge's midpoint.
+    pub truncation: f64,
+    /// A pixel whose splat opacity is below this shows background: the points on its ray are
+    /// free (0.5: where the median depth is defined by the T ≤ 0.5 rule).
+    pub min_alpha: f64,
+    /// Mip-Splatting's 3D filter: a Gaussian's scale is widened by `filter_3d × z / f` of the
+    /// nearest camera that sees it (its sampling interval), s̃² = s² + that² (0.2).
+    pub filter_3d: f64,
+    /// Drop faces whose crossing edges are longer than their pivots' extents (MILo/GOF).
+    pub edge_filter: bool,
+    /// Remove connected components with fewer faces than this (0: keep everything).
+    pub min_component_faces: usize,
+    /// Delaunay of the pivots: ours (default) or CGAL's, the reference.
+    #[serde(skip)]
+    pub delaunay: DelaunayBackend,
+}
+
+impl Default for SurfaceOptions {
+    fn default() -> Self {
+        Self {
+            max_pivots: 270_000,
+            truncation: 0.02,
+            min_alpha: 0.5,
+            filter_3d: 0.2,
+            edge_filter: true,
+            min_component_faces: 0,
+            delaunay: DelaunayBackend::default(),
+        }
+    }
+}
+
+/// One view to fuse: a pose and a pinhole camera at the resolution to render.
+#[derive(Clone, Debug)]
+pub struct SurfaceView {
+    pub name: String,
+    pub cam_from_world: Isometry3<f64>,
+    pub camera: Pinhole,
+}
+
+/// What an extraction did, with its timings.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SurfaceStats {
+    pub gaussians: usize,
+    pub gaussians_used: usize,
+    pub pivots: usize,
+    pub tets: usize,
+    pub views: usize,
+    pub tsdf_observed: usize,
+    pub tsdf_hidden: usize,
+    pub tsdf_unseen: usize,
+    pub faces_filtered: usize,
+    pub faces_in_small_components: usize,
+    pub vertices: usize,
+    pub faces: usize,
+    /// Faces per Gaussian of the scene (Meshfacto's leanness figure).
+    pub faces_per_gaussian: f64,
+    pub truncation_world: f64,
+    pub seconds_render: f64,
+    pub seconds_delaunay: f64,
+    pub seconds_tsdf: f64,
+    pub seconds_marching_tets: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SurfaceError {
+    #[error("the scene has no Gaussians")]
+    NoGaussians,
+    #[error("no view to fuse depth from")]
+    NoViews,
+    #[error("rendering view {view}: {message}")]
+    Render { view: String, message: String },
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("the surface is empty: {0}")]
+    Empty(String),
+}
+
+/// The surface of `gaussians` seen from `views` (module docs).
+pub fn extract_surface(
+    gaussians: &Gaussians,
+    views: &[SurfaceView],
+    render: &RenderOptions,
+    renderer: &mut dyn FrameRenderer,
+    options: &SurfaceOptions,
+) -> Result<(TriMesh, SurfaceStats), SurfaceError> {
+    if gaussians.is_empty() {
+        return Err(SurfaceError::NoGaussians);
+    }
+    if views.is_empty() {
+        return Err(SurfaceError::NoViews);
+    }
+    let mut stats = SurfaceStats {
+        gaussians: gaussians.len(),
+        views: views.len(),
+        ..Default::default()
+    };
+    let start = Instant::now();
+    let mut depths = Vec::with_capacity(views.len());
+    for view in views {
+        let out = renderer
+            .render_frame(gaussians, &view.cam_from_world, &view.camera, render)
+            .map_err(|e| SurfaceError::Render {
+                view: view.name.clone(),
+                message: e.to_string(),
+            })?;
+        depths.push((out.median_depth, out.alpha));
+    }
+    stats.seconds_render = start.elapsed().as_secs_f64();
+
+    let used = select_gaussians(gaussians, options.max_pivots / PIVOTS_PER_GAUSSIAN);
+    stats.gaussians_used = used.len();
+    let pivots = pivots_of(gaussians, &used, views, options.filter_3d);
+    stats.pivots = pivots.positions.len();
+
+    let start = Instant::now();
+    let tets = options.delaunay.tetrahedralize(&pivots.positions)?.tets;
+    stats.tets = tets.len();
+    stats.seconds_delaunay = start.elapsed().as_secs_f64();
+
+    let start = Instant::now();
+    let tau = options.truncation * camera_radius(views);
+    stats.truncation_world = tau;
+    let depth_views: Vec<DepthView<'_>> = views
+        .iter()
+        .zip(&depths)
+        .map(|(v, (depth, alpha))| DepthView {
+            cam_from_world: v.cam_from_world,
+            camera: v.camera,
+            depth,
+            alpha,
+        })
+        .collect();
+    let (sdf, tsdf): (Vec<f64>, TsdfStats) =
+        fuse_tsdf(&pivots.positions, &depth_views, tau, options.min_alpha);
+    (stats.tsdf_observed, stats.tsdf_hidden, stats.tsdf_unseen) =
+        (tsdf.observed, tsdf.hidden, tsdf.unseen);
+    stats.seconds_tsdf = start.elapsed().as_secs_f64();
+
+    let start = Instant::now();
+    let filter = MarchingTetsOptions {
+        edge_filter_scales: options.edge_filter.then(|| pivots.extent.clone()),
+    };
+    let out = marching_tets(&pivots.positions, &sdf, &tets, &filter)?;
+    stats.faces_filtered = out.filtered_faces;
+    let mut mesh = out.mesh;
+    mesh.colors = Some(
+        out.vertex_edges
+            .iter()
+            .zip(&out.vertex_t)
+            .map(|(&[i, j], &t)| {
+                let (a, b) = (pivots.color[i as usize], pivots.color[j as usize]);
+                [0, 1, 2].map(|c| (1.0 - t) * a[c] + t * b[c])
+            })
+            .collect(),
+    );
+    if options.min_component_faces > 0 {
+        let before = mesh.faces.len();
+        mesh = without_small_components(&mesh, options.min_component_faces);
+        stats.faces_in_small_components = before - mesh.faces.len();
+    }
+    stats.seconds_marching_tets = start.elapsed().as_secs_f64();
+    stats.vertices = mesh.positions.len();
+    stats.faces = mesh.faces.len();
+    stats.faces_per_gaussian = stats.faces as f64 / gaussians.len() as f64;
+    if mesh.faces.is_empty() {
+        return Err(SurfaceError::Empty(format!(
+            "no pivot edge crosses the zero level ({} pivots: {} observed, {} hidden, {} unseen)",
+            stats.pivots, stats.tsdf_observed, stats.tsdf_hidden, stats.tsdf_unseen
+        )));
+    }
+    Ok((mesh, stats))
+}
+
+/// The largest distance of a camera centre from the centres' mean (1 for a single camera).
+pub fn camera_radius(views: &[SurfaceView]) -> f64 {
+    let centres: Vec<Vector3<f64>> = views
+        .iter()
+        .map(|v| v.cam_from_world.inverse().translation.vector)
+        .collect();
+    let mean = centres.iter().sum::<Vector3<f64>>() / centres.len().max(1) as f64;
+    let radius = centres
+        .iter()
+        .map(|c| (c - mean).norm())
+        .fold(0.0, f64::max);
+    if radius > 0.0 {
+        radius
+    } else {
+        1.0
+    }
+}
+
+/// Indices of at most `max` Gaussians: all of them, or those of highest opacity (ties by index,
+/// so the choice is deterministic), in index order.
+pub fn select_gaussians(gaussians: &Gaussians, max: usize) -> Vec<usize> {
+    let n = gaussians.len();
+    if n <= max {
+        return (0..n).collect();
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| {
+        let (oa, ob) = (gaussians.opacity_logits[a], gaussians.opacity_logits[b]);
+        ob.total_cmp(&oa).then(a.cmp(&b))
+    });
+    let mut kept: Vec<usize> = order.into_iter().take(max).collect();
+    kept.sort_unstable();
+    kept
+}
+
+/// Pivots and what each inherits from its Gaussian.
+pub struct Pivots {
+    pub positions: Vec<[f64; 3]>,
+    /// The Gaussian's largest 3σ extent (the edge filter's scale).
+    pub extent: Vec<f64>,
+    /// The Gaussian's base colour (SH DC), linear RGB in [0, 1].
+    pub color: Vec<[f64; 3]>,
+}
+
+/// The 9 pivots of each Gaussian in `used`, with 3D-filtered scales and the subset correction.
+pub fn pivots_of(
+    gaussians: &Gaussians,
+    used: &[usize],
+    views: &[SurfaceView],
+    filter_3d: f64,
+) -> Pivots {
+    let offset = subset_log_scale_offset(used.len(), gaussians.len());
+    let mut out = Pivots {
+        positions: Vec::with_capacity(used.len() * PIVOTS_PER_GAUSSIAN),
+        extent: Vec::with_capacity(used.len() * PIVOTS_PER_GAUSSIAN),
+        color: Vec::with_capacity(used.len() * PIVOTS_PER_GAUSSIAN),
+    };
+    for &i in used {
+        let mean = gaussians.means[i];
+        let interval = filter_3d * sampling_interval(&mean, views);
+        let log_scale: [f64; 3] = std::array::from_fn(|a| {
+            let s = gaussians.log_scales[i][a].exp();
+            0.5 * (s * s + interval * interval).ln() + offset
+        });
+        let extent = 3.0 * log_scale.iter().fold(f64::MIN, |m, &l| m.max(l)).exp();
+        let dc = gaussians.sh[i][0];
+        let color = dc.map(|c| (0.5 + SH_C0 * c).clamp(0.0, 1.0));
+        for p in gaussian_pivots([mean.x, mean.y, mean.z], log_scale, gaussians.quats[i]) {
+            out.positions.push(p);
+            out.extent.push(extent);
+            out.color.push(color);
+        }
+    }
+    out
+}
+
+/// `z / f` of the nearest camera in front of which `mean` lies (0 if none): the footprint of
+/// one pixel at the Gaussian's depth.
+fn sampling_interval(mean: &Vector3<f64>, views: &[SurfaceView]) -> f64 {
+    views
+        .iter()
+        .filter_map(|v| {
+            let x = v.cam_from_world * Point3::from(*mean);
+            (x.z > 0.0).then(|| x.z / v.camera.fx.max(v.camera.fy))
+        })
+        .fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.min(d))))
+        .unwrap_or(0.0)
+}
+
+/// `mesh` without the connected components of fewer than `min_faces` faces (unused vertices
+/// dropped, indices compacted).
+pub fn without_small_components(mesh: &TriMesh, min_faces: usize) -> TriMesh {
+    let n = mesh.positions.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    for f in &mesh.faces {
+        let r0 = find(&mut parent, f[0] as usize);
+        for &v in &f[1..] {
+            let r = find(&mut parent, v as usize);
+            parent[r] = r0;
+        }
+    }
+    let mut faces_of_root = vec![0usize; n];
+    let roots: Vec<usize> = mesh
+        .faces
+        .iter()
+        .map(|f| find(&mut parent, f[0] as usize))
+        .collect();
+    roots.iter().for_each(|&r| faces_of_root[r] += 1);
+    let kept: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .zip(&roots)
+        .filter(|(_, &r)| faces_of_root[r] >= min_faces)
+        .map(|(f, _)| *f)
+        .collect();
+    let mut remap = vec![u32::MAX; n];
+    let mut out = TriMesh::default();
+    let mut colors = mesh.colors.as_ref().map(|_| Vec::new());
+    for f in &kept {
+        for &v in f {
+            if remap[v as usize] == u32::MAX {
+                remap[v as usize] = out.positions.len() as u32;
+                out.positions.push(mesh.positions[v as usize]);
+                if let (Some(c), Some(src)) = (&mut colors, &mesh.colors) {
+                    c.push(src[v as usize]);
+                }
+            }
+        }
+    }
+    out.faces = kept.iter().map(|f| f.map(|v| remap[v as usize])).collect();
+    out.colors = colors;
+    out
+}
