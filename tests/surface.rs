@@ -196,3 +196,37 @@ fn glomesh_mesh_writes_a_mesh_and_its_report_from_a_run() {
     assert!(!out.status.success() && err.contains("splats.ply"), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
 }
+
+#[test]
+fn random_points_fill_the_view_the_cameras_share() {
+    use glomesh::splat::init::{random_points_in_view, InitOptions};
+    let cameras: Vec<_> = ring_views(40)
+        .into_iter()
+        .map(|v| (v.cam_from_world, v.camera))
+        .collect();
+    let options = InitOptions {
+        random_points: 500,
+        ..Default::default()
+    };
+    let points = random_points_in_view(&cameras, &options, 4);
+    assert_eq!(points.len(), 500);
+    assert_eq!(points, random_points_in_view(&cameras, &options, 4));
+    assert_ne!(points, random_points_in_view(&cameras, &options, 5));
+    // The ring looks at the origin from 3 units with a half field of view of atan(0.5): the
+    // shared volume is around the origin, within the box of half-size 3 × 0.5.
+    let mean = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
+    assert!(mean.norm() < 0.2, "mean {mean:?}");
+    assert!(points.iter().all(|p| p.amax() <= 1.5));
+    for p in &points {
+        let seen = cameras
+            .iter()
+            .filter(|(pose, k)| {
+                let x = pose * nalgebra::Point3::from(*p);
+                let u = k.fx * x.x / x.z + k.cx;
+                let v = k.fy * x.y / x.z + k.cy;
+                x.z > 0.0 && (0.0..40.0).contains(&u) && (0.0..40.0).contains(&v)
+            })
+            .count();
+        assert!(seen * 4 >= cameras.len() * 3, "{p:?} seen by {seen}");
+    }
+}

@@ -169,7 +169,13 @@ fn bad_input_is_a_clear_error_and_overwrites_nothing() {
     write_model(&empty_dir, &empty, ModelFormat::Binary).unwrap();
     let mut run = base_run(&dir.path().join("out_empty"), 2);
     run.model = empty_dir;
-    expect_error(&ctx, &run, "no 3D points");
+    // Poses and no points: the run starts from random Gaussians in the cameras' shared view.
+    let report = run_training(&ctx, &run).expect("a model with poses and no points trains");
+    assert!(
+        report.num_gaussians >= 1000,
+        "{} Gaussians",
+        report.num_gaussians
+    );
 
     // An image missing on disk.
     let missing = dir.path().join("images_missing");

@@ -22,6 +22,11 @@ pub struct InitOptions {
     /// Lower bound on the mean squared neighbour distance, world units² (3DGS clamps at 1e-7),
     /// so that duplicate points do not give `log(0)`.
     pub min_dist_sq: f64,
+    /// Points drawn for a model with poses and no points ([`random_points_in_view`]; 3DGS draws
+    /// 100k for its synthetic scenes, 20k suits lavapipe).
+    pub random_points: usize,
+    /// A drawn point is kept where at least this fraction of the cameras see it.
+    pub random_min_view_fraction: f64,
 }
 
 impl Default for InitOptions {
@@ -31,6 +36,8 @@ impl Default for InitOptions {
             opacity: 0.1,
             num_neighbors: 3,
             min_dist_sq: 1e-7,
+            random_points: 20_000,
+            random_min_view_fraction: 0.75,
         }
     }
 }
@@ -48,6 +55,8 @@ pub enum InitError {
     Options(String),
     #[error("the model has no 3D points to start the Gaussians from")]
     NoPoints,
+    #[error("the model has no 3D points, and its {0} pinhole cameras share no view volume to draw random ones in")]
+    NoCommonView(usize),
 }
 
 /// The initial Gaussians of a training run: one per model point, coloured by its RGB (SPEC §4).
@@ -65,6 +74,104 @@ pub fn initial_gaussians(
         return Err(InitError::NoPoints);
     }
     gaussians_from_points(&points, &colors, options)
+}
+
+/// The initial Gaussians of a model with poses and no points: mid-grey Gaussians at
+/// [`random_points_in_view`] of its cameras (seeded); from the points otherwise.
+pub fn initial_gaussians_or_random(
+    model: &crate::io::colmap_model::SparseModel,
+    options: &InitOptions,
+    seed: u64,
+) -> Result<Gaussians, InitError> {
+    if !model.points.is_empty() {
+        return initial_gaussians(model, options);
+    }
+    let cameras: Vec<(nalgebra::Isometry3<f64>, super::camera::Pinhole)> = model
+        .images
+        .values()
+        .filter_map(|image| {
+            let camera = model.cameras.get(&image.camera_id)?;
+            Some((
+                image.cam_from_world,
+                super::camera::Pinhole::from_camera(camera)?,
+            ))
+        })
+        .collect();
+    let points = random_points_in_view(&cameras, options, seed);
+    if points.len() < 2 {
+        return Err(InitError::NoCommonView(cameras.len()));
+    }
+    let grey = vec![[0.5; 3]; points.len()];
+    gaussians_from_points(&points, &grey, options)
+}
+
+/// Up to `options.random_points` points drawn uniformly (seeded) in a box around the point
+/// nearest to every camera's optical axis, kept where at least `random_min_view_fraction` of the
+/// cameras see them: the volume the cameras share. The box's half-size is the median camera
+/// distance from that point times the widest half field of view. Forward-facing cameras (axes
+/// near parallel) look at the mean centre pushed along the mean axis by the cameras' spread.
+pub fn random_points_in_view(
+    cameras: &[(nalgebra::Isometry3<f64>, super::camera::Pinhole)],
+    options: &InitOptions,
+    seed: u64,
+) -> Vec<Vector3<f64>> {
+    use nalgebra::{Matrix3, Point3};
+    use rand::{Rng, SeedableRng};
+    if cameras.is_empty() {
+        return Vec::new();
+    }
+    let centres: Vec<Vector3<f64>> = cameras
+        .iter()
+        .map(|(p, _)| p.inverse().translation.vector)
+        .collect();
+    let axes: Vec<Vector3<f64>> = cameras
+        .iter()
+        .map(|(p, _)| p.rotation.inverse() * Vector3::z())
+        .collect();
+    let (mut a, mut b) = (Matrix3::zeros(), Vector3::zeros());
+    for (c, d) in centres.iter().zip(&axes) {
+        let m = Matrix3::identity() - d * d.transpose();
+        a += m;
+        b += m * c;
+    }
+    let mean = centres.iter().sum::<Vector3<f64>>() / centres.len() as f64;
+    let spread = centres
+        .iter()
+        .map(|c| (c - mean).norm())
+        .fold(0.0, f64::max)
+        .max(1e-9);
+    let target = match a.try_inverse() {
+        Some(inv) if a.determinant().abs() > 1e-6 * cameras.len() as f64 => inv * b,
+        _ => mean + (axes.iter().sum::<Vector3<f64>>()).normalize() * spread,
+    };
+    let mut distances: Vec<f64> = centres.iter().map(|c| (c - target).norm()).collect();
+    distances.sort_by(f64::total_cmp);
+    let half_fov = cameras
+        .iter()
+        .map(|(_, k)| (k.width as f64 / (2.0 * k.fx)).max(k.height as f64 / (2.0 * k.fy)))
+        .fold(0.0, f64::max);
+    let half = distances[distances.len() / 2] * half_fov;
+    let needed = (options.random_min_view_fraction * cameras.len() as f64).ceil() as usize;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(options.random_points);
+    for _ in 0..options.random_points.saturating_mul(200) {
+        if out.len() == options.random_points {
+            break;
+        }
+        let p = target + Vector3::from_fn(|_, _| rng.gen_range(-half..half));
+        let seen = cameras
+            .iter()
+            .filter(|(pose, k)| {
+                let x = pose * Point3::from(p);
+                let (u, v) = (k.fx * x.x / x.z + k.cx, k.fy * x.y / x.z + k.cy);
+                x.z > 0.0 && u >= 0.0 && v >= 0.0 && u < k.width as f64 && v < k.height as f64
+            })
+            .count();
+        if seen >= needed.max(1) {
+            out.push(p);
+        }
+    }
+    out
 }
 
 /// One Gaussian per point; `colors_rgb` in [0, 1].

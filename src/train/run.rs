@@ -145,7 +145,9 @@ pub fn prepare_training(run: &TrainRun) -> Result<PreparedRun, TrainRunError> {
     let options = &run.options;
     let points_before = model.points.len();
     let tracked = model.points.values().filter(|p| p.track.len() >= 2).count();
-    let pre_bundle = if options.joint_ba_enabled && !options.pose.freeze_all {
+    // A model with poses and no points has nothing to bundle-adjust (training starts from
+    // random Gaussians in the cameras' shared view).
+    let pre_bundle = if options.joint_ba_enabled && !options.pose.freeze_all && points_before > 0 {
         Some(bundle_adjust_model(&mut model, &options.pre_bundle)?)
     } else {
         None
@@ -172,7 +174,8 @@ pub fn prepare_training(run: &TrainRun) -> Result<PreparedRun, TrainRunError> {
     };
     let views = load_views(&model, &run.images, &run.views)?;
     let tracks = TrackObservations::from_model(&scaled_model(&model, run.views.downscale))?;
-    let gaussians = initial_gaussians(&model, &run.init)?;
+    let gaussians =
+        crate::splat::init::initial_gaussians_or_random(&model, &run.init, options.seed)?;
     Ok(PreparedRun {
         model,
         ground_truth,
