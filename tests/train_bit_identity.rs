@@ -53,7 +53,7 @@ fn sixty_steps_are_bit_identical_to_the_recorded_trainer() {
         eprintln!("skipped: adapter {adapter:?} is not lavapipe (float atomics in thread order)");
         return;
     }
-    let model = pinhole_model(&read_model(&fixture().join("sparse/0")).unwrap());
+    let model = pinhole_model(&read_model(fixture().join("sparse/0")).unwrap());
     let views = load_views(
         &model,
         &fixture().join("images"),

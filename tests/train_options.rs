@@ -188,7 +188,7 @@ impl Term for ConstantGradient {
 }
 
 fn lund_mini_trainer<'a>(ctx: &'a GpuContext, options: TrainOptions) -> Trainer<'a> {
-    let model = pinhole_model(&read_model(&fixture().join("sparse/0")).unwrap());
+    let model = pinhole_model(&read_model(fixture().join("sparse/0")).unwrap());
     let view_options = ViewOptions {
         downscale: DOWNSCALE,
         ..Default::default()

@@ -102,7 +102,7 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
     );
     let json = serde_json::to_vec_pretty(&doc)?;
     glomesh::io::write_atomic(&beside(&args.output, "json"), &json)?;
-    report_html::write_quality_html(&beside(&args.output, "html"), &doc, &mesh, &quality_options)?;
+    report_html::write_quality_html(beside(&args.output, "html"), &doc, &mesh, &quality_options)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&stats)?);
     } else {

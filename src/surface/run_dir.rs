@@ -50,7 +50,7 @@ pub fn read_run_dir(dir: &Path) -> Result<TrainedRun, RunDirError> {
     }
     let config = TrainConfig::read(&dir.join("config.toml"))?;
     let gaussians = crate::splat::ply::read_ply(&dir.join("splats.ply"))?;
-    let model = scaled_model(&read_model(&dir.join("sparse"))?, config.views.downscale);
+    let model = scaled_model(&read_model(dir.join("sparse"))?, config.views.downscale);
     let mut views = Vec::with_capacity(model.images.len());
     for image in model.images.values() {
         let camera = model
