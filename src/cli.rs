@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use clap::{Parser, Subcommand};
 
 pub mod mesh;
+pub mod reconstruct;
 pub mod train;
 
 #[derive(Parser)]
@@ -169,6 +170,8 @@ pub enum Command {
     Train(train::TrainArgs),
     #[command(long_about = None)]
     Mesh(mesh::MeshArgs),
+    #[command(long_about = None)]
+    Reconstruct(reconstruct::ReconstructArgs),
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {

@@ -23,6 +23,7 @@ pub mod gpu;
 pub mod ids;
 pub mod io;
 pub mod mesh;
+pub mod pipeline;
 pub mod sfm;
 pub mod splat;
 pub mod surface;

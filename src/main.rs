@@ -215,6 +215,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             );
         }
         Command::Mesh(args) => cli::mesh::run(args)?,
+        Command::Reconstruct(args) => cli::reconstruct::run(args)?,
         Command::Train(args) => {
             let matches = matches.subcommand_matches("train").unwrap_or(matches);
             cli::train::run(args, matches)?;

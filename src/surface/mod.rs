@@ -34,9 +34,11 @@ pub struct SurfaceOptions {
     /// `verylowres` is 270k (its `lowres` 540k); lavapipe-sized.
     pub max_pivots: usize,
     /// TSDF truncation as a fraction of the camera radius (the largest distance of a camera
-    /// centre from their mean). SPEC §5 (MILo) says 2e-3 for its dense pivots; the pivots of a
-    /// few thousand Gaussians are further apart than that, so the default is larger: a
-    /// truncation below the pivot spacing puts every crossing at an edge's midpoint.
+    /// centre from their mean). SPEC §5 (MILo) says 2e-3, for an SDF it then learns; fused
+    /// alone, a truncation below the pivot spacing puts every crossing at an edge's midpoint.
+    /// Measured on spot-render (GT poses, 2,000 steps, 41.6k Gaussians): 0.002 / 0.01 / 0.05 /
+    /// 0.1 / 0.2 give a Chamfer distance of 1.97 / 1.71 / 0.86 / 0.67 / 1.17% of the GT
+    /// bounding-box diagonal; 0.1.
     pub truncation: f64,
     /// A pixel whose splat opacity is below this shows background: the points on its ray are
     /// free (0.5: where the median depth is defined by the T ≤ 0.5 rule).
@@ -57,7 +59,7 @@ impl Default for SurfaceOptions {
     fn default() -> Self {
         Self {
             max_pivots: 270_000,
-            truncation: 0.02,
+            truncation: 0.1,
             min_alpha: 0.5,
             filter_3d: 0.2,
             edge_filter: true,

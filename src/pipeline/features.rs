@@ -1,0 +1,245 @@
+//! Stage 1 of `reconstruct` (path A): COLMAP's SIFT feature extractor and matcher run as
+//! subprocesses into a `database.db`, their logs kept beside it, their progress lines parsed into
+//! a progress bar. The photos are checked first (count, readable, one size), so a bad folder is
+//! one line here, not a COLMAP log.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use serde::{Deserialize, Serialize};
+
+/// How image pairs are chosen for matching.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Matching {
+    /// Every pair (COLMAP `exhaustive_matcher`): best for up to a few hundred photos.
+    Exhaustive,
+    /// Each photo with its neighbours in name order (COLMAP `sequential_matcher`): video frames.
+    Sequential,
+}
+
+/// Options of the features stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureOptions {
+    /// `None`: exhaustive up to 200 photos, sequential above (COLMAP's own advice).
+    pub matching: Option<Matching>,
+    /// SIFT features per image (COLMAP's default 8192; 4096 halves matching time).
+    pub max_features: u32,
+    /// The COLMAP binary.
+    pub colmap: PathBuf,
+}
+
+impl Default for FeatureOptions {
+    fn default() -> Self {
+        Self {
+            matching: None,
+            max_features: 4096,
+            colmap: PathBuf::from("colmap"),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FeatureError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {found} photos (.jpg, .jpeg, .png); a reconstruction needs at least 2", dir.display())]
+    TooFewPhotos { dir: PathBuf, found: usize },
+    #[error("{}: not a readable image: {message}", path.display())]
+    Unreadable { path: PathBuf, message: String },
+    #[error(
+        "{}: {width}×{height}, but {} is {w0}×{h0}; the photos must share one camera (one size)",
+        path.display(), first.display()
+    )]
+    MixedSizes {
+        path: PathBuf,
+        width: u32,
+        height: u32,
+        first: PathBuf,
+        w0: u32,
+        h0: u32,
+    },
+    #[error("`{}` not found: install COLMAP (`apt-get install colmap`) or pass its path", colmap.display())]
+    NoColmap { colmap: PathBuf },
+    #[error("colmap {step} failed (exit {code}); its log: {}", log.display())]
+    Colmap {
+        step: &'static str,
+        code: i32,
+        log: PathBuf,
+    },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> FeatureError + '_ {
+    move |source| FeatureError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The photos in `dir` (sorted by name), after checking that there are at least two, that each
+/// decodes its header, and that all have one size. Returns `(path, width, height)`.
+pub fn check_photos(dir: &Path) -> Result<Vec<(PathBuf, u32, u32)>, FeatureError> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(io_err(dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let ext = p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+            p.is_file() && matches!(ext.as_deref(), Some("jpg" | "jpeg" | "png"))
+        })
+        .collect();
+    paths.sort();
+    if paths.len() < 2 {
+        return Err(FeatureError::TooFewPhotos {
+            dir: dir.to_path_buf(),
+            found: paths.len(),
+        });
+    }
+    let mut out = Vec::with_capacity(paths.len());
+    for path in paths {
+        let (width, height) =
+            image::image_dimensions(&path).map_err(|e| FeatureError::Unreadable {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+        if let Some((first, w0, h0)) = out.first().cloned() {
+            if (w0, h0) != (width, height) {
+                return Err(FeatureError::MixedSizes {
+                    path,
+                    width,
+                    height,
+                    first,
+                    w0,
+                    h0,
+                });
+            }
+        }
+        out.push((path, width, height));
+    }
+    Ok(out)
+}
+
+/// Runs `colmap <step> args…` with its output in `log`, feeding lines that match `progress`
+/// (e.g. "Processed file [3/12]") to `bar`.
+fn run_colmap(
+    options: &FeatureOptions,
+    step: &'static str,
+    args: &[&str],
+    log: &Path,
+    bar: &indicatif::ProgressBar,
+) -> Result<(), FeatureError> {
+    let mut child = Command::new(&options.colmap)
+        .arg(step)
+        .args(args)
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| match e.kind() {
+            std::io::ErrorKind::NotFound => FeatureError::NoColmap {
+                colmap: options.colmap.clone(),
+            },
+            _ => io_err(&options.colmap)(e),
+        })?;
+    let stderr = child.stderr.take();
+    // COLMAP logs through glog on stderr; its progress lines go to stdout.
+    let err_thread = std::thread::spawn(move || {
+        let mut text = String::new();
+        if let Some(s) = stderr {
+            for line in BufReader::new(s).lines().map_while(Result::ok) {
+                text.push_str(&line);
+                text.push('\n');
+            }
+        }
+        text
+    });
+    let mut text = String::new();
+    if let Some(out) = child.stdout.take() {
+        for line in BufReader::new(out).lines().map_while(Result::ok) {
+            if let Some((done, total)) = bracket_progress(&line) {
+                bar.set_length(total);
+                bar.set_position(done);
+            }
+            text.push_str(&line);
+            text.push('\n');
+        }
+    }
+    let status = child.wait().map_err(io_err(&options.colmap))?;
+    text.push_str(&err_thread.join().unwrap_or_default());
+    std::fs::write(log, text).map_err(io_err(log))?;
+    if !status.success() {
+        return Err(FeatureError::Colmap {
+            step,
+            code: status.code().unwrap_or(-1),
+            log: log.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
+/// `(done, total)` from COLMAP's "… [3/12]" or "Matching block [1/2, 2/2]" progress lines (the
+/// last bracket pair wins).
+pub fn bracket_progress(line: &str) -> Option<(u64, u64)> {
+    let inner = line.rsplit_once('[')?.1.split_once(']')?.0;
+    let last = inner.rsplit(',').next()?.trim();
+    let (done, total) = last.split_once('/')?;
+    Some((done.trim().parse().ok()?, total.trim().parse().ok()?))
+}
+
+/// Extracts and matches SIFT features of the photos in `images` into `dir/database.db`.
+pub fn extract_and_match(
+    images: &Path,
+    dir: &Path,
+    count: usize,
+    options: &FeatureOptions,
+    progress: bool,
+) -> Result<PathBuf, FeatureError> {
+    let database = dir.join("database.db");
+    if database.exists() {
+        std::fs::remove_file(&database).map_err(io_err(&database))?;
+    }
+    let db = database.to_string_lossy().to_string();
+    let img = images.to_string_lossy().to_string();
+    let max = options.max_features.to_string();
+    let bar = if progress {
+        indicatif::ProgressBar::new(count as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_message("features");
+    let extract = [
+        "--database_path", &db, "--image_path", &img, "--ImageReader.single_camera", "1",
+        "--SiftExtraction.use_gpu", "0", "--SiftExtraction.max_num_features", &max,
+    ];
+    run_colmap(options, "feature_extractor", &extract, &dir.join("feature_extractor.log"), &bar)?;
+    let matching = options.matching.unwrap_or(if count <= 200 {
+        Matching::Exhaustive
+    } else {
+        Matching::Sequential
+    });
+    let step = match matching {
+        Matching::Exhaustive => "exhaustive_matcher",
+        Matching::Sequential => "sequential_matcher",
+    };
+    bar.set_message("matches");
+    let args = ["--database_path", &db, "--SiftMatching.use_gpu", "0"];
+    run_colmap(options, step, &args, &dir.join(format!("{step}.log")), &bar)?;
+    bar.finish_and_clear();
+    Ok(database)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bracket_progress;
+
+    #[test]
+    fn colmap_progress_lines_parse() {
+        assert_eq!(bracket_progress("Processed file [3/12]"), Some((3, 12)));
+        assert_eq!(bracket_progress("Matching block [1/2, 2/2] in 0.5s"), Some((2, 2)));
+        assert_eq!(bracket_progress("Feature extraction"), None);
+    }
+}

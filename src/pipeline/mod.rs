@@ -1,0 +1,368 @@
+//! `glomesh reconstruct`: a folder of photos to a mesh, as stages that each write into
+//! `RUN/NN-stage/` with a `manifest.json` (the hash of its inputs and options, its timings).
+//! A stage whose manifest matches is skipped, so a killed run resumes at the stage it stopped in
+//! (training resumes from its checkpoint); `from` reruns from a stage on.
+//!
+//! 1. `01-features`: COLMAP SIFT + matching ([`features`]) into `database.db`;
+//! 2. `02-sfm`: the global mapper into `0/`;
+//! 3. `03-train`: joint training (`glomesh train`'s run directory);
+//! 4. `04-mesh`: the surface of the trained splats ([`crate::surface`]), with its quality report.
+//!
+//! The mesh is also copied to `RUN/mesh.obj` and `RUN/mesh.glb`; `RUN/config.toml` holds the
+//! config.
+
+pub mod features;
+pub mod manifest;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::gpu::GpuContext;
+use crate::surface::SurfaceOptions;
+use crate::train::config::TrainConfig;
+use features::{FeatureError, FeatureOptions};
+use manifest::Manifest;
+
+/// How long and at what size to train (the other options keep their defaults).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Quality {
+    /// ≈ 200 px images, 1,000 steps: minutes on a laptop CPU.
+    Preview,
+    /// ≈ 400 px, 3,000 steps.
+    Default,
+    /// Full size, 7,000 steps.
+    High,
+}
+
+impl Quality {
+    /// (longest image side to train at, steps); 0: full size.
+    fn size_and_steps(self) -> (u32, u32) {
+        match self {
+            Self::Preview => (200, 1000),
+            Self::Default => (400, 3000),
+            Self::High => (0, 7000),
+        }
+    }
+}
+
+/// Everything `reconstruct` takes: one serde struct of the stages' options.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReconstructConfig {
+    pub quality: Quality,
+    pub features: FeatureOptions,
+    /// Training; `steps` and `views.downscale` come from `quality` unless set here.
+    pub train: TrainConfig,
+    pub surface: SurfaceOptions,
+}
+
+impl Default for ReconstructConfig {
+    fn default() -> Self {
+        Self {
+            quality: Quality::Default,
+            features: FeatureOptions::default(),
+            train: TrainConfig::default(),
+            surface: SurfaceOptions::default(),
+        }
+    }
+}
+
+/// The stages, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum)]
+pub enum Stage {
+    Features,
+    Sfm,
+    Train,
+    Mesh,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 4] = [Stage::Features, Stage::Sfm, Stage::Train, Stage::Mesh];
+
+    pub fn dir_name(self) -> &'static str {
+        match self {
+            Self::Features => "01-features",
+            Self::Sfm => "02-sfm",
+            Self::Train => "03-train",
+            Self::Mesh => "04-mesh",
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReconstructError {
+    #[error(transparent)]
+    Features(#[from] FeatureError),
+    #[error(transparent)]
+    Db(#[from] crate::io::colmap_db::DbError),
+    #[error(transparent)]
+    Sfm(#[from] crate::sfm::SfmError),
+    #[error(transparent)]
+    SfmOutput(#[from] crate::sfm::output::OutputError),
+    #[error(transparent)]
+    Train(#[from] crate::train::run::TrainRunError),
+    #[error(transparent)]
+    RunDir(#[from] crate::surface::run_dir::RunDirError),
+    #[error(transparent)]
+    Surface(#[from] crate::surface::SurfaceError),
+    #[error(transparent)]
+    Mesh(#[from] crate::mesh::MeshError),
+    #[error(transparent)]
+    Model(#[from] crate::io::colmap_model::ModelError),
+    #[error(transparent)]
+    Image(#[from] crate::io::images::ImageError),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+    #[error(transparent)]
+    Splat(#[from] crate::splat::gpu::error::SplatGpuError),
+    #[error(transparent)]
+    Manifest(#[from] manifest::ManifestError),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ReconstructError + '_ {
+    move |source| ReconstructError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// What a reconstruction made.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReconstructReport {
+    pub mesh_obj: PathBuf,
+    pub mesh_glb: PathBuf,
+    pub quality_html: PathBuf,
+    pub registered_images: usize,
+    pub photos: usize,
+    pub held_out_psnr: f64,
+    pub vertices: usize,
+    pub faces: usize,
+    /// Per stage: `(name, seconds, skipped because its manifest matched)`.
+    pub stages: Vec<(String, f64, bool)>,
+}
+
+/// The job: photos in, run directory out.
+pub struct Reconstruction<'a> {
+    pub images: &'a Path,
+    pub output: &'a Path,
+    pub config: &'a ReconstructConfig,
+    /// Rerun this stage and every later one even if their manifests match.
+    pub from: Option<Stage>,
+    pub progress: bool,
+}
+
+/// Runs every stage whose manifest does not match (module docs).
+pub fn reconstruct(
+    ctx: &GpuContext,
+    job: &Reconstruction<'_>,
+) -> Result<ReconstructReport, ReconstructError> {
+    let photos = features::check_photos(job.images)?;
+    std::fs::create_dir_all(job.output).map_err(io_err(job.output))?;
+    let config_text = toml::to_string(job.config).unwrap_or_default();
+    crate::io::write_atomic(&job.output.join("config.toml"), config_text.as_bytes())
+        .map_err(io_err(job.output))?;
+    let mut chain = manifest::photo_list_hash(&photos);
+    let mut stages = Vec::new();
+    let mut summary = StageSummary::default();
+    for stage in Stage::ALL {
+        let dir = job.output.join(stage.dir_name());
+        let options = stage_options(job.config, stage, &photos);
+        let inputs = manifest::chain_hash(chain, &options);
+        let forced = job.from.is_some_and(|from| stage >= from);
+        let current = !forced && Manifest::read(&dir).is_some_and(|m| m.matches(inputs));
+        let start = Instant::now();
+        if !current {
+            std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+            Manifest::remove(&dir)?;
+            run_stage(ctx, job, stage, &dir, photos.len(), &mut summary)?;
+            Manifest::new(stage.dir_name(), inputs, &options, start.elapsed().as_secs_f64())
+                .write(&dir)?;
+        } else {
+            summary.read_back(stage, &dir)?;
+        }
+        stages.push((
+            stage.dir_name().to_string(),
+            start.elapsed().as_secs_f64(),
+            current,
+        ));
+        chain = inputs;
+    }
+    let mesh_dir = job.output.join(Stage::Mesh.dir_name());
+    let (obj, glb) = (job.output.join("mesh.obj"), job.output.join("mesh.glb"));
+    for (from, to) in [(mesh_dir.join("mesh.obj"), &obj), (mesh_dir.join("mesh.glb"), &glb)] {
+        let bytes = std::fs::read(&from).map_err(io_err(&from))?;
+        crate::io::write_atomic(to, &bytes).map_err(io_err(to))?;
+    }
+    Ok(ReconstructReport {
+        mesh_obj: obj,
+        mesh_glb: glb,
+        quality_html: mesh_dir.join("mesh.obj.quality.html"),
+        registered_images: summary.registered,
+        photos: photos.len(),
+        held_out_psnr: summary.psnr,
+        vertices: summary.vertices,
+        faces: summary.faces,
+        stages,
+    })
+}
+
+/// Figures the report takes from the stages (run now or read back from their outputs).
+#[derive(Default)]
+struct StageSummary {
+    registered: usize,
+    psnr: f64,
+    vertices: usize,
+    faces: usize,
+}
+
+impl StageSummary {
+    fn read_back(&mut self, stage: Stage, dir: &Path) -> Result<(), ReconstructError> {
+        match stage {
+            Stage::Sfm => {
+                self.registered = crate::io::colmap_model::read_model(dir.join("0"))?.images.len();
+            }
+            Stage::Train => {
+                let text = std::fs::read(dir.join("metrics.json")).unwrap_or_default();
+                let metrics: serde_json::Value = serde_json::from_slice(&text).unwrap_or_default();
+                self.psnr = metrics["held_out"]["mean_psnr"].as_f64().unwrap_or(f64::NAN);
+            }
+            Stage::Mesh => {
+                let mesh = crate::mesh::read_mesh(dir.join("mesh.obj"))?;
+                (self.vertices, self.faces) = (mesh.positions.len(), mesh.faces.len());
+            }
+            Stage::Features => {}
+        }
+        Ok(())
+    }
+}
+
+/// The options that shape `stage`'s output (what its manifest hashes).
+fn stage_options(
+    config: &ReconstructConfig,
+    stage: Stage,
+    photos: &[(PathBuf, u32, u32)],
+) -> serde_json::Value {
+    fn json(value: &impl Serialize) -> serde_json::Value {
+        serde_json::to_value(value).unwrap_or(serde_json::Value::Null)
+    }
+    match stage {
+        Stage::Features => json(&config.features),
+        Stage::Sfm => serde_json::Value::Null,
+        Stage::Train => json(&train_config(config, photos)),
+        Stage::Mesh => json(&config.surface),
+    }
+}
+
+/// The training config of a reconstruction: `quality`'s steps and downscale where the config
+/// leaves the defaults.
+pub fn train_config(config: &ReconstructConfig, photos: &[(PathBuf, u32, u32)]) -> TrainConfig {
+    let mut train = config.train.clone();
+    let defaults = TrainConfig::default();
+    let (side, steps) = config.quality.size_and_steps();
+    if train.train.steps == defaults.train.steps {
+        train.train.steps = steps;
+    }
+    if train.views.downscale == defaults.views.downscale && side > 0 {
+        let longest = photos.iter().map(|p| p.1.max(p.2)).max().unwrap_or(side);
+        train.views.downscale = (longest / side).max(1);
+    }
+    train
+}
+
+fn run_stage(
+    ctx: &GpuContext,
+    job: &Reconstruction<'_>,
+    stage: Stage,
+    dir: &Path,
+    photos: usize,
+    summary: &mut StageSummary,
+) -> Result<(), ReconstructError> {
+    let stage_dir = |s: Stage| job.output.join(s.dir_name());
+    match stage {
+        Stage::Features => {
+            features::extract_and_match(job.images, dir, photos, &job.config.features, job.progress)?;
+        }
+        Stage::Sfm => {
+            let db_path = stage_dir(Stage::Features).join("database.db");
+            let db = crate::io::colmap_db::ColmapDatabase::open(&db_path)?;
+            let progress = if job.progress {
+                crate::sfm::Progress::Stderr
+            } else {
+                crate::sfm::Progress::Hidden
+            };
+            let mut result =
+                crate::sfm::run_global_sfm(&db, &crate::sfm::SfmOptions::default(), progress)?;
+            crate::sfm::output::colour_points(&mut result.model, job.images)?;
+            crate::sfm::output::write_sfm_output(dir, &result, false)?;
+            summary.registered = result.model.images.len();
+        }
+        Stage::Train => summary.psnr = train_stage(ctx, job, dir)?,
+        Stage::Mesh => {
+            let run = crate::surface::run_dir::read_run_dir(&stage_dir(Stage::Train))?;
+            let (vertices, faces) = mesh_stage(ctx, &run, &job.config.surface, dir)?;
+            (summary.vertices, summary.faces) = (vertices, faces);
+        }
+    }
+    Ok(())
+}
+
+/// Trains into `dir`, resuming from its checkpoint when one is there; returns the held-out PSNR.
+fn train_stage(
+    ctx: &GpuContext,
+    job: &Reconstruction<'_>,
+    dir: &Path,
+) -> Result<f64, ReconstructError> {
+    let photos = features::check_photos(job.images)?;
+    let config = train_config(job.config, &photos);
+    let resume = dir.join("checkpoints/latest.ckpt").is_file();
+    let run = crate::train::run::TrainRun {
+        model: job.output.join(Stage::Sfm.dir_name()).join("0"),
+        images: job.images.to_path_buf(),
+        output: dir.to_path_buf(),
+        options: config.train,
+        views: config.views,
+        init: config.init,
+        resume,
+        ground_truth: None,
+        progress: job.progress,
+    };
+    let report = crate::train::run::run_training(ctx, &run)?;
+    Ok(report.held_out.mean_psnr)
+}
+
+/// Meshes `run` into `dir/mesh.{obj,glb}` with the quality report; returns (vertices, faces).
+fn mesh_stage(
+    ctx: &GpuContext,
+    run: &crate::surface::run_dir::TrainedRun,
+    options: &SurfaceOptions,
+    dir: &Path,
+) -> Result<(usize, usize), ReconstructError> {
+    use crate::mesh::{report, report_html};
+    let mut frames = crate::splat::gpu::renderer::GpuFrames {
+        ctx,
+        renderer: crate::splat::gpu::renderer::GpuRenderer::new(ctx)?,
+    };
+    let (mesh, _) =
+        crate::surface::extract_surface(&run.gaussians, &run.views, &run.render, &mut frames, options)?;
+    let obj = dir.join("mesh.obj");
+    crate::mesh::write_obj(&obj, &mesh)?;
+    crate::mesh::write_glb(dir.join("mesh.glb"), &mesh)?;
+    let quality = crate::mesh::QualityOptions {
+        gaussian_count: Some(run.gaussians.len()),
+        ..Default::default()
+    };
+    let doc = report::QualityDocument::new(&obj, crate::mesh::quality_report(&mesh, &quality));
+    let json = serde_json::to_vec_pretty(&doc).unwrap_or_default();
+    let json_path = dir.join("mesh.obj.quality.json");
+    crate::io::write_atomic(&json_path, &json).map_err(io_err(&json_path))?;
+    report_html::write_quality_html(dir.join("mesh.obj.quality.html"), &doc, &mesh, &quality)?;
+    Ok((mesh.positions.len(), mesh.faces.len()))
+}
