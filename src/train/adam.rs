@@ -237,6 +237,20 @@ struct AdamParams {
     _pad: [u32; 3],
 }
 
+impl AdamParams {
+    /// The fields every chunk of every step shares; the per-step ones are zero.
+    fn constants(options: &AdamOptions) -> Self {
+        Self {
+            beta1: options.beta1 as f32,
+            beta2: options.beta2 as f32,
+            one_minus_beta1: (1.0 - options.beta1) as f32,
+            one_minus_beta2: (1.0 - options.beta2) as f32,
+            eps: options.eps as f32,
+            ..Self::zeroed()
+        }
+    }
+}
+
 /// The first non-finite gradients a state's steps have seen since its flags were cleared. The
 /// parameter group is the one the [`AdamState`] belongs to (one state per group).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -418,15 +432,7 @@ impl AdamGpu {
         if state.len == 0 {
             return Ok(());
         }
-        let bytes = u64::from(state.len) * 4;
-        check_buffer("params", params, bytes)?;
-        check_buffer("grads", grads, bytes)?;
-        if params == grads {
-            return Err(TrainError::AliasedBuffers {
-                written: "params",
-                read: "grads",
-            });
-        }
+        check_step_buffers(params, grads, state)?;
         let (step_size, bc2_sqrt) = self.options.bias_corrections(step.step, step.lr);
         let device = ctx.device();
         let max_dim = ctx.limits().max_compute_workgroups_per_dimension;
@@ -436,6 +442,7 @@ impl AdamGpu {
         });
         pass.set_pipeline(&self.pipeline);
         let mut base = 0u32;
+        // One dispatch per chunk: each binding must fit the device's storage binding limit.
         while base < state.len {
             let len = (state.len - base).min(self.chunk_len);
             let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -443,52 +450,18 @@ impl AdamGpu {
                 contents: bytemuck::bytes_of(&AdamParams {
                     step_size: step_size as f32,
                     bc2_sqrt: bc2_sqrt as f32,
-                    beta1: self.options.beta1 as f32,
-                    beta2: self.options.beta2 as f32,
-                    one_minus_beta1: (1.0 - self.options.beta1) as f32,
-                    one_minus_beta2: (1.0 - self.options.beta2) as f32,
-                    eps: self.options.eps as f32,
                     len,
                     base,
                     step: step.step,
                     period: split.map_or(0, |s| s.period),
                     head: split.map_or(0, |s| s.head),
                     tail_scale: split.map_or(1.0, |s| (s.tail_lr / step.lr) as f32),
-                    _pad: [0; 3],
+                    ..AdamParams::constants(&self.options)
                 }),
                 usage: wgpu::BufferUsages::STORAGE,
             });
-            let (offset, size) = (u64::from(base) * 4, u64::from(len) * 4);
-            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("adam"),
-                layout: &self.pipeline.get_bind_group_layout(0),
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: uniform.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: binding(params, offset, size),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: binding(grads, offset, size),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: binding(&state.exp_avg, offset, size),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 4,
-                        resource: binding(&state.exp_avg_sq, offset, size),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 5,
-                        resource: state.flags.as_entire_binding(),
-                    },
-                ],
-            });
+            let chunk = (u64::from(base) * 4, u64::from(len) * 4);
+            let bind_group = self.chunk_bind_group(device, &uniform, params, grads, state, chunk);
             let (x, y) = grid_1d(len.div_ceil(WORKGROUP), max_dim);
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(x, y, 1);
@@ -496,6 +469,55 @@ impl AdamGpu {
         }
         Ok(())
     }
+
+    /// The bind group of one chunk, `(offset, size)` bytes into each per-element buffer.
+    fn chunk_bind_group(
+        &self,
+        device: &wgpu::Device,
+        uniform: &wgpu::Buffer,
+        params: &wgpu::Buffer,
+        grads: &wgpu::Buffer,
+        state: &AdamState,
+        (offset, size): (u64, u64),
+    ) -> wgpu::BindGroup {
+        let resources = [
+            uniform.as_entire_binding(),
+            binding(params, offset, size),
+            binding(grads, offset, size),
+            binding(&state.exp_avg, offset, size),
+            binding(&state.exp_avg_sq, offset, size),
+            // The flags are per group, not per element: every chunk binds all 3 u32.
+            state.flags.as_entire_binding(),
+        ];
+        let entries: Vec<wgpu::BindGroupEntry> = (0u32..)
+            .zip(resources)
+            .map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource })
+            .collect();
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("adam"),
+            layout: &self.pipeline.get_bind_group_layout(0),
+            entries: &entries,
+        })
+    }
+}
+
+/// `params` and `grads` must hold `state.len()` f32 and be distinct buffers (wgpu would reject
+/// the read-only and read-write bindings of one buffer with a panic).
+fn check_step_buffers(
+    params: &wgpu::Buffer,
+    grads: &wgpu::Buffer,
+    state: &AdamState,
+) -> Result<(), TrainError> {
+    let bytes = u64::from(state.len) * 4;
+    check_buffer("params", params, bytes)?;
+    check_buffer("grads", grads, bytes)?;
+    if params == grads {
+        return Err(TrainError::AliasedBuffers {
+            written: "params",
+            read: "grads",
+        });
+    }
+    Ok(())
 }
 
 /// What [`adam_on_gpu`] read back.

@@ -311,82 +311,20 @@ impl Checkpoint {
     /// Parses the bytes of a checkpoint file.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, CheckpointErrorKind> {
         let mut r = Reader { bytes, offset: 0 };
-        let magic = r.take("magic", 8)?;
-        if magic != CHECKPOINT_MAGIC {
-            return Err(CheckpointErrorKind::BadMagic(magic.to_vec()));
-        }
-        let version = u32::from_le_bytes(r.array("version")?);
-        if version != CHECKPOINT_VERSION {
-            return Err(CheckpointErrorKind::Version {
-                found: version,
-                supported: CHECKPOINT_VERSION,
-            });
-        }
-        let header_len = u64::from_le_bytes(r.array("header length")?);
-        let header_len = usize::try_from(header_len)
-            .map_err(|_| CheckpointErrorKind::Header(format!("length {header_len}")))?;
-        let header: Header = serde_json::from_slice(r.take("header", header_len)?)
-            .map_err(|e| CheckpointErrorKind::Header(e.to_string()))?;
-        let count = |what: &str, v: u64| {
-            usize::try_from(v)
-                .map_err(|_| CheckpointErrorKind::Header(format!("{what} count {v} is too large")))
-        };
-        let n = count("Gaussian", header.num_gaussians)?;
-        let i = count("image", header.num_images)?;
-        let p = count("point", header.num_points)?;
-        if header.image_ids.len() != i || header.pose_frozen.len() != i {
-            return Err(CheckpointErrorKind::Header(format!(
-                "{} image ids and {} frozen flags for {i} images",
-                header.image_ids.len(),
-                header.pose_frozen.len()
-            )));
-        }
-        let seed: [u8; 32] = header.rng_seed.as_slice().try_into().map_err(|_| {
-            CheckpointErrorKind::Header(format!(
-                "RNG seed has {} bytes, not 32",
-                header.rng_seed.len()
-            ))
-        })?;
-        let word_pos: u128 = header.rng_word_pos.parse().map_err(|_| {
-            CheckpointErrorKind::Header(format!("RNG word position {:?}", header.rng_word_pos))
-        })?;
-        let mut groups: Vec<GroupState> = Vec::with_capacity(header.groups.len());
-        for (name, stride) in &header.groups {
-            let stride = count("group stride", *stride)?;
-            groups.push(GroupState {
-                name: name.clone(),
-                stride,
-                ..Default::default()
-            });
-        }
-        for (label, part) in [
-            ("group values", 0),
-            ("group Adam first moments", 1),
-            ("group Adam second moments", 2),
-        ] {
-            for g in &mut groups {
-                let values = r.f32s(label, n.saturating_mul(g.stride))?;
-                *[&mut g.values, &mut g.m, &mut g.v][part] = values;
-            }
-        }
-        let poses = r.f64s("poses", i.saturating_mul(7))?;
-        let pose_m = r.f64s("pose Adam first moments", i.saturating_mul(6))?;
-        let pose_v = r.f64s("pose Adam second moments", i.saturating_mul(6))?;
+        let header = read_header(&mut r)?;
+        let (n, i, p) = header.counts()?;
+        let rng = header.rng_state()?;
+        let groups = read_groups(&mut r, &header.groups, n)?;
+        let poses = r.f64_rows::<7>("poses", i)?;
+        let pose_m = r.f64_rows("pose Adam first moments", i)?;
+        let pose_v = r.f64_rows("pose Adam second moments", i)?;
         let point_ids = r.u64s("point ids", p)?;
-        let points = r.f64s("track points", p.saturating_mul(3))?;
-        let point_m = r.f64s("point Adam first moments", p.saturating_mul(3))?;
-        let point_v = r.f64s("point Adam second moments", p.saturating_mul(3))?;
+        let points = r.f64_rows::<3>("track points", p)?;
+        let point_m = r.f64_rows("point Adam first moments", p)?;
+        let point_v = r.f64_rows("point Adam second moments", p)?;
         if r.offset != bytes.len() {
             return Err(CheckpointErrorKind::TrailingBytes(bytes.len() - r.offset));
         }
-        let chunks = |v: &[f64]| -> Vec<[f64; 3]> {
-            v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
-        };
-        let chunks6 = |v: &[f64]| -> Vec<[f64; 6]> {
-            v.chunks_exact(6)
-                .map(|c| [c[0], c[1], c[2], c[3], c[4], c[5]])
-                .collect()
-        };
         let checkpoint = Checkpoint {
             step: header.step,
             options: header.options,
@@ -395,7 +333,7 @@ impl Checkpoint {
             groups_adam_step: header.groups_adam_step,
             image_ids: header.image_ids.iter().map(|&id| ImageId(id)).collect(),
             cam_from_world: poses
-                .chunks_exact(7)
+                .iter()
                 .map(|c| {
                     let rotation =
                         UnitQuaternion::new_unchecked(Quaternion::new(c[0], c[1], c[2], c[3]));
@@ -404,28 +342,110 @@ impl Checkpoint {
                 .collect(),
             pose_adam: VecAdamState {
                 step: header.pose_adam_step,
-                m: chunks6(&pose_m),
-                v: chunks6(&pose_v),
+                m: pose_m,
+                v: pose_v,
             },
             pose_frozen: header.pose_frozen,
             point_ids: point_ids.into_iter().map(Point3DId).collect(),
-            points_world: points
-                .chunks_exact(3)
-                .map(|c| Vector3::new(c[0], c[1], c[2]))
-                .collect(),
+            points_world: points.iter().map(|&c| Vector3::from(c)).collect(),
             point_adam: VecAdamState {
                 step: header.point_adam_step,
-                m: chunks(&point_m),
-                v: chunks(&point_v),
+                m: point_m,
+                v: point_v,
             },
-            rng: RngState {
-                seed,
-                stream: header.rng_stream,
-                word_pos,
-            },
+            rng,
         };
         checkpoint.validate()?;
         Ok(checkpoint)
+    }
+}
+
+/// Magic, version and the JSON header: everything before the arrays.
+fn read_header(r: &mut Reader) -> Result<Header, CheckpointErrorKind> {
+    let magic = r.take("magic", 8)?;
+    if magic != CHECKPOINT_MAGIC {
+        return Err(CheckpointErrorKind::BadMagic(magic.to_vec()));
+    }
+    let version = u32::from_le_bytes(r.array("version")?);
+    if version != CHECKPOINT_VERSION {
+        return Err(CheckpointErrorKind::Version {
+            found: version,
+            supported: CHECKPOINT_VERSION,
+        });
+    }
+    let header_len = u64::from_le_bytes(r.array("header length")?);
+    let header_len = usize::try_from(header_len)
+        .map_err(|_| CheckpointErrorKind::Header(format!("length {header_len}")))?;
+    serde_json::from_slice(r.take("header", header_len)?)
+        .map_err(|e| CheckpointErrorKind::Header(e.to_string()))
+}
+
+/// A header count as a length on this host (a 64-bit file may not fit a 32-bit `usize`).
+fn header_count(what: &str, v: u64) -> Result<usize, CheckpointErrorKind> {
+    usize::try_from(v)
+        .map_err(|_| CheckpointErrorKind::Header(format!("{what} count {v} is too large")))
+}
+
+/// The groups named in the header, with their values and moments: all groups' values first,
+/// then all first moments, then all second moments (the file's order).
+fn read_groups(
+    r: &mut Reader,
+    names_strides: &[(String, u64)],
+    n: usize,
+) -> Result<Vec<GroupState>, CheckpointErrorKind> {
+    let mut groups: Vec<GroupState> = Vec::with_capacity(names_strides.len());
+    for (name, stride) in names_strides {
+        let stride = header_count("group stride", *stride)?;
+        groups.push(GroupState {
+            name: name.clone(),
+            stride,
+            ..Default::default()
+        });
+    }
+    for (label, part) in [
+        ("group values", 0),
+        ("group Adam first moments", 1),
+        ("group Adam second moments", 2),
+    ] {
+        for g in &mut groups {
+            let values = r.f32s(label, n.saturating_mul(g.stride))?;
+            *[&mut g.values, &mut g.m, &mut g.v][part] = values;
+        }
+    }
+    Ok(groups)
+}
+
+impl Header {
+    /// `(N, I, P)`: Gaussians, images, track points; the per-image header lists must match I.
+    fn counts(&self) -> Result<(usize, usize, usize), CheckpointErrorKind> {
+        let n = header_count("Gaussian", self.num_gaussians)?;
+        let i = header_count("image", self.num_images)?;
+        let p = header_count("point", self.num_points)?;
+        if self.image_ids.len() != i || self.pose_frozen.len() != i {
+            return Err(CheckpointErrorKind::Header(format!(
+                "{} image ids and {} frozen flags for {i} images",
+                self.image_ids.len(),
+                self.pose_frozen.len()
+            )));
+        }
+        Ok((n, i, p))
+    }
+
+    fn rng_state(&self) -> Result<RngState, CheckpointErrorKind> {
+        let seed: [u8; 32] = self.rng_seed.as_slice().try_into().map_err(|_| {
+            CheckpointErrorKind::Header(format!(
+                "RNG seed has {} bytes, not 32",
+                self.rng_seed.len()
+            ))
+        })?;
+        let word_pos: u128 = self.rng_word_pos.parse().map_err(|_| {
+            CheckpointErrorKind::Header(format!("RNG word position {:?}", self.rng_word_pos))
+        })?;
+        Ok(RngState {
+            seed,
+            stream: self.rng_stream,
+            word_pos,
+        })
     }
 }
 
@@ -518,6 +538,19 @@ impl<'a> Reader<'a> {
         Ok(self
             .words::<8>(section, count)?
             .map(f64::from_le_bytes)
+            .collect())
+    }
+
+    /// `count` rows of `K` f64, stored flat (poses, points and their moments).
+    fn f64_rows<const K: usize>(
+        &mut self,
+        section: &'static str,
+        count: usize,
+    ) -> Result<Vec<[f64; K]>, CheckpointErrorKind> {
+        let flat = self.f64s(section, count.saturating_mul(K))?;
+        Ok(flat
+            .chunks_exact(K)
+            .map(|row| std::array::from_fn(|k| row[k]))
             .collect())
     }
 

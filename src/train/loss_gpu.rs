@@ -95,37 +95,7 @@ impl PhotometricLoss {
         options: &LossOptions,
     ) -> Result<Self, TrainError> {
         options.validate()?;
-        let pixels = u64::from(width) * u64::from(height);
-        if pixels == 0 {
-            return Err(TrainError::EmptyImage {
-                width: width as usize,
-                height: height as usize,
-            });
-        }
-        let limits = ctx.limits();
-        let needed = pixels * PIXEL_BYTES;
-        if needed > limits.max_storage_buffer_binding_size {
-            return Err(TrainError::TooLarge {
-                what: "an RGBA image (bytes in one storage binding)",
-                needed,
-                limit: limits.max_storage_buffer_binding_size,
-            });
-        }
-        let max_side = u64::from(limits.max_compute_workgroups_per_dimension) * u64::from(TILE);
-        if u64::from(width.max(height)) > max_side {
-            return Err(TrainError::TooLarge {
-                what: "an image side (pixels; one workgroup row per 16)",
-                needed: u64::from(width.max(height)),
-                limit: max_side,
-            });
-        }
-        if limits.max_storage_buffers_per_shader_stage < STORAGE_BINDINGS {
-            return Err(TrainError::TooFewStorageBindings {
-                needed: STORAGE_BINDINGS,
-                limit: limits.max_storage_buffers_per_shader_stage,
-            });
-        }
-
+        let pixels = check_image_size(ctx.limits(), width, height)?;
         let module = ctx.shader_module("photometric_loss", LOSS_WGSL)?;
         let pipeline = |name| ctx.compute_pipeline_from_module("photometric_loss", &module, name);
         let forward_h = pipeline("forward_h")?;
@@ -134,131 +104,36 @@ impl PhotometricLoss {
         let backward_v = pipeline("backward_v")?;
         let reduce = ctx.compute_pipeline("sum_reduce", REDUCE_WGSL, "sum_blocks")?;
 
-        let window = gaussian_window(options.sigma);
-        let mut weights = [0.0f32; 12];
-        for k in 0..SSIM_WINDOW {
-            weights[k] = window[k] as f32;
-        }
-        let loss_params = LossParams {
-            width,
-            height,
-            lambda: options.lambda as f32,
-            c1: options.c1 as f32,
-            c2: options.c2 as f32,
-            inv_count: (1.0 / (3.0 * pixels as f64)) as f32,
-            _pad: [0; 2],
-            weights,
-        };
+        let loss_params = loss_params(options, width, height, pixels);
         let device = ctx.device().clone();
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("photometric_loss params"),
             contents: bytemuck::bytes_of(&loss_params),
             usage: wgpu::BufferUsages::STORAGE,
         });
-        let scratch: Vec<wgpu::Buffer> = ["s0", "s1", "s2", "s3", "pa", "pb", "pc"]
-            .iter()
-            .map(|name| {
-                ctx.storage_buffer_zeroed(
-                    &format!("photometric_loss {name}"),
-                    needed,
-                    wgpu::BufferUsages::empty(),
-                )
-            })
-            .collect();
-        let per_pixel = ctx.storage_buffer_zeroed(
-            "photometric_loss per pixel",
-            pixels * 4,
-            wgpu::BufferUsages::empty(),
+        let (scratch, per_pixel, value) = image_buffers(ctx, pixels);
+        let (forward_v_group, backward_h_group) = fixed_bind_groups(
+            &device,
+            &forward_v,
+            &backward_h,
+            &params,
+            &scratch,
+            &per_pixel,
         );
-        let value =
-            ctx.storage_buffer_zeroed("photometric_loss value", 4, wgpu::BufferUsages::empty());
-
-        let layout = |pipeline: &wgpu::ComputePipeline| pipeline.get_bind_group_layout(0);
-        let forward_v_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("photometric_loss forward_v"),
-            layout: &layout(&forward_v),
-            entries: &[
-                entry(0, &params),
-                entry(3, &scratch[0]),
-                entry(4, &scratch[1]),
-                entry(5, &scratch[2]),
-                entry(6, &scratch[3]),
-                entry(7, &scratch[4]),
-                entry(8, &scratch[5]),
-                entry(9, &scratch[6]),
-                entry(10, &per_pixel),
-            ],
-        });
-        let backward_h_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("photometric_loss backward_h"),
-            layout: &layout(&backward_h),
-            entries: &[
-                entry(0, &params),
-                entry(3, &scratch[0]),
-                entry(4, &scratch[1]),
-                entry(5, &scratch[2]),
-                entry(7, &scratch[4]),
-                entry(8, &scratch[5]),
-                entry(9, &scratch[6]),
-            ],
-        });
-
-        // Reduction levels: per_pixel → level 0 → … → value; the last multiplies by 1/(3N).
-        let mut lens = vec![pixels as u32];
-        while *lens.last().unwrap_or(&1) > 1 {
-            let last = lens[lens.len() - 1];
-            lens.push(last.div_ceil(REDUCE_BLOCK));
-        }
-        // A 1-pixel image still gets one level (per_pixel → value, scaled).
-        let levels = (lens.len() - 1).max(1);
-        let level_sums: Vec<wgpu::Buffer> = lens[1..]
-            .iter()
-            .take(levels - 1)
-            .map(|&len| {
-                ctx.storage_buffer_zeroed(
-                    "photometric_loss partial sums",
-                    u64::from(len) * 4,
-                    wgpu::BufferUsages::empty(),
-                )
-            })
-            .collect();
-        let reduce_levels = (0..levels)
-            .map(|k| {
-                let input = if k == 0 {
-                    &per_pixel
-                } else {
-                    &level_sums[k - 1]
-                };
-                let last = k + 1 >= levels;
-                let output = if last { &value } else { &level_sums[k] };
-                let scale = if last { loss_params.inv_count } else { 1.0 };
-                let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("sum_reduce params"),
-                    contents: bytemuck::bytes_of(&ReduceParams {
-                        len: lens[k],
-                        scale,
-                        _pad: [0; 2],
-                    }),
-                    usage: wgpu::BufferUsages::STORAGE,
-                });
-                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("sum_reduce"),
-                    layout: &reduce.get_bind_group_layout(0),
-                    entries: &[entry(0, &uniform), entry(1, input), entry(2, output)],
-                });
-                ReduceLevel {
-                    bind_group,
-                    groups: lens[k].div_ceil(REDUCE_BLOCK),
-                }
-            })
-            .collect();
-
+        let (level_sums, reduce_levels) = reduce_chain(
+            ctx,
+            &reduce,
+            &per_pixel,
+            &value,
+            pixels,
+            loss_params.inv_count,
+        );
         Ok(Self {
             device,
             width,
             height,
             options: *options,
-            max_workgroups: limits.max_compute_workgroups_per_dimension,
+            max_workgroups: ctx.limits().max_compute_workgroups_per_dimension,
             forward_h,
             forward_v,
             backward_h,
@@ -293,16 +168,12 @@ impl PhotometricLoss {
         &self.value
     }
 
-    /// Encode the loss of `rendered` against `target` (both `array<vec4f>`, `width·height`
-    /// pixels): writes `∂L/∂rendered` to `grad_out` (alpha 0) and, if `want_value`, the loss to
-    /// [`Self::value_buffer`]. Only encodes; nothing runs until the caller submits `encoder`.
-    pub fn encode(
+    /// Each image buffer must hold `width·height` pixels, and the gradient must not be an input.
+    fn check_images(
         &self,
-        encoder: &mut wgpu::CommandEncoder,
         rendered: &wgpu::Buffer,
         target: &wgpu::Buffer,
         grad_out: &wgpu::Buffer,
-        want_value: bool,
     ) -> Result<(), TrainError> {
         let needed = u64::from(self.width) * u64::from(self.height) * PIXEL_BYTES;
         check_buffer("rendered", rendered, needed)?;
@@ -319,10 +190,26 @@ impl PhotometricLoss {
                 },
             });
         }
-        let forward_h_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("photometric_loss forward_h"),
-            layout: &self.forward_h.get_bind_group_layout(0),
-            entries: &[
+        Ok(())
+    }
+
+    /// Encode the loss of `rendered` against `target` (both `array<vec4f>`, `width·height`
+    /// pixels): writes `∂L/∂rendered` to `grad_out` (alpha 0) and, if `want_value`, the loss to
+    /// [`Self::value_buffer`]. Only encodes; nothing runs until the caller submits `encoder`.
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        rendered: &wgpu::Buffer,
+        target: &wgpu::Buffer,
+        grad_out: &wgpu::Buffer,
+        want_value: bool,
+    ) -> Result<(), TrainError> {
+        self.check_images(rendered, target, grad_out)?;
+        let forward_h_group = bind_group(
+            &self.device,
+            "photometric_loss forward_h",
+            &self.forward_h,
+            &[
                 entry(0, &self.params),
                 entry(1, rendered),
                 entry(2, target),
@@ -331,11 +218,12 @@ impl PhotometricLoss {
                 entry(5, &self.scratch[2]),
                 entry(6, &self.scratch[3]),
             ],
-        });
-        let backward_v_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("photometric_loss backward_v"),
-            layout: &self.backward_v.get_bind_group_layout(0),
-            entries: &[
+        );
+        let backward_v_group = bind_group(
+            &self.device,
+            "photometric_loss backward_v",
+            &self.backward_v,
+            &[
                 entry(0, &self.params),
                 entry(1, rendered),
                 entry(2, target),
@@ -344,7 +232,7 @@ impl PhotometricLoss {
                 entry(5, &self.scratch[2]),
                 entry(11, grad_out),
             ],
-        });
+        );
         let (gx, gy) = (self.width.div_ceil(TILE), self.height.div_ceil(TILE));
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("photometric_loss"),
@@ -382,6 +270,206 @@ impl PhotometricLoss {
     /// (before the 1/(3N) mean); a storage buffer of `width·height` f32.
     pub fn per_pixel_buffer(&self) -> &wgpu::Buffer {
         &self.per_pixel
+    }
+}
+
+/// The pixel count of a `width × height` image, if the device can bind and dispatch it.
+fn check_image_size(limits: &wgpu::Limits, width: u32, height: u32) -> Result<u64, TrainError> {
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels == 0 {
+        return Err(TrainError::EmptyImage {
+            width: width as usize,
+            height: height as usize,
+        });
+    }
+    let needed = pixels * PIXEL_BYTES;
+    if needed > limits.max_storage_buffer_binding_size {
+        return Err(TrainError::TooLarge {
+            what: "an RGBA image (bytes in one storage binding)",
+            needed,
+            limit: limits.max_storage_buffer_binding_size,
+        });
+    }
+    let max_side = u64::from(limits.max_compute_workgroups_per_dimension) * u64::from(TILE);
+    if u64::from(width.max(height)) > max_side {
+        return Err(TrainError::TooLarge {
+            what: "an image side (pixels; one workgroup row per 16)",
+            needed: u64::from(width.max(height)),
+            limit: max_side,
+        });
+    }
+    if limits.max_storage_buffers_per_shader_stage < STORAGE_BINDINGS {
+        return Err(TrainError::TooFewStorageBindings {
+            needed: STORAGE_BINDINGS,
+            limit: limits.max_storage_buffers_per_shader_stage,
+        });
+    }
+    Ok(pixels)
+}
+
+/// The shader's constants: options in f32 and the SSIM window's weights.
+fn loss_params(options: &LossOptions, width: u32, height: u32, pixels: u64) -> LossParams {
+    let window = gaussian_window(options.sigma);
+    let mut weights = [0.0f32; 12];
+    for k in 0..SSIM_WINDOW {
+        weights[k] = window[k] as f32;
+    }
+    LossParams {
+        width,
+        height,
+        lambda: options.lambda as f32,
+        c1: options.c1 as f32,
+        c2: options.c2 as f32,
+        inv_count: (1.0 / (3.0 * pixels as f64)) as f32,
+        _pad: [0; 2],
+        weights,
+    }
+}
+
+/// The image-sized scratch: the 7 RGBA window buffers (s0..s3, pa, pb, pc), the per-pixel loss
+/// and the 4-byte value.
+fn image_buffers(ctx: &GpuContext, pixels: u64) -> (Vec<wgpu::Buffer>, wgpu::Buffer, wgpu::Buffer) {
+    let scratch: Vec<wgpu::Buffer> = ["s0", "s1", "s2", "s3", "pa", "pb", "pc"]
+        .iter()
+        .map(|name| {
+            ctx.storage_buffer_zeroed(
+                &format!("photometric_loss {name}"),
+                pixels * PIXEL_BYTES,
+                wgpu::BufferUsages::empty(),
+            )
+        })
+        .collect();
+    let per_pixel = ctx.storage_buffer_zeroed(
+        "photometric_loss per pixel",
+        pixels * 4,
+        wgpu::BufferUsages::empty(),
+    );
+    let value = ctx.storage_buffer_zeroed("photometric_loss value", 4, wgpu::BufferUsages::empty());
+    (scratch, per_pixel, value)
+}
+
+fn bind_group(
+    device: &wgpu::Device,
+    label: &str,
+    pipeline: &wgpu::ComputePipeline,
+    entries: &[wgpu::BindGroupEntry],
+) -> wgpu::BindGroup {
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries,
+    })
+}
+
+/// The bind groups of the two passes that bind only the loss's own buffers: built once, where
+/// the other two bind the caller's images and are built per [`PhotometricLoss::encode`].
+fn fixed_bind_groups(
+    device: &wgpu::Device,
+    forward_v: &wgpu::ComputePipeline,
+    backward_h: &wgpu::ComputePipeline,
+    params: &wgpu::Buffer,
+    scratch: &[wgpu::Buffer],
+    per_pixel: &wgpu::Buffer,
+) -> (wgpu::BindGroup, wgpu::BindGroup) {
+    let forward_v_group = bind_group(
+        device,
+        "photometric_loss forward_v",
+        forward_v,
+        &[
+            entry(0, params),
+            entry(3, &scratch[0]),
+            entry(4, &scratch[1]),
+            entry(5, &scratch[2]),
+            entry(6, &scratch[3]),
+            entry(7, &scratch[4]),
+            entry(8, &scratch[5]),
+            entry(9, &scratch[6]),
+            entry(10, per_pixel),
+        ],
+    );
+    let backward_h_group = bind_group(
+        device,
+        "photometric_loss backward_h",
+        backward_h,
+        &[
+            entry(0, params),
+            entry(3, &scratch[0]),
+            entry(4, &scratch[1]),
+            entry(5, &scratch[2]),
+            entry(7, &scratch[4]),
+            entry(8, &scratch[5]),
+            entry(9, &scratch[6]),
+        ],
+    );
+    (forward_v_group, backward_h_group)
+}
+
+/// The reduction levels `per_pixel → partial sums → … → value` over `pixels` values (the last
+/// scaled by `inv_count`), and the partial-sum buffers they bind.
+fn reduce_chain(
+    ctx: &GpuContext,
+    reduce: &wgpu::ComputePipeline,
+    per_pixel: &wgpu::Buffer,
+    value: &wgpu::Buffer,
+    pixels: u64,
+    inv_count: f32,
+) -> (Vec<wgpu::Buffer>, Vec<ReduceLevel>) {
+    let mut lens = vec![pixels as u32];
+    while *lens.last().unwrap_or(&1) > 1 {
+        let last = lens[lens.len() - 1];
+        lens.push(last.div_ceil(REDUCE_BLOCK));
+    }
+    // A 1-pixel image still gets one level (per_pixel → value, scaled).
+    let levels = (lens.len() - 1).max(1);
+    let level_sums: Vec<wgpu::Buffer> = lens[1..]
+        .iter()
+        .take(levels - 1)
+        .map(|&len| {
+            ctx.storage_buffer_zeroed(
+                "photometric_loss partial sums",
+                u64::from(len) * 4,
+                wgpu::BufferUsages::empty(),
+            )
+        })
+        .collect();
+    let reduce_levels = (0..levels)
+        .map(|k| {
+            let input = if k == 0 {
+                per_pixel
+            } else {
+                &level_sums[k - 1]
+            };
+            let last = k + 1 >= levels;
+            let output = if last { value } else { &level_sums[k] };
+            let scale = if last { inv_count } else { 1.0 };
+            reduce_level(ctx.device(), reduce, input, output, lens[k], scale)
+        })
+        .collect();
+    (level_sums, reduce_levels)
+}
+
+/// One pass of the sum: blocks of `len` values of `input` to `output`, times `scale`.
+fn reduce_level(
+    device: &wgpu::Device,
+    reduce: &wgpu::ComputePipeline,
+    input: &wgpu::Buffer,
+    output: &wgpu::Buffer,
+    len: u32,
+    scale: f32,
+) -> ReduceLevel {
+    let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("sum_reduce params"),
+        contents: bytemuck::bytes_of(&ReduceParams {
+            len,
+            scale,
+            _pad: [0; 2],
+        }),
+        usage: wgpu::BufferUsages::STORAGE,
+    });
+    let entries = [entry(0, &uniform), entry(1, input), entry(2, output)];
+    ReduceLevel {
+        bind_group: bind_group(device, "sum_reduce", reduce, &entries),
+        groups: len.div_ceil(REDUCE_BLOCK),
     }
 }
 

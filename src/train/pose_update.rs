@@ -349,6 +349,9 @@ impl PointAdam {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ids::{ImageId, Point3DId};
+    use crate::splat::camera::Pinhole;
+    use crate::train::joint_ba::{evaluate, JointBaOptions, Observation, TrackObservations};
 
     #[test]
     fn se3_exp_matches_the_matrix_exponential_and_log_inverts_it() {
@@ -481,16 +484,14 @@ mod tests {
         }
     }
 
-    /// SPEC §4: gradient steps on L_BA alone (pose Adam + point Adam) recover perturbed poses.
-    #[test]
-    fn adam_on_ba_alone_recovers_perturbed_poses_and_points() {
-        use crate::ids::{ImageId, Point3DId};
-        use crate::splat::camera::Pinhole;
-        use crate::train::joint_ba::{evaluate, JointBaOptions, Observation, TrackObservations};
-        use rand::{Rng, SeedableRng};
+    /// Points in [−1, 1]³ (the scene size).
+    const SCENE_SIZE: f64 = 2.0;
 
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let scene_size = 2.0; // points in [−1, 1]³
+    /// 20 random points seen by 5 cameras on an arc, every observation exact: the true model
+    /// and its BA problem (started from the truth; the test perturbs it).
+    fn ba_scene(
+        rng: &mut impl rand::Rng,
+    ) -> (Vec<Vector3<f64>>, Vec<Isometry3<f64>>, TrackObservations) {
         let points_true: Vec<Vector3<f64>> = (0..20)
             .map(|_| {
                 Vector3::new(
@@ -536,60 +537,96 @@ mod tests {
             initial_cam_from_world: poses_true.clone(),
             initial_points_world: points_true.clone(),
         };
-        // Perturb every pose but the first (the gauge) by 1–2° and 2% of the scene size.
-        let mut poses = poses_true.clone();
+        (points_true, poses_true, problem)
+    }
+
+    /// Every pose but the first (the gauge) turned by 1–2° and moved by 2% of the scene size,
+    /// every point moved by 2%.
+    fn perturb(
+        rng: &mut impl rand::Rng,
+        poses_true: &[Isometry3<f64>],
+        points_true: &[Vector3<f64>],
+    ) -> (Vec<Isometry3<f64>>, Vec<Vector3<f64>>) {
+        let mut poses = poses_true.to_vec();
         for pose in poses.iter_mut().skip(1) {
             let angle = rng.gen_range(1.0f64..2.0).to_radians();
-            let rotation = UnitQuaternion::from_scaled_axis(random_unit(&mut rng) * angle);
-            let centre = crate::geometry::pose::centre(pose).coords
-                + random_unit(&mut rng) * (0.02 * scene_size);
+            let rotation = UnitQuaternion::from_scaled_axis(random_unit(rng) * angle);
+            let centre =
+                crate::geometry::pose::centre(pose).coords + random_unit(rng) * (0.02 * SCENE_SIZE);
             let new_rotation = rotation * pose.rotation;
             *pose = crate::geometry::pose::pose_from_rotation_centre(
                 new_rotation,
                 &nalgebra::Point3::from(centre),
             );
         }
-        let mut points: Vec<Vector3<f64>> = points_true
+        let points: Vec<Vector3<f64>> = points_true
             .iter()
-            .map(|x| x + random_unit(&mut rng) * (0.02 * scene_size))
+            .map(|x| x + random_unit(rng) * (0.02 * SCENE_SIZE))
             .collect();
-        let first = poses[0];
+        (poses, points)
+    }
 
+    /// 3000 steps of pose Adam and point Adam on L_BA alone; `(initial, final)` loss.
+    fn descend_ba(
+        problem: &TrackObservations,
+        poses: &mut [Isometry3<f64>],
+        points: &mut [Vector3<f64>],
+    ) -> (f64, f64) {
         let options = PoseAdamOptions {
-            lr_translation: 2e-3 * scene_size,
+            lr_translation: 2e-3 * SCENE_SIZE,
             lr_rotation: 2e-3,
             ..Default::default()
         };
         let mut pose_adam = PoseAdam::new(5, options);
-        let mut point_adam = PointAdam::new(20, 2e-3 * scene_size, AdamParams::default());
+        let mut point_adam = PointAdam::new(20, 2e-3 * SCENE_SIZE, AdamParams::default());
         let ba = JointBaOptions::default();
         let steps = 3000;
-        let initial_loss = evaluate(&problem, &poses, &points, &ba).unwrap().loss;
+        let initial_loss = evaluate(problem, poses, points, &ba).unwrap().loss;
         for step in 0..steps {
             // Exponential decay to 1% (the 3DGS mean-rate schedule's shape).
             let lr_scale = 0.01f64.powf(step as f64 / steps as f64);
-            let eval = evaluate(&problem, &poses, &points, &ba).unwrap();
+            let eval = evaluate(problem, poses, points, &ba).unwrap();
             pose_adam
-                .step(&mut poses, &eval.grad_cam_from_world, lr_scale)
+                .step(poses, &eval.grad_cam_from_world, lr_scale)
                 .unwrap();
             point_adam
-                .step(&mut points, &eval.grad_points_world, lr_scale)
+                .step(points, &eval.grad_points_world, lr_scale)
                 .unwrap();
         }
-        let final_loss = evaluate(&problem, &poses, &points, &ba).unwrap().loss;
+        let final_loss = evaluate(problem, poses, points, &ba).unwrap().loss;
+        (initial_loss, final_loss)
+    }
+
+    /// The largest `error` over the pairs of `a` and `b`.
+    fn max_error<A, B>(a: &[A], b: &[B], error: impl Fn(&A, &B) -> f64) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| error(x, y))
+            .fold(0.0, f64::max)
+    }
+
+    /// SPEC §4: gradient steps on L_BA alone (pose Adam + point Adam) recover perturbed poses.
+    #[test]
+    fn adam_on_ba_alone_recovers_perturbed_poses_and_points() {
+        use crate::geometry::pose::centre;
+        use rand::SeedableRng;
+
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (points_true, poses_true, problem) = ba_scene(&mut rng);
+        let (mut poses, mut points) = perturb(&mut rng, &poses_true, &points_true);
+        let first = poses[0];
+        let (initial_loss, final_loss) = descend_ba(&problem, &mut poses, &mut points);
 
         // The first pose is never touched.
         assert_eq!(poses[0].to_homogeneous(), first.to_homogeneous());
         assert_eq!(poses[0].rotation.coords, first.rotation.coords);
         // Rotations are gauge-free once the first pose is fixed.
-        let max_rot_deg = poses
-            .iter()
-            .zip(&poses_true)
-            .map(|(p, t)| (p.rotation * t.rotation.inverse()).angle().to_degrees())
-            .fold(0.0, f64::max);
+        let max_rot_deg = max_error(&poses, &poses_true, |p, t| {
+            (p.rotation * t.rotation.inverse()).angle().to_degrees()
+        });
         // The remaining gauge is a scale about the first camera centre (SPEC fixes only the first
         // pose): fit it, then compare points and centres.
-        let c0 = crate::geometry::pose::centre(&first).coords;
+        let c0 = centre(&first).coords;
         let (num, den) = points
             .iter()
             .zip(&points_true)
@@ -597,39 +634,28 @@ mod tests {
                 (n + (x - c0).dot(&(xt - c0)), d + (xt - c0).norm_squared())
             });
         let scale = num / den;
-        let max_point_err = points
-            .iter()
-            .zip(&points_true)
-            .map(|(x, xt)| (x - (c0 + (xt - c0) * scale)).norm())
-            .fold(0.0, f64::max);
-        let max_centre_err = poses
-            .iter()
-            .zip(&poses_true)
-            .map(|(p, t)| {
-                let c = crate::geometry::pose::centre(p).coords;
-                let ct = crate::geometry::pose::centre(t).coords;
-                (c - (c0 + (ct - c0) * scale)).norm()
-            })
-            .fold(0.0, f64::max);
-        let max_raw_point_err = points
-            .iter()
-            .zip(&points_true)
-            .map(|(x, xt)| (x - xt).norm())
-            .fold(0.0, f64::max);
+        let max_point_err = max_error(&points, &points_true, |x, xt| {
+            (x - (c0 + (xt - c0) * scale)).norm()
+        });
+        let max_centre_err = max_error(&poses, &poses_true, |p, t| {
+            let (c, ct) = (centre(p).coords, centre(t).coords);
+            (c - (c0 + (ct - c0) * scale)).norm()
+        });
+        let max_raw_point_err = max_error(&points, &points_true, |x, xt| (x - xt).norm());
         eprintln!(
             "BA recovery: loss {initial_loss:.3e} → {final_loss:.3e}, max rotation error \
              {max_rot_deg:.2e}°, gauge scale {scale:.5}, max point error {max_point_err:.2e} \
              (raw {max_raw_point_err:.2e}), max centre error {max_centre_err:.2e} (scene size \
-             {scene_size})"
+             {SCENE_SIZE})"
         );
         assert!(max_rot_deg < 0.05, "rotation error {max_rot_deg}°");
         assert!((scale - 1.0).abs() < 0.05, "scale drift {scale}");
         assert!(
-            max_point_err < 1e-3 * scene_size,
+            max_point_err < 1e-3 * SCENE_SIZE,
             "point error {max_point_err}"
         );
         assert!(
-            max_centre_err < 1e-3 * scene_size,
+            max_centre_err < 1e-3 * SCENE_SIZE,
             "centre error {max_centre_err}"
         );
         assert!(final_loss < 1e-4 * initial_loss);

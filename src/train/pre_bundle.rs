@@ -14,10 +14,11 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 
 use crate::bridge::bundle_adjustment::{bundle_adjust, BundleAdjustmentOptions, Observation};
 use crate::bridge::solver::{Loss, SolverError};
+use crate::camera::Camera;
 use crate::ids::{CameraId, ImageId, Point3DId};
 use crate::io::colmap_model::SparseModel;
 
@@ -107,33 +108,170 @@ pub fn bundle_adjust_model(
     if options.rounds == 0 || model.points.is_empty() {
         return Ok(report);
     }
-    let camera_slot: BTreeMap<_, _> = model
-        .cameras
-        .keys()
-        .enumerate()
-        .map(|(i, id)| (*id, i))
-        .collect();
-    let mut cameras: Vec<_> = model.cameras.values().cloned().collect();
-    let image_ids: Vec<ImageId> = model.images.keys().copied().collect();
-    let image_slot: BTreeMap<_, _> = image_ids
-        .iter()
-        .enumerate()
-        .map(|(i, id)| (*id, i))
-        .collect();
-    let image_camera = model
-        .images
-        .values()
-        .map(|image| {
-            camera_slot
-                .get(&image.camera_id)
-                .copied()
-                .ok_or(PreBundleError::MissingCamera {
-                    image: image.id,
-                    camera: image.camera_id,
-                })
+    let mut problem = Problem::new(model)?;
+    let huber = BundleAdjustmentOptions {
+        refine_focal: false,
+        refine_extra: false,
+        ..Default::default()
+    };
+    let first = BundleAdjustmentOptions {
+        loss: options.first_round_loss,
+        ..huber.clone()
+    };
+    for round in 0..options.rounds {
+        let ba_options = if round == 0 { &first } else { &huber };
+        let Some(done) = problem.round(ba_options, options.max_reprojection_error_px)? else {
+            break;
+        };
+        let dropped = done.dropped;
+        report.rounds.push(done);
+        // A round that dropped nothing changes nothing for the next, unless the loss changes.
+        if dropped == 0 && round > 0 {
+            break;
+        }
+    }
+    let Problem {
+        poses,
+        points,
+        tracks,
+        ..
+    } = problem;
+    report.points_removed = write_back(model, &poses, points, tracks);
+    report.seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// The model in the solver's layout (cameras, poses, points and tracks by slot), borrowing the
+/// model for its keypoints.
+struct Problem<'m> {
+    model: &'m SparseModel,
+    image_slot: BTreeMap<ImageId, usize>,
+    cameras: Vec<Camera>,
+    image_camera: Vec<usize>,
+    poses: Vec<Isometry3<f64>>,
+    points: Vec<Vector3<f64>>,
+    /// Point `p`'s remaining observations; points with fewer than two are out of the problem.
+    tracks: Vec<Vec<(ImageId, u32)>>,
+}
+
+impl<'m> Problem<'m> {
+    /// Checks every camera, image and keypoint reference before anything is solved.
+    fn new(model: &'m SparseModel) -> Result<Self, PreBundleError> {
+        let camera_slot: BTreeMap<_, _> = model
+            .cameras
+            .keys()
+            .enumerate()
+            .map(|(i, id)| (*id, i))
+            .collect();
+        let cameras: Vec<_> = model.cameras.values().cloned().collect();
+        let image_slot: BTreeMap<_, _> = model
+            .images
+            .keys()
+            .enumerate()
+            .map(|(i, id)| (*id, i))
+            .collect();
+        let image_camera = model
+            .images
+            .values()
+            .map(|image| {
+                camera_slot
+                    .get(&image.camera_id)
+                    .copied()
+                    .ok_or(PreBundleError::MissingCamera {
+                        image: image.id,
+                        camera: image.camera_id,
+                    })
+            })
+            .collect::<Result<Vec<usize>, _>>()?;
+        check_tracks(model)?;
+        Ok(Self {
+            model,
+            image_slot,
+            cameras,
+            image_camera,
+            poses: model.images.values().map(|i| i.cam_from_world).collect(),
+            points: model.points.values().map(|p| p.xyz).collect(),
+            tracks: model.points.values().map(|p| p.track.clone()).collect(),
         })
-        .collect::<Result<Vec<usize>, _>>()?;
-    let point_ids: Vec<Point3DId> = model.points.keys().copied().collect();
+    }
+
+    fn pixel(&self, image: ImageId, index: u32) -> Vector2<f64> {
+        self.model.images[&image].points2d[index as usize].xy
+    }
+
+    /// One solve and filter; `None` when no observations are left to solve.
+    fn round(
+        &mut self,
+        ba_options: &BundleAdjustmentOptions,
+        max_error_px: f64,
+    ) -> Result<Option<PreBundleRound>, PreBundleError> {
+        let observations = self.observations();
+        if observations.is_empty() {
+            return Ok(None);
+        }
+        let summary = bundle_adjust(
+            &mut self.cameras,
+            &self.image_camera,
+            &mut self.poses,
+            &mut self.points,
+            &observations,
+            ba_options,
+        )?;
+        let (mut errors, dropped) = self.filter(observations.len(), max_error_px);
+        errors.sort_by(f64::total_cmp);
+        Ok(Some(PreBundleRound {
+            iterations: summary.iterations,
+            observations: observations.len(),
+            median_error_px: errors.get(errors.len() / 2).copied().unwrap_or(0.0),
+            dropped,
+        }))
+    }
+
+    /// The observations of every point still observed twice.
+    fn observations(&self) -> Vec<Observation> {
+        self.tracks
+            .iter()
+            .enumerate()
+            .filter(|(_, track)| track.len() >= 2)
+            .flat_map(|(p, track)| {
+                track.iter().map(move |&(image, index)| Observation {
+                    image: self.image_slot[&image],
+                    point: p,
+                    pixel: self.pixel(image, index),
+                })
+            })
+            .collect()
+    }
+
+    /// Drops the observations reprojecting beyond `max_error_px` from the solved points'
+    /// tracks: the errors of all `count` observations (unsorted) and how many were dropped.
+    fn filter(&mut self, count: usize, max_error_px: f64) -> (Vec<f64>, usize) {
+        let mut errors = Vec::with_capacity(count);
+        let mut dropped = 0;
+        let mut tracks = std::mem::take(&mut self.tracks);
+        for (p, track) in tracks.iter_mut().enumerate() {
+            if track.len() < 2 {
+                continue;
+            }
+            track.retain(|&(image, index)| {
+                let slot = self.image_slot[&image];
+                let camera = &self.cameras[self.image_camera[slot]];
+                let error = camera
+                    .project((self.poses[slot] * Point3::from(self.points[p])).coords)
+                    .map_or(f64::INFINITY, |x| (x - self.pixel(image, index)).norm());
+                errors.push(error);
+                let keep = error <= max_error_px;
+                dropped += usize::from(!keep);
+                keep
+            });
+        }
+        self.tracks = tracks;
+        (errors, dropped)
+    }
+}
+
+/// Every track names an image the model holds and one of its keypoints.
+fn check_tracks(model: &SparseModel) -> Result<(), PreBundleError> {
     for (&point, p) in &model.points {
         for &(image, index) in &p.track {
             let Some(img) = model.images.get(&image) else {
@@ -149,78 +287,19 @@ pub fn bundle_adjust_model(
             }
         }
     }
-    let mut poses: Vec<_> = model.images.values().map(|i| i.cam_from_world).collect();
-    let mut points: Vec<_> = model.points.values().map(|p| p.xyz).collect();
-    let huber = BundleAdjustmentOptions {
-        refine_focal: false,
-        refine_extra: false,
-        ..Default::default()
-    };
-    let first = BundleAdjustmentOptions {
-        loss: options.first_round_loss,
-        ..huber.clone()
-    };
-    let pixel = |image: ImageId, index: u32| model.images[&image].points2d[index as usize].xy;
-    let mut tracks: Vec<Vec<(ImageId, u32)>> =
-        model.points.values().map(|p| p.track.clone()).collect();
-    let (image_slot, pixel) = (&image_slot, &pixel);
-    for round in 0..options.rounds {
-        let ba_options = if round == 0 { &first } else { &huber };
-        let observations: Vec<Observation> = tracks
-            .iter()
-            .enumerate()
-            .filter(|(_, track)| track.len() >= 2)
-            .flat_map(|(p, track)| {
-                track.iter().map(move |&(image, index)| Observation {
-                    image: image_slot[&image],
-                    point: p,
-                    pixel: pixel(image, index),
-                })
-            })
-            .collect();
-        if observations.is_empty() {
-            break;
-        }
-        let summary = bundle_adjust(
-            &mut cameras,
-            &image_camera,
-            &mut poses,
-            &mut points,
-            &observations,
-            ba_options,
-        )?;
-        let mut errors = Vec::with_capacity(observations.len());
-        let mut dropped = 0;
-        for (p, track) in tracks.iter_mut().enumerate() {
-            if track.len() < 2 {
-                continue;
-            }
-            track.retain(|&(image, index)| {
-                let slot = image_slot[&image];
-                let camera = &cameras[image_camera[slot]];
-                let error = camera
-                    .project((poses[slot] * Point3::from(points[p])).coords)
-                    .map_or(f64::INFINITY, |x| (x - pixel(image, index)).norm());
-                errors.push(error);
-                let keep = error <= options.max_reprojection_error_px;
-                dropped += usize::from(!keep);
-                keep
-            });
-        }
-        errors.sort_by(f64::total_cmp);
-        report.rounds.push(PreBundleRound {
-            iterations: summary.iterations,
-            observations: observations.len(),
-            median_error_px: errors.get(errors.len() / 2).copied().unwrap_or(0.0),
-            dropped,
-        });
-        // A round that dropped nothing changes nothing for the next, unless the loss changes.
-        if dropped == 0 && round > 0 {
-            break;
-        }
-    }
+    Ok(())
+}
 
-    for (image, pose) in model.images.values_mut().zip(&poses) {
+/// Writes the solved poses and points and the filtered tracks into `model` (in the order
+/// [`Problem::new`] read them), relinking the keypoints; returns how many points were removed.
+fn write_back(
+    model: &mut SparseModel,
+    poses: &[Isometry3<f64>],
+    points: Vec<Vector3<f64>>,
+    tracks: Vec<Vec<(ImageId, u32)>>,
+) -> usize {
+    let point_ids: Vec<Point3DId> = model.points.keys().copied().collect();
+    for (image, pose) in model.images.values_mut().zip(poses) {
         image.cam_from_world = *pose;
     }
     for image in model.images.values_mut() {
@@ -228,10 +307,11 @@ pub fn bundle_adjust_model(
             keypoint.point3d_id = None;
         }
     }
+    let mut removed = 0;
     for ((id, track), xyz) in point_ids.iter().zip(tracks).zip(points) {
         if track.len() < 2 {
             model.points.remove(id);
-            report.points_removed += 1;
+            removed += 1;
             continue;
         }
         for &(image, index) in &track {
@@ -244,6 +324,5 @@ pub fn bundle_adjust_model(
             point.track = track;
         }
     }
-    report.seconds = start.elapsed().as_secs_f64();
-    Ok(report)
+    removed
 }
