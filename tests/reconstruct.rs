@@ -36,18 +36,30 @@ fn bad_folders_are_one_line_and_leave_nothing() {
     let photos = dir.path().join("photos");
     std::fs::create_dir(&photos).unwrap();
     let p = photos.to_str().unwrap();
-    one_line_error(&glomesh(&["reconstruct", p, "--output", run_s], None), &["0 photos"]);
+    one_line_error(
+        &glomesh(&["reconstruct", p, "--output", run_s], None),
+        &["0 photos"],
+    );
     let images: Vec<_> = std::fs::read_dir(fixture_images())
         .unwrap()
         .map(|e| e.unwrap().path())
         .collect();
     std::fs::copy(&images[0], photos.join("a.jpg")).unwrap();
-    one_line_error(&glomesh(&["reconstruct", p, "--output", run_s], None), &["1 photos"]);
+    one_line_error(
+        &glomesh(&["reconstruct", p, "--output", run_s], None),
+        &["1 photos"],
+    );
     std::fs::write(photos.join("b.jpg"), b"not a jpeg").unwrap();
-    one_line_error(&glomesh(&["reconstruct", p, "--output", run_s], None), &["b.jpg", "not a readable image"]);
+    one_line_error(
+        &glomesh(&["reconstruct", p, "--output", run_s], None),
+        &["b.jpg", "not a readable image"],
+    );
     let small = image::DynamicImage::new_rgb8(64, 48);
     small.save(photos.join("b.jpg")).unwrap();
-    one_line_error(&glomesh(&["reconstruct", p, "--output", run_s], None), &["b.jpg", "64×48", "one size"]);
+    one_line_error(
+        &glomesh(&["reconstruct", p, "--output", run_s], None),
+        &["b.jpg", "64×48", "one size"],
+    );
     assert!(!run.exists(), "a failed check created the run directory");
     // No COLMAP on the PATH: named, with the install command.
     std::fs::copy(&images[1], photos.join("b.jpg")).unwrap();
@@ -72,8 +84,18 @@ fn photos_to_a_mesh_and_a_rerun_skips_every_stage() {
     ];
     let out = glomesh(&args, None);
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for file in ["mesh.obj", "mesh.glb", "config.toml", "01-features/database.db", "02-sfm/0/images.bin"] {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for file in [
+        "mesh.obj",
+        "mesh.glb",
+        "config.toml",
+        "01-features/database.db",
+        "02-sfm/0/images.bin",
+    ] {
         assert!(run.join(file).is_file(), "{file} missing\n{stdout}");
     }
     let mesh = glomesh::mesh::read_mesh(run.join("mesh.obj")).unwrap();
@@ -81,7 +103,14 @@ fn photos_to_a_mesh_and_a_rerun_skips_every_stage() {
     assert!(stdout.contains("of 12 photos registered"), "{stdout}");
     let again = glomesh(&args, None);
     let stdout = String::from_utf8_lossy(&again.stdout);
-    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
     assert_eq!(stdout.matches("done before").count(), 4, "{stdout}");
-    assert_eq!(glomesh::mesh::read_mesh(run.join("mesh.obj")).unwrap(), mesh);
+    assert_eq!(
+        glomesh::mesh::read_mesh(run.join("mesh.obj")).unwrap(),
+        mesh
+    );
 }

@@ -78,7 +78,11 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     }
     println!(
         "{} of {} photos registered; held-out PSNR {:.2} dB; mesh {} vertices, {} faces",
-        report.registered_images, report.photos, report.held_out_psnr, report.vertices, report.faces
+        report.registered_images,
+        report.photos,
+        report.held_out_psnr,
+        report.vertices,
+        report.faces
     );
     println!("mesh     {}", report.mesh_obj.display());
     println!("mesh     {}", report.mesh_glb.display());

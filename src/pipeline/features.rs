@@ -88,7 +88,10 @@ pub fn check_photos(dir: &Path) -> Result<Vec<(PathBuf, u32, u32)>, FeatureError
         .map_err(io_err(dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
-            let ext = p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+            let ext = p
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(str::to_ascii_lowercase);
             p.is_file() && matches!(ext.as_deref(), Some("jpg" | "jpeg" | "png"))
         })
         .collect();
@@ -212,10 +215,24 @@ pub fn extract_and_match(
     };
     bar.set_message("features");
     let extract = [
-        "--database_path", &db, "--image_path", &img, "--ImageReader.single_camera", "1",
-        "--SiftExtraction.use_gpu", "0", "--SiftExtraction.max_num_features", &max,
+        "--database_path",
+        &db,
+        "--image_path",
+        &img,
+        "--ImageReader.single_camera",
+        "1",
+        "--SiftExtraction.use_gpu",
+        "0",
+        "--SiftExtraction.max_num_features",
+        &max,
     ];
-    run_colmap(options, "feature_extractor", &extract, &dir.join("feature_extractor.log"), &bar)?;
+    run_colmap(
+        options,
+        "feature_extractor",
+        &extract,
+        &dir.join("feature_extractor.log"),
+        &bar,
+    )?;
     let matching = options.matching.unwrap_or(if count <= 200 {
         Matching::Exhaustive
     } else {
@@ -239,7 +256,10 @@ mod tests {
     #[test]
     fn colmap_progress_lines_parse() {
         assert_eq!(bracket_progress("Processed file [3/12]"), Some((3, 12)));
-        assert_eq!(bracket_progress("Matching block [1/2, 2/2] in 0.5s"), Some((2, 2)));
+        assert_eq!(
+            bracket_progress("Matching block [1/2, 2/2] in 0.5s"),
+            Some((2, 2))
+        );
         assert_eq!(bracket_progress("Feature extraction"), None);
     }
 }

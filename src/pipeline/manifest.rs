@@ -29,7 +29,9 @@ pub struct Manifest {
 }
 
 fn fnv(bytes: &[u8], seed: u64) -> u64 {
-    bytes.iter().fold(seed, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    bytes.iter().fold(seed, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// The hash of the photo list: names, byte sizes and modification times (not the pixels: a
@@ -52,7 +54,10 @@ pub fn photo_list_hash(photos: &[(PathBuf, u32, u32)]) -> u64 {
 
 /// The next link of the chain: `previous` and this stage's options.
 pub fn chain_hash(previous: u64, options: &serde_json::Value) -> u64 {
-    fnv(options.to_string().as_bytes(), previous ^ 0x9e37_79b9_7f4a_7c15)
+    fnv(
+        options.to_string().as_bytes(),
+        previous ^ 0x9e37_79b9_7f4a_7c15,
+    )
 }
 
 impl Manifest {

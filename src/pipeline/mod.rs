@@ -183,8 +183,13 @@ pub fn reconstruct(
             std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
             Manifest::remove(&dir)?;
             run_stage(ctx, job, stage, &dir, photos.len(), &mut summary)?;
-            Manifest::new(stage.dir_name(), inputs, &options, start.elapsed().as_secs_f64())
-                .write(&dir)?;
+            Manifest::new(
+                stage.dir_name(),
+                inputs,
+                &options,
+                start.elapsed().as_secs_f64(),
+            )
+            .write(&dir)?;
         } else {
             summary.read_back(stage, &dir)?;
         }
@@ -197,7 +202,10 @@ pub fn reconstruct(
     }
     let mesh_dir = job.output.join(Stage::Mesh.dir_name());
     let (obj, glb) = (job.output.join("mesh.obj"), job.output.join("mesh.glb"));
-    for (from, to) in [(mesh_dir.join("mesh.obj"), &obj), (mesh_dir.join("mesh.glb"), &glb)] {
+    for (from, to) in [
+        (mesh_dir.join("mesh.obj"), &obj),
+        (mesh_dir.join("mesh.glb"), &glb),
+    ] {
         let bytes = std::fs::read(&from).map_err(io_err(&from))?;
         crate::io::write_atomic(to, &bytes).map_err(io_err(to))?;
     }
@@ -227,12 +235,16 @@ impl StageSummary {
     fn read_back(&mut self, stage: Stage, dir: &Path) -> Result<(), ReconstructError> {
         match stage {
             Stage::Sfm => {
-                self.registered = crate::io::colmap_model::read_model(dir.join("0"))?.images.len();
+                self.registered = crate::io::colmap_model::read_model(dir.join("0"))?
+                    .images
+                    .len();
             }
             Stage::Train => {
                 let text = std::fs::read(dir.join("metrics.json")).unwrap_or_default();
                 let metrics: serde_json::Value = serde_json::from_slice(&text).unwrap_or_default();
-                self.psnr = metrics["held_out"]["mean_psnr"].as_f64().unwrap_or(f64::NAN);
+                self.psnr = metrics["held_out"]["mean_psnr"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN);
             }
             Stage::Mesh => {
                 let mesh = crate::mesh::read_mesh(dir.join("mesh.obj"))?;
@@ -288,7 +300,13 @@ fn run_stage(
     let stage_dir = |s: Stage| job.output.join(s.dir_name());
     match stage {
         Stage::Features => {
-            features::extract_and_match(job.images, dir, photos, &job.config.features, job.progress)?;
+            features::extract_and_match(
+                job.images,
+                dir,
+                photos,
+                &job.config.features,
+                job.progress,
+            )?;
         }
         Stage::Sfm => {
             let db_path = stage_dir(Stage::Features).join("database.db");
@@ -350,8 +368,13 @@ fn mesh_stage(
         ctx,
         renderer: crate::splat::gpu::renderer::GpuRenderer::new(ctx)?,
     };
-    let (mesh, _) =
-        crate::surface::extract_surface(&run.gaussians, &run.views, &run.render, &mut frames, options)?;
+    let (mesh, _) = crate::surface::extract_surface(
+        &run.gaussians,
+        &run.views,
+        &run.render,
+        &mut frames,
+        options,
+    )?;
     let obj = dir.join("mesh.obj");
     crate::mesh::write_obj(&obj, &mesh)?;
     crate::mesh::write_glb(dir.join("mesh.glb"), &mesh)?;
