@@ -252,6 +252,13 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
+    // As every Unix filter does: a closed pipe (`glomesh … | head`) ends the process quietly
+    // instead of making `println!` panic. SIG_DFL is the default Rust's runtime replaces.
+    #[cfg(unix)]
+    // SAFETY: called before any thread exists; resetting a signal's disposition is async-safe.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let matches = Cli::command().get_matches();
     let cli = match Cli::from_arg_matches(&matches) {
         Ok(cli) => cli,
