@@ -6,7 +6,10 @@ use clap::Parser;
 mod cli;
 mod options;
 use cli::{Cli, Command, MapperChoice};
-use options::{above_zero, at_least_one, check_triangulate_output, non_negative, positive};
+use options::{
+    above_zero, at_least_one, check_output, check_triangulate_output, in_range, non_negative,
+    positive,
+};
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
@@ -28,6 +31,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cap_angle,
         } => {
             use glomesh::mesh::{quality_cgal, report, report_html, tet_file};
+            in_range(
+                "needle-ratio",
+                needle_ratio,
+                (1.0, f64::MAX),
+                "must be a finite ratio >= 1",
+            )?;
+            in_range(
+                "cap-angle",
+                cap_angle,
+                (90.0, 180.0),
+                "must lie in [90, 180] degrees",
+            )?;
+            if let Some(out) = &html {
+                let mut inputs = vec![("mesh", mesh.as_path())];
+                inputs.extend(tets.as_deref().map(|t| ("--tets", t)));
+                check_output("--html", out, &inputs, &[])?;
+            }
             let options = glomesh::mesh::QualityOptions {
                 needle_ratio,
                 cap_angle_deg: cap_angle,
@@ -68,6 +88,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             json,
             mapper,
         } => {
+            let mut inputs = vec![("--database", database.as_path())];
+            inputs.extend(images.as_deref().map(|i| ("--images", i)));
+            let written = ["0", "0-txt", "sfm.json"].map(|n| output.join(n));
+            check_output("--output", &output, &inputs, &written)?;
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
             // Held until OUTPUT is complete: a second run into it is refused.
             let _lock = glomesh::io::lock::OutputLock::acquire(&output)?;
@@ -107,6 +131,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             above_zero("max-reprojection-error", max_reprojection_error)?;
             non_negative("min-triangulation-angle", Some(min_triangulation_angle))?;
             check_triangulate_output(&output, &model, text)?;
+            let mut inputs = vec![("--database", database.as_path())];
+            inputs.extend(images.as_deref().map(|i| ("--images", i)));
+            let mut text_dir = output.as_os_str().to_owned();
+            text_dir.push("-txt");
+            check_output(
+                "--output",
+                &output,
+                &inputs,
+                &[output.clone(), text_dir.into()],
+            )?;
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
             let input = glomesh::io::colmap_model::read_model(&model)?;
             let options = tk::TriangulateOptions {
@@ -164,7 +198,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // NaN culls nothing and ≤ 0 keeps splats at and behind the camera plane, where the
             // projection divides by zero.
             positive("near", near)?;
+            let mut inputs = vec![("--model", model.as_path())];
+            inputs.extend(splats.as_deref().map(|p| ("--splats", p)));
+            check_output("--out", &out, &inputs, &[])?;
             let sparse = glomesh::io::colmap_model::read_model(&model)?;
+            // Before the GPU context: a camera that cannot be rendered is bad input.
+            glomesh::splat::render_views::check_renderable(&sparse)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
             let gaussians = match &splats {
                 Some(path) => glomesh::splat::ply::read_ply(path)?,
                 None => glomesh::train::run::initial_gaussians(&sparse, &Default::default())?,
@@ -247,6 +287,31 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 "must be at least 1 (the cap on the Gaussian count)",
             )?;
             at_least_one("downscale", downscale.into(), "must be at least 1")?;
+            at_least_one("steps", steps.into(), "must be at least 1")?;
+            if let Some(f) = pose_lr_final_fraction {
+                in_range(
+                    "pose-lr-final-fraction",
+                    f,
+                    (0.0, 1.0),
+                    "must lie in [0, 1]",
+                )?;
+            }
+            let mut inputs = vec![("--model", model.as_path()), ("--images", &images)];
+            inputs.extend(gt.as_deref().map(|g| ("--gt", g)));
+            let written = [
+                "sparse",
+                "sparse_txt",
+                "splats.ply",
+                "metrics.json",
+                "checkpoints",
+            ]
+            .map(|n| output.join(n));
+            check_output("--output", &output, &inputs, &written)?;
+            // Before any work and before anything is created in the run directory.
+            let checkpoint = output.join("checkpoints/latest.ckpt");
+            if resume && !checkpoint.is_file() {
+                return Err(glomesh::train::run::TrainRunError::NoCheckpoint(checkpoint).into());
+            }
             non_negative("pose-lr-rotation", pose_lr_rotation)?;
             non_negative("pose-lr-translation", pose_lr_translation)?;
             non_negative("pose-lr-final-fraction", pose_lr_final_fraction)?;

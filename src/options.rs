@@ -14,6 +14,21 @@ pub enum OptionError {
         value: String,
         what: &'static str,
     },
+    #[error("{option} {}: {what} {label} {kind}", output.display())]
+    OutputIsInput {
+        option: &'static str,
+        output: PathBuf,
+        what: &'static str,
+        label: &'static str,
+        kind: &'static str,
+    },
+    /// `label` is the option (`--model`), or `mesh` for a positional input.
+    #[error("{label} {}: would be overwritten by this run's {}", input.display(), written.display())]
+    InputIsWritten {
+        label: &'static str,
+        input: PathBuf,
+        written: PathBuf,
+    },
     #[error("--output {}: {what} --model {}", output.display(), model.display())]
     OutputOverwritesInput {
         output: PathBuf,
@@ -44,6 +59,24 @@ pub fn above_zero(option: &'static str, value: f64) -> Result<f64, OptionError> 
             option,
             value: value.to_string(),
             what: "must be > 0",
+        })
+    }
+}
+
+/// `value` must be finite and in `[lo, hi]`.
+pub fn in_range(
+    option: &'static str,
+    value: f64,
+    (lo, hi): (f64, f64),
+    what: &'static str,
+) -> Result<f64, OptionError> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(value)
+    } else {
+        Err(OptionError::Value {
+            option,
+            value: value.to_string(),
+            what,
         })
     }
 }
@@ -98,6 +131,52 @@ pub fn check_triangulate_output(output: &Path, model: &Path, text: bool) -> anyh
                 output: out,
                 model: model.to_path_buf(),
                 what,
+            }
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// Refuses an output that is one of the command's inputs or lies inside one (`inputs`:
+/// label such as `--images`, and path), and an input that lies at or inside a path the run
+/// replaces (`written`): either way the run would overwrite what it reads, and a failed run
+/// would leave it half replaced.
+pub fn check_output(
+    option: &'static str,
+    output: &Path,
+    inputs: &[(&'static str, &Path)],
+    written: &[PathBuf],
+) -> anyhow::Result<()> {
+    use glomesh::io::{is_same_or_inside, resolve_path};
+    for &(label, input) in inputs {
+        if !is_same_or_inside(output, input)? {
+            continue;
+        }
+        let kind = if input.is_file() { "file" } else { "directory" };
+        let what = if resolve_path(output)? == resolve_path(input)? {
+            "is the"
+        } else {
+            "lies inside the"
+        };
+        return Err(OptionError::OutputIsInput {
+            option,
+            output: output.to_path_buf(),
+            what,
+            label,
+            kind,
+        }
+        .into());
+    }
+    for &(label, input) in inputs {
+        if let Some(w) = written
+            .iter()
+            .find(|w| is_same_or_inside(input, w).unwrap_or(false))
+        {
+            return Err(OptionError::InputIsWritten {
+                label,
+                input: input.to_path_buf(),
+                written: w.clone(),
             }
             .into());
         }

@@ -206,6 +206,12 @@ fn missing_and_corrupt_image_files() {
     assert_one_error_line(
         &info(&model, &["--images", images]),
         "07.jpg",
+        "truncated: the JPEG data ends before its end-of-image marker",
+    );
+    std::fs::write(dir.path().join("07.jpg"), b"\x89PNG garbage").unwrap();
+    assert_one_error_line(
+        &info(&model, &["--images", images]),
+        "07.jpg",
         "cannot decode",
     );
 }

@@ -488,12 +488,12 @@ fn bad_input_gives_one_error_line() {
 
     assert_one_error_line(
         &quality(&fandisk(), &["--cap-angle", "45"]),
-        "cap angle",
+        "--cap-angle 45",
         "[90, 180]",
     );
     assert_one_error_line(
         &quality(&fandisk(), &["--needle-ratio", "0.5"]),
-        "needle ratio",
+        "--needle-ratio 0.5",
         ">= 1",
     );
 }

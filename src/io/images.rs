@@ -21,6 +21,10 @@ pub enum ImageErrorKind {
     IsDirectory,
     #[error("cannot decode: {}", one_line(&.0.to_string()))]
     Decode(#[from] image::ImageError),
+    #[error("{0}")]
+    Io(std::io::Error),
+    #[error("truncated: the JPEG data ends before its end-of-image marker")]
+    TruncatedJpeg,
     #[error("image is {width}x{height} but camera {camera_id} is {camera_width}x{camera_height}")]
     SizeMismatch {
         width: u32,
@@ -49,44 +53,67 @@ fn error(path: &Path, kind: ImageErrorKind) -> ImageError {
 }
 
 fn exists(path: &Path) -> Result<(), ImageError> {
-    if path.is_file() {
-        Ok(())
-    } else if path.is_dir() {
+    if path.is_dir() {
         Err(error(path, ImageErrorKind::IsDirectory))
-    } else {
+    } else if !path.exists() {
         Err(error(path, ImageErrorKind::NotFound))
+    } else {
+        super::check_input_file(path).map_err(|e| error(path, ImageErrorKind::Io(e)))
     }
+}
+
+/// True when JPEG `bytes` end their last scan with an end-of-image marker. Inside
+/// entropy-coded data a 0xFF is always followed by 0x00 or a restart marker, so the last
+/// start-of-scan (FF DA) is the main image's last scan (an EXIF thumbnail's come before it),
+/// and a complete file has FF D9 after it. The decoder fills a cut file's missing rows with
+/// grey without an error, which trained on silently.
+fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    let last_scan = bytes.windows(2).rposition(|w| w == [0xFF, 0xDA]);
+    match last_scan {
+        Some(at) => bytes[at..].windows(2).any(|w| w == [0xFF, 0xD9]),
+        None => false,
+    }
+}
+
+/// The file's bytes and a reader over them (format from the content), after the checks that
+/// the decoders do not make: a regular file, and a JPEG that is not cut short.
+fn open(path: &Path) -> Result<image::ImageReader<std::io::Cursor<Vec<u8>>>, ImageError> {
+    exists(path)?;
+    let bytes = super::read_input(path).map_err(|e| error(path, ImageErrorKind::Io(e)))?;
+    if bytes.starts_with(&[0xFF, 0xD8]) && !jpeg_is_complete(&bytes) {
+        return Err(error(path, ImageErrorKind::TruncatedJpeg));
+    }
+    image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| error(path, ImageErrorKind::Io(e)))
+}
+
+fn decode(path: &Path) -> Result<image::DynamicImage, ImageError> {
+    open(path)?.decode().map_err(|e| error(path, e.into()))
 }
 
 /// Decodes `path` to 8-bit RGB (alpha dropped, grey expanded).
 pub fn read_rgb8(path: impl AsRef<Path>) -> Result<image::RgbImage, ImageError> {
-    let path = path.as_ref();
-    exists(path)?;
-    let decoded = image::open(path).map_err(|e| error(path, e.into()))?;
-    Ok(decoded.into_rgb8())
+    Ok(decode(path.as_ref())?.into_rgb8())
 }
 
 /// Decodes `path` to RGB f32 in [0, 1] (sRGB values as stored, no linearization).
 pub fn read_rgb_f32(path: impl AsRef<Path>) -> Result<image::Rgb32FImage, ImageError> {
-    let path = path.as_ref();
-    exists(path)?;
-    let decoded = image::open(path).map_err(|e| error(path, e.into()))?;
-    Ok(decoded.into_rgb32f())
+    Ok(decode(path.as_ref())?.into_rgb32f())
 }
 
 /// Decodes `path` to RGBA f32 in [0, 1] (alpha 1 where the file has none).
 pub fn read_rgba_f32(path: impl AsRef<Path>) -> Result<image::Rgba32FImage, ImageError> {
-    let path = path.as_ref();
-    exists(path)?;
-    let decoded = image::open(path).map_err(|e| error(path, e.into()))?;
-    Ok(decoded.into_rgba32f())
+    Ok(decode(path.as_ref())?.into_rgba32f())
 }
 
-/// Width and height from the file header, without decoding the pixels.
+/// Width and height from the file header, without decoding the pixels (a cut JPEG is
+/// refused all the same: the size check is what `--images` checks rely on).
 pub fn image_size(path: impl AsRef<Path>) -> Result<(u32, u32), ImageError> {
     let path = path.as_ref();
-    exists(path)?;
-    image::image_dimensions(path).map_err(|e| error(path, e.into()))
+    open(path)?
+        .into_dimensions()
+        .map_err(|e| error(path, e.into()))
 }
 
 /// Checks that each `(name, camera)` has a file `dir/name` whose size is the camera's; returns

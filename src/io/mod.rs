@@ -21,11 +21,22 @@ pub fn read_input(path: &Path) -> std::io::Result<Vec<u8>> {
 }
 
 /// The check of [`read_input`] without reading, for readers that open the file themselves.
+/// Besides directories it refuses devices, FIFOs and sockets: `/dev/zero` would be read until
+/// memory runs out, a FIFO would block. A missing file is left to the reader's own open.
 pub fn check_input_file(path: &Path) -> std::io::Result<()> {
-    if path.is_dir() {
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(());
+    };
+    if meta.is_dir() {
         return Err(std::io::Error::new(
             std::io::ErrorKind::IsADirectory,
             "is a directory, expected a file",
+        ));
+    }
+    if !meta.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "is not a regular file (a device, FIFO or socket), expected a file",
         ));
     }
     Ok(())

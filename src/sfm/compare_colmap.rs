@@ -289,6 +289,17 @@ pub fn compare_with_colmap(
     };
     std::fs::create_dir_all(&work).map_err(io_error(&work))?;
     let result = (|| {
+        // Read before either mapper runs, so a bad ground truth fails fast.
+        let reference = ground_truth.map(read_ground_truth).transpose()?;
+        if !images.is_dir() {
+            return Err(CompareError::Io {
+                path: images.to_path_buf(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "no such directory (the --images directory)",
+                ),
+            });
+        }
         let db = ColmapDatabase::open(database)?;
         let db_images: Vec<_> = db.images()?.into_values().collect();
         let input_images = db_images.len();
@@ -296,6 +307,9 @@ pub fn compare_with_colmap(
         let started = Instant::now();
         let ours = match run_global_sfm(&db, &options.sfm, Progress::Stderr) {
             Ok(ours) => ours,
+            // A database our reader refuses is bad input, not a mapping result to compare:
+            // COLMAP would map (or abort on) the same damage.
+            Err(input @ SfmError::Input(_)) => return Err(input.into()),
             Err(ours) => {
                 drop(db);
                 let colmap = match run_colmap(database, images, &work, options)? {
@@ -319,8 +333,6 @@ pub fn compare_with_colmap(
         };
         let ours_seconds = started.elapsed().as_secs_f64();
         drop(db);
-        // Read before COLMAP runs, so a bad ground truth fails fast.
-        let reference = ground_truth.map(read_ground_truth).transpose()?;
         let (colmap, colmap_failure, colmap_models, colmap_seconds) =
             match run_colmap(database, images, &work, options)? {
                 ColmapRun::Mapped {

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector2;
 
 use crate::io::colmap_model::{write_model, ModelError, ModelFormat, Point2D, SparseModel};
-use crate::io::images::{read_rgb8, ImageError};
+use crate::io::images::{read_rgb8, ImageError, ImageErrorKind};
 
 use super::mapper::SfmResult;
 
@@ -34,8 +34,25 @@ pub(crate) fn unmatched_points2d(keypoints: &[impl AsRef<[Vector2<f64>]>]) -> Ve
 pub fn colour_points(model: &mut SparseModel, images_dir: &Path) -> Result<(), ImageError> {
     let mut sums: std::collections::BTreeMap<_, ([f64; 3], usize)> = Default::default();
     for image in model.images.values() {
-        let photo = read_rgb8(images_dir.join(&image.name))?;
+        let path = images_dir.join(&image.name);
+        let photo = read_rgb8(&path)?;
         let (w, h) = photo.dimensions();
+        // Keypoints are in the camera's pixels: a photo of another size would be sampled at
+        // the wrong places (a resized folder, another set's image of the same name).
+        if let Some(camera) = model.cameras.get(&image.camera_id) {
+            if (u64::from(w), u64::from(h)) != (camera.width, camera.height) {
+                return Err(ImageError {
+                    path,
+                    kind: ImageErrorKind::SizeMismatch {
+                        width: w,
+                        height: h,
+                        camera_id: camera.id.0,
+                        camera_width: camera.width,
+                        camera_height: camera.height,
+                    },
+                });
+            }
+        }
         if w == 0 || h == 0 {
             continue;
         }

@@ -141,6 +141,20 @@ pub enum ViewGraphError {
         image_id: u32,
         camera_id: u32,
     },
+    #[error(
+        "{}: table {table}, pair ({image_id1}, {image_id2}): match ({}, {}) is out of range: \
+         image {image_id1} has {keypoints1} keypoints, image {image_id2} has {keypoints2}",
+        path.display(), matched[0], matched[1]
+    )]
+    MatchOutOfRange {
+        path: std::path::PathBuf,
+        table: &'static str,
+        image_id1: u32,
+        image_id2: u32,
+        matched: [u32; 2],
+        keypoints1: usize,
+        keypoints2: usize,
+    },
     #[error("{}: a {table} row names image {image_id}, which the images table lacks", path.display())]
     UnknownImage {
         path: std::path::PathBuf,
@@ -262,6 +276,23 @@ pub fn load_view_graph(database: &ColmapDatabase) -> Result<ViewGraphInput, View
         if a == b {
             *skipped_pairs.entry("same image".to_string()).or_default() += 1;
             continue;
+        }
+        // Every later stage indexes keypoints with these; an index past the end is damage
+        // that would otherwise be dropped (or panic) far from its cause.
+        let (n1, n2) = (keypoints[a].len(), keypoints[b].len());
+        if let Some(m) = matches
+            .iter()
+            .find(|m| m[0] as usize >= n1 || m[1] as usize >= n2)
+        {
+            return Err(ViewGraphError::MatchOutOfRange {
+                path: path.clone(),
+                table,
+                image_id1: id1.0,
+                image_id2: id2.0,
+                matched: *m,
+                keypoints1: n1,
+                keypoints2: n2,
+            });
         }
         let matches: Vec<(u32, u32)> = if a < b {
             matches.iter().map(|m| (m[0], m[1])).collect()

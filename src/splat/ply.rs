@@ -41,6 +41,11 @@ pub enum PlyFormatError {
         found: usize,
     },
     #[error(
+        "{extra} bytes after the {vertices} vertices the header declares (a vertex count \
+         below the data: the file is damaged or was cut and re-headed)"
+    )]
+    TrailingBytes { vertices: usize, extra: usize },
+    #[error(
         "vertex {gaussian} (Gaussian {gaussian}): property `{property}` is {value} (not finite)"
     )]
     NonFinite {
@@ -375,6 +380,12 @@ pub fn parse_ply(bytes: &[u8]) -> Result<Gaussians, PlyFormatError> {
             stride,
             needed,
             found: data.len(),
+        });
+    }
+    if data.len() > needed {
+        return Err(PlyFormatError::TrailingBytes {
+            vertices: n,
+            extra: data.len() - needed,
         });
     }
 

@@ -11,7 +11,7 @@ use super::gaussians::Gaussians;
 use super::images::{self, ColorMapOptions, ImageWriteError};
 use super::reference::{self, Pinhole, RenderOptions, RenderOutput};
 use crate::camera::Camera;
-use crate::io::colmap_model::SparseModel;
+use crate::io::colmap_model::{Image, SparseModel};
 
 /// Something that renders one frame of a scene (all outputs).
 pub trait FrameRenderer {
@@ -58,6 +58,15 @@ pub enum RenderViewsError {
          undistort the images and model first (e.g. `colmap image_undistorter`)"
     )]
     NotPinhole { camera: u32, model: &'static str },
+    #[error(
+        "camera {camera} is {width}x{height}: more than {MAX_RENDER_SIDE} pixels on a side is \
+         not rendered (its images would not fit in memory)"
+    )]
+    TooLarge {
+        camera: u32,
+        width: u64,
+        height: u64,
+    },
     #[error("image {image} ({name}) uses camera {camera}, which the model does not have")]
     MissingCamera {
         image: u32,
@@ -107,16 +116,17 @@ pub struct RenderedView {
     pub coverage: f64,
 }
 
-/// Renders every registered image of `model` (in image-id order) into `out_dir`, one PNG per
-/// output, named after the image with its extension replaced.
-pub fn render_views(
-    gaussians: &Gaussians,
-    model: &SparseModel,
-    out_dir: &Path,
-    options: &RenderViewsOptions,
-    renderer: &mut dyn FrameRenderer,
-) -> Result<Vec<RenderedView>, RenderViewsError> {
-    // Check every camera before rendering anything.
+/// Longest image side `render_views` renders: a garbled camera size would otherwise size
+/// the frame buffers (2^40 px wide asks for terabytes).
+pub const MAX_RENDER_SIDE: u64 = 16_384;
+
+/// Checks every image's camera (present, pinhole, of a renderable size) before anything is
+/// rendered or written; the CLI calls it before creating a GPU context.
+pub fn check_renderable(model: &SparseModel) -> Result<(), RenderViewsError> {
+    render_jobs(model).map(|_| ())
+}
+
+fn render_jobs(model: &SparseModel) -> Result<Vec<(&Image, Pinhole)>, RenderViewsError> {
     let mut jobs = Vec::new();
     for image in model.images.values() {
         let camera =
@@ -128,8 +138,28 @@ pub fn render_views(
                     name: image.name.clone(),
                     camera: image.camera_id.0,
                 })?;
+        if camera.width > MAX_RENDER_SIDE || camera.height > MAX_RENDER_SIDE {
+            return Err(RenderViewsError::TooLarge {
+                camera: camera.id.0,
+                width: camera.width,
+                height: camera.height,
+            });
+        }
         jobs.push((image, pinhole_from_camera(camera)?));
     }
+    Ok(jobs)
+}
+
+/// Renders every registered image of `model` (in image-id order) into `out_dir`, one PNG per
+/// output, named after the image with its extension replaced.
+pub fn render_views(
+    gaussians: &Gaussians,
+    model: &SparseModel,
+    out_dir: &Path,
+    options: &RenderViewsOptions,
+    renderer: &mut dyn FrameRenderer,
+) -> Result<Vec<RenderedView>, RenderViewsError> {
+    let jobs = render_jobs(model)?;
     std::fs::create_dir_all(out_dir).map_err(|source| RenderViewsError::OutputDir {
         path: out_dir.to_path_buf(),
         source,

@@ -189,9 +189,10 @@ impl ColmapDatabase {
         if path.is_dir() {
             return Err(err(DbErrorKind::IsDirectory));
         }
-        if !path.is_file() {
+        if !path.exists() {
             return Err(err(DbErrorKind::NotFound));
         }
+        crate::io::check_input_file(&path).map_err(|e| err(e.into()))?;
         check_sqlite_header(&path).map_err(err)?;
         let conn = Connection::open_with_flags(
             &path,
@@ -338,6 +339,16 @@ impl ColmapDatabase {
                         format!("camera_id {camera_id} out of range"),
                     )
                 })?);
+                // An empty name has no file and writes a text model no reader can split; a
+                // line break would end the text model's image line.
+                if name.is_empty() || name.contains(['\n', '\r', '\0']) {
+                    return Err(self.bad(
+                        "images",
+                        "image_id",
+                        id,
+                        format!("name {name:?} is empty or holds a line break or NUL"),
+                    ));
+                }
                 images.insert(
                     image_id,
                     DbImage {
@@ -469,6 +480,10 @@ impl ColmapDatabase {
         let ids = image_ids_from_pair_id(pair_u);
         if ids.0 .0 == u32::MAX {
             return Err(bad("pair_id out of range".into()));
+        }
+        // COLMAP never matches an image with itself; such a row is damage, not data.
+        if ids.0 == ids.1 {
+            return Err(bad(format!("pairs image {} with itself", ids.0)));
         }
         let data = data.unwrap_or_default();
         if rows > 0 && cols != 2 {

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+mod obj;
 mod ply;
 
 use super::trimesh::TriMesh;
@@ -101,11 +102,13 @@ fn push_polygon(
 }
 
 fn read_obj(path: &Path) -> Result<TriMesh, MeshError> {
-    if !path.is_file() {
-        return Err(MeshError::Io {
-            path: path.to_path_buf(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-        });
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let counts = obj::check_obj(path, &bytes)?;
+    if counts.faces == 0 {
+        return Err(invalid(
+            path,
+            format!("empty mesh ({} vertices, 0 faces)", counts.vertices),
+        ));
     }
     let opts = tobj::LoadOptions {
         triangulate: true,
@@ -262,6 +265,12 @@ fn read_off(path: &Path) -> Result<TriMesh, MeshError> {
         // A face line is "k i_1 … i_k" and may end with a colour, which is ignored.
         let k = line[0].parse::<usize>().ok().filter(|&k| line.len() > k);
         let Some(k) = k else {
+            if f + 1 < nf && tok.next_token().is_none() {
+                return Err(parse_err(
+                    path,
+                    format!("OFF: truncated in face {f} of {nf} (line {})", tok.line),
+                ));
+            }
             return Err(parse_err(
                 path,
                 format!("OFF line {}: face {f} is not \"k i_1 … i_k\"", tok.line),
@@ -317,10 +326,10 @@ fn push_strips(
 
 fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
     let (doc, buffers, _images) = gltf::import(path).map_err(|e| match e {
-        gltf::Error::Io(source) => MeshError::Io {
+        gltf::Error::Io(source) => missing_buffer(path).unwrap_or(MeshError::Io {
             path: PathBuf::from(path),
             source,
-        },
+        }),
         e => parse_err(path, format!("glTF: {e}")),
     })?;
     let mut mesh = TriMesh::default();
@@ -394,6 +403,30 @@ fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
         mesh.colors = Some(colors);
     }
     Ok(mesh)
+}
+
+/// The error for a glTF whose buffer file is missing: gltf's I/O error names no file, and the
+/// `.gltf` itself is there.
+fn missing_buffer(path: &Path) -> Option<MeshError> {
+    let doc = gltf::Gltf::open(path).ok()?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    doc.buffers().find_map(|buffer| match buffer.source() {
+        gltf::buffer::Source::Uri(uri) if !uri.starts_with("data:") => {
+            let file = dir.join(uri);
+            (!file.is_file()).then(|| MeshError::Io {
+                path: file,
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    format!(
+                        "no such file (buffer {} of {})",
+                        buffer.index(),
+                        path.display()
+                    ),
+                ),
+            })
+        }
+        _ => None,
+    })
 }
 
 /// Column-major 4×4 (glTF's layout: m[column][row]).
