@@ -224,24 +224,40 @@ pub fn read_model(dir: impl AsRef<Path>) -> Result<SparseModel, ModelError> {
 
 /// Reads the model in `dir` in the given format and checks that it is consistent.
 pub fn read_model_as(dir: &Path, format: ModelFormat) -> Result<SparseModel, ModelError> {
-    let [cameras_path, images_path, points_path] = file_names(format).map(|n| dir.join(n));
+    let paths = file_names(format).map(|n| dir.join(n));
+    let cameras = read_file(&paths[0])?;
+    let images = read_file(&paths[1])?;
+    let points = read_file(&paths[2])?;
+    parse_model_files(format, &paths, [&cameras, &images, &points])
+}
+
+/// Parses a model from the bytes of its three files (cameras, images, points3D) and checks it
+/// as [`read_model`] does; errors name the files as `cameras.bin` etc. (for fuzzing and
+/// in-memory models).
+pub fn parse_model(format: ModelFormat, files: [&[u8]; 3]) -> Result<SparseModel, ModelError> {
+    let paths = file_names(format).map(PathBuf::from);
+    parse_model_files(format, &paths, files)
+}
+
+fn parse_model_files(
+    format: ModelFormat,
+    [cameras_path, images_path, points_path]: &[PathBuf; 3],
+    [cameras, images, points]: [&[u8]; 3],
+) -> Result<SparseModel, ModelError> {
     let mut model = SparseModel::default();
-    let cameras = read_file(&cameras_path)?;
-    let images = read_file(&images_path)?;
-    let points = read_file(&points_path)?;
     match format {
         ModelFormat::Binary => {
-            bin::read_cameras(&cameras_path, &cameras, &mut model)?;
-            bin::read_images(&images_path, &images, &mut model)?;
-            bin::read_points(&points_path, &points, &mut model)?;
+            bin::read_cameras(cameras_path, cameras, &mut model)?;
+            bin::read_images(images_path, images, &mut model)?;
+            bin::read_points(points_path, points, &mut model)?;
         }
         ModelFormat::Text => {
-            txt::read_cameras(&cameras_path, &cameras, &mut model)?;
-            txt::read_images(&images_path, &images, &mut model)?;
-            txt::read_points(&points_path, &points, &mut model)?;
+            txt::read_cameras(cameras_path, cameras, &mut model)?;
+            txt::read_images(images_path, images, &mut model)?;
+            txt::read_points(points_path, points, &mut model)?;
         }
     }
-    validate(&model, &images_path, &points_path)?;
+    validate(&model, images_path, points_path)?;
     Ok(model)
 }
 

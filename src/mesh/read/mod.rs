@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+mod gltf_check;
 mod obj;
 mod ply;
 
@@ -325,6 +326,9 @@ fn push_strips(
 }
 
 fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    gltf_check::check_gltf(path, &bytes)?;
+    drop(bytes);
     let (doc, buffers, _images) = gltf::import(path).map_err(|e| match e {
         gltf::Error::Io(source) => missing_buffer(path).unwrap_or(MeshError::Io {
             path: PathBuf::from(path),
