@@ -32,7 +32,7 @@ pub enum LockError {
 
 /// Whether process `pid` is alive (Linux: its /proc entry exists). Elsewhere every holder counts
 /// as alive, and a stale lock has to be removed by hand.
-fn alive(pid: u32) -> bool {
+pub(crate) fn alive(pid: u32) -> bool {
     if cfg!(target_os = "linux") {
         Path::new(&format!("/proc/{pid}")).exists()
     } else {

@@ -208,17 +208,14 @@ impl StagedOutputs {
         std::fs::write(&tmp, bytes).map_err(io_error(path))
     }
 
-    /// Moves every staged output into place, replacing what was there; on an error the ones not
-    /// yet moved are removed (by `Drop`).
+    /// Moves every staged output into place, replacing what was there, journaled so that a
+    /// kill half-way is completed by the next run ([`super::output_commit`]). On an error
+    /// before the journal is written the staged temps are removed (by `Drop`); after it they
+    /// stay for the next run to complete the moves.
     pub fn commit(mut self) -> Result<(), OutputError> {
-        while let Some((tmp, path)) = self.staged.first().cloned() {
-            if path.is_dir() {
-                std::fs::remove_dir_all(&path).map_err(io_error(&path))?;
-            }
-            std::fs::rename(&tmp, &path).map_err(io_error(&path))?;
-            self.staged.remove(0);
-        }
-        Ok(())
+        let staged = std::mem::take(&mut self.staged);
+        let first = staged.first().map(|(_, p)| p.clone()).unwrap_or_default();
+        super::output_commit::commit(&staged).map_err(io_error(&first))
     }
 }
 
@@ -232,7 +229,7 @@ impl Drop for StagedOutputs {
 }
 
 /// Removes a file or directory tree; absent is fine.
-fn remove_path(path: &Path) -> std::io::Result<()> {
+pub(crate) fn remove_path(path: &Path) -> std::io::Result<()> {
     match std::fs::symlink_metadata(path) {
         Ok(meta) if meta.is_dir() => std::fs::remove_dir_all(path),
         Ok(_) => std::fs::remove_file(path),
@@ -250,6 +247,7 @@ pub fn write_sfm_output(
     text: bool,
 ) -> Result<OutputPaths, OutputError> {
     std::fs::create_dir_all(output).map_err(io_error(output))?;
+    super::output_commit::recover(output, &["0", "0-txt", "sfm.json"]).map_err(io_error(output))?;
     let model = output.join("0");
     let text_dir = output.join("0-txt");
     let stats = output.join("sfm.json");

@@ -401,6 +401,18 @@ pub fn write_triangulated(
             source,
         })?;
     }
+    let name = output
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let parent = output.parent().filter(|p| !p.as_os_str().is_empty());
+    let parent = parent.unwrap_or(Path::new("."));
+    super::output_commit::recover(parent, &[&name, &format!("{name}-txt")]).map_err(|source| {
+        OutputError::Io {
+            path: parent.to_path_buf(),
+            source,
+        }
+    })?;
     let mut staged = StagedOutputs::default();
     staged.model(output, model, ModelFormat::Binary)?;
     let text_model = if text {
