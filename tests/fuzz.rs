@@ -26,12 +26,14 @@ use rand_chacha::ChaCha8Rng;
 #[global_allocator]
 static ALLOC: alloc::CountingAlloc = alloc::CountingAlloc;
 
-/// A parser under test: its seeds and a call that parses one input (errors are fine, panics
-/// and unbounded allocations are not).
+/// Parses one input; errors are fine, panics and unbounded allocations are not.
+pub type Parse = Box<dyn Fn(&[u8])>;
+
+/// A parser under test: its seeds and the call that parses one input.
 pub struct Target {
     pub name: &'static str,
     pub seeds: Vec<Vec<u8>>,
-    pub parse: Box<dyn Fn(&[u8])>,
+    pub parse: Parse,
 }
 
 /// Peak live bytes one input may allocate: generous for the seeds (a few MB decoded), far

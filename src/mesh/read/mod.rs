@@ -24,10 +24,12 @@ pub fn read_mesh(path: impl AsRef<Path>) -> Result<TriMesh, MeshError> {
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     let mesh = match ext.as_deref() {
-        Some("obj") => read_obj(path)?,
+        // tobj and the gltf crate panic on some malformed files (found by tests/fuzz.rs): a
+        // panic there is a parse error of this file, not a crash.
+        Some("obj") => guarded(path, "OBJ", || read_obj(path))??,
         Some("ply") => read_ply(path)?,
         Some("off") => read_off(path)?,
-        Some("gltf") | Some("glb") => read_gltf(path)?,
+        Some("gltf") | Some("glb") => guarded(path, "glTF", || read_gltf(path))??,
         _ => {
             return Err(MeshError::UnsupportedFormat {
                 path: path.to_path_buf(),
@@ -407,6 +409,16 @@ fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
         mesh.colors = Some(colors);
     }
     Ok(mesh)
+}
+
+/// Runs a dependency's reader, turning its panic into a parse error naming the file.
+fn guarded<T>(path: &Path, format: &str, read: impl FnOnce() -> T) -> Result<T, MeshError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(read)).map_err(|_| {
+        parse_err(
+            path,
+            format!("{format}: malformed file (the {format} reader gave up on it)"),
+        )
+    })
 }
 
 /// The error for a glTF whose buffer file is missing: gltf's I/O error names no file, and the
