@@ -6,7 +6,9 @@ use clap::{CommandFactory, FromArgMatches};
 mod cli;
 mod options;
 use cli::{Cli, Command, MapperChoice};
-use options::{above_zero, check_triangulate_output, non_negative, positive};
+use options::{
+    above_zero, check_output, check_triangulate_output, in_range, non_negative, positive,
+};
 
 fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match cli.command {
@@ -28,6 +30,23 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             cap_angle,
         } => {
             use glomesh::mesh::{quality_cgal, report, report_html, tet_file};
+            in_range(
+                "needle-ratio",
+                needle_ratio,
+                (1.0, f64::MAX),
+                "must be a finite ratio >= 1",
+            )?;
+            in_range(
+                "cap-angle",
+                cap_angle,
+                (90.0, 180.0),
+                "must lie in [90, 180] degrees",
+            )?;
+            if let Some(out) = &html {
+                let mut inputs = vec![("mesh", mesh.as_path())];
+                inputs.extend(tets.as_deref().map(|t| ("--tets", t)));
+                check_output("--html", out, &inputs, &[])?;
+            }
             let options = glomesh::mesh::QualityOptions {
                 needle_ratio,
                 cap_angle_deg: cap_angle,
@@ -68,6 +87,10 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             json,
             mapper,
         } => {
+            let mut inputs = vec![("--database", database.as_path())];
+            inputs.extend(images.as_deref().map(|i| ("--images", i)));
+            let written = ["0", "0-txt", "sfm.json"].map(|n| output.join(n));
+            check_output("--output", &output, &inputs, &written)?;
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
             // Held until OUTPUT is complete: a second run into it is refused.
             let _lock = glomesh::io::lock::OutputLock::acquire(&output)?;
@@ -107,6 +130,16 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             above_zero("max-reprojection-error", max_reprojection_error)?;
             non_negative("min-triangulation-angle", Some(min_triangulation_angle))?;
             check_triangulate_output(&output, &model, text)?;
+            let mut inputs = vec![("--database", database.as_path())];
+            inputs.extend(images.as_deref().map(|i| ("--images", i)));
+            let mut text_dir = output.as_os_str().to_owned();
+            text_dir.push("-txt");
+            check_output(
+                "--output",
+                &output,
+                &inputs,
+                &[output.clone(), text_dir.into()],
+            )?;
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
             let input = glomesh::io::colmap_model::read_model(&model)?;
             let options = tk::TriangulateOptions {
@@ -164,7 +197,13 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             // NaN culls nothing and ≤ 0 keeps splats at and behind the camera plane, where the
             // projection divides by zero.
             positive("near", near)?;
+            let mut inputs = vec![("--model", model.as_path())];
+            inputs.extend(splats.as_deref().map(|p| ("--splats", p)));
+            check_output("--out", &out, &inputs, &[])?;
             let sparse = glomesh::io::colmap_model::read_model(&model)?;
+            // Before the GPU context: a camera that cannot be rendered is bad input.
+            glomesh::splat::render_views::check_renderable(&sparse)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", model.display()))?;
             let gaussians = match &splats {
                 Some(path) => glomesh::splat::ply::read_ply(path)?,
                 None => glomesh::splat::init::initial_gaussians(&sparse, &Default::default())?,

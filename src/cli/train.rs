@@ -7,7 +7,7 @@ use clap::parser::ValueSource;
 use clap::ArgMatches;
 use glomesh::train::config::TrainConfig;
 
-use crate::options::{at_least_one, non_negative};
+use crate::options::{at_least_one, check_output, in_range, non_negative};
 
 fn defaults() -> TrainConfig {
     TrainConfig::default()
@@ -154,7 +154,15 @@ impl TrainArgs {
             "must be at least 1 (the cap on the Gaussian count)",
         )?;
         at_least_one("downscale", c.views.downscale.into(), "must be at least 1")?;
+        at_least_one("steps", c.train.steps.into(), "must be at least 1")?;
         let pose = &c.train.pose;
+        let fraction = pose.lr_final_fraction;
+        in_range(
+            "pose-lr-final-fraction",
+            fraction,
+            (0.0, 1.0),
+            "must lie in [0, 1]",
+        )?;
         non_negative("pose-lr-rotation", Some(pose.lr_rotation))?;
         non_negative("pose-lr-translation", Some(pose.lr_translation))?;
         non_negative("pose-lr-final-fraction", Some(pose.lr_final_fraction))?;
@@ -173,6 +181,23 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> anyhow::Result<()> {
     let (Some(model), Some(images), Some(output)) = (args.model, args.images, args.output) else {
         anyhow::bail!("--model, --images and --output are required (clap checks them)");
     };
+    let mut inputs = vec![("--model", model.as_path()), ("--images", &images)];
+    inputs.extend(args.gt.as_deref().map(|g| ("--gt", g)));
+    let written = [
+        "sparse",
+        "sparse_txt",
+        "splats.ply",
+        "metrics.json",
+        "config.toml",
+        "checkpoints",
+    ]
+    .map(|n| output.join(n));
+    check_output("--output", &output, &inputs, &written)?;
+    // Before any work and before anything is created in the run directory.
+    let checkpoint = output.join("checkpoints/latest.ckpt");
+    if args.resume && !checkpoint.is_file() {
+        return Err(glomesh::train::run::TrainRunError::NoCheckpoint(checkpoint).into());
+    }
     let run = glomesh::train::run::TrainRun {
         model,
         images,

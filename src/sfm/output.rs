@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector2;
 
 use crate::io::colmap_model::{write_model, ModelError, ModelFormat, Point2D, SparseModel};
-use crate::io::images::{read_rgb8, ImageError};
+use crate::io::images::{read_rgb8, ImageError, ImageErrorKind};
 
 use super::mapper::SfmResult;
 
@@ -34,8 +34,25 @@ pub(crate) fn unmatched_points2d(keypoints: &[impl AsRef<[Vector2<f64>]>]) -> Ve
 pub fn colour_points(model: &mut SparseModel, images_dir: &Path) -> Result<(), ImageError> {
     let mut sums: std::collections::BTreeMap<_, ([f64; 3], usize)> = Default::default();
     for image in model.images.values() {
-        let photo = read_rgb8(images_dir.join(&image.name))?;
+        let path = images_dir.join(&image.name);
+        let photo = read_rgb8(&path)?;
         let (w, h) = photo.dimensions();
+        // Keypoints are in the camera's pixels: a photo of another size would be sampled at
+        // the wrong places (a resized folder, another set's image of the same name).
+        if let Some(camera) = model.cameras.get(&image.camera_id) {
+            if (u64::from(w), u64::from(h)) != (camera.width, camera.height) {
+                return Err(ImageError {
+                    path,
+                    kind: ImageErrorKind::SizeMismatch {
+                        width: w,
+                        height: h,
+                        camera_id: camera.id.0,
+                        camera_width: camera.width,
+                        camera_height: camera.height,
+                    },
+                });
+            }
+        }
         if w == 0 || h == 0 {
             continue;
         }
@@ -191,17 +208,14 @@ impl StagedOutputs {
         std::fs::write(&tmp, bytes).map_err(io_error(path))
     }
 
-    /// Moves every staged output into place, replacing what was there; on an error the ones not
-    /// yet moved are removed (by `Drop`).
+    /// Moves every staged output into place, replacing what was there, journaled so that a
+    /// kill half-way is completed by the next run ([`super::output_commit`]). On an error
+    /// before the journal is written the staged temps are removed (by `Drop`); after it they
+    /// stay for the next run to complete the moves.
     pub fn commit(mut self) -> Result<(), OutputError> {
-        while let Some((tmp, path)) = self.staged.first().cloned() {
-            if path.is_dir() {
-                std::fs::remove_dir_all(&path).map_err(io_error(&path))?;
-            }
-            std::fs::rename(&tmp, &path).map_err(io_error(&path))?;
-            self.staged.remove(0);
-        }
-        Ok(())
+        let staged = std::mem::take(&mut self.staged);
+        let first = staged.first().map(|(_, p)| p.clone()).unwrap_or_default();
+        super::output_commit::commit(&staged).map_err(io_error(&first))
     }
 }
 
@@ -215,7 +229,7 @@ impl Drop for StagedOutputs {
 }
 
 /// Removes a file or directory tree; absent is fine.
-fn remove_path(path: &Path) -> std::io::Result<()> {
+pub(crate) fn remove_path(path: &Path) -> std::io::Result<()> {
     match std::fs::symlink_metadata(path) {
         Ok(meta) if meta.is_dir() => std::fs::remove_dir_all(path),
         Ok(_) => std::fs::remove_file(path),
@@ -233,6 +247,7 @@ pub fn write_sfm_output(
     text: bool,
 ) -> Result<OutputPaths, OutputError> {
     std::fs::create_dir_all(output).map_err(io_error(output))?;
+    super::output_commit::recover(output, &["0", "0-txt", "sfm.json"]).map_err(io_error(output))?;
     let model = output.join("0");
     let text_dir = output.join("0-txt");
     let stats = output.join("sfm.json");

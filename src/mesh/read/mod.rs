@@ -4,6 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+mod gltf_check;
+mod obj;
 mod ply;
 
 use super::trimesh::TriMesh;
@@ -22,10 +24,12 @@ pub fn read_mesh(path: impl AsRef<Path>) -> Result<TriMesh, MeshError> {
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     let mesh = match ext.as_deref() {
-        Some("obj") => read_obj(path)?,
+        // tobj and the gltf crate panic on some malformed files (found by tests/fuzz.rs): a
+        // panic there is a parse error of this file, not a crash.
+        Some("obj") => guarded(path, "OBJ", || read_obj(path))??,
         Some("ply") => read_ply(path)?,
         Some("off") => read_off(path)?,
-        Some("gltf") | Some("glb") => read_gltf(path)?,
+        Some("gltf") | Some("glb") => guarded(path, "glTF", || read_gltf(path))??,
         _ => {
             return Err(MeshError::UnsupportedFormat {
                 path: path.to_path_buf(),
@@ -101,11 +105,13 @@ fn push_polygon(
 }
 
 fn read_obj(path: &Path) -> Result<TriMesh, MeshError> {
-    if !path.is_file() {
-        return Err(MeshError::Io {
-            path: path.to_path_buf(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-        });
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let counts = obj::check_obj(path, &bytes)?;
+    if counts.faces == 0 {
+        return Err(invalid(
+            path,
+            format!("empty mesh ({} vertices, 0 faces)", counts.vertices),
+        ));
     }
     let opts = tobj::LoadOptions {
         triangulate: true,
@@ -262,6 +268,12 @@ fn read_off(path: &Path) -> Result<TriMesh, MeshError> {
         // A face line is "k i_1 … i_k" and may end with a colour, which is ignored.
         let k = line[0].parse::<usize>().ok().filter(|&k| line.len() > k);
         let Some(k) = k else {
+            if f + 1 < nf && tok.next_token().is_none() {
+                return Err(parse_err(
+                    path,
+                    format!("OFF: truncated in face {f} of {nf} (line {})", tok.line),
+                ));
+            }
             return Err(parse_err(
                 path,
                 format!("OFF line {}: face {f} is not \"k i_1 … i_k\"", tok.line),
@@ -316,11 +328,14 @@ fn push_strips(
 }
 
 fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    gltf_check::check_gltf(path, &bytes)?;
+    drop(bytes);
     let (doc, buffers, _images) = gltf::import(path).map_err(|e| match e {
-        gltf::Error::Io(source) => MeshError::Io {
+        gltf::Error::Io(source) => missing_buffer(path).unwrap_or(MeshError::Io {
             path: PathBuf::from(path),
             source,
-        },
+        }),
         e => parse_err(path, format!("glTF: {e}")),
     })?;
     let mut mesh = TriMesh::default();
@@ -394,6 +409,40 @@ fn read_gltf(path: &Path) -> Result<TriMesh, MeshError> {
         mesh.colors = Some(colors);
     }
     Ok(mesh)
+}
+
+/// Runs a dependency's reader, turning its panic into a parse error naming the file.
+fn guarded<T>(path: &Path, format: &str, read: impl FnOnce() -> T) -> Result<T, MeshError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(read)).map_err(|_| {
+        parse_err(
+            path,
+            format!("{format}: malformed file (the {format} reader gave up on it)"),
+        )
+    })
+}
+
+/// The error for a glTF whose buffer file is missing: gltf's I/O error names no file, and the
+/// `.gltf` itself is there.
+fn missing_buffer(path: &Path) -> Option<MeshError> {
+    let doc = gltf::Gltf::open(path).ok()?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    doc.buffers().find_map(|buffer| match buffer.source() {
+        gltf::buffer::Source::Uri(uri) if !uri.starts_with("data:") => {
+            let file = dir.join(uri);
+            (!file.is_file()).then(|| MeshError::Io {
+                path: file,
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    format!(
+                        "no such file (buffer {} of {})",
+                        buffer.index(),
+                        path.display()
+                    ),
+                ),
+            })
+        }
+        _ => None,
+    })
 }
 
 /// Column-major 4×4 (glTF's layout: m[column][row]).
