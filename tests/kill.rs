@@ -2,7 +2,7 @@
 //! --html`: afterwards the outputs hold the previous complete result (byte-identical) or the
 //! new one, never a mix or a part; a commit cut half-way is recorded in a journal that the next
 //! run completes; a rerun ends with exactly the result of an uninterrupted run and leaves no
-//! temp file. `train` gets the same test, ignored (see its reason).
+//! temp file. `train` gets the same test (its checkpoint may be newer than its results).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -37,6 +37,10 @@ fn contents(dir: &Path) -> (BTreeMap<PathBuf, Vec<u8>>, Vec<String>) {
             let path = entry.path();
             if name.starts_with('.') {
                 hidden.push(name);
+            } else if name == "checkpoints" && dir == root {
+                // A killed `train` may leave a newer checkpoint than its results: that is the
+                // resumable state, not a result; the results beside it are compared.
+                continue;
             } else if path.is_dir() {
                 files.insert(path.strip_prefix(root).unwrap().to_path_buf(), Vec::new());
                 walk(root, &path, files, hidden);
@@ -65,7 +69,11 @@ fn strip(v: &mut serde_json::Value) {
     match v {
         serde_json::Value::Object(map) => {
             map.retain(|k, _| {
-                !(k.contains("seconds") || k.contains("rss") || k.contains("per_second"))
+                // `phases` holds train's wall time per phase.
+                !(k.contains("seconds")
+                    || k.contains("rss")
+                    || k.contains("per_second")
+                    || k == "phases")
             });
             map.values_mut().for_each(strip);
         }
@@ -234,11 +242,13 @@ fn quality_html_killed_at_random_points_leaves_old_or_new() {
     kill_test("quality --html", &previous, &args, 24);
 }
 
+/// `train`'s results (splats.ply, sparse/, sparse_txt/, config.toml, metrics.json) are staged and
+/// moved into place together. Training is bit-deterministic on lavapipe with one thread (its
+/// float atomics then sum in one order), so the rerun must give the uninterrupted run's bytes.
 #[test]
-#[ignore = "src/train/run.rs writes splats.ply, sparse/, sparse_txt/ and metrics.json in place \
-            one after the other (only latest.ckpt is atomic): a kill between them leaves a mix \
-            of two runs (lead: src/train)"]
 fn train_killed_at_random_points_leaves_old_or_new() {
+    // Inherited by every glomesh this test starts.
+    std::env::set_var("LP_NUM_THREADS", "1");
     let scratch = tempfile::tempdir().unwrap();
     let previous = scratch.path().join("previous");
     let model = lund().join("sparse/0");

@@ -84,6 +84,7 @@ pub fn is_same_or_inside(path: &Path, dir: &Path) -> std::io::Result<bool> {
 /// Writes `bytes` to `path` atomically: a temp file in the same directory, then a rename, so a
 /// reader never sees a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    remove_stale_temps(path);
     let tmp = temp_sibling(path);
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;
@@ -95,6 +96,33 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Removes the temp siblings of `path` that killed processes left (`.NAME.PID.tmp` whose PID
+/// is not running); best effort, a file that cannot be removed is left.
+fn remove_stale_temps(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!(".{}.", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let pid = file
+            .strip_prefix(&prefix)
+            .and_then(|rest| rest.strip_suffix(".tmp"))
+            .and_then(|pid| pid.parse::<u32>().ok());
+        if pid.is_some_and(|pid| pid != std::process::id() && !lock::alive(pid)) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// A temp name next to `path` (same directory, so the rename stays on one file system).

@@ -7,7 +7,7 @@ pub mod focal_calibration;
 pub mod incremental;
 pub mod mapper;
 pub mod output;
-mod output_commit;
+pub(crate) mod output_commit;
 pub mod registration;
 pub mod relative_pose;
 pub mod rotation_averaging;

@@ -129,18 +129,24 @@ pub fn read_ply(path: &Path) -> Result<Gaussians, PlyError> {
     })
 }
 
-/// Writes `gaussians` as a 3DGS PLY file, atomically (temp file in the same folder, then rename).
-/// Values are rounded to f32; non-finite values, zero quaternions and log-scales above
-/// [`MAX_LOG_SCALE`] are refused so that the file reads back.
-pub fn write_ply(path: &Path, gaussians: &Gaussians) -> Result<(), PlyError> {
+/// The bytes of [`write_ply`]'s file (for callers that stage several outputs); `path` names the
+/// file in errors.
+pub fn ply_file_bytes(path: &Path, gaussians: &Gaussians) -> Result<Vec<u8>, PlyError> {
     gaussians.check().map_err(|source| PlyError::Scene {
         path: path.into(),
         source,
     })?;
-    let bytes = encode_ply(gaussians).map_err(|source| PlyError::Format {
+    encode_ply(gaussians).map_err(|source| PlyError::Format {
         path: path.into(),
         source,
-    })?;
+    })
+}
+
+/// Writes `gaussians` as a 3DGS PLY file, atomically (temp file in the same folder, then rename).
+/// Values are rounded to f32; non-finite values, zero quaternions and log-scales above
+/// [`MAX_LOG_SCALE`] are refused so that the file reads back.
+pub fn write_ply(path: &Path, gaussians: &Gaussians) -> Result<(), PlyError> {
+    let bytes = ply_file_bytes(path, gaussians)?;
     crate::io::write_atomic(path, &bytes).map_err(|source| PlyError::Io {
         path: path.into(),
         source,

@@ -14,7 +14,7 @@ use super::trainer::{TrainOptions, Trainer, TrainingError};
 use super::views::{load_views, pinhole_model, ViewOptions};
 use crate::eval::pose::{compare_poses, PoseComparison, PoseMetricsOptions};
 use crate::gpu::GpuContext;
-use crate::io::colmap_model::{read_model, write_model, ModelFormat, SparseModel};
+use crate::io::colmap_model::{read_model, ModelFormat, SparseModel};
 /// Kept here for callers of the training API; it lives with the other initializers.
 pub use crate::splat::init::initial_gaussians;
 use crate::splat::init::InitOptions;
@@ -57,6 +57,8 @@ pub enum TrainRunError {
     PoseMetrics(String),
     #[error(transparent)]
     Ply(#[from] crate::splat::ply::PlyError),
+    #[error(transparent)]
+    Output(#[from] crate::sfm::output::OutputError),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -225,7 +227,7 @@ pub fn train_prepared(
         mean_psnr: held_out.mean_psnr,
         mean_ssim: held_out.mean_ssim,
     });
-    let refined = write_outputs(&trainer, run, &prepared.model)?;
+    let (refined, mut staged) = write_outputs(&trainer, run, &prepared.model)?;
     let poses_vs_ground_truth = match &prepared.ground_truth {
         Some(gt) => Some(pose_metrics(gt, &refined.named_poses())?),
         None => None,
@@ -255,8 +257,8 @@ pub fn train_prepared(
         adapter: ctx.adapter_info().name.clone(),
     };
     let json = serde_json::to_vec_pretty(&report).unwrap_or_default();
-    let metrics = run.output.join("metrics.json");
-    crate::io::write_atomic(&metrics, &json).map_err(io_err(&metrics))?;
+    staged.file(&run.output.join("metrics.json"), &json)?;
+    staged.commit()?;
     Ok(report)
 }
 
@@ -340,21 +342,32 @@ fn progress_bar(shown: bool, steps: u32, position: u32) -> indicatif::ProgressBa
     bar
 }
 
-/// Writes splats.ply, the refined model (binary and text) and config.toml; returns the model.
+/// Writes splats.ply, the refined model (binary and text) and config.toml, all or none
+/// (staged beside and moved into place together, [`crate::sfm::output::StagedOutputs`]), so a
+/// failed or killed run leaves the previous run's results as they were; metrics.json follows
+/// ([`write_metrics`]). Returns the refined model.
 fn write_outputs(
     trainer: &Trainer<'_>,
     run: &TrainRun,
     model: &SparseModel,
-) -> Result<SparseModel, TrainRunError> {
+) -> Result<(SparseModel, crate::sfm::output::StagedOutputs), TrainRunError> {
+    // Complete or clean what a killed run left half-committed or half-staged.
+    let names = [
+        "splats.ply",
+        "sparse",
+        "sparse_txt",
+        "config.toml",
+        "metrics.json",
+    ];
+    crate::sfm::output_commit::recover(&run.output, &names).map_err(io_err(&run.output))?;
+    let mut staged = crate::sfm::output::StagedOutputs::default();
     let gaussians = trainer.gaussians()?;
-    crate::splat::ply::write_ply(&run.output.join("splats.ply"), &gaussians)?;
+    let splats_path = run.output.join("splats.ply");
+    let splats = crate::splat::ply::ply_file_bytes(&splats_path, &gaussians)?;
+    staged.file(&splats_path, &splats)?;
     let refined = refined_model(model, trainer);
-    for (dir, format) in [
-        (run.output.join("sparse"), ModelFormat::Binary),
-        (run.output.join("sparse_txt"), ModelFormat::Text),
-    ] {
-        write_model(&dir, &refined, format)?;
-    }
+    staged.model(&run.output.join("sparse"), &refined, ModelFormat::Binary)?;
+    staged.model(&run.output.join("sparse_txt"), &refined, ModelFormat::Text)?;
     let config = TrainConfig {
         train: run.options.clone(),
         views: run.views.clone(),
@@ -364,8 +377,8 @@ fn write_outputs(
     let text = config
         .to_toml()
         .map_err(|e| io_err(&path)(std::io::Error::other(e.to_string())))?;
-    crate::io::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
-    Ok(refined)
+    staged.file(&path, text.as_bytes())?;
+    Ok((refined, staged))
 }
 
 /// The pinhole model with intrinsics and keypoints divided by the downscale factor, so that
