@@ -140,7 +140,7 @@ mod tests {
             [0.0, 0.0, 2.05], // behind, within τ: −0.5
             [0.0, 0.0, 1.0],  // far in front: +1
             [0.0, 0.0, 3.0],  // far behind: hidden → −1
-            [0.6, 0.0, 2.5],  // projects onto the empty quarter: free
+            [0.9, 0.0, 2.5],  // projects onto the empty quarter (u = 50): free
             [0.0, 0.0, -1.0], // behind the camera: unseen → +1
         ];
         let (sdf, stats) = fuse_tsdf(&points, &[view], 0.1, 0.5);

@@ -195,6 +195,40 @@ struct Header {
 }
 
 impl Checkpoint {
+    /// Values a resume could not use: an SH degree above 3, a step beyond the trainer's u32,
+    /// a non-finite parameter or moment, a pose quaternion off the unit sphere.
+    fn check_values(&self) -> Result<(), CheckpointErrorKind> {
+        let bad = |what: String| Err(CheckpointErrorKind::Inconsistent(what));
+        if self.sh_degree > 3 {
+            return bad(format!("SH degree {} (at most 3)", self.sh_degree));
+        }
+        for (what, step) in [
+            ("step", self.step),
+            ("group Adam step", self.groups_adam_step),
+        ] {
+            if step > u64::from(u32::MAX) {
+                return bad(format!("{what} {step} is beyond 2^32 − 1"));
+            }
+        }
+        for g in &self.groups {
+            for (label, values) in [("values", &g.values), ("Adam m", &g.m), ("Adam v", &g.v)] {
+                if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                    return bad(format!("group {} {label}[{i}] is {}", g.name, values[i]));
+                }
+            }
+        }
+        for (j, pose) in self.cam_from_world.iter().enumerate() {
+            let norm = pose.rotation.quaternion().norm();
+            let finite = pose.translation.vector.iter().all(|v| v.is_finite());
+            if !(norm - 1.0).abs().lt(&1e-6) || !finite {
+                return bad(format!(
+                    "pose {j}: quaternion of norm {norm} or a non-finite translation"
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The Gaussian count (from the first group).
     pub fn num_gaussians(&self) -> usize {
         match self.groups.first() {
@@ -356,6 +390,7 @@ impl Checkpoint {
             rng,
         };
         checkpoint.validate()?;
+        checkpoint.check_values()?;
         Ok(checkpoint)
     }
 }

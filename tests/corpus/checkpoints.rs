@@ -158,24 +158,16 @@ pub fn cases(s: &Scratch) -> Vec<Case> {
     ];
     let mut cases = Vec::new();
     let model = lund().join("sparse/0");
-    let train_skip = "src/train/trainer/resume.rs checks neither the SH degree, the step range, \
-                      finite values nor unit pose quaternions of a checkpoint (lead: src/train)";
     for (k, (name, bytes, expect)) in table.into_iter().enumerate() {
         let run = run_with(s, &base, &format!("run-{k}"), &bytes);
         let mut expect = expect;
         expect.insert(0, "latest.ckpt");
-        let mut case = Case::new(
+        let case = Case::new(
             format!("checkpoint {name}"),
             train(&model, &run, 4, true),
             &expect,
         )
         .keep(&run);
-        if matches!(
-            name,
-            "SH degree 9" | "step 2^40" | "NaN mean" | "zero pose quaternion"
-        ) {
-            case = case.skip(train_skip);
-        }
         cases.push(case);
     }
     let dir_run = run_with(s, &base, "run-dir", b"");

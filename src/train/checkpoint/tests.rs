@@ -23,8 +23,8 @@ fn checkpoint() -> (Checkpoint, ChaCha8Rng) {
             v: random(stride * n),
         })
         .collect();
-    // NaN payloads and signed zeros survive.
-    groups[4].v[3] = f32::from_bits(0x7fc0_1234);
+    // Subnormals and signed zeros survive (a NaN is refused on load: no run could resume it).
+    groups[4].v[3] = f32::from_bits(0x0000_1234);
     groups[4].v[4] = -0.0;
     let poses: Vec<Isometry3<f64>> = (0..4)
         .map(|j| {
@@ -75,9 +75,9 @@ fn round_trip_is_bit_identical_and_the_rng_continues() {
     let path = dir.path().join("step_1234.ckpt");
     save(&path, &original).unwrap();
     let loaded = load(&path).unwrap();
-    // PartialEq on f32 would fail on the NaN; compare bytes and the NaN's bits.
+    // Compare bytes (and the subnormal's bits).
     assert_eq!(bits(&loaded), bits(&original));
-    assert_eq!(loaded.groups[4].v[3].to_bits(), 0x7fc0_1234);
+    assert_eq!(loaded.groups[4].v[3].to_bits(), 0x0000_1234);
     assert_eq!(loaded.groups[5].name, "sdf");
     assert_eq!(loaded.options, original.options);
     assert_eq!(loaded.cam_from_world, original.cam_from_world);
