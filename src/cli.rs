@@ -64,6 +64,28 @@ pub enum Command {
         #[arg(long, value_name = "DEG", default_value_t = 160.0)]
         cap_angle: f64,
     },
+    /// Mesh accuracy against a ground-truth mesh: accuracy (mesh -> GT), completeness (GT ->
+    /// mesh), Chamfer and F-score at tau, on uniform surface samples; distances as % of the GT
+    /// bounding-box diagonal.
+    EvalMesh {
+        /// The mesh to evaluate (OBJ, PLY, OFF, glTF).
+        mesh: PathBuf,
+        /// The ground-truth mesh.
+        #[arg(long, value_name = "GT_MESH")]
+        gt: PathBuf,
+        /// F-score threshold as a fraction of the GT bounding-box diagonal (0.01 = 1%).
+        #[arg(long, default_value_t = 0.01)]
+        tau: f64,
+        /// Surface samples per mesh.
+        #[arg(long, value_name = "N", default_value_t = 100_000)]
+        samples: usize,
+        /// Seed of the surface samples.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Global SfM (GLOMAP's pipeline) from a COLMAP database: writes the model to OUTPUT/0
     /// (binary, like `colmap mapper`), OUTPUT/0-txt with --text, and OUTPUT/sfm.json.
     Sfm {

@@ -79,6 +79,23 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
                 }
             }
         }
+        Command::EvalMesh {
+            mesh,
+            gt,
+            tau,
+            samples,
+            seed,
+            json,
+        } => {
+            use glomesh::eval::mesh_accuracy as ma;
+            let options = ma::MeshAccuracyOptions { samples, tau, seed };
+            let report = ma::mesh_accuracy_files(&mesh, &gt, &options)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+        }
         Command::Sfm {
             database,
             images,

@@ -2,7 +2,7 @@
 //! rotation and centre errors, ATE, and relative-pose AUC (SPEC §7).
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::geometry::{
     centre, pose_from_rotation_centre, rms_spread, robust_umeyama, Sim3, Sim3Error,
@@ -30,7 +30,7 @@ impl Default for PoseMetricsOptions {
 }
 
 /// Mean, median and max of a list of errors.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Stats {
     pub mean: f64,
     pub median: f64,

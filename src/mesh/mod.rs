@@ -13,6 +13,8 @@
 //! - [`report`]: the document `glomesh quality` prints (text, JSON), [`report_html`] as
 //!   an HTML page with a software-rasterized picture; [`tet_file`]: `.tet` files.
 //! - [`read`] / [`export`]: OBJ, PLY, OFF, glTF in; OBJ and glb out.
+//! - [`spatial`]: closest points, distances and ray casts on `parry3d`'s BVH, with their f64
+//!   brute-force reference.
 
 pub mod delaunay;
 pub mod export;
@@ -26,6 +28,7 @@ pub mod read;
 pub mod report;
 pub mod report_html;
 pub mod smoothers;
+pub mod spatial;
 pub mod tet_file;
 pub mod trimesh;
 
