@@ -1,5 +1,7 @@
 //! Quality report on hand-made meshes with known answers, and on the fandisk fixture.
 
+mod support;
+
 use glomesh::mesh::quality::{is_collinear_exact, tet_quality, triangle_mean_ratio};
 use glomesh::mesh::{quality_report, read_mesh, tet_mean_ratio, QualityOptions, TriMesh};
 
@@ -112,6 +114,7 @@ fn thresholds_are_options() {
         cap_angle_deg: 170.0,
         s3_bins: 4,
         gaussian_count: Some(2),
+        ..Default::default()
     };
     let r = quality_report(&TriMesh::new(positions, vec![[0, 1, 2]]), &opts);
     assert_eq!(r.degenerate.needle, 1);
@@ -280,4 +283,84 @@ fn fandisk_fixture_report() {
     assert_eq!(r.s3.histogram.iter().sum::<u64>(), 12946);
     assert!(r.s3.mean > 0.5 && r.s3.min > 0.0);
     eprintln!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+}
+
+#[test]
+fn crossing_quads_intersect_in_three_known_pairs() {
+    // Quad A in z = 0 (diagonal y = x) and quad B in y = 0 (diagonal through x = 0.25 at z = 0)
+    // cross along y = z = 0, x ∈ [−0.25, 0.75]: A's lower triangle (x ≥ 0 there) meets both of
+    // B's, A's upper one (x ≤ 0) only B's left one.
+    let positions = vec![
+        [-1.0, -1.0, 0.0],
+        [1.0, -1.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [-1.0, 1.0, 0.0],
+        [-0.25, 0.0, -1.0],
+        [0.75, 0.0, -1.0],
+        [0.75, 0.0, 1.0],
+        [-0.25, 0.0, 1.0],
+    ];
+    let faces = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
+    let si = report(positions, faces).self_intersections.unwrap();
+    assert_eq!(si.pairs, 3);
+    assert_eq!(si.faces, 4);
+    assert_eq!(si.first_pairs, vec![[0, 2], [0, 3], [1, 3]]);
+}
+
+/// Every pair of faces tested exactly, without the BVH.
+fn brute_force_pairs(mesh: &TriMesh) -> Vec<[u32; 2]> {
+    let n = mesh.faces.len() as u32;
+    (0..n)
+        .flat_map(|a| (a + 1..n).map(move |b| [a, b]))
+        .filter(|&[a, b]| glomesh::mesh::self_intersect::faces_intersect(mesh, a, b))
+        .collect()
+}
+
+#[test]
+fn a_sphere_with_a_vertex_pushed_through_self_intersects_as_brute_force_says() {
+    let mut mesh = support::icosphere(2);
+    mesh.positions[0] = mesh.positions[0].map(|c| -1.6 * c);
+    let si = report(mesh.positions.clone(), mesh.faces.clone())
+        .self_intersections
+        .unwrap();
+    let reference = brute_force_pairs(&mesh);
+    assert!(si.pairs >= 5, "{si:?}");
+    assert_eq!(si.pairs, reference.len());
+    assert_eq!(si.first_pairs, reference[..reference.len().min(10)]);
+    // The untouched sphere has none; the problem is listed in the document.
+    let sphere = support::icosphere(2);
+    let clean = quality_report(&sphere, &QualityOptions::default());
+    assert_eq!(clean.self_intersections.as_ref().unwrap().pairs, 0);
+    assert_eq!(reference.len(), si.pairs);
+    let doc = glomesh::mesh::report::QualityDocument::new(
+        std::path::Path::new("pushed.obj"),
+        quality_report(&mesh, &QualityOptions::default()),
+    );
+    assert!(
+        doc.problems
+            .iter()
+            .any(|p| p.starts_with("self-intersecting:")),
+        "{:?}",
+        doc.problems
+    );
+}
+
+#[test]
+fn fandisk_does_not_self_intersect() {
+    let mesh = read_mesh(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/meshes/fandisk.off"
+    ))
+    .unwrap();
+    let si = quality_report(&mesh, &QualityOptions::default())
+        .self_intersections
+        .unwrap();
+    assert_eq!((si.pairs, si.faces), (0, 0));
+    // Every face touches its neighbours' boxes: the BVH handed over at least the adjacent pairs.
+    assert!(si.candidate_pairs >= 3 * mesh.faces.len() / 2, "{si:?}");
+    let off = QualityOptions {
+        self_intersections: false,
+        ..Default::default()
+    };
+    assert!(quality_report(&mesh, &off).self_intersections.is_none());
 }

@@ -8,7 +8,8 @@
 //! - [`grid`]: a jittered Freudenthal/Kuhn tetrahedralization of a grid, for tests and benchmarks
 //!   until the CGAL Delaunay is plugged in.
 //! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.
-//! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes.
+//! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes;
+//!   [`self_intersect`]: its count of self-intersecting face pairs.
 //! - [`quality_cgal`]: the face-by-face cross-check of those classes against CGAL.
 //! - [`report`]: the document `glomesh quality` prints (text, JSON), [`report_html`] as
 //!   an HTML page with a software-rasterized picture; [`tet_file`]: `.tet` files.
@@ -27,6 +28,7 @@ pub mod quality_cgal;
 pub mod read;
 pub mod report;
 pub mod report_html;
+pub mod self_intersect;
 pub mod smoothers;
 pub mod spatial;
 pub mod tet_file;
@@ -41,6 +43,7 @@ pub use marching_tets::{
 pub use pivots::{gaussian_pivots, gaussian_pivots_vjp, PivotGrads};
 pub use quality::{quality_report, tet_mean_ratio, tet_quality, QualityOptions, QualityReport};
 pub use read::read_mesh;
+pub use self_intersect::{self_intersections, SelfIntersections};
 pub use trimesh::TriMesh;
 
 /// Errors of the mesh module: reading, validating and writing meshes.

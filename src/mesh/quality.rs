@@ -1,9 +1,10 @@
 //! Mesh quality report (SPEC §6): triangle mean ratio, degenerate faces by class, gradation,
-//! topology; and the tet mean ratio of a tetrahedralization.
+//! topology, self-intersections; and the tet mean ratio of a tetrahedralization.
 
 use serde::{Deserialize, Serialize};
 
 use super::face_class::{classify_face, FaceThresholds};
+use super::self_intersect::{self_intersections, SelfIntersections};
 use super::trimesh::{
     boundary_and_non_manifold_edges, connected_components, cross, dot, edge_faces, norm, sub,
     TriMesh,
@@ -22,6 +23,9 @@ pub struct QualityOptions {
     pub s3_bins: usize,
     /// Number of Gaussians the mesh came from, for faces per Gaussian (SPEC §6); None: omitted.
     pub gaussian_count: Option<usize>,
+    /// Count self-intersecting face pairs ([`super::self_intersect`]); true. Costs one BVH
+    /// self-traversal and an exact test per pair of overlapping face boxes.
+    pub self_intersections: bool,
 }
 
 impl QualityOptions {
@@ -50,6 +54,7 @@ impl Default for QualityOptions {
             cap_angle_deg: 160.0,
             s3_bins: 10,
             gaussian_count: None,
+            self_intersections: true,
         }
     }
 }
@@ -121,6 +126,10 @@ pub struct QualityReport {
     pub non_manifold_edges: usize,
     /// Connected components of the faces (through shared vertices).
     pub components: usize,
+    /// Pairs of faces that intersect beyond the vertices they share; None when not computed
+    /// (`QualityOptions::self_intersections` off).
+    #[serde(default)]
+    pub self_intersections: Option<SelfIntersections>,
 }
 
 /// Triangle mean ratio S3 = 4√3·A/(l₁² + l₂² + l₃²): 1 for equilateral, 0 for degenerate.
@@ -242,6 +251,7 @@ pub fn quality_report(mesh: &TriMesh, options: &QualityOptions) -> QualityReport
         boundary_edges,
         non_manifold_edges,
         components: connected_components(nv, &valid),
+        self_intersections: options.self_intersections.then(|| self_intersections(mesh)),
     }
 }
 

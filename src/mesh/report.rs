@@ -89,6 +89,12 @@ pub fn problems(report: &QualityReport) -> Vec<String> {
             report.faces_non_finite
         ));
     }
+    if let Some(si) = report.self_intersections.as_ref().filter(|s| s.pairs > 0) {
+        out.push(format!(
+            "self-intersecting: {} pairs of faces ({} faces), first {:?}",
+            si.pairs, si.faces, si.first_pairs
+        ));
+    }
     let d = &report.degenerate;
     if d.collinear + d.needle + d.cap > 0 {
         out.push(format!(
@@ -130,6 +136,14 @@ impl QualityDocument {
             (
                 "non-manifold edges".into(),
                 r.non_manifold_edges.to_string(),
+            ),
+            (
+                "self-intersecting face pairs (faces)".into(),
+                r.self_intersections
+                    .as_ref()
+                    .map_or("not computed".into(), |s| {
+                        format!("{} ({})", s.pairs, s.faces)
+                    }),
             ),
             (
                 "faces out of range / non-finite".into(),
@@ -185,7 +199,10 @@ impl QualityDocument {
         let _ = writeln!(s, "S3 histogram (mean ratio, 1 = equilateral)");
         write_histogram(&mut s, &self.report.s3.histogram);
         if self.problems.is_empty() {
-            let _ = writeln!(s, "problems  none (closed, manifold, no degenerate faces)");
+            let _ = writeln!(
+                s,
+                "problems  none (closed, manifold, no degenerate faces, no self-intersections)"
+            );
         } else {
             let _ = writeln!(s, "problems");
             for p in &self.problems {

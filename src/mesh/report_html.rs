@@ -391,7 +391,9 @@ pub fn quality_html(
     table.push_str("</table>");
     let mut problems = String::new();
     if doc.problems.is_empty() {
-        problems.push_str("<p>No problems: closed, manifold, no degenerate faces.</p>");
+        problems.push_str(
+            "<p>No problems: closed, manifold, no degenerate faces, no self-intersections.</p>",
+        );
     } else {
         problems.push_str("<ul class=\"problems\">");
         for p in &doc.problems {
