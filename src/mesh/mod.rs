@@ -7,6 +7,8 @@
 //! - [`marching_tets`](mod@marching_tets): differentiable marching tetrahedra over pivots with an SDF.
 //! - [`grid`]: a jittered Freudenthal/Kuhn tetrahedralization of a grid, for tests and benchmarks
 //!   until the CGAL Delaunay is plugged in.
+//! - [`fill_holes`](mod@fill_holes): closing small boundary loops with `spade`'s constrained
+//!   Delaunay triangulation in their best-fit plane.
 //! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.
 //! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes;
 //!   [`self_intersect`]: its count of self-intersecting face pairs.
@@ -20,6 +22,7 @@
 pub mod delaunay;
 pub mod export;
 pub mod face_class;
+pub mod fill_holes;
 pub mod grid;
 pub mod marching_tets;
 pub mod pivots;
@@ -37,6 +40,7 @@ pub mod trimesh;
 use std::path::PathBuf;
 
 pub use export::{write_glb, write_mesh, write_obj, write_ply_mesh};
+pub use fill_holes::{fill_holes, FillStats};
 pub use marching_tets::{
     marching_tets, marching_tets_vjp, MarchingTetsOptions, MarchingTetsOutput,
 };

@@ -194,7 +194,7 @@ fn point_in_triangle_2d(x: Coord<f64>, t: [Coord<f64>; 3]) -> bool {
 }
 
 /// Exact test of two closed 2D segments.
-fn segments_meet_2d(a: Coord<f64>, b: Coord<f64>, c: Coord<f64>, d: Coord<f64>) -> bool {
+pub(crate) fn segments_meet_2d(a: Coord<f64>, b: Coord<f64>, c: Coord<f64>, d: Coord<f64>) -> bool {
     let (o1, o2) = (orient2d(a, b, c).signum(), orient2d(a, b, d).signum());
     let (o3, o4) = (orient2d(c, d, a).signum(), orient2d(c, d, b).signum());
     let zero = |o: f64| o == 0.0;
