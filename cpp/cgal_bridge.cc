@@ -3,6 +3,7 @@
 #include <CGAL/Delaunay_triangulation_3.h>
 #include <CGAL/Delaunay_triangulation_cell_base_3.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Polygon_mesh_processing/shape_predicates.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/Triangulation_data_structure_3.h>
@@ -255,6 +256,33 @@ void cgal_face_predicates(rust::Slice<const double> vertices_xyz, rust::Slice<co
     if (PMP::is_cap_triangle_face(fi, mesh, cap_threshold_cos) != null_h) flags |= 4;
     flags_out[i] = flags;
   }
+}
+
+rust::Vec<uint32_t> cgal_self_intersections(rust::Slice<const double> vertices_xyz,
+                                            rust::Slice<const uint32_t> faces) {
+  const std::vector<Point> points = to_points(vertices_xyz);
+  if (faces.size() % 3 != 0) throw std::invalid_argument("face indices are not a multiple of 3");
+  check_indices(faces, points.size(), "face vertex");
+  const std::size_t num_faces = faces.size() / 3;
+  Mesh mesh;
+  for (const Point& p : points) mesh.add_vertex(p);
+  const uint32_t* f = faces.data();
+  for (std::size_t i = 0; i < num_faces; ++i) {
+    const Mesh::Face_index fi = mesh.add_face(Mesh::Vertex_index(f[3 * i]), Mesh::Vertex_index(f[3 * i + 1]),
+                                              Mesh::Vertex_index(f[3 * i + 2]));
+    if (fi == Mesh::null_face())
+      throw std::runtime_error("Surface_mesh refused face " + std::to_string(i) +
+                               " (non-manifold or inconsistently oriented)");
+  }
+  std::vector<std::pair<Mesh::Face_index, Mesh::Face_index>> pairs;
+  PMP::self_intersections(mesh, std::back_inserter(pairs));
+  rust::Vec<uint32_t> out;
+  out.reserve(2 * pairs.size());
+  for (const auto& pr : pairs) {
+    out.push_back(static_cast<uint32_t>(pr.first));
+    out.push_back(static_cast<uint32_t>(pr.second));
+  }
+  return out;
 }
 
 }  // namespace glomesh

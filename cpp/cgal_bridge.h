@@ -54,4 +54,10 @@ void cgal_face_predicates(rust::Slice<const double> vertices_xyz, rust::Slice<co
                           double needle_threshold, double cap_threshold_cos,
                           rust::Slice<uint8_t> flags_out);
 
+// Self-intersecting face pairs by CGAL's PMP::self_intersections on a Surface_mesh with the given
+// connectivity (faces sharing vertex indices are adjacent); 2 face indices per pair, in no order.
+// Throws when Surface_mesh refuses a face (non-manifold or inconsistently oriented input).
+rust::Vec<uint32_t> cgal_self_intersections(rust::Slice<const double> vertices_xyz,
+                                            rust::Slice<const uint32_t> faces);
+
 }  // namespace glomesh

@@ -44,12 +44,15 @@ mod ffi {
             cap_threshold_cos: f64,
             flags_out: &mut [u8],
         ) -> Result<()>;
+
+        fn cgal_self_intersections(vertices_xyz: &[f64], faces: &[u32]) -> Result<Vec<u32>>;
     }
 }
 
 const CONTEXT_DELAUNAY: &str = "CGAL Delaunay triangulation";
 const CONTEXT_CHECK: &str = "CGAL tetrahedralization check";
 const CONTEXT_FACES: &str = "CGAL face predicates";
+const CONTEXT_SELF_INTERSECTIONS: &str = "CGAL self-intersections";
 
 fn error(context: &'static str, message: impl Into<String>) -> BridgeError {
     BridgeError {
@@ -509,4 +512,27 @@ pub fn face_predicates(
             cap: f & 4 != 0,
         })
         .collect())
+}
+
+/// Self-intersecting face pairs by CGAL's `PMP::self_intersections` (faces sharing vertex
+/// indices are adjacent, as in [`crate::mesh::self_intersect`]); each pair smaller index first,
+/// sorted. The cross-check of `mesh::self_intersect`.
+///
+/// Errors: non-finite coordinates, indices past the last vertex, a face Surface_mesh refuses
+/// (non-manifold or inconsistently oriented connectivity).
+pub fn self_intersections(
+    vertices: &[[f64; 3]],
+    faces: &[[u32; 3]],
+) -> Result<Vec<[u32; 2]>, BridgeError> {
+    check_points(CONTEXT_SELF_INTERSECTIONS, "vertex", vertices)?;
+    check_indices(CONTEXT_SELF_INTERSECTIONS, "face", faces, vertices.len())?;
+    let flat = ffi::cgal_self_intersections(vertices.as_flattened(), faces.as_flattened())
+        .map_err(from_cxx(CONTEXT_SELF_INTERSECTIONS))?;
+    let mut pairs: Vec<[u32; 2]> = flat
+        .chunks_exact(2)
+        .map(|p| [p[0].min(p[1]), p[0].max(p[1])])
+        .collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    Ok(pairs)
 }
