@@ -52,7 +52,9 @@ pub enum MeshAccuracyError {
     Tau(f64),
     #[error("{path}: no face with a non-zero area (nothing to sample or measure against)")]
     NoArea { path: PathBuf },
-    #[error("{path}: the bounding box has a zero diagonal (all vertices coincide)")]
+    #[error(
+        "{path}: the bounding box has a zero diagonal (all vertices coincide) or an infinite one"
+    )]
     ZeroDiagonal { path: PathBuf },
 }
 
@@ -133,7 +135,7 @@ pub fn mesh_accuracy(
         path: path.to_path_buf(),
     };
     let diagonal = bbox_diagonal(gt);
-    if !(diagonal > 0.0) {
+    if diagonal <= 0.0 || !diagonal.is_finite() {
         return Err(MeshAccuracyError::ZeroDiagonal {
             path: gt_path.to_path_buf(),
         });
@@ -224,7 +226,7 @@ pub fn sample_surface(mesh: &TriMesh, n: usize, seed: u64, stream: u64) -> Optio
         total += if area.is_finite() { area } else { 0.0 };
         cumulative.push(total);
     }
-    if !(total > 0.0) {
+    if total <= 0.0 {
         return None;
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
