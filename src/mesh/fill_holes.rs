@@ -198,6 +198,10 @@ fn faces_inside_constraints(cdt: &ConstrainedDelaunayTriangulation<Point2<f64>>)
 /// The points in coordinates of their least-squares plane (through the centroid, normal along
 /// the covariance's smallest eigenvector); `None` for non-finite input.
 fn project_to_best_fit_plane(pts: &[Vector3<f64>]) -> Option<Vec<Coord<f64>>> {
+    // The eigen solver iterates until convergence, which NaN never reaches.
+    if pts.iter().any(|p| !p.iter().all(|c| c.is_finite())) {
+        return None;
+    }
     let centroid = pts.iter().sum::<Vector3<f64>>() / pts.len() as f64;
     let cov = pts.iter().fold(Matrix3::zeros(), |m, p| {
         let d = p - centroid;
