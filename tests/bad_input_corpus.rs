@@ -53,9 +53,10 @@ fn train_images_args(model: &Path, images: &Path, output: &Path) -> Vec<OsString
 }
 
 /// Every subcommand `glomesh --help` lists.
-const SUBCOMMANDS: [&str; 8] = [
+const SUBCOMMANDS: [&str; 9] = [
     "colmap-info",
     "quality",
+    "eval-mesh",
     "sfm",
     "triangulate",
     "compare-colmap",

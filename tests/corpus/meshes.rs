@@ -318,9 +318,26 @@ pub fn cases(s: &Scratch) -> Vec<Case> {
         }
         cases.push(Case::new(name, a, &expect).keep(&dir).vm_limit(1 << 20));
     };
+    // eval-mesh reads both meshes with the same readers: each bad mesh as the mesh evaluated
+    // (and every other one as the ground truth), against the fandisk fixture.
+    let mut eval_cases = Vec::new();
+    let gt = root().join("fixtures/meshes/fandisk.off");
     for (k, (ext, name, bytes, expect)) in table.into_iter().enumerate() {
         let mesh = s.file(&format!("mesh-{k}.{ext}"), bytes);
         quality(format!("mesh {ext} {name}"), &mesh, &expect, &[]);
+        let file = mesh.file_name().unwrap().to_string_lossy().into_owned();
+        let mut expect_eval: Vec<&str> = vec![&file];
+        expect_eval.extend(&expect);
+        let a = if k % 2 == 0 {
+            args!["eval-mesh", &mesh, "--gt", &gt, "--samples", "100"]
+        } else {
+            args!["eval-mesh", &gt, "--gt", &mesh, "--samples", "100"]
+        };
+        eval_cases.push(Case::new(
+            format!("eval-mesh {ext} {name}"),
+            a,
+            &expect_eval,
+        ));
     }
     let missing_bin = gltf(s, "missing-bin", TET, None, "elsewhere.bin");
     quality(
@@ -377,5 +394,6 @@ pub fn cases(s: &Scratch) -> Vec<Case> {
         &["No such file or directory"],
         &[],
     );
+    cases.extend(eval_cases);
     cases
 }
