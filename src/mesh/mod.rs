@@ -7,16 +7,22 @@
 //! - [`marching_tets`](mod@marching_tets): differentiable marching tetrahedra over pivots with an SDF.
 //! - [`grid`]: a jittered Freudenthal/Kuhn tetrahedralization of a grid, for tests and benchmarks
 //!   until the CGAL Delaunay is plugged in.
+//! - [`fill_holes`](mod@fill_holes): closing small boundary loops with `spade`'s constrained
+//!   Delaunay triangulation in their best-fit plane.
 //! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.
-//! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes.
+//! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes;
+//!   [`self_intersect`]: its count of self-intersecting face pairs.
 //! - [`quality_cgal`]: the face-by-face cross-check of those classes against CGAL.
 //! - [`report`]: the document `glomesh quality` prints (text, JSON), [`report_html`] as
 //!   an HTML page with a software-rasterized picture; [`tet_file`]: `.tet` files.
 //! - [`read`] / [`export`]: OBJ, PLY, OFF, glTF in; OBJ and glb out.
+//! - [`spatial`]: closest points, distances and ray casts on `parry3d`'s BVH, with their f64
+//!   brute-force reference.
 
 pub mod delaunay;
 pub mod export;
 pub mod face_class;
+pub mod fill_holes;
 pub mod grid;
 pub mod marching_tets;
 pub mod pivots;
@@ -25,19 +31,23 @@ pub mod quality_cgal;
 pub mod read;
 pub mod report;
 pub mod report_html;
+pub mod self_intersect;
 pub mod smoothers;
+pub mod spatial;
 pub mod tet_file;
 pub mod trimesh;
 
 use std::path::PathBuf;
 
 pub use export::{write_glb, write_mesh, write_obj, write_ply_mesh};
+pub use fill_holes::{fill_holes, FillStats};
 pub use marching_tets::{
     marching_tets, marching_tets_vjp, MarchingTetsOptions, MarchingTetsOutput,
 };
 pub use pivots::{gaussian_pivots, gaussian_pivots_vjp, PivotGrads};
 pub use quality::{quality_report, tet_mean_ratio, tet_quality, QualityOptions, QualityReport};
 pub use read::read_mesh;
+pub use self_intersect::{self_intersections, SelfIntersections};
 pub use trimesh::TriMesh;
 
 /// Errors of the mesh module: reading, validating and writing meshes.
