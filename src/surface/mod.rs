@@ -36,9 +36,9 @@ pub struct SurfaceOptions {
     /// TSDF truncation as a fraction of the camera radius (the largest distance of a camera
     /// centre from their mean). SPEC §5 (MILo) says 2e-3, for an SDF it then learns; fused
     /// alone, a truncation below the pivot spacing puts every crossing at an edge's midpoint.
-    /// Measured on spot-render (GT poses, 2,000 steps, 41.6k Gaussians): 0.002 / 0.01 / 0.05 /
-    /// 0.1 / 0.2 give a Chamfer distance of 1.97 / 1.71 / 0.86 / 0.67 / 1.17% of the GT
-    /// bounding-box diagonal; 0.1.
+    /// Measured on spot-render (GT poses, 2,000 steps, 41.6k Gaussians; `glomesh eval-mesh`):
+    /// 0.002 / 0.01 / 0.05 / 0.1 / 0.2 give a Chamfer distance of 1.93 / 1.67 / 0.82 / 0.62 /
+    /// 1.13% of the GT bounding-box diagonal; 0.1.
     pub truncation: f64,
     /// A pixel whose splat opacity is below this shows background: the points on its ray are
     /// free (0.5: where the median depth is defined by the T ≤ 0.5 rule).

@@ -79,6 +79,8 @@ impl Case {
         self
     }
 
+    /// A case that waits for a fix elsewhere (none does now; `GLOMESH_CORPUS_SKIPPED=1` runs them).
+    #[allow(dead_code)]
     pub fn skip(mut self, reason: &'static str) -> Self {
         self.skip = Some(reason);
         self
