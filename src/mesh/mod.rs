@@ -10,6 +10,8 @@
 //! - [`fill_holes`](mod@fill_holes): closing small boundary loops with `spade`'s constrained
 //!   Delaunay triangulation in their best-fit plane.
 //! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.
+//! - [`raster`]: the differentiable mesh rasterizer (f64 reference, GPU kernels) and MILo's
+//!   mesh depth/normal losses.
 //! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes;
 //!   [`self_intersect`]: its count of self-intersecting face pairs.
 //! - [`quality_cgal`]: the face-by-face cross-check of those classes against CGAL.
@@ -28,6 +30,7 @@ pub mod marching_tets;
 pub mod pivots;
 pub mod quality;
 pub mod quality_cgal;
+pub mod raster;
 pub mod read;
 pub mod report;
 pub mod report_html;
