@@ -288,8 +288,9 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
                 );
                 println!("driver       {} {}", report.driver, report.driver_info);
                 println!(
-                    "features     f32 atomics {}, subgroups {} (size {}..{}), timestamps {}",
+                    "features     f32 atomics {}, u64 atomic min/max {}, subgroups {} (size {}..{}), timestamps {}",
                     f.f32_atomics,
+                    f.u64_atomic_min_max,
                     f.subgroups,
                     f.subgroup_min_size,
                     f.subgroup_max_size,

@@ -48,6 +48,11 @@ fn default_adapter_report_matches_device_features() {
         report.features.timestamps,
         device_features.contains(wgpu::Features::TIMESTAMP_QUERY)
     );
+    assert_eq!(
+        report.features.u64_atomic_min_max,
+        device_features
+            .contains(wgpu::Features::SHADER_INT64 | wgpu::Features::SHADER_INT64_ATOMIC_MIN_MAX)
+    );
     // Probing requests everything the adapter offers of the three.
     let adapter_features = ctx.adapter().features();
     assert_eq!(
@@ -73,6 +78,7 @@ fn default_adapter_report_matches_device_features() {
         assert_eq!(report.device_type, "Cpu");
         assert!(report.features.f32_atomics);
         assert!(report.features.subgroups);
+        assert!(report.features.u64_atomic_min_max);
         assert!(report.features.subgroup_min_size >= 4);
         assert!(report.features.subgroup_min_size <= report.features.subgroup_max_size);
     }

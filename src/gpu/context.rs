@@ -103,6 +103,10 @@ pub struct GpuFeatures {
     pub subgroup_max_size: u32,
     /// `TIMESTAMP_QUERY`: GPU timestamps at pass boundaries.
     pub timestamps: bool,
+    /// `SHADER_INT64` + `SHADER_INT64_ATOMIC_MIN_MAX`: `atomicMin`/`atomicMax` on `u64` in
+    /// storage buffers (the mesh rasterizer's one-pass depth-and-id visibility; lavapipe has
+    /// it, llvmpipe GL does not).
+    pub u64_atomic_min_max: bool,
 }
 
 /// The device limits that our kernels size themselves by.
@@ -240,7 +244,13 @@ impl GpuContext {
         let wanted = wgpu::Features::SHADER_FLOAT32_ATOMIC
             | wgpu::Features::SUBGROUP
             | wgpu::Features::TIMESTAMP_QUERY;
-        let required_features = adapter.features() & wanted;
+        let int64_atomics =
+            wgpu::Features::SHADER_INT64 | wgpu::Features::SHADER_INT64_ATOMIC_MIN_MAX;
+        let mut required_features = adapter.features() & wanted;
+        // Both or neither: u64 atomics need the u64 type.
+        if adapter.features().contains(int64_atomics) {
+            required_features |= int64_atomics;
+        }
         // The adapter's own limits: our kernels size buffers and workgroups by them, and the
         // WebGPU defaults (128 MiB storage binding) would cap scans and splat counts needlessly.
         let limits = adapter.limits();
@@ -265,6 +275,7 @@ impl GpuContext {
             subgroup_min_size: info.subgroup_min_size,
             subgroup_max_size: info.subgroup_max_size,
             timestamps: required_features.contains(wgpu::Features::TIMESTAMP_QUERY),
+            u64_atomic_min_max: required_features.contains(int64_atomics),
         };
         log::info!(
             "GPU adapter {:?} ({}, {:?}, driver {:?} {:?}); features {:?}",

@@ -38,7 +38,7 @@
 //! point), `∂N/∂n = (I − N Nᵀ)/|n|`, `n = e1 × e2`; world-frame gradients are `Rᵀ` times
 //! camera-frame ones. Gradients with respect to the pose and the intrinsics are not computed.
 
-// pub mod gpu;
+pub mod gpu;
 pub mod losses;
 pub mod reference;
 pub mod shapes;
@@ -133,6 +133,12 @@ pub fn check_inputs(
     camera: &Pinhole,
     options: &MeshRasterOptions,
 ) -> Result<(), MeshRasterError> {
+    check_mesh(positions_world, faces)?;
+    check_camera(camera, options)
+}
+
+/// Finite vertices, face indices in range.
+pub fn check_mesh(positions_world: &[[f64; 3]], faces: &[[u32; 3]]) -> Result<(), MeshRasterError> {
     if let Some(vertex) = positions_world
         .iter()
         .position(|p| p.iter().any(|c| !c.is_finite()))
@@ -151,6 +157,11 @@ pub fn check_inputs(
             });
         }
     }
+    Ok(())
+}
+
+/// Finite intrinsics with focal > 0, `0 < near < far`, near finite.
+pub fn check_camera(camera: &Pinhole, options: &MeshRasterOptions) -> Result<(), MeshRasterError> {
     let finite = [camera.fx, camera.fy, camera.cx, camera.cy]
         .iter()
         .all(|v| v.is_finite());

@@ -1,0 +1,756 @@
+//! The mesh rasterizer on the GPU (shaders/mesh_raster*.wgsl): forward and backward of
+//! [`super::reference`] in f32, a software rasterizer in compute.
+//!
+//! # Forward: one thread per triangle, an atomic visibility buffer
+//! 1. `transform_vertices`: world → camera frame, once per vertex.
+//! 2. `rasterize`: each triangle walks its pixel box (the part beyond the near plane, clipped
+//!    and projected) and offers every covered pixel the key `¬(depth_bits << 32 | face)` by
+//!    atomic max into a per-pixel record cleared to 0: positive f32 depths order as their bits,
+//!    so the record ends up holding the nearest hit, equal depths the smaller face — the
+//!    reference's rule, with no sort and no readback (**zero syncs**). [`Visibility`] picks how:
+//!    one `atomicMax` on `u64` where the adapter has `SHADER_INT64_ATOMIC_MIN_MAX` (lavapipe
+//!    does), else two passes of 32-bit atomics, depth first, then the face among the hits whose
+//!    depth bits equal the winner's. The second pass must recompute the depth bit for bit, so
+//!    both passes are the **same entry point** (a phase flag read after the depth is computed):
+//!    no second compilation of the arithmetic that could contract an FMA differently.
+//! 3. `resolve`: per pixel, the record to the outputs — triangle id (`u32`, [`NO_TRIANGLE`]
+//!    where none), depth (`f32`, the winning key's), unit camera-frame face normal (`vec4f`, as
+//!    the splat renderer's normal image). They stay in [`MeshRasterFrame`]'s buffers for the
+//!    losses.
+//!
+//! Why per-triangle rather than tiled (the splat renderer's binning): the mesh-in-the-loop meshes
+//! are many small triangles (marching tets of the pivots: at 400×400 and 100k faces, about 1.6
+//! px per face), so a triangle's loop is short and the tiled path's sort and count readback
+//! would cost more than the work. The cost is a serial loop for a big triangle; see the bench
+//! (`examples/mesh_raster_bench.rs`) for measured rates.
+//!
+//! # Backward: per-triangle gather, then 9 atomics per visible triangle
+//! `gather` walks the same pixel box again and sums, in registers and in a fixed order, the
+//! terms of the pixels whose forward id is its own (visibility fixed, no antialiasing); the
+//! normal's cotangents are summed before its Jacobian (the face normal is one value per face).
+//! The three corner gradients, rotated to the world frame, are added to the vertex gradient
+//! buffer with f32 atomics ([`AtomicsMode`]: native `atomicAdd` with `SHADER_FLOAT32_ATOMIC`,
+//! else a compare-exchange loop). Per-pixel atomics were the alternative: 9 atomics per pixel,
+//! all of a big triangle's pixels contending on its 3 vertices; the gather needs 9 per triangle,
+//! contended only by a vertex's few faces, and its per-face sums are deterministic — only the
+//! ≤ valence additions into a vertex vary in order between runs (rounding-level differences).
+//! The gradients are with respect to world-frame vertex positions, flat `f32`, 3 per vertex.
+
+use bytemuck::{Pod, Zeroable};
+use nalgebra::Isometry3;
+
+use super::{check_camera, check_mesh, MeshRasterError, MeshRasterOptions, Pinhole};
+use crate::gpu::{buffer_entry, workgroup_grid, GpuContext};
+pub use crate::splat::gpu::raster::AtomicsMode;
+
+const COMMON_WGSL: &str = include_str!("../../../shaders/mesh_raster_common.wgsl");
+const FORWARD_WGSL: &str = include_str!("../../../shaders/mesh_raster.wgsl");
+const RESOLVE_WGSL: &str = include_str!("../../../shaders/mesh_raster_resolve.wgsl");
+const BACKWARD_WGSL: &str = include_str!("../../../shaders/mesh_raster_backward.wgsl");
+
+/// Threads per workgroup; must match `WG` in shaders/mesh_raster_common.wgsl.
+const WORKGROUP_SIZE: u32 = 64;
+
+const VISIBILITY_U64_WGSL: &str = "
+@group(0) @binding(4) var<storage, read_write> visibility: array<atomic<u64>>;
+fn visibility_update(p: u32, z: f32, face: u32) {
+    let key = (u64(bitcast<u32>(z)) << 32u) | u64(face);
+    atomicMax(&visibility[p], ~key);
+}
+";
+
+/// Record `2p + 1` holds ¬depth bits, `2p` ¬face: the halves of the u64 key, so the resolve pass
+/// reads both paths alike.
+const VISIBILITY_U32_WGSL: &str = "
+@group(0) @binding(4) var<storage, read_write> visibility: array<atomic<u32>>;
+@group(0) @binding(10) var<storage, read> phase: u32;
+fn visibility_update(p: u32, z: f32, face: u32) {
+    let key = ~bitcast<u32>(z);
+    if phase == 0u {
+        atomicMax(&visibility[2u * p + 1u], key);
+    } else if atomicLoad(&visibility[2u * p + 1u]) == key {
+        atomicMax(&visibility[2u * p], ~face);
+    }
+}
+";
+
+const NATIVE_ADD_WGSL: &str = "
+@group(0) @binding(11) var<storage, read_write> grad_positions: array<atomic<f32>>;
+fn grad_add(i: u32, v: f32) {
+    atomicAdd(&grad_positions[i], v);
+}
+";
+
+const CAS_ADD_WGSL: &str = "
+@group(0) @binding(11) var<storage, read_write> grad_positions: array<atomic<u32>>;
+fn grad_add(i: u32, v: f32) {
+    var old = atomicLoad(&grad_positions[i]);
+    loop {
+        let r = atomicCompareExchangeWeak(&grad_positions[i], old, bitcast<u32>(bitcast<f32>(old) + v));
+        if r.exchanged {
+            break;
+        }
+        old = r.old_value;
+    }
+}
+";
+
+/// How the forward resolves visibility.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Visibility {
+    /// One `atomicMax` of a `u64` (depth, face) key; needs `ctx.features().u64_atomic_min_max`.
+    U64Atomic,
+    /// Two passes of `u32` atomics (depth, then face); every adapter.
+    TwoPass32,
+}
+
+impl Visibility {
+    /// `U64Atomic` where the adapter has it, else `TwoPass32`.
+    pub fn best_for(ctx: &GpuContext) -> Self {
+        if ctx.features().u64_atomic_min_max {
+            Self::U64Atomic
+        } else {
+            Self::TwoPass32
+        }
+    }
+}
+
+/// The kernels' parameter block; WGSL twin `MeshUniforms` in shaders/mesh_raster_common.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MeshRasterUniforms {
+    /// Columns of the `cam_from_world` rotation, each padded to 4 (WGSL `mat3x3f`).
+    pub rotation: [[f32; 4]; 3],
+    pub translation: [f32; 3],
+    pub near: f32,
+    pub focal: [f32; 2],
+    pub principal: [f32; 2],
+    pub image_size: [u32; 2],
+    pub num_vertices: u32,
+    pub num_faces: u32,
+    /// `options.far`, clamped to `f32::MAX` (no infinities reach the shaders).
+    pub far: f32,
+    pub _pad: [u32; 3],
+}
+
+impl MeshRasterUniforms {
+    pub fn new(
+        cam_from_world: &Isometry3<f64>,
+        camera: &Pinhole,
+        options: &MeshRasterOptions,
+        num_vertices: usize,
+        num_faces: usize,
+    ) -> Self {
+        let r = cam_from_world.rotation.to_rotation_matrix().into_inner();
+        let t = cam_from_world.translation.vector;
+        let column = |c: usize| [r[(0, c)] as f32, r[(1, c)] as f32, r[(2, c)] as f32, 0.0];
+        Self {
+            rotation: [column(0), column(1), column(2)],
+            translation: [t.x as f32, t.y as f32, t.z as f32],
+            near: options.near as f32,
+            focal: [camera.fx as f32, camera.fy as f32],
+            principal: [camera.cx as f32, camera.cy as f32],
+            image_size: [camera.width as u32, camera.height as u32],
+            num_vertices: num_vertices as u32,
+            num_faces: num_faces as u32,
+            far: options.far.min(f32::MAX as f64) as f32,
+            _pad: [0; 3],
+        }
+    }
+}
+
+/// A mesh on the GPU: world positions (flat `f32`, 3 per vertex) and faces (flat `u32`, 3 per
+/// face), as marching tets will leave them.
+#[derive(Clone, Copy)]
+pub struct MeshBuffers<'a> {
+    pub positions_world: &'a wgpu::Buffer,
+    pub faces: &'a wgpu::Buffer,
+    pub num_vertices: usize,
+    pub num_faces: usize,
+}
+
+/// Per-pixel output cotangents on the GPU: depth `array<f32>`, normal `array<vec4f>` (xyz).
+#[derive(Clone, Copy)]
+pub struct MeshCotangents<'a> {
+    pub depth: &'a wgpu::Buffer,
+    pub normal: &'a wgpu::Buffer,
+}
+
+/// One frame's buffers, reused while the sizes fit.
+pub struct MeshRasterFrame {
+    uniforms_buffer: wgpu::Buffer,
+    uniforms: Option<MeshRasterUniforms>,
+    verts_cam: wgpu::Buffer,
+    visibility: wgpu::Buffer,
+    /// `array<u32>`: visible face per pixel, [`NO_TRIANGLE`] where none.
+    pub triangle: wgpu::Buffer,
+    /// `array<f32>`: view depth, 0 where none.
+    pub depth: wgpu::Buffer,
+    /// `array<vec4f>`: unit camera-frame face normal (w = 0), 0 where none.
+    pub normal: wgpu::Buffer,
+    vertex_capacity: usize,
+    pixel_capacity: usize,
+}
+
+/// The forward outputs read back to the CPU.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MeshImagesGpu {
+    pub width: usize,
+    pub height: usize,
+    pub triangle: Vec<u32>,
+    pub depth: Vec<f32>,
+    pub normal: Vec<[f32; 4]>,
+}
+
+/// The pipelines, created once per context.
+pub struct MeshRasterKernels {
+    transform: wgpu::ComputePipeline,
+    raster_u64: Option<wgpu::ComputePipeline>,
+    raster_u32: wgpu::ComputePipeline,
+    resolve: wgpu::ComputePipeline,
+    backward_native: Option<wgpu::ComputePipeline>,
+    backward_cas: wgpu::ComputePipeline,
+    /// The two-pass path's phase flags, 0 and 1.
+    phases: [wgpu::Buffer; 2],
+}
+
+fn bind_group(
+    ctx: &GpuContext,
+    pipeline: &wgpu::ComputePipeline,
+    label: &str,
+    list: &[(u32, &wgpu::Buffer)],
+) -> wgpu::BindGroup {
+    let entries: Vec<_> = list
+        .iter()
+        .map(|&(b, buffer)| buffer_entry(b, buffer))
+        .collect();
+    ctx.device().create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &entries,
+    })
+}
+
+fn dispatch(
+    ctx: &GpuContext,
+    encoder: &mut wgpu::CommandEncoder,
+    pipeline: &wgpu::ComputePipeline,
+    group: &wgpu::BindGroup,
+    threads: usize,
+) {
+    if threads == 0 {
+        return;
+    }
+    let workgroups = (threads as u32).div_ceil(WORKGROUP_SIZE);
+    let (x, y) = workgroup_grid(
+        workgroups,
+        ctx.limits().max_compute_workgroups_per_dimension,
+    );
+    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+        label: None,
+        timestamp_writes: None,
+    });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, group, &[]);
+    pass.dispatch_workgroups(x, y, 1);
+}
+
+impl MeshRasterKernels {
+    pub fn new(ctx: &GpuContext) -> Result<Self, MeshRasterError> {
+        let forward = |snippet: &str| format!("{COMMON_WGSL}\n{snippet}\n{FORWARD_WGSL}");
+        let module_u32 = ctx.shader_module("mesh_raster u32", &forward(VISIBILITY_U32_WGSL))?;
+        let raster_u64 = if ctx.features().u64_atomic_min_max {
+            let module = ctx.shader_module("mesh_raster u64", &forward(VISIBILITY_U64_WGSL))?;
+            Some(ctx.compute_pipeline_from_module("mesh_raster u64", &module, "rasterize")?)
+        } else {
+            None
+        };
+        let backward = |add: &str| {
+            ctx.compute_pipeline(
+                "mesh_raster_backward",
+                &format!("{COMMON_WGSL}\n{add}\n{BACKWARD_WGSL}"),
+                "gather",
+            )
+        };
+        let backward_native = if ctx.features().f32_atomics {
+            Some(backward(NATIVE_ADD_WGSL)?)
+        } else {
+            None
+        };
+        let phase = |value: u32| {
+            ctx.storage_buffer_from_slice(
+                "mesh_raster phase",
+                &[value],
+                wgpu::BufferUsages::empty(),
+            )
+        };
+        Ok(Self {
+            transform: ctx.compute_pipeline_from_module(
+                "mesh_raster transform",
+                &module_u32,
+                "transform_vertices",
+            )?,
+            raster_u64,
+            raster_u32: ctx.compute_pipeline_from_module(
+                "mesh_raster u32",
+                &module_u32,
+                "rasterize",
+            )?,
+            resolve: ctx.compute_pipeline(
+                "mesh_raster_resolve",
+                &format!("{COMMON_WGSL}\n{RESOLVE_WGSL}"),
+                "resolve",
+            )?,
+            backward_native,
+            backward_cas: backward(CAS_ADD_WGSL)?,
+            phases: [phase(0), phase(1)],
+        })
+    }
+
+    /// Empty frame buffers; the first forward sizes them.
+    pub fn frame(&self, ctx: &GpuContext) -> MeshRasterFrame {
+        let zeroed =
+            |label, bytes| ctx.storage_buffer_zeroed(label, bytes, wgpu::BufferUsages::empty());
+        MeshRasterFrame {
+            uniforms_buffer: zeroed(
+                "mesh_raster uniforms",
+                std::mem::size_of::<MeshRasterUniforms>() as u64,
+            ),
+            uniforms: None,
+            verts_cam: zeroed("mesh_raster verts_cam", 16),
+            visibility: zeroed("mesh_raster visibility", 8),
+            triangle: zeroed("mesh_raster triangle", 4),
+            depth: zeroed("mesh_raster depth", 4),
+            normal: zeroed("mesh_raster normal", 16),
+            vertex_capacity: 0,
+            pixel_capacity: 0,
+        }
+    }
+
+    fn size_frame(ctx: &GpuContext, frame: &mut MeshRasterFrame, vertices: usize, pixels: usize) {
+        let zeroed = |label, bytes: usize| {
+            ctx.storage_buffer_zeroed(label, bytes as u64, wgpu::BufferUsages::empty())
+        };
+        if vertices > frame.vertex_capacity {
+            frame.verts_cam = zeroed("mesh_raster verts_cam", 16 * vertices);
+            frame.vertex_capacity = vertices;
+        }
+        if pixels > frame.pixel_capacity {
+            frame.visibility = zeroed("mesh_raster visibility", 8 * pixels);
+            frame.triangle = zeroed("mesh_raster triangle", 4 * pixels);
+            frame.depth = zeroed("mesh_raster depth", 4 * pixels);
+            frame.normal = zeroed("mesh_raster normal", 16 * pixels);
+            frame.pixel_capacity = pixels;
+        }
+    }
+
+    /// Encodes the forward into `encoder` (no sync); the outputs land in `frame.triangle`,
+    /// `frame.depth`, `frame.normal` once it runs. The uniforms are written with
+    /// `queue.write_buffer`, so encode one forward per frame per submission.
+    #[allow(clippy::too_many_arguments)]
+    pub fn encode_forward(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        frame: &mut MeshRasterFrame,
+        mesh: MeshBuffers<'_>,
+        camera: &Pinhole,
+        cam_from_world: &Isometry3<f64>,
+        options: &MeshRasterOptions,
+        visibility: Visibility,
+    ) -> Result<(), MeshRasterError> {
+        check_camera(camera, options)?;
+        check_mesh_buffers(&mesh)?;
+        let pixels = camera.width as u64 * camera.height as u64;
+        if pixels > u64::from(u32::MAX / 4) {
+            return Err(MeshRasterError::TooLarge {
+                what: "image pixels",
+                got: pixels,
+                limit: u64::from(u32::MAX / 4),
+            });
+        }
+        let raster = match visibility {
+            Visibility::TwoPass32 => &self.raster_u32,
+            Visibility::U64Atomic => {
+                self.raster_u64
+                    .as_ref()
+                    .ok_or_else(|| MeshRasterError::Unavailable {
+                        what: "u64 visibility",
+                        feature: "SHADER_INT64_ATOMIC_MIN_MAX",
+                        adapter: ctx.adapter_info().name.clone(),
+                    })?
+            }
+        };
+        Self::size_frame(ctx, frame, mesh.num_vertices, pixels as usize);
+        let uniforms = MeshRasterUniforms::new(
+            cam_from_world,
+            camera,
+            options,
+            mesh.num_vertices,
+            mesh.num_faces,
+        );
+        ctx.queue()
+            .write_buffer(&frame.uniforms_buffer, 0, bytemuck::bytes_of(&uniforms));
+        frame.uniforms = Some(uniforms);
+
+        let transform = bind_group(
+            ctx,
+            &self.transform,
+            "mesh_raster transform",
+            &[
+                (0, &frame.uniforms_buffer),
+                (2, &frame.verts_cam),
+                (3, mesh.positions_world),
+            ],
+        );
+        dispatch(ctx, encoder, &self.transform, &transform, mesh.num_vertices);
+        encoder.clear_buffer(&frame.visibility, 0, None);
+        let mut groups = Vec::new();
+        match visibility {
+            Visibility::U64Atomic => groups.push(None),
+            Visibility::TwoPass32 => groups.extend(self.phases.iter().map(Some)),
+        }
+        for phase in groups {
+            let mut list = vec![
+                (0, &frame.uniforms_buffer),
+                (1, mesh.faces),
+                (2, &frame.verts_cam),
+                (4, &frame.visibility),
+            ];
+            list.extend(phase.map(|buffer| (10, buffer)));
+            let group = bind_group(ctx, raster, "mesh_raster rasterize", &list);
+            dispatch(ctx, encoder, raster, &group, mesh.num_faces);
+        }
+        let resolve = bind_group(
+            ctx,
+            &self.resolve,
+            "mesh_raster resolve",
+            &[
+                (0, &frame.uniforms_buffer),
+                (1, mesh.faces),
+                (2, &frame.verts_cam),
+                (4, &frame.visibility),
+                (5, &frame.triangle),
+                (6, &frame.depth),
+                (7, &frame.normal),
+            ],
+        );
+        dispatch(ctx, encoder, &self.resolve, &resolve, pixels as usize);
+        Ok(())
+    }
+
+    /// Encodes the backward of the last forward encoded with `frame` (same mesh buffers): zeroes
+    /// `grad_positions` (flat `f32`, 3 per vertex, world frame) and accumulates into it. No sync.
+    pub fn encode_backward(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        frame: &MeshRasterFrame,
+        mesh: MeshBuffers<'_>,
+        cotangents: MeshCotangents<'_>,
+        grad_positions: &wgpu::Buffer,
+        atomics: AtomicsMode,
+    ) -> Result<(), MeshRasterError> {
+        let uniforms = frame.uniforms.ok_or(MeshRasterError::NoForward)?;
+        check_mesh_buffers(&mesh)?;
+        if uniforms.num_vertices as usize != mesh.num_vertices
+            || uniforms.num_faces as usize != mesh.num_faces
+        {
+            return Err(MeshRasterError::Shape {
+                what: "mesh faces (the forward's)",
+                got: mesh.num_faces,
+                expected: uniforms.num_faces as usize,
+            });
+        }
+        let pixels = u64::from(uniforms.image_size[0]) * u64::from(uniforms.image_size[1]);
+        for (what, buffer, needed) in [
+            ("depth cotangent bytes", cotangents.depth, 4 * pixels),
+            ("normal cotangent bytes", cotangents.normal, 16 * pixels),
+            (
+                "vertex gradient bytes",
+                grad_positions,
+                12 * mesh.num_vertices as u64,
+            ),
+        ] {
+            if buffer.size() < needed {
+                return Err(MeshRasterError::TooLarge {
+                    what,
+                    got: needed,
+                    limit: buffer.size(),
+                });
+            }
+        }
+        let pipeline = match atomics {
+            AtomicsMode::CompareExchange => &self.backward_cas,
+            AtomicsMode::Native => {
+                self.backward_native
+                    .as_ref()
+                    .ok_or_else(|| MeshRasterError::Unavailable {
+                        what: "native f32 atomics",
+                        feature: "SHADER_FLOAT32_ATOMIC",
+                        adapter: ctx.adapter_info().name.clone(),
+                    })?
+            }
+        };
+        encoder.clear_buffer(grad_positions, 0, None);
+        let group = bind_group(
+            ctx,
+            pipeline,
+            "mesh_raster backward",
+            &[
+                (0, &frame.uniforms_buffer),
+                (1, mesh.faces),
+                (2, &frame.verts_cam),
+                (5, &frame.triangle),
+                (8, cotangents.depth),
+                (9, cotangents.normal),
+                (11, grad_positions),
+            ],
+        );
+        dispatch(ctx, encoder, pipeline, &group, mesh.num_faces);
+        Ok(())
+    }
+
+    /// Reads the forward outputs of `frame` back after `encoder` runs: one sync.
+    pub fn read_images(
+        &self,
+        ctx: &GpuContext,
+        encoder: wgpu::CommandEncoder,
+        frame: &MeshRasterFrame,
+    ) -> Result<MeshImagesGpu, MeshRasterError> {
+        let uniforms = frame.uniforms.ok_or(MeshRasterError::NoForward)?;
+        let [width, height] = uniforms.image_size.map(|v| v as usize);
+        let n = (width * height) as u64;
+        let mut reads = ctx.submit_and_read::<u32>(
+            encoder,
+            &[
+                (&frame.triangle, n),
+                (&frame.depth, n),
+                (&frame.normal, 4 * n),
+            ],
+        )?;
+        let normal = reads.pop().unwrap_or_default();
+        let depth = reads.pop().unwrap_or_default();
+        let triangle = reads.pop().unwrap_or_default();
+        Ok(MeshImagesGpu {
+            width,
+            height,
+            triangle,
+            depth: depth.into_iter().map(f32::from_bits).collect(),
+            normal: normal
+                .chunks_exact(4)
+                .map(|c| [c[0], c[1], c[2], c[3]].map(f32::from_bits))
+                .collect(),
+        })
+    }
+}
+
+fn check_mesh_buffers(mesh: &MeshBuffers<'_>) -> Result<(), MeshRasterError> {
+    for (what, buffer, needed) in [
+        (
+            "position buffer bytes",
+            mesh.positions_world,
+            12 * mesh.num_vertices as u64,
+        ),
+        ("face buffer bytes", mesh.faces, 12 * mesh.num_faces as u64),
+    ] {
+        if buffer.size() < needed {
+            return Err(MeshRasterError::TooLarge {
+                what,
+                got: needed,
+                limit: buffer.size(),
+            });
+        }
+    }
+    for (what, count) in [("vertices", mesh.num_vertices), ("faces", mesh.num_faces)] {
+        if count as u64 > u64::from(u32::MAX / 4) {
+            return Err(MeshRasterError::TooLarge {
+                what,
+                got: count as u64,
+                limit: u64::from(u32::MAX / 4),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A mesh uploaded from the CPU (positions narrowed to f32), for tests and benchmarks.
+pub struct UploadedMesh {
+    pub positions_world: wgpu::Buffer,
+    pub faces: wgpu::Buffer,
+    pub num_vertices: usize,
+    pub num_faces: usize,
+}
+
+impl UploadedMesh {
+    /// Checks the mesh (finite vertices, faces in range) and uploads it.
+    pub fn new(
+        ctx: &GpuContext,
+        positions_world: &[[f64; 3]],
+        faces: &[[u32; 3]],
+    ) -> Result<Self, MeshRasterError> {
+        check_mesh(positions_world, faces)?;
+        let flat: Vec<f32> = positions_world
+            .as_flattened()
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
+        Ok(Self {
+            positions_world: ctx.storage_buffer_from_slice(
+                "mesh positions",
+                &flat,
+                wgpu::BufferUsages::empty(),
+            ),
+            faces: ctx.storage_buffer_from_slice(
+                "mesh faces",
+                faces.as_flattened(),
+                wgpu::BufferUsages::empty(),
+            ),
+            num_vertices: positions_world.len(),
+            num_faces: faces.len(),
+        })
+    }
+
+    pub fn buffers(&self) -> MeshBuffers<'_> {
+        MeshBuffers {
+            positions_world: &self.positions_world,
+            faces: &self.faces,
+            num_vertices: self.num_vertices,
+            num_faces: self.num_faces,
+        }
+    }
+}
+
+/// Test convenience: upload, forward, read back (one sync).
+pub fn rasterize_on_gpu(
+    ctx: &GpuContext,
+    kernels: &MeshRasterKernels,
+    mesh: &UploadedMesh,
+    camera: &Pinhole,
+    cam_from_world: &Isometry3<f64>,
+    options: &MeshRasterOptions,
+    visibility: Visibility,
+) -> Result<MeshImagesGpu, MeshRasterError> {
+    let mut frame = kernels.frame(ctx);
+    let mut encoder = ctx.encoder("mesh_raster forward");
+    kernels.encode_forward(
+        ctx,
+        &mut encoder,
+        &mut frame,
+        mesh.buffers(),
+        camera,
+        cam_from_world,
+        options,
+        visibility,
+    )?;
+    kernels.read_images(ctx, encoder, &frame)
+}
+
+/// Test convenience: forward, backward with the given per-pixel cotangents, read the forward's
+/// images and the world-frame vertex gradients back (one sync).
+#[allow(clippy::too_many_arguments)]
+pub fn rasterize_backward_on_gpu(
+    ctx: &GpuContext,
+    kernels: &MeshRasterKernels,
+    mesh: &UploadedMesh,
+    camera: &Pinhole,
+    cam_from_world: &Isometry3<f64>,
+    options: &MeshRasterOptions,
+    grad_depth: &[f32],
+    grad_normal: &[[f32; 3]],
+    atomics: AtomicsMode,
+) -> Result<(MeshImagesGpu, Vec<[f32; 3]>), MeshRasterError> {
+    let pixels = camera.width * camera.height;
+    for (what, got) in [
+        ("depth cotangents", grad_depth.len()),
+        ("normal cotangents", grad_normal.len()),
+    ] {
+        if got != pixels {
+            return Err(MeshRasterError::Shape {
+                what,
+                got,
+                expected: pixels,
+            });
+        }
+    }
+    let mut frame = kernels.frame(ctx);
+    let mut encoder = ctx.encoder("mesh_raster backward");
+    kernels.encode_forward(
+        ctx,
+        &mut encoder,
+        &mut frame,
+        mesh.buffers(),
+        camera,
+        cam_from_world,
+        options,
+        Visibility::best_for(ctx),
+    )?;
+    let normal4: Vec<[f32; 4]> = grad_normal
+        .iter()
+        .map(|g| [g[0], g[1], g[2], 0.0])
+        .collect();
+    let upload = |label, data: &[f32]| {
+        ctx.storage_buffer_from_slice(label, data, wgpu::BufferUsages::empty())
+    };
+    let depth = upload("mesh cotangent depth", grad_depth);
+    let normal = upload("mesh cotangent normal", normal4.as_flattened());
+    let grads = ctx.storage_buffer_zeroed(
+        "mesh vertex grads",
+        12 * mesh.num_vertices as u64,
+        wgpu::BufferUsages::empty(),
+    );
+    kernels.encode_backward(
+        ctx,
+        &mut encoder,
+        &frame,
+        mesh.buffers(),
+        MeshCotangents {
+            depth: &depth,
+            normal: &normal,
+        },
+        &grads,
+        atomics,
+    )?;
+    let uniforms = frame.uniforms.ok_or(MeshRasterError::NoForward)?;
+    let n = pixels as u64;
+    let mut reads = ctx.submit_and_read::<u32>(
+        encoder,
+        &[
+            (&frame.triangle, n),
+            (&frame.depth, n),
+            (&frame.normal, 4 * n),
+            (&grads, 3 * mesh.num_vertices as u64),
+        ],
+    )?;
+    let bits = |v: Vec<u32>| v.into_iter().map(f32::from_bits).collect::<Vec<_>>();
+    let grads = bits(reads.pop().unwrap_or_default());
+    let normal = bits(reads.pop().unwrap_or_default());
+    let depth = bits(reads.pop().unwrap_or_default());
+    let triangle = reads.pop().unwrap_or_default();
+    let images = MeshImagesGpu {
+        width: uniforms.image_size[0] as usize,
+        height: uniforms.image_size[1] as usize,
+        triangle,
+        depth,
+        normal: normal
+            .chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect(),
+    };
+    Ok((
+        images,
+        grads.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniforms_match_the_wgsl_layout() {
+        assert_eq!(std::mem::size_of::<MeshRasterUniforms>(), 112);
+        assert!(COMMON_WGSL.contains(&format!("const WG: u32 = {WORKGROUP_SIZE}u;")));
+        assert!(COMMON_WGSL.contains("far: f32, _pad0: u32, _pad1: u32, _pad2: u32,"));
+    }
+}
