@@ -1,5 +1,5 @@
 // Mesh rasterizer backward (after mesh_raster_common.wgsl and a `grad_add` snippet,
-// src/mesh/raster/gpu.rs): one thread per triangle gathers, over its pixel box, the pixels whose
+// src/mesh/raster/gpu.rs). `gather` (BackwardMode::TriangleGather): one thread per triangle gathers, over its pixel box, the pixels whose
 // forward triangle id is its own (visibility fixed), in a fixed order and in registers:
 //   c_k = Σ g_depth · b_k / (n·r)   (∂z/∂p_k = b_k n / (n·r)),   G = Σ g_normal
 // (N is constant over the face, so its cotangents sum first). Then the corner gradients
@@ -53,9 +53,13 @@ fn gather(
             g_normal += grad_normal[p].xyz;
         }
     }
-    if !seen {
-        return;
+    if seen {
+        add_face(face, t, n, c, g_normal);
     }
+}
+
+// The corner gradients of a face from its depth sums c_k and normal cotangent sum G.
+fn add_face(face: u32, t: Tri, n: vec3f, c: vec3f, g_normal: vec3f) {
     let length = sqrt(dot(n, n));
     let unit = n / length;
     let g_n = (g_normal - unit * dot(unit, g_normal)) / length;
@@ -67,4 +71,28 @@ fn gather(
     add_corner(faces[base], c.x * n - g_e1 - g_e2);
     add_corner(faces[base + 1u], c.y * n + g_e1);
     add_corner(faces[base + 2u], c.z * n + g_e2);
+}
+
+// The per-pixel variant: one thread per pixel, its face's 9 corner terms straight to the
+// atomics.
+@compute @workgroup_size(WG)
+fn scatter_pixels(
+    @builtin(workgroup_id) wid: vec3u,
+    @builtin(num_workgroups) nwg: vec3u,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let p = thread_index(wid, nwg, lid);
+    if p >= u.image_size.x * u.image_size.y {
+        return;
+    }
+    let face = triangle_id[p];
+    if face >= u.num_faces {
+        return;
+    }
+    let t = load_tri(face);
+    let n = tri_normal(t);
+    let r = pixel_ray(p % u.image_size.x, p / u.image_size.x);
+    let a = edge_functions(t, r);
+    let c = a / (a.x + a.y + a.z) * (grad_depth[p] / dot(n, r));
+    add_face(face, t, n, c, grad_normal[p].xyz);
 }

@@ -77,28 +77,37 @@ fn add_point(lohi: ptr<function, vec4f>, p: vec3f) {
     *lohi = vec4f(min((*lohi).xy, uv), max((*lohi).zw, uv));
 }
 
-// Inclusive pixel box (i0, j0, i1, j1) of the part of t beyond the near plane, padded by half a
-// pixel or more; i1 < i0 when empty or off-image. Twin of `reference::pixel_box`.
+// Corner a if beyond the near plane, and the edge's crossing of it (Sutherland–Hodgman).
+fn clip_edge(lohi: ptr<function, vec4f>, a: vec3f, b: vec3f) {
+    if a.z >= u.near {
+        add_point(lohi, a);
+    }
+    if (a.z >= u.near) != (b.z >= u.near) {
+        let s = (u.near - a.z) / (b.z - a.z);
+        add_point(lohi, vec3f((a + (b - a) * s).xy, u.near));
+    }
+}
+
+// Inclusive pixel box (i0, j0, i1, j1) of the pixel centres within BOX_SLACK of the projected
+// part of t beyond the near plane; i1 < i0 when empty or off-image. Twin of
+// `reference::pixel_box`. The slack covers the f32 rounding of the projection and of the hit
+// test (both ~1e-4 px at 400 px); a tighter box matters: most mesh-in-the-loop triangles cover
+// at most a pixel centre or two, and a box padded to whole pixels tested ~9 pixels each.
+const BOX_SLACK: f32 = 0.05;
 fn pixel_box(t: Tri) -> vec4i {
     var lohi = vec4f(3.0e38, 3.0e38, -3.0e38, -3.0e38);
-    var ps = array<vec3f, 3>(t.p0, t.p1, t.p2);
-    for (var k = 0u; k < 3u; k++) {
-        let a = ps[k];
-        let b = ps[(k + 1u) % 3u];
-        if a.z >= u.near {
-            add_point(&lohi, a);
-        }
-        if (a.z >= u.near) != (b.z >= u.near) {
-            let s = (u.near - a.z) / (b.z - a.z);
-            add_point(&lohi, vec3f((a + (b - a) * s).xy, u.near));
-        }
-    }
+    // Edges written out rather than a loop over a private array of corners, which lavapipe may
+    // keep in memory.
+    clip_edge(&lohi, t.p0, t.p1);
+    clip_edge(&lohi, t.p1, t.p2);
+    clip_edge(&lohi, t.p2, t.p0);
     if lohi.x > lohi.z {
         return vec4i(0, 0, -1, -1);
     }
-    // Clamp in float before converting: projections near the plane can be huge.
+    // Centres i + 0.5 within BOX_SLACK px of [lo, hi]; clamped in float before converting
+    // (projections near the plane can be huge).
     let size = vec2f(u.image_size);
-    let first = clamp(floor(lohi.xy - 1.0), vec2f(0.0), size);
-    let last = clamp(ceil(lohi.zw), vec2f(-1.0), size - 1.0);
+    let first = clamp(ceil(lohi.xy - 0.5 - BOX_SLACK), vec2f(0.0), size);
+    let last = clamp(floor(lohi.zw - 0.5 + BOX_SLACK), vec2f(-1.0), size - 1.0);
     return vec4i(vec2i(first), vec2i(last));
 }

@@ -14,8 +14,8 @@
 
 use glomesh::gpu::{GpuContext, GpuOptions};
 use glomesh::mesh::raster::gpu::{
-    rasterize_backward_on_gpu, rasterize_on_gpu, AtomicsMode, MeshImagesGpu, MeshRasterKernels,
-    UploadedMesh, Visibility,
+    rasterize_backward_on_gpu, rasterize_on_gpu, AtomicsMode, BackwardMode, BackwardOptions,
+    MeshImagesGpu, MeshRasterKernels, UploadedMesh, Visibility,
 };
 use glomesh::mesh::raster::reference::{edge_functions, face_corners, pixel_ray, vertices_cam};
 use glomesh::mesh::raster::shapes::{cube, jittered_sphere};
@@ -382,10 +382,18 @@ fn backward_matches_reference_on_random_cotangents() {
     let kernels = MeshRasterKernels::new(&ctx).unwrap();
     let cam = camera(64, 48);
     let mut rng = ChaCha8Rng::seed_from_u64(21);
-    let mut modes = vec![AtomicsMode::CompareExchange];
+    let mut atomics = vec![AtomicsMode::CompareExchange];
     if ctx.features().f32_atomics {
-        modes.push(AtomicsMode::Native);
+        atomics.push(AtomicsMode::Native);
     }
+    let modes: Vec<BackwardOptions> = [BackwardMode::TriangleGather, BackwardMode::PixelAtomics]
+        .into_iter()
+        .flat_map(|mode| {
+            atomics
+                .iter()
+                .map(move |&atomics| BackwardOptions { mode, atomics })
+        })
+        .collect();
     for case in cases() {
         let reference = rasterize(
             &case.positions,
@@ -434,8 +442,8 @@ fn backward_matches_reference_on_random_cotangents() {
                 .flat_map(|(g, e)| (0..3).map(move |k| (f64::from(g[k]) - e[k]).abs()))
                 .fold(0.0f64, f64::max);
             println!(
-                "{} {mode:?}: max |Δgrad| {:.2e} of max |grad| {scale:.3e}",
-                case.name, worst
+                "{} {:?}/{:?}: max |Δgrad| {:.2e} of max |grad| {scale:.3e}",
+                case.name, mode.mode, mode.atomics, worst
             );
             assert!(
                 worst < 1e-3 * scale,
@@ -515,7 +523,7 @@ fn frames_are_reused_empty_meshes_and_bad_inputs() {
         &options,
         &short,
         &[[0.0; 3]; 64],
-        AtomicsMode::CompareExchange
+        BackwardOptions::best_for(&ctx)
     )
     .is_err());
 }

@@ -24,16 +24,25 @@
 //! would cost more than the work. The cost is a serial loop for a big triangle; see the bench
 //! (`examples/mesh_raster_bench.rs`) for measured rates.
 //!
-//! # Backward: per-triangle gather, then 9 atomics per visible triangle
-//! `gather` walks the same pixel box again and sums, in registers and in a fixed order, the
-//! terms of the pixels whose forward id is its own (visibility fixed, no antialiasing); the
-//! normal's cotangents are summed before its Jacobian (the face normal is one value per face).
-//! The three corner gradients, rotated to the world frame, are added to the vertex gradient
-//! buffer with f32 atomics ([`AtomicsMode`]: native `atomicAdd` with `SHADER_FLOAT32_ATOMIC`,
-//! else a compare-exchange loop). Per-pixel atomics were the alternative: 9 atomics per pixel,
-//! all of a big triangle's pixels contending on its 3 vertices; the gather needs 9 per triangle,
-//! contended only by a vertex's few faces, and its per-face sums are deterministic — only the
-//! ≤ valence additions into a vertex vary in order between runs (rounding-level differences).
+//! # Backward: per-pixel atomics (default) or a per-triangle gather
+//! Visibility is fixed (each pixel's forward id) and there is no antialiasing. Two variants
+//! ([`BackwardMode`]), both adding rotated-to-world corner gradients with f32 atomics
+//! ([`AtomicsMode`]: native `atomicAdd` with `SHADER_FLOAT32_ATOMIC`, else a compare-exchange
+//! loop), so the order of the additions into a vertex varies between runs (rounding-level
+//! differences):
+//! - [`BackwardMode::PixelAtomics`] (`scatter_pixels`, the default): one thread per pixel, its
+//!   face's 9 corner terms to the atomics. Work ∝ covered pixels.
+//! - [`BackwardMode::TriangleGather`] (`gather`): one thread per triangle walks its pixel box
+//!   again and sums, in registers and in a fixed order, the terms of the pixels whose id is its
+//!   own (the normal's cotangents summed before its Jacobian: one normal per face), then 9
+//!   atomics per visible face. Work ∝ the forward's (every face's box); atomics ∝ faces.
+//!
+//! Measured (`cargo run --example mesh_raster_bench`, 400×400, lavapipe on a loaded 2-core
+//! machine): on the ~0.3 px² faces of the 500k-face sphere the per-pixel variant took 11–18 ms
+//! against the gather's 97–217 ms (the gather walks all 500k boxes, hidden faces included); at
+//! 10k faces they are even (7–15 ms); only for a few big faces (the 12-face cube, ~13k pixels
+//! per face contending on 3 vertices) does the gather win, 3.8 ms against 10 ms. Meshes in the
+//! loop are the small-face kind, hence the default.
 //! The gradients are with respect to world-frame vertex positions, flat `f32`, 3 per vertex.
 
 use bytemuck::{Pod, Zeroable};
@@ -111,6 +120,34 @@ impl Visibility {
             Self::U64Atomic
         } else {
             Self::TwoPass32
+        }
+    }
+}
+
+/// How the backward turns per-pixel cotangents into vertex gradients (module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackwardMode {
+    /// One thread per triangle over its pixel box, sums in registers, 9 atomics per visible
+    /// face.
+    TriangleGather,
+    /// One thread per pixel, 9 atomics per covered pixel.
+    PixelAtomics,
+}
+
+/// The backward's variant: where the sums happen and which atomics add them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BackwardOptions {
+    pub mode: BackwardMode,
+    pub atomics: AtomicsMode,
+}
+
+impl BackwardOptions {
+    /// The measured default ([`BackwardMode`] choice in the module docs) with the adapter's best
+    /// atomics.
+    pub fn best_for(ctx: &GpuContext) -> Self {
+        Self {
+            mode: BackwardMode::PixelAtomics,
+            atomics: AtomicsMode::best_for(ctx),
         }
     }
 }
@@ -208,8 +245,10 @@ pub struct MeshRasterKernels {
     raster_u64: Option<wgpu::ComputePipeline>,
     raster_u32: wgpu::ComputePipeline,
     resolve: wgpu::ComputePipeline,
-    backward_native: Option<wgpu::ComputePipeline>,
-    backward_cas: wgpu::ComputePipeline,
+    /// `[gather, scatter_pixels]` with native f32 atomics; `None` without them.
+    backward_native: Option<[wgpu::ComputePipeline; 2]>,
+    /// The same with compare-exchange atomics.
+    backward_cas: [wgpu::ComputePipeline; 2],
     /// The two-pass path's phase flags, 0 and 1.
     phases: [wgpu::Buffer; 2],
 }
@@ -265,12 +304,14 @@ impl MeshRasterKernels {
         } else {
             None
         };
-        let backward = |add: &str| {
-            ctx.compute_pipeline(
-                "mesh_raster_backward",
-                &format!("{COMMON_WGSL}\n{add}\n{BACKWARD_WGSL}"),
-                "gather",
-            )
+        let backward = |add: &str| -> Result<[wgpu::ComputePipeline; 2], MeshRasterError> {
+            let label = "mesh_raster_backward";
+            let module =
+                ctx.shader_module(label, &format!("{COMMON_WGSL}\n{add}\n{BACKWARD_WGSL}"))?;
+            Ok([
+                ctx.compute_pipeline_from_module(label, &module, "gather")?,
+                ctx.compute_pipeline_from_module(label, &module, "scatter_pixels")?,
+            ])
         };
         let backward_native = if ctx.features().f32_atomics {
             Some(backward(NATIVE_ADD_WGSL)?)
@@ -449,7 +490,7 @@ impl MeshRasterKernels {
         mesh: MeshBuffers<'_>,
         cotangents: MeshCotangents<'_>,
         grad_positions: &wgpu::Buffer,
-        atomics: AtomicsMode,
+        variant: BackwardOptions,
     ) -> Result<(), MeshRasterError> {
         let uniforms = frame.uniforms.ok_or(MeshRasterError::NoForward)?;
         check_mesh_buffers(&mesh)?;
@@ -480,7 +521,7 @@ impl MeshRasterKernels {
                 });
             }
         }
-        let pipeline = match atomics {
+        let pipelines = match variant.atomics {
             AtomicsMode::CompareExchange => &self.backward_cas,
             AtomicsMode::Native => {
                 self.backward_native
@@ -491,6 +532,10 @@ impl MeshRasterKernels {
                         adapter: ctx.adapter_info().name.clone(),
                     })?
             }
+        };
+        let (pipeline, threads) = match variant.mode {
+            BackwardMode::TriangleGather => (&pipelines[0], mesh.num_faces),
+            BackwardMode::PixelAtomics => (&pipelines[1], pixels as usize),
         };
         encoder.clear_buffer(grad_positions, 0, None);
         let group = bind_group(
@@ -507,7 +552,7 @@ impl MeshRasterKernels {
                 (11, grad_positions),
             ],
         );
-        dispatch(ctx, encoder, pipeline, &group, mesh.num_faces);
+        dispatch(ctx, encoder, pipeline, &group, threads);
         Ok(())
     }
 
@@ -658,7 +703,7 @@ pub fn rasterize_backward_on_gpu(
     options: &MeshRasterOptions,
     grad_depth: &[f32],
     grad_normal: &[[f32; 3]],
-    atomics: AtomicsMode,
+    variant: BackwardOptions,
 ) -> Result<(MeshImagesGpu, Vec<[f32; 3]>), MeshRasterError> {
     let pixels = camera.width * camera.height;
     for (what, got) in [
@@ -709,7 +754,7 @@ pub fn rasterize_backward_on_gpu(
             normal: &normal,
         },
         &grads,
-        atomics,
+        variant,
     )?;
     let uniforms = frame.uniforms.ok_or(MeshRasterError::NoForward)?;
     let n = pixels as u64;

@@ -112,8 +112,12 @@ pub fn ray_hit(
     })
 }
 
-/// Inclusive pixel ranges `[i0, i1, j0, j1]` holding every pixel whose centre the part of `tri`
-/// beyond the near plane can cover, padded by up to a pixel; `None` when that part is empty or
+/// Pixels whose centres lie within this many pixels of a triangle's projected box are tested
+/// ([`pixel_box`]; the GPU's `BOX_SLACK`, which covers its f32 rounding).
+pub const BOX_SLACK_PX: f64 = 0.05;
+
+/// Inclusive pixel ranges `[i0, i1, j0, j1]` of the pixel centres within [`BOX_SLACK_PX`] of the
+/// projected box of the part of `tri` beyond the near plane; `None` when that part is empty or
 /// misses the image. The box only saves work: [`ray_hit`] decides every pixel in it.
 pub fn pixel_box(tri: &[Vector3<f64>; 3], camera: &Pinhole, near: f64) -> Option<[usize; 4]> {
     if camera.width == 0 || camera.height == 0 {
@@ -148,9 +152,9 @@ pub fn pixel_box(tri: &[Vector3<f64>; 3], camera: &Pinhole, near: f64) -> Option
         return None;
     }
     let range = |lo: f64, hi: f64, size: usize| -> Option<[usize; 2]> {
-        // Centres i + 0.5 in [lo, hi], widened by half a pixel each side against rounding.
-        let first = (lo - 1.0).floor().max(0.0);
-        let last = hi.ceil().min(size as f64 - 1.0);
+        // Centres i + 0.5 in [lo − slack, hi + slack].
+        let first = (lo - 0.5 - BOX_SLACK_PX).ceil().max(0.0);
+        let last = (hi - 0.5 + BOX_SLACK_PX).floor().min(size as f64 - 1.0);
         (first <= last).then_some([first as usize, last as usize])
     };
     let [i0, i1] = range(lo[0], hi[0], camera.width)?;
