@@ -333,13 +333,13 @@ fn forward_matches_reference_on_cube_sphere_and_near_plane_soup() {
                 case.name, e.compared_hits, e.depth_rel, e.normal
             );
             assert!(
-                e.depth_rel < 2e-5,
+                e.depth_rel < 1e-5,
                 "{} {mode:?}: depth rel err {:e}",
                 case.name,
                 e.depth_rel
             );
             assert!(
-                e.normal < 1e-4,
+                e.normal < 1e-5,
                 "{} {mode:?}: normal err {:e}",
                 case.name,
                 e.normal
@@ -446,7 +446,7 @@ fn backward_matches_reference_on_random_cotangents() {
                 case.name, mode.mode, mode.atomics, worst
             );
             assert!(
-                worst < 1e-3 * scale,
+                worst < 2e-5 * scale,
                 "{} {mode:?}: gradient error {worst:e} (scale {scale:e})",
                 case.name
             );
