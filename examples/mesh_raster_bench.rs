@@ -16,7 +16,8 @@ use std::time::Instant;
 
 use glomesh::gpu::GpuContext;
 use glomesh::mesh::raster::gpu::{
-    BackwardMode, BackwardOptions, MeshCotangents, MeshRasterKernels, UploadedMesh, Visibility,
+    BackwardMode, BackwardOptions, MeshCotangents, MeshRasterKernels, MeshView, UploadedMesh,
+    Visibility,
 };
 use glomesh::mesh::raster::shapes::{cube, jittered_sphere};
 use glomesh::mesh::raster::{rasterize, rasterize_backward, MeshRasterOptions, Pinhole};
@@ -70,6 +71,9 @@ fn sphere(count: usize) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
     jittered_sphere([0.0; 3], 1.0, rings, segments, 0.03, 1)
 }
 
+/// A label, vertex positions and faces.
+type NamedMesh = (String, Vec<[f64; 3]>, Vec<[u32; 3]>);
+
 struct Row {
     name: String,
     faces: usize,
@@ -114,9 +118,11 @@ fn time_gpu(
                 &mut encoder,
                 &mut frame,
                 mesh.buffers(),
-                camera,
-                pose,
-                &options,
+                MeshView {
+                    camera,
+                    cam_from_world: pose,
+                    options: &options,
+                },
                 mode,
             )?;
             ctx.submit_and_wait(encoder)?;
@@ -196,7 +202,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     // The unit sphere at distance 2.6 spans about 0.8 of the view.
     let pose = Isometry3::new(Vector3::new(0.0, 0.0, 2.6), Vector3::new(0.3, 0.2, 0.0));
-    let mut meshes: Vec<(String, Vec<[f64; 3]>, Vec<[u32; 3]>)> = args
+    let mut meshes: Vec<NamedMesh> = args
         .counts
         .iter()
         .map(|&n| {

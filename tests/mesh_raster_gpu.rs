@@ -15,7 +15,7 @@
 use glomesh::gpu::{GpuContext, GpuOptions};
 use glomesh::mesh::raster::gpu::{
     rasterize_backward_on_gpu, rasterize_on_gpu, AtomicsMode, BackwardMode, BackwardOptions,
-    MeshImagesGpu, MeshRasterKernels, UploadedMesh, Visibility,
+    MeshImagesGpu, MeshRasterKernels, MeshView, UploadedMesh, Visibility,
 };
 use glomesh::mesh::raster::reference::{edge_functions, face_corners, pixel_ray, vertices_cam};
 use glomesh::mesh::raster::shapes::{cube, jittered_sphere};
@@ -252,10 +252,7 @@ fn compare_forward(
         normal: 0.0,
         compared_hits: 0,
     };
-    for p in 0..reference.triangle.len() {
-        if ambiguous[p] {
-            continue;
-        }
+    for (p, _) in ambiguous.iter().enumerate().filter(|(_, &a)| !a) {
         assert_eq!(
             gpu.triangle[p], reference.triangle[p],
             "{} {what}: pixel {p} triangle",
@@ -472,9 +469,11 @@ fn frames_are_reused_empty_meshes_and_bad_inputs() {
                 &mut encoder,
                 &mut frame,
                 mesh.buffers(),
-                &cam,
-                &Isometry3::identity(),
-                &options,
+                MeshView {
+                    camera: &cam,
+                    cam_from_world: &Isometry3::identity(),
+                    options: &options,
+                },
                 Visibility::best_for(&ctx),
             )
             .unwrap();

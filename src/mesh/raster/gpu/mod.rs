@@ -48,61 +48,23 @@
 use bytemuck::{Pod, Zeroable};
 use nalgebra::Isometry3;
 
-use super::{check_camera, check_mesh, MeshRasterError, MeshRasterOptions, Pinhole};
+use super::{check_camera, MeshRasterError, MeshRasterOptions, Pinhole};
 use crate::gpu::{buffer_entry, workgroup_grid, GpuContext};
 pub use crate::splat::gpu::raster::AtomicsMode;
 
-const COMMON_WGSL: &str = include_str!("../../../shaders/mesh_raster_common.wgsl");
-const FORWARD_WGSL: &str = include_str!("../../../shaders/mesh_raster.wgsl");
-const RESOLVE_WGSL: &str = include_str!("../../../shaders/mesh_raster_resolve.wgsl");
-const BACKWARD_WGSL: &str = include_str!("../../../shaders/mesh_raster_backward.wgsl");
+const COMMON_WGSL: &str = include_str!("../../../../shaders/mesh_raster_common.wgsl");
+const FORWARD_WGSL: &str = include_str!("../../../../shaders/mesh_raster.wgsl");
+const RESOLVE_WGSL: &str = include_str!("../../../../shaders/mesh_raster_resolve.wgsl");
+const BACKWARD_WGSL: &str = include_str!("../../../../shaders/mesh_raster_backward.wgsl");
+
+mod snippets;
+mod upload;
+
+use snippets::{CAS_ADD_WGSL, NATIVE_ADD_WGSL, VISIBILITY_U32_WGSL, VISIBILITY_U64_WGSL};
+pub use upload::{rasterize_backward_on_gpu, rasterize_on_gpu, UploadedMesh};
 
 /// Threads per workgroup; must match `WG` in shaders/mesh_raster_common.wgsl.
 const WORKGROUP_SIZE: u32 = 64;
-
-const VISIBILITY_U64_WGSL: &str = "
-@group(0) @binding(4) var<storage, read_write> visibility: array<atomic<u64>>;
-fn visibility_update(p: u32, z: f32, face: u32) {
-    let key = (u64(bitcast<u32>(z)) << 32u) | u64(face);
-    atomicMax(&visibility[p], ~key);
-}
-";
-
-/// Record `2p + 1` holds ¬depth bits, `2p` ¬face: the halves of the u64 key, so the resolve pass
-/// reads both paths alike.
-const VISIBILITY_U32_WGSL: &str = "
-@group(0) @binding(4) var<storage, read_write> visibility: array<atomic<u32>>;
-@group(0) @binding(10) var<storage, read> phase: u32;
-fn visibility_update(p: u32, z: f32, face: u32) {
-    let key = ~bitcast<u32>(z);
-    if phase == 0u {
-        atomicMax(&visibility[2u * p + 1u], key);
-    } else if atomicLoad(&visibility[2u * p + 1u]) == key {
-        atomicMax(&visibility[2u * p], ~face);
-    }
-}
-";
-
-const NATIVE_ADD_WGSL: &str = "
-@group(0) @binding(11) var<storage, read_write> grad_positions: array<atomic<f32>>;
-fn grad_add(i: u32, v: f32) {
-    atomicAdd(&grad_positions[i], v);
-}
-";
-
-const CAS_ADD_WGSL: &str = "
-@group(0) @binding(11) var<storage, read_write> grad_positions: array<atomic<u32>>;
-fn grad_add(i: u32, v: f32) {
-    var old = atomicLoad(&grad_positions[i]);
-    loop {
-        let r = atomicCompareExchangeWeak(&grad_positions[i], old, bitcast<u32>(bitcast<f32>(old) + v));
-        if r.exchanged {
-            break;
-        }
-        old = r.old_value;
-    }
-}
-";
 
 /// How the forward resolves visibility.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -204,6 +166,14 @@ pub struct MeshBuffers<'a> {
     pub faces: &'a wgpu::Buffer,
     pub num_vertices: usize,
     pub num_faces: usize,
+}
+
+/// What a forward renders from: the camera, its pose and the clipping planes.
+#[derive(Clone, Copy, Debug)]
+pub struct MeshView<'a> {
+    pub camera: &'a Pinhole,
+    pub cam_from_world: &'a Isometry3<f64>,
+    pub options: &'a MeshRasterOptions,
 }
 
 /// Per-pixel output cotangents on the GPU: depth `array<f32>`, normal `array<vec4f>` (xyz).
@@ -388,18 +358,20 @@ impl MeshRasterKernels {
     /// Encodes the forward into `encoder` (no sync); the outputs land in `frame.triangle`,
     /// `frame.depth`, `frame.normal` once it runs. The uniforms are written with
     /// `queue.write_buffer`, so encode one forward per frame per submission.
-    #[allow(clippy::too_many_arguments)]
     pub fn encode_forward(
         &self,
         ctx: &GpuContext,
         encoder: &mut wgpu::CommandEncoder,
         frame: &mut MeshRasterFrame,
         mesh: MeshBuffers<'_>,
-        camera: &Pinhole,
-        cam_from_world: &Isometry3<f64>,
-        options: &MeshRasterOptions,
+        view: MeshView<'_>,
         visibility: Visibility,
     ) -> Result<(), MeshRasterError> {
+        let MeshView {
+            camera,
+            cam_from_world,
+            options,
+        } = view;
         check_camera(camera, options)?;
         check_mesh_buffers(&mesh)?;
         let pixels = camera.width as u64 * camera.height as u64;
@@ -410,18 +382,6 @@ impl MeshRasterKernels {
                 limit: u64::from(u32::MAX / 4),
             });
         }
-        let raster = match visibility {
-            Visibility::TwoPass32 => &self.raster_u32,
-            Visibility::U64Atomic => {
-                self.raster_u64
-                    .as_ref()
-                    .ok_or_else(|| MeshRasterError::Unavailable {
-                        what: "u64 visibility",
-                        feature: "SHADER_INT64_ATOMIC_MIN_MAX",
-                        adapter: ctx.adapter_info().name.clone(),
-                    })?
-            }
-        };
         Self::size_frame(ctx, frame, mesh.num_vertices, pixels as usize);
         let uniforms = MeshRasterUniforms::new(
             cam_from_world,
@@ -445,23 +405,7 @@ impl MeshRasterKernels {
             ],
         );
         dispatch(ctx, encoder, &self.transform, &transform, mesh.num_vertices);
-        encoder.clear_buffer(&frame.visibility, 0, None);
-        let mut groups = Vec::new();
-        match visibility {
-            Visibility::U64Atomic => groups.push(None),
-            Visibility::TwoPass32 => groups.extend(self.phases.iter().map(Some)),
-        }
-        for phase in groups {
-            let mut list = vec![
-                (0, &frame.uniforms_buffer),
-                (1, mesh.faces),
-                (2, &frame.verts_cam),
-                (4, &frame.visibility),
-            ];
-            list.extend(phase.map(|buffer| (10, buffer)));
-            let group = bind_group(ctx, raster, "mesh_raster rasterize", &list);
-            dispatch(ctx, encoder, raster, &group, mesh.num_faces);
-        }
+        self.encode_visibility(ctx, encoder, frame, mesh, visibility)?;
         let resolve = bind_group(
             ctx,
             &self.resolve,
@@ -480,8 +424,50 @@ impl MeshRasterKernels {
         Ok(())
     }
 
+    /// The visibility clear and rasterize pass(es).
+    fn encode_visibility(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        frame: &MeshRasterFrame,
+        mesh: MeshBuffers<'_>,
+        visibility: Visibility,
+    ) -> Result<(), MeshRasterError> {
+        let (raster, phases) = match visibility {
+            Visibility::TwoPass32 => (
+                &self.raster_u32,
+                vec![Some(&self.phases[0]), Some(&self.phases[1])],
+            ),
+            Visibility::U64Atomic => {
+                let raster =
+                    self.raster_u64
+                        .as_ref()
+                        .ok_or_else(|| MeshRasterError::Unavailable {
+                            what: "u64 visibility",
+                            feature: "SHADER_INT64_ATOMIC_MIN_MAX",
+                            adapter: ctx.adapter_info().name.clone(),
+                        })?;
+                (raster, vec![None])
+            }
+        };
+        encoder.clear_buffer(&frame.visibility, 0, None);
+        for phase in phases {
+            let mut list = vec![
+                (0, &frame.uniforms_buffer),
+                (1, mesh.faces),
+                (2, &frame.verts_cam),
+                (4, &frame.visibility),
+            ];
+            list.extend(phase.map(|buffer| (10, buffer)));
+            let group = bind_group(ctx, raster, "mesh_raster rasterize", &list);
+            dispatch(ctx, encoder, raster, &group, mesh.num_faces);
+        }
+        Ok(())
+    }
+
     /// Encodes the backward of the last forward encoded with `frame` (same mesh buffers): zeroes
     /// `grad_positions` (flat `f32`, 3 per vertex, world frame) and accumulates into it. No sync.
+    #[allow(clippy::too_many_arguments)]
     pub fn encode_backward(
         &self,
         ctx: &GpuContext,
@@ -563,21 +549,29 @@ impl MeshRasterKernels {
         encoder: wgpu::CommandEncoder,
         frame: &MeshRasterFrame,
     ) -> Result<MeshImagesGpu, MeshRasterError> {
+        Ok(Self::read_with(ctx, encoder, frame, &[])?.0)
+    }
+
+    /// The forward outputs and the first `count` u32 of each `extra` buffer, one sync.
+    fn read_with(
+        ctx: &GpuContext,
+        encoder: wgpu::CommandEncoder,
+        frame: &MeshRasterFrame,
+        extra: &[(&wgpu::Buffer, u64)],
+    ) -> Result<(MeshImagesGpu, Vec<Vec<u32>>), MeshRasterError> {
         let uniforms = frame.uniforms.ok_or(MeshRasterError::NoForward)?;
         let [width, height] = uniforms.image_size.map(|v| v as usize);
         let n = (width * height) as u64;
-        let mut reads = ctx.submit_and_read::<u32>(
-            encoder,
-            &[
-                (&frame.triangle, n),
-                (&frame.depth, n),
-                (&frame.normal, 4 * n),
-            ],
-        )?;
-        let normal = reads.pop().unwrap_or_default();
-        let depth = reads.pop().unwrap_or_default();
-        let triangle = reads.pop().unwrap_or_default();
-        Ok(MeshImagesGpu {
+        let mut list = vec![
+            (&frame.triangle, n),
+            (&frame.depth, n),
+            (&frame.normal, 4 * n),
+        ];
+        list.extend_from_slice(extra);
+        let mut reads = ctx.submit_and_read::<u32>(encoder, &list)?.into_iter();
+        let mut next = || reads.next().unwrap_or_default();
+        let (triangle, depth, normal) = (next(), next(), next());
+        let images = MeshImagesGpu {
             width,
             height,
             triangle,
@@ -586,7 +580,8 @@ impl MeshRasterKernels {
                 .chunks_exact(4)
                 .map(|c| [c[0], c[1], c[2], c[3]].map(f32::from_bits))
                 .collect(),
-        })
+        };
+        Ok((images, reads.collect()))
     }
 }
 
@@ -617,175 +612,6 @@ fn check_mesh_buffers(mesh: &MeshBuffers<'_>) -> Result<(), MeshRasterError> {
         }
     }
     Ok(())
-}
-
-/// A mesh uploaded from the CPU (positions narrowed to f32), for tests and benchmarks.
-pub struct UploadedMesh {
-    pub positions_world: wgpu::Buffer,
-    pub faces: wgpu::Buffer,
-    pub num_vertices: usize,
-    pub num_faces: usize,
-}
-
-impl UploadedMesh {
-    /// Checks the mesh (finite vertices, faces in range) and uploads it.
-    pub fn new(
-        ctx: &GpuContext,
-        positions_world: &[[f64; 3]],
-        faces: &[[u32; 3]],
-    ) -> Result<Self, MeshRasterError> {
-        check_mesh(positions_world, faces)?;
-        let flat: Vec<f32> = positions_world
-            .as_flattened()
-            .iter()
-            .map(|&v| v as f32)
-            .collect();
-        Ok(Self {
-            positions_world: ctx.storage_buffer_from_slice(
-                "mesh positions",
-                &flat,
-                wgpu::BufferUsages::empty(),
-            ),
-            faces: ctx.storage_buffer_from_slice(
-                "mesh faces",
-                faces.as_flattened(),
-                wgpu::BufferUsages::empty(),
-            ),
-            num_vertices: positions_world.len(),
-            num_faces: faces.len(),
-        })
-    }
-
-    pub fn buffers(&self) -> MeshBuffers<'_> {
-        MeshBuffers {
-            positions_world: &self.positions_world,
-            faces: &self.faces,
-            num_vertices: self.num_vertices,
-            num_faces: self.num_faces,
-        }
-    }
-}
-
-/// Test convenience: upload, forward, read back (one sync).
-pub fn rasterize_on_gpu(
-    ctx: &GpuContext,
-    kernels: &MeshRasterKernels,
-    mesh: &UploadedMesh,
-    camera: &Pinhole,
-    cam_from_world: &Isometry3<f64>,
-    options: &MeshRasterOptions,
-    visibility: Visibility,
-) -> Result<MeshImagesGpu, MeshRasterError> {
-    let mut frame = kernels.frame(ctx);
-    let mut encoder = ctx.encoder("mesh_raster forward");
-    kernels.encode_forward(
-        ctx,
-        &mut encoder,
-        &mut frame,
-        mesh.buffers(),
-        camera,
-        cam_from_world,
-        options,
-        visibility,
-    )?;
-    kernels.read_images(ctx, encoder, &frame)
-}
-
-/// Test convenience: forward, backward with the given per-pixel cotangents, read the forward's
-/// images and the world-frame vertex gradients back (one sync).
-#[allow(clippy::too_many_arguments)]
-pub fn rasterize_backward_on_gpu(
-    ctx: &GpuContext,
-    kernels: &MeshRasterKernels,
-    mesh: &UploadedMesh,
-    camera: &Pinhole,
-    cam_from_world: &Isometry3<f64>,
-    options: &MeshRasterOptions,
-    grad_depth: &[f32],
-    grad_normal: &[[f32; 3]],
-    variant: BackwardOptions,
-) -> Result<(MeshImagesGpu, Vec<[f32; 3]>), MeshRasterError> {
-    let pixels = camera.width * camera.height;
-    for (what, got) in [
-        ("depth cotangents", grad_depth.len()),
-        ("normal cotangents", grad_normal.len()),
-    ] {
-        if got != pixels {
-            return Err(MeshRasterError::Shape {
-                what,
-                got,
-                expected: pixels,
-            });
-        }
-    }
-    let mut frame = kernels.frame(ctx);
-    let mut encoder = ctx.encoder("mesh_raster backward");
-    kernels.encode_forward(
-        ctx,
-        &mut encoder,
-        &mut frame,
-        mesh.buffers(),
-        camera,
-        cam_from_world,
-        options,
-        Visibility::best_for(ctx),
-    )?;
-    let normal4: Vec<[f32; 4]> = grad_normal
-        .iter()
-        .map(|g| [g[0], g[1], g[2], 0.0])
-        .collect();
-    let upload = |label, data: &[f32]| {
-        ctx.storage_buffer_from_slice(label, data, wgpu::BufferUsages::empty())
-    };
-    let depth = upload("mesh cotangent depth", grad_depth);
-    let normal = upload("mesh cotangent normal", normal4.as_flattened());
-    let grads = ctx.storage_buffer_zeroed(
-        "mesh vertex grads",
-        12 * mesh.num_vertices as u64,
-        wgpu::BufferUsages::empty(),
-    );
-    kernels.encode_backward(
-        ctx,
-        &mut encoder,
-        &frame,
-        mesh.buffers(),
-        MeshCotangents {
-            depth: &depth,
-            normal: &normal,
-        },
-        &grads,
-        variant,
-    )?;
-    let uniforms = frame.uniforms.ok_or(MeshRasterError::NoForward)?;
-    let n = pixels as u64;
-    let mut reads = ctx.submit_and_read::<u32>(
-        encoder,
-        &[
-            (&frame.triangle, n),
-            (&frame.depth, n),
-            (&frame.normal, 4 * n),
-            (&grads, 3 * mesh.num_vertices as u64),
-        ],
-    )?;
-    let bits = |v: Vec<u32>| v.into_iter().map(f32::from_bits).collect::<Vec<_>>();
-    let grads = bits(reads.pop().unwrap_or_default());
-    let normal = bits(reads.pop().unwrap_or_default());
-    let depth = bits(reads.pop().unwrap_or_default());
-    let triangle = reads.pop().unwrap_or_default();
-    let images = MeshImagesGpu {
-        width: uniforms.image_size[0] as usize,
-        height: uniforms.image_size[1] as usize,
-        triangle,
-        depth,
-        normal: normal
-            .chunks_exact(4)
-            .map(|c| [c[0], c[1], c[2], c[3]])
-            .collect(),
-    };
-    Ok((
-        images,
-        grads.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-    ))
 }
 
 #[cfg(test)]
