@@ -19,10 +19,17 @@
 //!    losses.
 //!
 //! Why per-triangle rather than tiled (the splat renderer's binning): the mesh-in-the-loop meshes
-//! are many small triangles (marching tets of the pivots: at 400×400 and 100k faces, about 1.6
-//! px per face), so a triangle's loop is short and the tiled path's sort and count readback
-//! would cost more than the work. The cost is a serial loop for a big triangle; see the bench
-//! (`examples/mesh_raster_bench.rs`) for measured rates.
+//! are many small triangles (the bench's 100k-face sphere at 400×400 covers about 2 pixel
+//! centres per visible face, the 500k one under 1), so a triangle's loop is short, and the
+//! tiled path's sort and count readback would cost more than the work. Boxes are tight (pixel
+//! centres within 0.05 px of the projected extent); padding them to whole pixels tested ~9
+//! pixels per small face and cost the forward 273 → 172 ms at 500k faces (one loaded run
+//! each). The weak spot is a big triangle: one thread loops over all its pixels (the 12-face
+//! cube covering 2/3 of the view: 6–18 ms per forward over four loaded runs, as much as 10k
+//! small faces); splitting large boxes over several threads is the fix if training views get
+//! that close. About half of the forward at 500k faces is the `u64` atomics (lavapipe: 116 ms
+//! with them skipped, 170–260 ms with); an `atomicLoad` pre-test would need
+//! `SHADER_INT64_ATOMIC_ALL_OPS` and save only the occluded hits.
 //!
 //! # Backward: per-pixel atomics (default) or a per-triangle gather
 //! Visibility is fixed (each pixel's forward id) and there is no antialiasing. Two variants
