@@ -38,6 +38,9 @@ pub struct MeshArgs {
     /// Remove connected components of fewer faces than this (0: keep all).
     #[arg(long, value_name = "N", default_value_t = defaults().min_component_faces)]
     pub min_component_faces: usize,
+    /// Close boundary loops of at most this many edges (0: none).
+    #[arg(long, value_name = "MAX_EDGES", default_value_t = defaults().fill_holes)]
+    pub fill_holes: usize,
     /// Keep faces whose crossing edges span empty space (no GOF/MILo edge filter).
     #[arg(long)]
     pub no_edge_filter: bool,
@@ -71,6 +74,7 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         max_pivots: args.max_pivots.max(9),
         truncation: args.truncation,
         min_component_faces: args.min_component_faces,
+        fill_holes: args.fill_holes,
         edge_filter: !args.no_edge_filter,
         delaunay: match args.delaunay {
             DelaunayChoice::Rust => DelaunayBackend::Rust,

@@ -32,6 +32,16 @@ pub struct ReconstructArgs {
     /// Optimizer steps (default: from --quality).
     #[arg(long)]
     pub steps: Option<u32>,
+    /// Poses of the photos (a COLMAP model directory, e.g. of renders): no features or SfM,
+    /// the poses stay fixed; a model without points starts from random Gaussians.
+    #[arg(long, value_name = "MODEL")]
+    pub gt_poses: Option<PathBuf>,
+    /// The true surface (.obj, .ply, .off, .glb): measure the mesh against it (05-eval).
+    #[arg(long, value_name = "MESH")]
+    pub gt_mesh: Option<PathBuf>,
+    /// The photos have a white background (renders on white): train and render on white.
+    #[arg(long)]
+    pub white_background: bool,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -52,6 +62,10 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     if args.matching.is_some() {
         config.features.matching = args.matching;
     }
+    if args.white_background {
+        config.train.views.background = [1.0; 3];
+        config.train.train.render.background = [1.0; 3];
+    }
     if let Some(steps) = args.steps {
         crate::options::at_least_one("steps", steps.into(), "must be at least 1")?;
         config.train.train.steps = steps;
@@ -65,6 +79,8 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         output: &args.output,
         config: &config,
         from: args.from,
+        gt_poses: args.gt_poses.as_deref(),
+        gt_mesh: args.gt_mesh.as_deref(),
         progress: true,
     };
     let report = glomesh::pipeline::reconstruct(&ctx, &job)?;
@@ -84,6 +100,18 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         report.vertices,
         report.faces
     );
+    if let Some(a) = &report.accuracy {
+        println!(
+            "against {}: Chamfer {:.3}% of the GT diagonal (accuracy {:.3}%, completeness \
+             {:.3}%), F-score {:.3} at {:.1}%",
+            a.gt,
+            100.0 * a.chamfer,
+            100.0 * a.accuracy.fraction_of_diagonal.mean,
+            100.0 * a.completeness.fraction_of_diagonal.mean,
+            a.fscore,
+            100.0 * a.tau
+        );
+    }
     println!("mesh     {}", report.mesh_obj.display());
     println!("mesh     {}", report.mesh_glb.display());
     println!("quality  {}", report.quality_html.display());

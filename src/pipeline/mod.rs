@@ -6,7 +6,12 @@
 //! 1. `01-features`: COLMAP SIFT + matching ([`features`]) into `database.db`;
 //! 2. `02-sfm`: the global mapper into `0/`;
 //! 3. `03-train`: joint training (`glomesh train`'s run directory);
-//! 4. `04-mesh`: the surface of the trained splats ([`crate::surface`]), with its quality report.
+//! 4. `04-mesh`: the surface of the trained splats ([`crate::surface`]), with its quality report;
+//! 5. `05-eval` (with a GT mesh): Chamfer and F-score of the mesh ([`crate::eval::mesh_accuracy`]).
+//!
+//! With GT poses (a COLMAP model of the photos, e.g. of renders), the features stage is skipped,
+//! the model is the SfM stage's output and training keeps the poses fixed; a model without
+//! points starts from random Gaussians.
 //!
 //! The mesh is also copied to `RUN/mesh.obj` and `RUN/mesh.glb`; `RUN/config.toml` holds the
 //! config.
@@ -77,10 +82,17 @@ pub enum Stage {
     Sfm,
     Train,
     Mesh,
+    Eval,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 4] = [Stage::Features, Stage::Sfm, Stage::Train, Stage::Mesh];
+    pub const ALL: [Stage; 5] = [
+        Stage::Features,
+        Stage::Sfm,
+        Stage::Train,
+        Stage::Mesh,
+        Stage::Eval,
+    ];
 
     pub fn dir_name(self) -> &'static str {
         match self {
@@ -88,6 +100,7 @@ impl Stage {
             Self::Sfm => "02-sfm",
             Self::Train => "03-train",
             Self::Mesh => "04-mesh",
+            Self::Eval => "05-eval",
         }
     }
 }
@@ -120,6 +133,8 @@ pub enum ReconstructError {
     Splat(#[from] crate::splat::gpu::error::SplatGpuError),
     #[error(transparent)]
     Manifest(#[from] manifest::ManifestError),
+    #[error(transparent)]
+    Accuracy(#[from] crate::eval::mesh_accuracy::MeshAccuracyError),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -145,6 +160,8 @@ pub struct ReconstructReport {
     pub held_out_psnr: f64,
     pub vertices: usize,
     pub faces: usize,
+    /// Against the GT mesh, when one was given.
+    pub accuracy: Option<crate::eval::mesh_accuracy::MeshAccuracyReport>,
     /// Per stage: `(name, seconds, skipped because its manifest matched)`.
     pub stages: Vec<(String, f64, bool)>,
 }
@@ -156,6 +173,10 @@ pub struct Reconstruction<'a> {
     pub config: &'a ReconstructConfig,
     /// Rerun this stage and every later one even if their manifests match.
     pub from: Option<Stage>,
+    /// Poses of the photos (a COLMAP model directory): no features, no SfM, poses fixed.
+    pub gt_poses: Option<&'a Path>,
+    /// The true surface: the eval stage measures the mesh against it.
+    pub gt_mesh: Option<&'a Path>,
     pub progress: bool,
 }
 
@@ -173,8 +194,11 @@ pub fn reconstruct(
     let mut stages = Vec::new();
     let mut summary = StageSummary::default();
     for stage in Stage::ALL {
+        if stage == Stage::Eval && job.gt_mesh.is_none() {
+            continue;
+        }
         let dir = job.output.join(stage.dir_name());
-        let options = stage_options(job.config, stage, &photos);
+        let options = stage_options(job, stage, &photos);
         let inputs = manifest::chain_hash(chain, &options);
         let forced = job.from.is_some_and(|from| stage >= from);
         let current = !forced && Manifest::read(&dir).is_some_and(|m| m.matches(inputs));
@@ -218,6 +242,7 @@ pub fn reconstruct(
         held_out_psnr: summary.psnr,
         vertices: summary.vertices,
         faces: summary.faces,
+        accuracy: summary.accuracy,
         stages,
     })
 }
@@ -229,6 +254,7 @@ struct StageSummary {
     psnr: f64,
     vertices: usize,
     faces: usize,
+    accuracy: Option<crate::eval::mesh_accuracy::MeshAccuracyReport>,
 }
 
 impl StageSummary {
@@ -250,6 +276,10 @@ impl StageSummary {
                 let mesh = crate::mesh::read_mesh(dir.join("mesh.obj"))?;
                 (self.vertices, self.faces) = (mesh.positions.len(), mesh.faces.len());
             }
+            Stage::Eval => {
+                let text = std::fs::read(dir.join("accuracy.json")).unwrap_or_default();
+                self.accuracy = serde_json::from_slice(&text).ok();
+            }
             Stage::Features => {}
         }
         Ok(())
@@ -258,25 +288,39 @@ impl StageSummary {
 
 /// The options that shape `stage`'s output (what its manifest hashes).
 fn stage_options(
-    config: &ReconstructConfig,
+    job: &Reconstruction<'_>,
     stage: Stage,
     photos: &[(PathBuf, u32, u32)],
 ) -> serde_json::Value {
     fn json(value: &impl Serialize) -> serde_json::Value {
         serde_json::to_value(value).unwrap_or(serde_json::Value::Null)
     }
-    match stage {
-        Stage::Features => json(&config.features),
-        Stage::Sfm => serde_json::Value::Null,
-        Stage::Train => json(&train_config(config, photos)),
-        Stage::Mesh => json(&config.surface),
+    let config = job.config;
+    match (stage, job.gt_poses) {
+        (Stage::Features, Some(_)) => serde_json::Value::Null,
+        (Stage::Features, None) => json(&config.features),
+        (Stage::Sfm, gt) => json(&gt),
+        (Stage::Train, gt) => json(&train_config(config, photos, gt.is_some())),
+        (Stage::Mesh, _) => json(&config.surface),
+        (Stage::Eval, _) => json(&(job.gt_mesh, eval_options())),
     }
+}
+
+/// The eval stage's options: eval-mesh's defaults.
+fn eval_options() -> crate::eval::mesh_accuracy::MeshAccuracyOptions {
+    Default::default()
 }
 
 /// The training config of a reconstruction: `quality`'s steps and downscale where the config
 /// leaves the defaults.
-pub fn train_config(config: &ReconstructConfig, photos: &[(PathBuf, u32, u32)]) -> TrainConfig {
+pub fn train_config(
+    config: &ReconstructConfig,
+    photos: &[(PathBuf, u32, u32)],
+    gt_poses: bool,
+) -> TrainConfig {
     let mut train = config.train.clone();
+    // Exact poses stay exact.
+    train.train.pose.freeze_all |= gt_poses;
     let defaults = TrainConfig::default();
     let (side, steps) = config.quality.size_and_steps();
     if train.train.steps == defaults.train.steps {
@@ -299,6 +343,16 @@ fn run_stage(
 ) -> Result<(), ReconstructError> {
     let stage_dir = |s: Stage| job.output.join(s.dir_name());
     match stage {
+        Stage::Features if job.gt_poses.is_some() => {}
+        Stage::Sfm if job.gt_poses.is_some() => {
+            let gt = job.gt_poses.unwrap_or(dir);
+            let model = crate::io::colmap_model::read_model(gt)?;
+            let out = dir.join("0");
+            std::fs::create_dir_all(&out).map_err(io_err(&out))?;
+            let format = crate::io::colmap_model::ModelFormat::Binary;
+            crate::io::colmap_model::write_model(&out, &model, format)?;
+            summary.registered = model.images.len();
+        }
         Stage::Features => {
             features::extract_and_match(
                 job.images,
@@ -328,6 +382,15 @@ fn run_stage(
             let (vertices, faces) = mesh_stage(ctx, &run, &job.config.surface, dir)?;
             (summary.vertices, summary.faces) = (vertices, faces);
         }
+        Stage::Eval => {
+            let mesh = stage_dir(Stage::Mesh).join("mesh.obj");
+            let gt = job.gt_mesh.unwrap_or(&mesh);
+            let report = crate::eval::mesh_accuracy::mesh_accuracy_files(&mesh, gt, &eval_options())?;
+            let json = serde_json::to_vec_pretty(&report).unwrap_or_default();
+            let path = dir.join("accuracy.json");
+            crate::io::write_atomic(&path, &json).map_err(io_err(&path))?;
+            summary.accuracy = Some(report);
+        }
     }
     Ok(())
 }
@@ -339,7 +402,7 @@ fn train_stage(
     dir: &Path,
 ) -> Result<f64, ReconstructError> {
     let photos = features::check_photos(job.images)?;
-    let config = train_config(job.config, &photos);
+    let config = train_config(job.config, &photos, job.gt_poses.is_some());
     let resume = dir.join("checkpoints/latest.ckpt").is_file();
     let run = crate::train::run::TrainRun {
         model: job.output.join(Stage::Sfm.dir_name()).join("0"),

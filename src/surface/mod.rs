@@ -50,6 +50,9 @@ pub struct SurfaceOptions {
     pub edge_filter: bool,
     /// Remove connected components with fewer faces than this (0: keep everything).
     pub min_component_faces: usize,
+    /// Close boundary loops of at most this many edges ([`crate::mesh::fill_holes`]: each
+    /// loop triangulated in its best-fit plane by spade's constrained Delaunay; 0: none).
+    pub fill_holes: usize,
     /// Delaunay of the pivots: ours (default) or CGAL's, the reference.
     #[serde(skip)]
     pub delaunay: DelaunayBackend,
@@ -64,6 +67,7 @@ impl Default for SurfaceOptions {
             filter_3d: 0.2,
             edge_filter: true,
             min_component_faces: 0,
+            fill_holes: 0,
             delaunay: DelaunayBackend::default(),
         }
     }
@@ -90,6 +94,7 @@ pub struct SurfaceStats {
     pub tsdf_unseen: usize,
     pub faces_filtered: usize,
     pub faces_in_small_components: usize,
+    pub holes_filled: usize,
     pub vertices: usize,
     pub faces: usize,
     /// Faces per Gaussian of the scene (Meshfacto's leanness figure).
@@ -197,6 +202,10 @@ pub fn extract_surface(
         let before = mesh.faces.len();
         mesh = without_small_components(&mesh, options.min_component_faces);
         stats.faces_in_small_components = before - mesh.faces.len();
+    }
+    if options.fill_holes > 0 {
+        let (filled, fill) = crate::mesh::fill_holes(&mesh, options.fill_holes);
+        (mesh, stats.holes_filled) = (filled, fill.filled);
     }
     stats.seconds_marching_tets = start.elapsed().as_secs_f64();
     stats.vertices = mesh.positions.len();
