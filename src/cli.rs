@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 pub mod mesh;
 pub mod reconstruct;
+pub mod report;
 pub mod train;
 
 #[derive(Parser)]
@@ -172,6 +173,8 @@ pub enum Command {
     Mesh(mesh::MeshArgs),
     #[command(long_about = None)]
     Reconstruct(reconstruct::ReconstructArgs),
+    #[command(long_about = None)]
+    Report(report::ReportArgs),
     /// Show the GPU adapter wgpu picks (override with GLOMESH_ADAPTER / WGPU_BACKEND), its
     /// features and limits.
     GpuInfo {

@@ -14,6 +14,8 @@
 //! - [`eval`]: pose metrics against a reference.
 //! - [`train`]: joint pose–appearance training of the splats.
 //! - [`surface`]: the mesh of a trained scene (pivots, Delaunay, TSDF, marching tetrahedra).
+//! - [`report`]: the self-contained HTML page of a reconstruct run (below [`pipeline`], which
+//!   writes it last).
 
 pub mod bridge;
 pub mod camera;
@@ -24,6 +26,7 @@ pub mod ids;
 pub mod io;
 pub mod mesh;
 pub mod pipeline;
+pub mod report;
 pub mod sfm;
 pub mod splat;
 pub mod surface;

@@ -216,6 +216,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         }
         Command::Mesh(args) => cli::mesh::run(args)?,
         Command::Reconstruct(args) => cli::reconstruct::run(args)?,
+        Command::Report(args) => cli::report::run(args)?,
         Command::Train(args) => {
             let matches = matches.subcommand_matches("train").unwrap_or(matches);
             cli::train::run(args, matches)?;
@@ -262,6 +263,7 @@ fn main() -> ExitCode {
         cli.command,
         Command::Train(_)
             | Command::Mesh(_)
+            | Command::Report(_)
             | Command::GpuInfo { .. }
             | Command::Render { cpu: false, .. }
     );

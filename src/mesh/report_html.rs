@@ -24,31 +24,61 @@ pub const RENDER_HEIGHT: u32 = 600;
 const BACKGROUND: [f64; 3] = [1.0, 1.0, 1.0];
 const SURFACE: [f64; 3] = [0.78, 0.80, 0.86];
 const RED: [f64; 3] = [0.90, 0.08, 0.08];
+const WIRE: [f64; 3] = [0.22, 0.24, 0.30];
+/// Wireframe edge half-width in supersampled pixels (a 1-pixel line after the 2×2 box filter,
+/// at least half dark wherever it falls): thin enough that a dense mesh does not turn solid.
+const WIRE_HALF_WIDTH: f64 = 1.0;
+
+/// How [`render_rgb_styled`] draws faces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RenderStyle {
+    /// Flat Lambert shading.
+    Shaded,
+    /// Hidden-line wireframe: visible edges dark over a light, faintly shaded fill;
+    /// highlighted faces red, edges and fill.
+    Wireframe,
+}
 
 /// Renders `mesh` to RGB8 pixels (row-major, `width`·`height`·3 bytes); faces with
 /// `highlight[f]` are red. Faces with out-of-range indices or non-finite vertices are skipped.
 pub fn render_rgb(mesh: &TriMesh, highlight: &[bool], width: u32, height: u32) -> Vec<u8> {
-    const SS: usize = 2;
-    let (w, h) = (width as usize * SS, height as usize * SS);
-    let nv = mesh.positions.len();
-    let ok = |f: &[u32; 3]| {
-        f.iter()
-            .all(|&v| (v as usize) < nv && mesh.positions[v as usize].iter().all(|c| c.is_finite()))
-    };
-    // Bounds of the vertices used by valid faces.
-    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    for f in mesh.faces.iter().filter(|f| ok(f)) {
-        for &v in f {
-            let p = mesh.positions[v as usize];
+    render_rgb_styled(mesh, highlight, width, height, RenderStyle::Shaded)
+}
+
+const SS: usize = 2;
+
+/// The orthographic 3/4 view of a mesh fitted into a `w`×`h` (supersampled) frame.
+struct View {
+    center: [f64; 3],
+    radius: f64,
+    eye: [f64; 3],
+    right: [f64; 3],
+    up: [f64; 3],
+    light: [f64; 3],
+    scale: f64,
+    mid: [f64; 2],
+    size: [f64; 2],
+}
+
+impl View {
+    /// The view of the vertices of `faces` (valid ones), `None` when there are none.
+    fn fit(mesh: &TriMesh, faces: &[usize], w: usize, h: usize) -> Option<Self> {
+        let corners = || {
+            faces
+                .iter()
+                .flat_map(|&f| mesh.faces[f])
+                .map(|v| mesh.positions[v as usize])
+        };
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in corners() {
             for c in 0..3 {
                 lo[c] = lo[c].min(p[c]);
                 hi[c] = hi[c].max(p[c]);
             }
         }
-    }
-    let mut color = vec![BACKGROUND; w * h];
-    let mut depth = vec![f64::NEG_INFINITY; w * h];
-    if lo[0] <= hi[0] {
+        if lo[0] > hi[0] {
+            return None;
+        }
         let center = [0, 1, 2].map(|c| 0.5 * (lo[c] + hi[c]));
         let radius = (0.5 * norm(sub(hi, lo))).max(f64::MIN_POSITIVE);
         let (az, el) = (35f64.to_radians(), 25f64.to_radians());
@@ -64,83 +94,135 @@ pub fn render_rgb(mesh: &TriMesh, highlight: &[bool], width: u32, height: u32) -
             f64::INFINITY,
             f64::NEG_INFINITY,
         );
-        for f in mesh.faces.iter().filter(|f| ok(f)) {
-            for &v in f {
-                let d = sub(mesh.positions[v as usize], center);
-                let (x, y) = (dot(d, right), dot(d, up));
-                x_lo = x_lo.min(x);
-                x_hi = x_hi.max(x);
-                y_lo = y_lo.min(y);
-                y_hi = y_hi.max(y);
-            }
+        for p in corners() {
+            let d = sub(p, center);
+            let (x, y) = (dot(d, right), dot(d, up));
+            (x_lo, x_hi, y_lo, y_hi) = (x_lo.min(x), x_hi.max(x), y_lo.min(y), y_hi.max(y));
         }
         let extent_x = (x_hi - x_lo).max(1e-12 * radius);
         let extent_y = (y_hi - y_lo).max(1e-12 * radius);
-        let s = 0.9 * (w as f64 / extent_x).min(h as f64 / extent_y);
-        let (mx, my) = (0.5 * (x_lo + x_hi), 0.5 * (y_lo + y_hi));
-        let project = |p: [f64; 3]| {
-            let d = sub(p, center);
-            [
-                0.5 * w as f64 + s * (dot(d, right) - mx),
-                0.5 * h as f64 - s * (dot(d, up) - my),
-                dot(d, eye),
-            ]
-        };
-        for (fi, f) in mesh.faces.iter().enumerate() {
-            if !ok(f) {
-                continue;
-            }
-            let p = f.map(|v| mesh.positions[v as usize]);
+        Some(Self {
+            center,
+            radius,
+            eye,
+            right,
+            up,
+            light,
+            scale: 0.9 * (w as f64 / extent_x).min(h as f64 / extent_y),
+            mid: [0.5 * (x_lo + x_hi), 0.5 * (y_lo + y_hi)],
+            size: [w as f64, h as f64],
+        })
+    }
+
+    /// Pixel x, y and depth towards the eye.
+    fn project(&self, p: [f64; 3]) -> [f64; 3] {
+        let d = sub(p, self.center);
+        [
+            0.5 * self.size[0] + self.scale * (dot(d, self.right) - self.mid[0]),
+            0.5 * self.size[1] - self.scale * (dot(d, self.up) - self.mid[1]),
+            dot(d, self.eye),
+        ]
+    }
+}
+
+/// [`render_rgb`] in either [`RenderStyle`].
+pub fn render_rgb_styled(
+    mesh: &TriMesh,
+    highlight: &[bool],
+    width: u32,
+    height: u32,
+    style: RenderStyle,
+) -> Vec<u8> {
+    let (w, h) = (width as usize * SS, height as usize * SS);
+    let nv = mesh.positions.len();
+    let valid: Vec<usize> = (0..mesh.faces.len())
+        .filter(|&f| {
+            mesh.faces[f].iter().all(|&v| {
+                (v as usize) < nv && mesh.positions[v as usize].iter().all(|c| c.is_finite())
+            })
+        })
+        .collect();
+    let mut color = vec![BACKGROUND; w * h];
+    let mut depth = vec![f64::NEG_INFINITY; w * h];
+    if let Some(view) = View::fit(mesh, &valid, w, h) {
+        for &fi in &valid {
+            let p = mesh.faces[fi].map(|v| mesh.positions[v as usize]);
             let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
             let ln = norm(n);
             let shade = if ln > 0.0 {
-                0.18 + 0.82 * (dot(n, light) / ln).abs()
+                0.18 + 0.82 * (dot(n, view.light) / ln).abs()
             } else {
                 1.0
             };
-            let base = if highlight.get(fi).copied().unwrap_or(false) {
-                RED
-            } else {
-                SURFACE
-            };
-            let c = base.map(|x| x * shade);
-            let q = p.map(project);
-            fill_triangle(&q, w, h, |i, z| {
+            let red = highlight.get(fi).copied().unwrap_or(false);
+            let q = p.map(|x| view.project(x));
+            let (fill, edge) = face_colors(style, red, shade);
+            // Pixel distance to the edge opposite vertex k is b_k · 2·area / |that edge|.
+            let twice_area = ((q[1][0] - q[0][0]) * (q[2][1] - q[0][1])
+                - (q[2][0] - q[0][0]) * (q[1][1] - q[0][1]))
+                .abs();
+            let edge_len = [(1, 2), (2, 0), (0, 1)]
+                .map(|(a, b)| (q[a][0] - q[b][0]).hypot(q[a][1] - q[b][1]).max(1e-12));
+            fill_triangle(&q, w, h, |i, z, b| {
                 if z > depth[i] {
                     depth[i] = z;
-                    color[i] = c;
+                    let near_edge =
+                        (0..3).any(|k| b[k] * twice_area / edge_len[k] < WIRE_HALF_WIDTH);
+                    color[i] = if style == RenderStyle::Wireframe && near_edge {
+                        edge
+                    } else {
+                        fill
+                    };
                 }
             });
         }
-        // Centroid dots for highlighted faces that are not hidden behind other surface.
-        let dot_r = (3 * SS) as i64;
-        let tol = 0.01 * radius;
-        for (fi, f) in mesh.faces.iter().enumerate() {
-            if !(ok(f) && highlight.get(fi).copied().unwrap_or(false)) {
-                continue;
-            }
-            let p = f.map(|v| mesh.positions[v as usize]);
-            let c = project([0, 1, 2].map(|k| (p[0][k] + p[1][k] + p[2][k]) / 3.0));
-            let (cx, cy) = (c[0].floor() as i64, c[1].floor() as i64);
-            if cx < 0 || cy < 0 || cx >= w as i64 || cy >= h as i64 {
-                continue;
-            }
-            if c[2] < depth[cy as usize * w + cx as usize] - tol {
-                continue;
-            }
-            for y in (cy - dot_r).max(0)..(cy + dot_r + 1).min(h as i64) {
-                for x in (cx - dot_r).max(0)..(cx + dot_r + 1).min(w as i64) {
-                    if (x - cx).pow(2) + (y - cy).pow(2) <= dot_r * dot_r {
-                        color[y as usize * w + x as usize] = RED;
-                    }
+        let red: Vec<usize> = valid
+            .into_iter()
+            .filter(|&f| highlight.get(f).copied().unwrap_or(false))
+            .collect();
+        centroid_dots(mesh, &red, &view, &depth, &mut color, w, h);
+    }
+    box_filter(&color, width as usize, height as usize)
+}
+
+/// Red dots at the centroids of `faces` where the centroid is not hidden behind other surface.
+fn centroid_dots(
+    mesh: &TriMesh,
+    faces: &[usize],
+    view: &View,
+    depth: &[f64],
+    color: &mut [[f64; 3]],
+    w: usize,
+    h: usize,
+) {
+    let dot_r = (3 * SS) as i64;
+    let tol = 0.01 * view.radius;
+    for &fi in faces {
+        let p = mesh.faces[fi].map(|v| mesh.positions[v as usize]);
+        let c = view.project([0, 1, 2].map(|k| (p[0][k] + p[1][k] + p[2][k]) / 3.0));
+        let (cx, cy) = (c[0].floor() as i64, c[1].floor() as i64);
+        if cx < 0 || cy < 0 || cx >= w as i64 || cy >= h as i64 {
+            continue;
+        }
+        if c[2] < depth[cy as usize * w + cx as usize] - tol {
+            continue;
+        }
+        for y in (cy - dot_r).max(0)..(cy + dot_r + 1).min(h as i64) {
+            for x in (cx - dot_r).max(0)..(cx + dot_r + 1).min(w as i64) {
+                if (x - cx).pow(2) + (y - cy).pow(2) <= dot_r * dot_r {
+                    color[y as usize * w + x as usize] = RED;
                 }
             }
         }
     }
-    // Box-filter the supersamples down.
-    let mut out = Vec::with_capacity(width as usize * height as usize * 3);
-    for y in 0..height as usize {
-        for x in 0..width as usize {
+}
+
+/// The `SS`×`SS` supersamples of `color` box-filtered down to `width`×`height` RGB8.
+fn box_filter(color: &[[f64; 3]], width: usize, height: usize) -> Vec<u8> {
+    let w = width * SS;
+    let mut out = Vec::with_capacity(width * height * 3);
+    for y in 0..height {
+        for x in 0..width {
             let mut acc = [0.0; 3];
             for dy in 0..SS {
                 for dx in 0..SS {
@@ -158,14 +240,30 @@ pub fn render_rgb(mesh: &TriMesh, highlight: &[bool], width: u32, height: u32) -
     out
 }
 
+/// (fill, edge) colours of a face of Lambert factor `shade`.
+fn face_colors(style: RenderStyle, red: bool, shade: f64) -> ([f64; 3], [f64; 3]) {
+    match (style, red) {
+        (RenderStyle::Shaded, false) => (SURFACE.map(|x| x * shade), SURFACE),
+        (RenderStyle::Shaded, true) => (RED.map(|x| x * shade), RED),
+        // A faint shade keeps the shape readable without hiding the edges.
+        (RenderStyle::Wireframe, false) => ([0.80 + 0.18 * shade; 3], WIRE),
+        (RenderStyle::Wireframe, true) => ([1.0, 0.55 + 0.2 * shade, 0.55 + 0.2 * shade], RED),
+    }
+}
+
 fn unit(v: [f64; 3]) -> [f64; 3] {
     let l = norm(v);
     [v[0] / l, v[1] / l, v[2] / l]
 }
 
-/// Calls `plot(pixel index, depth)` for every pixel centre inside the screen triangle `q`
-/// (x, y in pixels, z depth), either winding.
-fn fill_triangle(q: &[[f64; 3]; 3], w: usize, h: usize, mut plot: impl FnMut(usize, f64)) {
+/// Calls `plot(pixel index, depth, barycentrics)` for every pixel centre inside the screen
+/// triangle `q` (x, y in pixels, z depth), either winding.
+fn fill_triangle(
+    q: &[[f64; 3]; 3],
+    w: usize,
+    h: usize,
+    mut plot: impl FnMut(usize, f64, [f64; 3]),
+) {
     let area =
         (q[1][0] - q[0][0]) * (q[2][1] - q[0][1]) - (q[2][0] - q[0][0]) * (q[1][1] - q[0][1]);
     if area == 0.0 || !area.is_finite() {
@@ -205,7 +303,11 @@ fn fill_triangle(q: &[[f64; 3]; 3], w: usize, h: usize, mut plot: impl FnMut(usi
             let b1 = edge(q[2], q[0], px, py) / area;
             let b2 = edge(q[0], q[1], px, py) / area;
             if b0 >= 0.0 && b1 >= 0.0 && b2 >= 0.0 {
-                plot(y * w + x, b0 * q[0][2] + b1 * q[1][2] + b2 * q[2][2]);
+                plot(
+                    y * w + x,
+                    b0 * q[0][2] + b1 * q[1][2] + b2 * q[2][2],
+                    [b0, b1, b2],
+                );
             }
         }
     }
@@ -218,8 +320,19 @@ pub fn render_png(
     width: u32,
     height: u32,
 ) -> Result<Vec<u8>, MeshError> {
+    render_png_styled(mesh, highlight, width, height, RenderStyle::Shaded)
+}
+
+/// PNG bytes of [`render_rgb_styled`].
+pub fn render_png_styled(
+    mesh: &TriMesh,
+    highlight: &[bool],
+    width: u32,
+    height: u32,
+    style: RenderStyle,
+) -> Result<Vec<u8>, MeshError> {
     use image::ImageEncoder;
-    let rgb = render_rgb(mesh, highlight, width, height);
+    let rgb = render_rgb_styled(mesh, highlight, width, height, style);
     let mut png = Vec::new();
     image::codecs::png::PngEncoder::new(&mut png)
         .write_image(&rgb, width, height, image::ExtendedColorType::Rgb8)
@@ -249,7 +362,8 @@ pub fn base64(bytes: &[u8]) -> String {
     s
 }
 
-fn escape(s: &str) -> String {
+/// `s` with the HTML special characters escaped (text and attribute values).
+pub fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
@@ -497,6 +611,35 @@ mod tests {
         for (a, b) in cases {
             assert_eq!(base64(a.as_bytes()), b);
         }
+    }
+
+    #[test]
+    fn wireframe_draws_edges_dark_and_the_inside_light() {
+        let mesh = TriMesh::new(
+            vec![[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]],
+            vec![[0, 1, 2]],
+        );
+        let (w, h) = (80usize, 60usize);
+        let px = render_rgb_styled(&mesh, &[false], w as u32, h as u32, RenderStyle::Wireframe);
+        let red = render_rgb_styled(&mesh, &[true], w as u32, h as u32, RenderStyle::Wireframe);
+        let at = |img: &[u8], x: usize, y: usize| img[(y * w + x) * 3] as i32;
+        // Darkest pixel of each row: the row through the middle crosses two edges.
+        let dark = (0..w).map(|x| at(&px, x, h / 2)).min().unwrap();
+        assert!(dark < 150, "edges are dark: {dark}");
+        assert!(
+            at(&px, w / 2, h / 2) > 190,
+            "inside is light: {}",
+            at(&px, w / 2, h / 2)
+        );
+        let row: Vec<i32> = (0..w).map(|x| at(&px, x, h / 2)).collect();
+        let ink: Vec<usize> = (0..w).filter(|&x| row[x] < 200).collect();
+        assert!(
+            ink.len() >= 2 && ink.len() <= 8,
+            "two thin edges: {ink:?} {row:?}"
+        );
+        let i = (h / 2 * w + ink[0]) * 3;
+        let redness = i32::from(red[i]) - i32::from(red[i + 1]);
+        assert!(redness > 80, "red edges: {:?}", &red[i..i + 3]);
     }
 
     #[test]
