@@ -11,6 +11,7 @@ packages=(
   libsqlite3-dev                  # COLMAP database reader (rusqlite links the system SQLite)
   colmap                          # COLMAP 3.8: reference runs and model_analyzer checks in tests
   mesa-vulkan-drivers libvulkan1  # lavapipe: software Vulkan for wgpu when there is no GPU
+  chromium                        # headless: the test that opens reconstruct's report.html
 )
 
 missing=()

@@ -327,6 +327,7 @@ fn main() -> ExitCode {
         cli.command,
         Command::Train(_)
             | Command::Mesh(_)
+            | Command::Reconstruct(_)
             | Command::Report(_)
             | Command::GpuInfo { .. }
             | Command::Render { cpu: false, .. }

@@ -189,16 +189,30 @@ fn glomesh_mesh_writes_a_mesh_and_its_report_from_a_run() {
     let closed = dir.path().join("closed.obj");
     for (path, extra) in [(&open, "0"), (&closed, "64")] {
         let out = glomesh(&[
-            "mesh", "--run", run.to_str().unwrap(), "--output", path.to_str().unwrap(),
-            "--fill-holes", extra,
+            "mesh",
+            "--run",
+            run.to_str().unwrap(),
+            "--output",
+            path.to_str().unwrap(),
+            "--fill-holes",
+            extra,
         ]);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let boundary = |p: &Path| {
         let mesh = read_mesh(p).unwrap();
         glomesh::mesh::trimesh::boundary_and_non_manifold_edges(&mesh.faces).0
     };
-    assert!(boundary(&closed) <= boundary(&open), "{} > {}", boundary(&closed), boundary(&open));
+    assert!(
+        boundary(&closed) <= boundary(&open),
+        "{} > {}",
+        boundary(&closed),
+        boundary(&open)
+    );
     // Not a run directory: one line naming what is missing.
     let out = glomesh(&[
         "mesh",

@@ -115,5 +115,6 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     println!("mesh     {}", report.mesh_obj.display());
     println!("mesh     {}", report.mesh_glb.display());
     println!("quality  {}", report.quality_html.display());
+    println!("report   {}", report.report_html.display());
     Ok(())
 }

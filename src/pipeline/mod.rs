@@ -13,8 +13,8 @@
 //! the model is the SfM stage's output and training keeps the poses fixed; a model without
 //! points starts from random Gaussians.
 //!
-//! The mesh is also copied to `RUN/mesh.obj` and `RUN/mesh.glb`; `RUN/config.toml` holds the
-//! config.
+//! The mesh is also copied to `RUN/mesh.obj` and `RUN/mesh.glb`, the run is drawn in
+//! `RUN/report.html` ([`crate::report`]); `RUN/config.toml` holds the config.
 
 pub mod features;
 pub mod manifest;
@@ -135,6 +135,8 @@ pub enum ReconstructError {
     Manifest(#[from] manifest::ManifestError),
     #[error(transparent)]
     Accuracy(#[from] crate::eval::mesh_accuracy::MeshAccuracyError),
+    #[error(transparent)]
+    Report(#[from] crate::report::ReportError),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -152,6 +154,8 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ReconstructError + '_ {
 /// What a reconstruction made.
 #[derive(Clone, Debug, Serialize)]
 pub struct ReconstructReport {
+    /// `RUN/report.html`: the whole run in pictures ([`crate::report`]).
+    pub report_html: PathBuf,
     pub mesh_obj: PathBuf,
     pub mesh_glb: PathBuf,
     pub quality_html: PathBuf,
@@ -233,7 +237,9 @@ pub fn reconstruct(
         let bytes = std::fs::read(&from).map_err(io_err(&from))?;
         crate::io::write_atomic(to, &bytes).map_err(io_err(to))?;
     }
+    let report_html = crate::report::write_run_report(ctx, job.output, job.images)?;
     Ok(ReconstructReport {
+        report_html,
         mesh_obj: obj,
         mesh_glb: glb,
         quality_html: mesh_dir.join("mesh.obj.quality.html"),
@@ -385,7 +391,8 @@ fn run_stage(
         Stage::Eval => {
             let mesh = stage_dir(Stage::Mesh).join("mesh.obj");
             let gt = job.gt_mesh.unwrap_or(&mesh);
-            let report = crate::eval::mesh_accuracy::mesh_accuracy_files(&mesh, gt, &eval_options())?;
+            let report =
+                crate::eval::mesh_accuracy::mesh_accuracy_files(&mesh, gt, &eval_options())?;
             let json = serde_json::to_vec_pretty(&report).unwrap_or_default();
             let path = dir.join("accuracy.json");
             crate::io::write_atomic(&path, &json).map_err(io_err(&path))?;
