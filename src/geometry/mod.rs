@@ -18,6 +18,8 @@ pub use absolute_pose::{
     PoseCorrespondence,
 };
 pub use essential::{Correspondence, EssentialEstimator};
-pub use pose::{centre, pose_from_qvec_tvec, pose_from_rotation_centre, qvec, rms_spread};
+pub use pose::{
+    camera_radius, centre, pose_from_qvec_tvec, pose_from_rotation_centre, qvec, rms_spread,
+};
 pub use ransac::{ransac, Estimator, RansacOptions, RansacReport};
 pub use sim3::{robust_umeyama, umeyama, Sim3, Sim3Error};

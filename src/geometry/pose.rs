@@ -35,6 +35,22 @@ pub fn rms_spread(points: &[Point3<f64>]) -> f64 {
         .sqrt()
 }
 
+/// The largest distance of a camera centre from the centres' mean (0 for none): the radius
+/// 3DGS's scene extent and the mesh's TSDF truncation are scaled by.
+pub fn camera_radius(cam_from_world: &[Isometry3<f64>]) -> f64 {
+    // The centre as the inverse's translation: the trainer's learning rates depend on these
+    // bits (tests/train_bit_identity.rs).
+    let centres: Vec<Vector3<f64>> = cam_from_world
+        .iter()
+        .map(|p| p.inverse().translation.vector)
+        .collect();
+    let mean = centres.iter().sum::<Vector3<f64>>() / centres.len().max(1) as f64;
+    centres
+        .iter()
+        .map(|c| (c - mean).norm())
+        .fold(0.0, f64::max)
+}
+
 /// The pose with rotation `cam_from_world_rotation` whose centre is `centre_world`.
 pub fn pose_from_rotation_centre(
     cam_from_world_rotation: UnitQuaternion<f64>,

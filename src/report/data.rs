@@ -12,7 +12,7 @@ use crate::mesh::report::QualityDocument;
 /// The stage folders of a reconstruct run, in order; the same names as
 /// `pipeline::Stage::dir_name` (a test checks), kept here because the pipeline calls the report
 /// and a room does not import a higher one.
-pub const STAGE_DIRS: [&str; 4] = ["01-features", "02-sfm", "03-train", "04-mesh"];
+pub const STAGE_DIRS: [&str; 5] = ["01-features", "02-sfm", "03-train", "04-mesh", "05-eval"];
 pub const TRAIN_DIR: &str = "03-train";
 pub const SFM_MODEL: &str = "02-sfm/0";
 pub const MESH_OBJ: &str = "04-mesh/mesh.obj";

@@ -222,15 +222,8 @@ pub fn extract_surface(
 
 /// The largest distance of a camera centre from the centres' mean (1 for a single camera).
 pub fn camera_radius(views: &[SurfaceView]) -> f64 {
-    let centres: Vec<Vector3<f64>> = views
-        .iter()
-        .map(|v| v.cam_from_world.inverse().translation.vector)
-        .collect();
-    let mean = centres.iter().sum::<Vector3<f64>>() / centres.len().max(1) as f64;
-    let radius = centres
-        .iter()
-        .map(|c| (c - mean).norm())
-        .fold(0.0, f64::max);
+    let poses: Vec<Isometry3<f64>> = views.iter().map(|v| v.cam_from_world).collect();
+    let radius = crate::geometry::camera_radius(&poses);
     if radius > 0.0 {
         radius
     } else {

@@ -98,15 +98,7 @@ pub struct Trainer<'a> {
 /// 3DGS's scene extent: 1.1 × the largest distance of a camera centre from their mean
 /// (`getNerfppNorm`), the scale of the means' learning rate.
 pub fn scene_extent(cam_from_world: &[Isometry3<f64>]) -> f64 {
-    let centres: Vec<Vector3<f64>> = cam_from_world
-        .iter()
-        .map(|p| p.inverse().translation.vector)
-        .collect();
-    let mean = centres.iter().sum::<Vector3<f64>>() / centres.len().max(1) as f64;
-    let radius = centres
-        .iter()
-        .map(|c| (c - mean).norm())
-        .fold(0.0, f64::max);
+    let radius = crate::geometry::camera_radius(cam_from_world);
     if radius > 0.0 {
         1.1 * radius
     } else {
