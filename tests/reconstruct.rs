@@ -114,3 +114,101 @@ fn photos_to_a_mesh_and_a_rerun_skips_every_stage() {
         mesh
     );
 }
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap().flatten() {
+        let target = to.join(entry.file_name());
+        if entry.path().is_dir() {
+            copy_tree(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// Killed (SIGKILL) after its first training checkpoint, the same command again resumes the
+/// training from it and ends with the uninterrupted run's mesh, byte for byte: lavapipe on one
+/// thread sums its float atomics in one order, and a resume restores every bit of the state.
+/// The killed run reuses the uninterrupted run's features and SfM stages (their manifests
+/// match), so COLMAP's own thread timing does not enter.
+#[test]
+fn killed_during_training_the_same_command_resumes_to_the_same_mesh() {
+    // Inherited by every glomesh this test starts.
+    std::env::set_var("LP_NUM_THREADS", "1");
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("c.toml");
+    std::fs::write(&config, "[train.train]\ncheckpoint_every = 20\n").unwrap();
+    let images = fixture_images();
+    let args = |run: &Path| -> Vec<String> {
+        [
+            "reconstruct",
+            images.to_str().unwrap(),
+            "--output",
+            run.to_str().unwrap(),
+            "--quality",
+            "preview",
+            "--steps",
+            "160",
+            "--config",
+            config.to_str().unwrap(),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let whole = dir.path().join("whole");
+    let a = args(&whole);
+    let out = glomesh(&a.iter().map(String::as_str).collect::<Vec<_>>(), None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let killed = dir.path().join("killed");
+    for stage in ["01-features", "02-sfm"] {
+        copy_tree(&whole.join(stage), &killed.join(stage));
+    }
+    let runtime = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_glomesh"))
+        .args(args(&killed))
+        .env("XDG_RUNTIME_DIR", runtime.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let checkpoint = killed.join("03-train/checkpoints/latest.ckpt");
+    let start = std::time::Instant::now();
+    while !checkpoint.exists() {
+        assert!(
+            start.elapsed().as_secs() < 120,
+            "no checkpoint within 2 minutes"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before a checkpoint"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!killed.join("mesh.obj").exists());
+    let b = args(&killed);
+    let again = glomesh(&b.iter().map(String::as_str).collect::<Vec<_>>(), None);
+    let stdout = String::from_utf8_lossy(&again.stdout);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_eq!(stdout.matches("done before").count(), 2, "{stdout}");
+    let metrics = std::fs::read_to_string(killed.join("03-train/metrics.json")).unwrap();
+    assert!(
+        !metrics.contains("\"resumed_from_step\": null"),
+        "training did not resume"
+    );
+    assert_eq!(
+        std::fs::read(killed.join("mesh.obj")).unwrap(),
+        std::fs::read(whole.join("mesh.obj")).unwrap(),
+        "the resumed run's mesh differs"
+    );
+}

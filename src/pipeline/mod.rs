@@ -208,6 +208,11 @@ pub fn reconstruct(
         let current = !forced && Manifest::read(&dir).is_some_and(|m| m.matches(inputs));
         let start = Instant::now();
         if !current {
+            // A forced stage starts clean (a checkpoint of other options would refuse to
+            // resume); an unfinished one keeps its files, so training resumes.
+            if forced && dir.exists() {
+                std::fs::remove_dir_all(&dir).map_err(io_err(&dir))?;
+            }
             std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
             Manifest::remove(&dir)?;
             run_stage(ctx, job, stage, &dir, photos.len(), &mut summary)?;
