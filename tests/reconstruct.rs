@@ -38,7 +38,7 @@ fn bad_folders_are_one_line_and_leave_nothing() {
     let p = photos.to_str().unwrap();
     one_line_error(
         &glomesh(&["reconstruct", p, "--output", run_s], None),
-        &["0 photos"],
+        &["0 photo(s)"],
     );
     let images: Vec<_> = std::fs::read_dir(fixture_images())
         .unwrap()
@@ -47,7 +47,7 @@ fn bad_folders_are_one_line_and_leave_nothing() {
     std::fs::copy(&images[0], photos.join("a.jpg")).unwrap();
     one_line_error(
         &glomesh(&["reconstruct", p, "--output", run_s], None),
-        &["1 photos"],
+        &["1 photo(s)"],
     );
     std::fs::write(photos.join("b.jpg"), b"not a jpeg").unwrap();
     one_line_error(
@@ -61,8 +61,18 @@ fn bad_folders_are_one_line_and_leave_nothing() {
         &["b.jpg", "64×48", "one size"],
     );
     assert!(!run.exists(), "a failed check created the run directory");
-    // No COLMAP on the PATH: named, with the install command.
+    // The output may not be the images folder or inside it.
     std::fs::copy(&images[1], photos.join("b.jpg")).unwrap();
+    let inside = photos.join("run");
+    let out = glomesh(
+        &["reconstruct", p, "--output", inside.to_str().unwrap()],
+        None,
+    );
+    one_line_error(&out, &["--output", "IMAGES_DIR"]);
+    // Photos in a subfolder are not read (COLMAP gets the checked list).
+    std::fs::create_dir(photos.join("sub")).unwrap();
+    std::fs::write(photos.join("sub/c.jpg"), b"not a jpeg").unwrap();
+    // No COLMAP on the PATH: named, with the install command.
     let out = glomesh(&["reconstruct", p, "--output", run_s], Some("/nonexistent"));
     one_line_error(&out, &["colmap", "apt-get install colmap"]);
 }

@@ -213,6 +213,28 @@ fn glomesh_mesh_writes_a_mesh_and_its_report_from_a_run() {
         boundary(&closed),
         boundary(&open)
     );
+    // The mesh may not replace the run's own splats; a pivot budget below one Gaussian is refused.
+    let splats = run.join("splats.ply");
+    let out = glomesh(&[
+        "mesh",
+        "--run",
+        run.to_str().unwrap(),
+        "--output",
+        splats.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--output"), "{err}");
+    let out = glomesh(&[
+        "mesh",
+        "--run",
+        run.to_str().unwrap(),
+        "--output",
+        "x.obj",
+        "--max-pivots",
+        "8",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("at least 9"), "{err}");
     // Not a run directory: one line naming what is missing.
     let out = glomesh(&[
         "mesh",

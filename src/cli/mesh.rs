@@ -70,8 +70,27 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         );
     }
     crate::options::positive("truncation", args.truncation)?;
+    if args.max_pivots < 9 {
+        anyhow::bail!(
+            "--max-pivots {}: must be at least 9 (the pivots of one Gaussian)",
+            args.max_pivots
+        );
+    }
+    // The mesh must not replace what it is made from (splats.ply, the model, the config).
+    let inputs: Vec<(&'static str, PathBuf)> = [
+        ("splats.ply", "splats.ply"),
+        ("sparse", "sparse"),
+        ("config.toml", "config.toml"),
+    ]
+    .into_iter()
+    .map(|(label, name)| (label, args.run.join(name)))
+    .collect();
+    let inputs: Vec<(&'static str, &Path)> =
+        inputs.iter().map(|(l, p)| (*l, p.as_path())).collect();
+    let written = [beside(&args.output, "json"), beside(&args.output, "html")];
+    crate::options::check_output("--output", &args.output, &inputs, &written)?;
     let options = SurfaceOptions {
-        max_pivots: args.max_pivots.max(9),
+        max_pivots: args.max_pivots,
         truncation: args.truncation,
         min_component_faces: args.min_component_faces,
         fill_holes: args.fill_holes,

@@ -72,6 +72,10 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     }
     // Bad photos are one line before any GPU or COLMAP work.
     glomesh::pipeline::features::check_photos(&args.images)?;
+    let mut inputs = vec![("IMAGES_DIR", args.images.as_path())];
+    inputs.extend(args.gt_poses.as_deref().map(|p| ("--gt-poses", p)));
+    inputs.extend(args.gt_mesh.as_deref().map(|p| ("--gt-mesh", p)));
+    crate::options::check_output("--output", &args.output, &inputs, &[])?;
     let _lock = glomesh::io::lock::OutputLock::acquire(&args.output)?;
     let ctx = glomesh::gpu::GpuContext::new()?;
     let job = Reconstruction {

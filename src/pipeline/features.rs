@@ -48,7 +48,7 @@ pub enum FeatureError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{}: {found} photos (.jpg, .jpeg, .png); a reconstruction needs at least 2", dir.display())]
+    #[error("{}: {found} photo(s) (.jpg, .jpeg, .png; subfolders are not read); a reconstruction needs at least 2", dir.display())]
     TooFewPhotos { dir: PathBuf, found: usize },
     #[error("{}: not a readable image: {message}", path.display())]
     Unreadable { path: PathBuf, message: String },
@@ -197,10 +197,19 @@ pub fn bracket_progress(line: &str) -> Option<(u64, u64)> {
 pub fn extract_and_match(
     images: &Path,
     dir: &Path,
-    count: usize,
+    photos: &[(PathBuf, u32, u32)],
     options: &FeatureOptions,
     progress: bool,
 ) -> Result<PathBuf, FeatureError> {
+    let count = photos.len();
+    // COLMAP reads subfolders too: give it exactly the photos that were checked and hashed.
+    let list_path = dir.join("image_list.txt");
+    let names: String = photos
+        .iter()
+        .filter_map(|(p, _, _)| p.file_name().map(|n| format!("{}\n", n.to_string_lossy())))
+        .collect();
+    std::fs::write(&list_path, names).map_err(io_err(&list_path))?;
+    let list = list_path.to_string_lossy().to_string();
     let database = dir.join("database.db");
     if database.exists() {
         std::fs::remove_file(&database).map_err(io_err(&database))?;
@@ -219,6 +228,8 @@ pub fn extract_and_match(
         &db,
         "--image_path",
         &img,
+        "--image_list_path",
+        &list,
         "--ImageReader.single_camera",
         "1",
         "--SiftExtraction.use_gpu",

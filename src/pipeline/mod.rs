@@ -215,7 +215,7 @@ pub fn reconstruct(
             }
             std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
             Manifest::remove(&dir)?;
-            run_stage(ctx, job, stage, &dir, photos.len(), &mut summary)?;
+            run_stage(ctx, job, stage, &dir, &photos, &mut summary)?;
             Manifest::new(
                 stage.dir_name(),
                 inputs,
@@ -349,7 +349,7 @@ fn run_stage(
     job: &Reconstruction<'_>,
     stage: Stage,
     dir: &Path,
-    photos: usize,
+    photos: &[(PathBuf, u32, u32)],
     summary: &mut StageSummary,
 ) -> Result<(), ReconstructError> {
     let stage_dir = |s: Stage| job.output.join(s.dir_name());
