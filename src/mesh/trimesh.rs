@@ -191,6 +191,20 @@ pub fn is_closed_and_oriented(faces: &[[u32; 3]]) -> bool {
 /// Number of connected components of the faces, faces being connected through shared vertices.
 /// Vertices used by no face are not counted.
 pub fn connected_components(vertex_count: usize, faces: &[[u32; 3]]) -> usize {
+    let root = vertex_components(vertex_count, faces);
+    let mut used = vec![false; vertex_count];
+    faces
+        .iter()
+        .flatten()
+        .for_each(|&v| used[v as usize] = true);
+    (0..vertex_count)
+        .filter(|&v| used[v] && root[v] == v as u32)
+        .count()
+}
+
+/// The component of each vertex (union–find over the faces' edges): the index of one vertex
+/// of its component, the same for every vertex of it; an unused vertex is its own.
+pub fn vertex_components(vertex_count: usize, faces: &[[u32; 3]]) -> Vec<u32> {
     let mut parent: Vec<u32> = (0..vertex_count as u32).collect();
     fn find(parent: &mut [u32], mut x: u32) -> u32 {
         while parent[x as usize] != x {
@@ -200,11 +214,7 @@ pub fn connected_components(vertex_count: usize, faces: &[[u32; 3]]) -> usize {
         }
         x
     }
-    let mut used = vec![false; vertex_count];
     for t in faces {
-        for &v in t {
-            used[v as usize] = true;
-        }
         let r0 = find(&mut parent, t[0]);
         for &v in &t[1..] {
             let r = find(&mut parent, v);
@@ -214,8 +224,8 @@ pub fn connected_components(vertex_count: usize, faces: &[[u32; 3]]) -> usize {
         }
     }
     (0..vertex_count as u32)
-        .filter(|&v| used[v as usize] && find(&mut parent, v) == v)
-        .count()
+        .map(|v| find(&mut parent, v))
+        .collect()
 }
 
 pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {

@@ -387,7 +387,7 @@ fn run_stage(
             crate::sfm::output::write_sfm_output(dir, &result, false)?;
             summary.registered = result.model.images.len();
         }
-        Stage::Train => summary.psnr = train_stage(ctx, job, dir)?,
+        Stage::Train => summary.psnr = train_stage(ctx, job, photos, dir)?,
         Stage::Mesh => {
             let run = crate::surface::run_dir::read_run_dir(&stage_dir(Stage::Train))?;
             let (vertices, faces) = mesh_stage(ctx, &run, &job.config.surface, dir)?;
@@ -411,10 +411,10 @@ fn run_stage(
 fn train_stage(
     ctx: &GpuContext,
     job: &Reconstruction<'_>,
+    photos: &[(PathBuf, u32, u32)],
     dir: &Path,
 ) -> Result<f64, ReconstructError> {
-    let photos = features::check_photos(job.images)?;
-    let config = train_config(job.config, &photos, job.gt_poses.is_some());
+    let config = train_config(job.config, photos, job.gt_poses.is_some());
     let resume = dir.join("checkpoints/latest.ckpt").is_file();
     let run = crate::train::run::TrainRun {
         model: job.output.join(Stage::Sfm.dir_name()).join("0"),

@@ -306,26 +306,12 @@ fn sampling_interval(mean: &Vector3<f64>, views: &[SurfaceView]) -> f64 {
 /// dropped, indices compacted).
 pub fn without_small_components(mesh: &TriMesh, min_faces: usize) -> TriMesh {
     let n = mesh.positions.len();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
-    for f in &mesh.faces {
-        let r0 = find(&mut parent, f[0] as usize);
-        for &v in &f[1..] {
-            let r = find(&mut parent, v as usize);
-            parent[r] = r0;
-        }
-    }
+    let root = crate::mesh::trimesh::vertex_components(n, &mesh.faces);
     let mut faces_of_root = vec![0usize; n];
     let roots: Vec<usize> = mesh
         .faces
         .iter()
-        .map(|f| find(&mut parent, f[0] as usize))
+        .map(|f| root[f[0] as usize] as usize)
         .collect();
     roots.iter().for_each(|&r| faces_of_root[r] += 1);
     let kept: Vec<[u32; 3]> = mesh
