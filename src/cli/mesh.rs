@@ -19,8 +19,9 @@ pub enum DelaunayChoice {
 /// The mesh of a trained run (`glomesh train`'s RUN_DIR): the Gaussians' pivots, their Delaunay
 /// tetrahedralization, an SDF fused from the splats' median-depth renders, marching
 /// tetrahedra with the edge filter, vertex colours from the splats. Writes OUTPUT (.obj, .glb or
-/// .ply) and its quality report beside it (OUTPUT.quality.json, OUTPUT.quality.html). The SDF is
-/// not yet refined against the splats' depth and normals (the mesh-in-the-loop training phase).
+/// .ply) and its quality report beside it (OUTPUT.quality.json, OUTPUT.quality.html). A run
+/// trained with `--mesh` brings the SDF it learned (pivot_sdf.bin); it is used instead of a
+/// new fusion unless --fuse-sdf.
 #[derive(clap::Args)]
 pub struct MeshArgs {
     /// Run directory of `glomesh train` (splats.ply, sparse/, config.toml).
@@ -47,6 +48,10 @@ pub struct MeshArgs {
     /// Delaunay of the pivots: ours, or CGAL's (the reference).
     #[arg(long, value_enum, default_value_t = DelaunayChoice::Rust)]
     pub delaunay: DelaunayChoice,
+    /// Fuse a new SDF from the splats' depth even when the run learned one (`train --mesh`
+    /// writes pivot_sdf.bin, which is used by default).
+    #[arg(long)]
+    pub fuse_sdf: bool,
     /// Print the statistics as JSON.
     #[arg(long)]
     pub json: bool,
@@ -107,12 +112,14 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         ctx: &ctx,
         renderer: glomesh::splat::gpu::renderer::GpuRenderer::new(&ctx)?,
     };
-    let (mesh, stats) = glomesh::surface::extract_surface(
+    let learned = run.pivot_sdf.as_deref().filter(|_| !args.fuse_sdf);
+    let (mesh, stats) = glomesh::surface::extract_surface_with(
         &run.gaussians,
         &run.views,
         &run.render,
         &mut frames,
         &options,
+        learned,
     )?;
     glomesh::mesh::write_mesh(&args.output, &mesh)?;
     let quality_options = glomesh::mesh::QualityOptions {

@@ -63,6 +63,11 @@ pub struct TrainArgs {
     /// Ablation: the track points are the Gaussian centres they started as (no separate X_k).
     #[arg(long)]
     pub merge_tracks: bool,
+    /// The mesh in the loop (MILo + Meshfacto): from `train.mesh.start_fraction` of the steps
+    /// on, a mesh of the pivots' learnable SDF is pulled to the splats' depth and normals and
+    /// smoothed; the run writes pivot_sdf.bin, which `glomesh mesh` extracts.
+    #[arg(long)]
+    pub mesh: bool,
     /// Checkpoint every this many steps (0: only at the end).
     #[arg(long, default_value_t = defaults().train.checkpoint_every)]
     pub checkpoint_every: u32,
@@ -133,6 +138,7 @@ impl TrainArgs {
             "no_joint_ba" => c.train.joint_ba_enabled, false;
             "freeze_poses" => c.train.pose.freeze_all, true;
             "merge_tracks" => c.train.merge_tracks, true;
+            "mesh" => c.train.mesh.enabled, true;
             "checkpoint_every" => c.train.checkpoint_every, self.checkpoint_every;
             "eval_every" => c.train.eval_every, self.eval_every;
             "pose_lr_rotation" => c.train.pose.lr_rotation, self.pose_lr_rotation;
@@ -167,6 +173,7 @@ impl TrainArgs {
         non_negative("pose-lr-translation", Some(pose.lr_translation))?;
         non_negative("pose-lr-final-fraction", Some(pose.lr_final_fraction))?;
         non_negative("ba-weight", Some(c.train.joint_ba.weight))?;
+        c.train.mesh.check().map_err(anyhow::Error::msg)?;
         Ok(c)
     }
 }

@@ -51,6 +51,9 @@ pub enum GpuError {
     Readback { label: String, message: String },
     #[error("waiting for the GPU failed: {0}")]
     Poll(#[from] wgpu::PollError),
+    /// A kernel given more elements than its buffer holds (the message names both).
+    #[error("{0}")]
+    Buffer(String),
 }
 
 /// How to choose the adapter. `Default` searches all backends and chooses automatically.

@@ -2,6 +2,7 @@
 //!
 //! - [`context`]: adapter choice (env `GLOMESH_ADAPTER`, `WGPU_BACKEND`), feature probing,
 //!   buffer/pipeline helpers and the CPU↔GPU sync counter.
+//! - [`add_assign`]: `dst += src`, gradients from the CPU joining a gradient buffer.
 //! - [`prefix_sum`]: exclusive scan of `u32` (tile offsets, compaction).
 //! - [`runtime_dir`]: a private `XDG_RUNTIME_DIR` where none is set, so Mesa stays quiet.
 //!
@@ -18,6 +19,7 @@
 //! time in LLVM. A uniform read is no faster than a storage read on lavapipe; on hardware the
 //! parameters are read once per invocation.
 
+pub mod add_assign;
 pub mod context;
 pub mod prefix_sum;
 pub mod runtime_dir;

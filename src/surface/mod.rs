@@ -9,6 +9,7 @@
 //! [`extract_surface`] works on any [`FrameRenderer`] (the GPU renderer in the CLI, the f64
 //! reference in tests), so every step below it is plain CPU code.
 
+pub mod pivot_sdf;
 pub mod run_dir;
 pub mod tsdf;
 
@@ -128,6 +129,19 @@ pub fn extract_surface(
     renderer: &mut dyn FrameRenderer,
     options: &SurfaceOptions,
 ) -> Result<(TriMesh, SurfaceStats), SurfaceError> {
+    extract_surface_with(gaussians, views, render, renderer, options, None)
+}
+
+/// As [`extract_surface`]; with `learned_sdf` (the SDF logits a mesh-phase run learned, 9 per
+/// Gaussian, [`pivot_sdf`]) the pivots take those instead of a new TSDF fusion.
+pub fn extract_surface_with(
+    gaussians: &Gaussians,
+    views: &[SurfaceView],
+    render: &RenderOptions,
+    renderer: &mut dyn FrameRenderer,
+    options: &SurfaceOptions,
+    learned_sdf: Option<&[f32]>,
+) -> Result<(TriMesh, SurfaceStats), SurfaceError> {
     if gaussians.is_empty() {
         return Err(SurfaceError::NoGaussians);
     }
@@ -141,7 +155,7 @@ pub fn extract_surface(
     };
     let start = Instant::now();
     let mut depths = Vec::with_capacity(views.len());
-    for view in views {
+    for view in views.iter().filter(|_| learned_sdf.is_none()) {
         let out = renderer
             .render_frame(gaussians, &view.cam_from_world, &view.camera, render)
             .map_err(|e| SurfaceError::Render {
@@ -175,8 +189,13 @@ pub fn extract_surface(
             alpha,
         })
         .collect();
-    let (sdf, tsdf): (Vec<f64>, TsdfStats) =
-        fuse_tsdf(&pivots.positions, &depth_views, tau, options.min_alpha);
+    let (sdf, tsdf): (Vec<f64>, TsdfStats) = match learned_sdf {
+        Some(logits) => (
+            crate::train::mesh_loop::chain::used_sdf(logits, &used),
+            TsdfStats::default(),
+        ),
+        None => fuse_tsdf(&pivots.positions, &depth_views, tau, options.min_alpha),
+    };
     (stats.tsdf_observed, stats.tsdf_hidden, stats.tsdf_unseen) =
         (tsdf.observed, tsdf.hidden, tsdf.unseen);
     stats.seconds_tsdf = start.elapsed().as_secs_f64();
@@ -291,7 +310,7 @@ pub fn pivots_of(
 
 /// `z / f` of the nearest camera in front of which `mean` lies (0 if none): the footprint of
 /// one pixel at the Gaussian's depth.
-fn sampling_interval(mean: &Vector3<f64>, views: &[SurfaceView]) -> f64 {
+pub fn sampling_interval(mean: &Vector3<f64>, views: &[SurfaceView]) -> f64 {
     views
         .iter()
         .filter_map(|v| {

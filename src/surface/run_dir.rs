@@ -18,6 +18,8 @@ pub struct TrainedRun {
     pub views: Vec<SurfaceView>,
     pub render: RenderOptions,
     pub config: TrainConfig,
+    /// The SDF logits of a mesh-phase run ([`super::pivot_sdf`]), when it wrote them.
+    pub pivot_sdf: Option<Vec<f32>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -30,6 +32,8 @@ pub enum RunDirError {
     Model(#[from] crate::io::colmap_model::ModelError),
     #[error(transparent)]
     Ply(#[from] crate::splat::ply::PlyError),
+    #[error(transparent)]
+    PivotSdf(#[from] super::pivot_sdf::PivotSdfError),
     #[error("{}: image {image}: camera {camera} is not a pinhole camera", dir.display())]
     NotPinhole {
         dir: PathBuf,
@@ -70,10 +74,17 @@ pub fn read_run_dir(dir: &Path) -> Result<TrainedRun, RunDirError> {
     }
     views.sort_by(|a, b| a.name.cmp(&b.name));
     let render = config.train.render.clone();
+    let sdf_path = dir.join(super::pivot_sdf::FILE_NAME);
+    let pivot_sdf = if sdf_path.exists() {
+        Some(super::pivot_sdf::read(&sdf_path, gaussians.len())?)
+    } else {
+        None
+    };
     Ok(TrainedRun {
         gaussians,
         views,
         render,
         config,
+        pivot_sdf,
     })
 }

@@ -25,6 +25,7 @@ pub mod loss;
 pub mod loss_gpu;
 pub mod mcmc;
 pub mod mcmc_gpu;
+pub mod mesh_loop;
 pub mod params;
 pub mod pose_update;
 pub mod pre_bundle;

@@ -37,6 +37,8 @@ pub struct TrainReport {
     /// memory that grows with the count (Gaussian buffers, optimizer state, tile lists).
     pub peak_rss_mib_per_million_gaussians: f64,
     pub adapter: String,
+    /// What the terms with a report measured (the mesh phase: counts, losses, timings).
+    pub terms: std::collections::BTreeMap<String, serde_json::Value>,
 }
 
 /// One point of the held-out curve.
@@ -106,11 +108,28 @@ impl fmt::Display for TrainReport {
             "peak RSS {:.0} MiB ({:.0} MiB before training{per_million})",
             self.peak_rss_mib, self.peak_rss_before_training_mib
         )?;
+        for (name, report) in &self.terms {
+            write!(f, "\nterm {name}: {}", compact(report))?;
+        }
         if self.phases.backward.is_some() {
             write!(f, "\n{}", PhaseTable(self))?;
         }
         Ok(())
     }
+}
+
+/// `key value, …` of a term's report, numbers to 4 significant digits.
+fn compact(report: &serde_json::Value) -> String {
+    let Some(map) = report.as_object() else {
+        return report.to_string();
+    };
+    map.iter()
+        .map(|(k, v)| match v.as_f64() {
+            Some(x) if v.is_f64() => format!("{k} {x:.4}"),
+            _ => format!("{k} {v}"),
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The `--bench` table: seconds and share of the wall time per phase, the terms indented

@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use super::config::TrainConfig;
 use super::joint_ba::TrackObservations;
+use super::mesh_loop::{sdf_group, MeshLoop};
 use super::pre_bundle::{bundle_adjust_model, PreBundleReport};
 pub use super::report::{peak_rss_mib, HeldOutPoint, TrainReport};
 use super::trainer::{TrainOptions, Trainer, TrainingError};
@@ -205,6 +206,9 @@ pub fn train_prepared(
     )?;
     trainer.record_options("views", to_json(&run.views));
     trainer.record_options("init", to_json(&run.init));
+    if run.options.mesh.enabled {
+        add_mesh_phase(ctx, &mut trainer)?;
+    }
     let checkpoint_dir = run.output.join("checkpoints");
     std::fs::create_dir_all(&checkpoint_dir).map_err(io_err(&checkpoint_dir))?;
     let checkpoint_path = checkpoint_dir.join("latest.ckpt");
@@ -255,11 +259,42 @@ pub fn train_prepared(
         peak_rss_mib_per_million_gaussians: (peak - rss_before_training).max(0.0)
             / (n.max(1) as f64 / 1e6),
         adapter: ctx.adapter_info().name.clone(),
+        terms: trainer.term_reports(),
     };
     let json = serde_json::to_vec_pretty(&report).unwrap_or_default();
     staged.file(&run.output.join("metrics.json"), &json)?;
     staged.commit()?;
+    // A run without the mesh phase must not leave an earlier run's SDF for `glomesh mesh`.
+    let stale = run.output.join(crate::surface::pivot_sdf::FILE_NAME);
+    if !run.options.mesh.enabled && stale.exists() {
+        std::fs::remove_file(&stale).map_err(io_err(&stale))?;
+    }
     Ok(report)
+}
+
+/// The SDF group and the mesh term ([`super::mesh_loop`]), before any step or resume.
+fn add_mesh_phase(ctx: &GpuContext, trainer: &mut Trainer<'_>) -> Result<(), TrainRunError> {
+    let options = &trainer.options;
+    let poses: Vec<_> = trainer.views().iter().map(|v| v.cam_from_world).collect();
+    let cameras = trainer
+        .views()
+        .iter()
+        .map(|v| (v.name.clone(), v.camera))
+        .collect();
+    let term = MeshLoop::new(
+        ctx,
+        &options.mesh,
+        &options.mcmc,
+        options.steps,
+        super::trainer::scene_extent(&poses),
+        cameras,
+        trainer.split.train.clone(),
+    )?;
+    let group = sdf_group(&options.mesh);
+    let n = trainer.num_gaussians();
+    trainer.add_group(group, vec![0.0; n * group.stride])?;
+    trainer.add_term(Box::new(term))?;
+    Ok(())
 }
 
 fn to_json(value: &impl serde::Serialize) -> serde_json::Value {
@@ -358,6 +393,7 @@ fn write_outputs(
         "sparse_txt",
         "config.toml",
         "metrics.json",
+        crate::surface::pivot_sdf::FILE_NAME,
     ];
     crate::sfm::output_commit::recover(&run.output, &names).map_err(io_err(&run.output))?;
     let mut staged = crate::sfm::output::StagedOutputs::default();
@@ -365,6 +401,10 @@ fn write_outputs(
     let splats_path = run.output.join("splats.ply");
     let splats = crate::splat::ply::ply_file_bytes(&splats_path, &gaussians)?;
     staged.file(&splats_path, &splats)?;
+    if let Some(logits) = trainer.group_values(super::mesh_loop::SDF_LOGITS)? {
+        let path = run.output.join(crate::surface::pivot_sdf::FILE_NAME);
+        staged.file(&path, &crate::surface::pivot_sdf::to_bytes(&logits))?;
+    }
     let refined = refined_model(model, trainer);
     staged.model(&run.output.join("sparse"), &refined, ModelFormat::Binary)?;
     staged.model(&run.output.join("sparse_txt"), &refined, ModelFormat::Text)?;

@@ -360,9 +360,13 @@ impl<'a> Trainer<'a> {
         let params = &self.state.params;
         let inputs = GpuInputs {
             ctx,
+            stage: TermStage::Image,
             step: t,
             view,
             camera,
+            cam_from_world: &self.state.cam_from_world,
+            scene_sh_degree: self.state.sh_degree,
+            render: &self.options.render,
             rendered: self.renderer.images(),
             target: &self.targets[view],
             cotangents: self.cotangents.for_size(size)?,
@@ -433,8 +437,9 @@ fn encode_terms<'a>(
     clock: &mut PhaseClock,
     times: &mut Vec<(&'static str, Option<f64>)>,
 ) -> Result<(), TrainingError> {
-    for term in active.iter().filter(|term| term.stage() == stage) {
-        term.encode(inputs, encoder, reads)?;
+    let inputs = GpuInputs { stage, ..*inputs };
+    for term in active.iter().filter(|term| term.runs_in(stage)) {
+        term.encode(&inputs, encoder, reads)?;
         let mut seconds = None;
         clock.lap(inputs.ctx, encoder, &mut seconds)?;
         times.push((term.name(), seconds));

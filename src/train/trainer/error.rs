@@ -64,6 +64,8 @@ pub enum TrainingError {
     Split(#[from] super::super::split::SplitError),
     #[error(transparent)]
     Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error("mesh phase at step {step}: {message}")]
+    MeshPhase { step: u32, message: String },
     #[error("checkpoint {}: {kind}", path.display())]
     Resume {
         path: PathBuf,

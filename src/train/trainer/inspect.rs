@@ -111,6 +111,27 @@ impl Trainer<'_> {
             .to_gaussians(self.state.sh_degree))
     }
 
+    /// The values of group `name`, `None` when the table has no such group (one sync).
+    pub fn group_values(&self, name: &str) -> Result<Option<Vec<f32>>, TrainingError> {
+        let params = &self.state.params;
+        let Some(g) = params.groups.iter().position(|g| g.name == name) else {
+            return Ok(None);
+        };
+        let mut raw = self.ctx.submit_and_read::<f32>(
+            self.ctx.encoder("group download"),
+            &[(&params.values[g], params.len(g))],
+        )?;
+        Ok(raw.pop())
+    }
+
+    /// What each term with a report measured over the run, by term name.
+    pub fn term_reports(&self) -> std::collections::BTreeMap<String, serde_json::Value> {
+        self.terms
+            .iter()
+            .filter_map(|t| t.report().map(|r| (t.name().to_string(), r)))
+            .collect()
+    }
+
     /// Test hook (refactor guard): FNV-1a hashes of the last rendered RGBA image and of each
     /// Gaussian gradient buffer (means, log-scales, quats, opacity logits, SH), of the poses
     /// and of the track points, bit for bit (one sync).

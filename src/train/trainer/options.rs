@@ -6,6 +6,7 @@ use super::super::adam::AdamOptions;
 use super::super::joint_ba::JointBaOptions;
 use super::super::loss::LossOptions;
 use super::super::mcmc::McmcOptions;
+use super::super::mesh_loop::MeshLoopOptions;
 use super::super::pose_update::PoseAdamOptions;
 use super::super::pre_bundle::PreBundleOptions;
 use super::super::split::SplitOptions;
@@ -31,6 +32,8 @@ pub struct TrainOptions {
     /// The Ceres bundle adjustment of poses and track points before a joint run
     /// ([`super::super::pre_bundle`]); not run with `--no-joint-ba` or `--freeze-poses`.
     pub pre_bundle: PreBundleOptions,
+    /// The mesh in the loop (`--mesh`, [`super::super::mesh_loop`]); off by default.
+    pub mesh: MeshLoopOptions,
     /// `--no-joint-ba`: no L_BA; poses follow the photometric gradient alone.
     pub joint_ba_enabled: bool,
     /// `--merge-tracks` (SPEC §4 ablation): the track points ARE the centres of the Gaussians
@@ -75,6 +78,7 @@ impl Default for TrainOptions {
             pose: PoseAdamOptions::default(),
             split: SplitOptions::default(),
             pre_bundle: PreBundleOptions::default(),
+            mesh: MeshLoopOptions::default(),
             joint_ba_enabled: true,
             merge_tracks: false,
             finite_check_every: 100,

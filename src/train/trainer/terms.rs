@@ -19,7 +19,7 @@ use nalgebra::{Isometry3, Vector3};
 use super::groups::ParamBuffers;
 use super::TrainingError;
 use crate::gpu::GpuContext;
-use crate::splat::camera::Pinhole;
+use crate::splat::camera::{Pinhole, RenderOptions};
 use crate::splat::gpu::raster::CotangentBuffers;
 use crate::train::joint_ba::TrackObservations;
 
@@ -79,12 +79,20 @@ impl ImageCotangents {
 }
 
 /// What the GPU stages of a term read.
+#[derive(Clone, Copy)]
 pub struct GpuInputs<'a> {
     pub ctx: &'a GpuContext,
+    /// The stage being encoded (a term may run in more than one, [`Term::runs_in`]).
+    pub stage: TermStage,
     /// 1-based step.
     pub step: u32,
     pub view: usize,
     pub camera: &'a Pinhole,
+    /// Every view's pose (the step's view is `cam_from_world[view]`).
+    pub cam_from_world: &'a [Isometry3<f64>],
+    /// The scene's SH degree and the run's render options (for terms that render).
+    pub scene_sh_degree: usize,
+    pub render: &'a RenderOptions,
     /// The forward's images (RGBA, depth, normal).
     pub rendered: CotangentBuffers<'a>,
     /// The view's photo (RGBA f32).
@@ -166,7 +174,15 @@ pub trait Term {
     /// Its name in logs, the `--bench` table and readbacks.
     fn name(&self) -> &'static str;
 
+    /// Its first stage (terms are ordered by it).
     fn stage(&self) -> TermStage;
+
+    /// Whether it runs in `stage`: its own by default. A term that writes image cotangents
+    /// and also adds parameter gradients computed with them (the mesh phase: the splats'
+    /// depth cotangent, then the pivots' gradients after the backward) runs in both.
+    fn runs_in(&self, stage: TermStage) -> bool {
+        stage == self.stage()
+    }
 
     fn schedule(&self) -> Schedule {
         Schedule::ALWAYS
@@ -177,8 +193,8 @@ pub trait Term {
         false
     }
 
-    /// The GPU stages: encode its work; register its value's readback under [`Self::name`]
-    /// on logged steps.
+    /// The GPU stages (`inputs.stage`): encode its work; register its value's readback under
+    /// [`Self::name`] on logged steps.
     fn encode<'a>(
         &'a self,
         _inputs: &GpuInputs<'a>,
@@ -195,6 +211,12 @@ pub trait Term {
         _grads: &mut HostGrads,
     ) -> Result<Option<f64>, TrainingError> {
         Ok(None)
+    }
+
+    /// What it measured over the run (counts, timings, last values), for `metrics.json` and
+    /// the `--bench` table; `None` for terms with nothing beyond their time.
+    fn report(&self) -> Option<serde_json::Value> {
+        None
     }
 }
 

@@ -119,7 +119,7 @@ impl<'a> Trainer<'a> {
             points_world: &self.state.points_world,
         };
         for term in &self.terms {
-            if term.stage() == TermStage::Host && term.schedule().is_active(t) {
+            if term.runs_in(TermStage::Host) && term.schedule().is_active(t) {
                 let start = std::time::Instant::now();
                 term.host(&inputs, &mut grads)?;
                 add_term_time(

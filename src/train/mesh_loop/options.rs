@@ -1,0 +1,151 @@
+//! [`MeshLoopOptions`]: the mesh phase's options (`[train.mesh]`), with their sources.
+
+use serde::{Deserialize, Serialize};
+
+use crate::mesh::smoothers::SmoothingRecipe;
+
+/// Options of the mesh-in-the-loop phase (SPEC §5: MILo's schedule and losses, Meshfacto's
+/// smoothers). Off unless `enabled` (`glomesh train --mesh`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeshLoopOptions {
+    /// `--mesh`: run the mesh phase.
+    pub enabled: bool,
+    /// The phase starts at this fraction of the run's steps (MILo's fast schedule: mesh losses
+    /// from 8k of 18k iterations, 0.44).
+    pub start_fraction: f64,
+    /// A mesh step every this many steps once started (MILo: every step).
+    pub every: u32,
+    /// Delaunay of the pivots every this many steps of the phase, and after every MCMC
+    /// refinement (SPEC §5: every 500 and after densification).
+    pub delaunay_every: u32,
+    /// The SDF is reset by TSDF fusion at the phase's start and every this many steps of it
+    /// (MILo `sdf_reset_interval` 500; 0: only at the start) ...
+    pub sdf_reset_every: u32,
+    /// ... until this fraction of the run's steps; after it the SDF only learns (MILo stops its
+    /// resets before the end, chosen here: 0.8).
+    pub sdf_reset_stop_fraction: f64,
+    /// Most pivots (9 per Gaussian; above it the most opaque Gaussians are used). Sized for
+    /// lavapipe: the CPU marching tets and Delaunay run on every mesh step / reset (MILo's
+    /// `verylowres` is 270k).
+    pub max_pivots: usize,
+    /// Adam's rate of the SDF logits, per step (chosen: a logit crosses the occupancy band,
+    /// ±5.3, in about 500 steps).
+    pub sdf_lr: f64,
+    /// `w_D` of L_MD (SPEC §5, MILo 0.05).
+    pub depth_weight: f64,
+    /// `w_N` of L_MN (SPEC §5, MILo 0.05).
+    pub normal_weight: f64,
+    /// λ of the uniform Laplacian (Meshfacto 10; 0: off).
+    pub uniform_laplacian: f64,
+    /// λ of the edge-length loss (Meshfacto 10; 0: off).
+    pub edge_length: f64,
+    /// λ of the normal low-pass (chosen 1, as [`SmoothingRecipe`]; 0: off).
+    pub normal_lowpass: f64,
+    /// Exponent k of the normal low-pass (Meshfacto 2: keeps sharp edges).
+    pub normal_k: f64,
+    /// TSDF truncation of the resets, as a fraction of the camera radius (as `glomesh mesh`:
+    /// 0.1, measured there; SPEC's 2e-3 puts every crossing at an edge's midpoint when fused
+    /// alone).
+    pub truncation: f64,
+    /// A pixel whose splat opacity is below this is background in the TSDF (0.5).
+    pub min_alpha: f64,
+    /// Mip-Splatting's 3D filter on the pivots' scales (0.2, as `glomesh mesh`).
+    pub filter_3d: f64,
+    /// MILo/GOF's edge filter in marching tets.
+    pub edge_filter: bool,
+}
+
+impl Default for MeshLoopOptions {
+    fn default() -> Self {
+        let recipe = SmoothingRecipe::default();
+        Self {
+            enabled: false,
+            start_fraction: 8.0 / 18.0,
+            every: 1,
+            delaunay_every: 500,
+            sdf_reset_every: 500,
+            sdf_reset_stop_fraction: 0.8,
+            max_pivots: 90_000,
+            sdf_lr: 0.01,
+            depth_weight: 0.05,
+            normal_weight: 0.05,
+            uniform_laplacian: recipe.uniform_laplacian,
+            edge_length: recipe.edge_length,
+            normal_lowpass: recipe.normal_lowpass,
+            normal_k: recipe.normal_k,
+            truncation: 0.1,
+            min_alpha: 0.5,
+            filter_3d: 0.2,
+            edge_filter: true,
+        }
+    }
+}
+
+impl MeshLoopOptions {
+    /// The smoothers' weights as the mesh module's recipe.
+    pub fn smoothing(&self) -> SmoothingRecipe {
+        SmoothingRecipe {
+            uniform_laplacian: self.uniform_laplacian,
+            edge_length: self.edge_length,
+            normal_lowpass: self.normal_lowpass,
+            normal_k: self.normal_k,
+        }
+    }
+
+    /// The first mesh step of a run of `steps` steps (1-based).
+    pub fn start_step(&self, steps: u32) -> u32 {
+        ((self.start_fraction * f64::from(steps)).ceil() as u32).max(1)
+    }
+
+    /// The first step at which the SDF no longer resets.
+    pub fn reset_stop_step(&self, steps: u32) -> u32 {
+        (self.sdf_reset_stop_fraction * f64::from(steps)).ceil() as u32
+    }
+
+    /// One line naming the first option out of its range.
+    pub fn check(&self) -> Result<(), String> {
+        let fraction = |name: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "train.mesh.{name} = {v}: need a fraction in [0, 1]"
+                ))
+            }
+        };
+        fraction("start_fraction", self.start_fraction)?;
+        fraction("sdf_reset_stop_fraction", self.sdf_reset_stop_fraction)?;
+        fraction("min_alpha", self.min_alpha)?;
+        for (name, v) in [
+            ("sdf_lr", self.sdf_lr),
+            ("depth_weight", self.depth_weight),
+            ("normal_weight", self.normal_weight),
+            ("uniform_laplacian", self.uniform_laplacian),
+            ("edge_length", self.edge_length),
+            ("normal_lowpass", self.normal_lowpass),
+            ("normal_k", self.normal_k),
+            ("filter_3d", self.filter_3d),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("train.mesh.{name} = {v}: need a finite value ≥ 0"));
+            }
+        }
+        if !(self.truncation.is_finite() && self.truncation > 0.0 && self.truncation <= 10.0) {
+            return Err(format!(
+                "train.mesh.truncation = {}: need a fraction of the camera radius in (0, 10]",
+                self.truncation
+            ));
+        }
+        if self.every == 0 || self.delaunay_every == 0 {
+            return Err("train.mesh.every and train.mesh.delaunay_every must be ≥ 1".into());
+        }
+        if self.max_pivots < 9 {
+            return Err(format!(
+                "train.mesh.max_pivots = {}: need at least 9 (one Gaussian)",
+                self.max_pivots
+            ));
+        }
+        Ok(())
+    }
+}
