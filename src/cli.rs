@@ -71,9 +71,16 @@ pub enum Command {
     EvalMesh {
         /// The mesh to evaluate (OBJ, PLY, OFF, glTF).
         mesh: PathBuf,
-        /// The ground-truth mesh.
-        #[arg(long, value_name = "GT_MESH")]
-        gt: PathBuf,
+        /// The ground-truth mesh (Chamfer and F-score).
+        #[arg(long, value_name = "GT_MESH", required_unless_present = "run")]
+        gt: Option<PathBuf>,
+        /// A training run whose held-out views the vertex-coloured mesh is rendered from
+        /// (mesh-NVS, MILo's metric: PSNR against the held-out photos); needs --images.
+        #[arg(long, value_name = "RUN_DIR", requires = "images")]
+        run: Option<PathBuf>,
+        /// The run's photos (for --run).
+        #[arg(long, value_name = "DIR", requires = "run")]
+        images: Option<PathBuf>,
         /// F-score threshold as a fraction of the GT bounding-box diagonal (0.01 = 1%).
         #[arg(long, default_value_t = 0.01)]
         tau: f64,

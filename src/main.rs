@@ -82,6 +82,8 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::EvalMesh {
             mesh,
             gt,
+            run,
+            images,
             tau,
             samples,
             seed,
@@ -89,11 +91,37 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         } => {
             use glomesh::eval::mesh_accuracy as ma;
             let options = ma::MeshAccuracyOptions { samples, tau, seed };
-            let report = ma::mesh_accuracy_files(&mesh, &gt, &options)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
-            } else {
-                print!("{report}");
+            let report = match &gt {
+                Some(gt) => Some(ma::mesh_accuracy_files(&mesh, gt, &options)?),
+                None => None,
+            };
+            let nvs = match (&run, &images) {
+                (Some(run), Some(images)) => {
+                    let triangles = glomesh::mesh::read_mesh(&mesh)?;
+                    Some(glomesh::eval::mesh_nvs::mesh_nvs(&triangles, run, images)?)
+                }
+                _ => None,
+            };
+            match (json, &nvs) {
+                (true, None) => println!("{}", serde_json::to_string_pretty(&report)?),
+                (true, Some(nvs)) => println!(
+                    "{}",
+                    serde_json::to_string_pretty(
+                        &serde_json::json!({ "accuracy": report, "mesh_nvs": nvs })
+                    )?
+                ),
+                (false, _) => {
+                    if let Some(report) = &report {
+                        print!("{report}");
+                    }
+                    if let Some(nvs) = &nvs {
+                        println!(
+                            "mesh-NVS      {:.2} dB mean PSNR over {} held-out views",
+                            nvs.mean_psnr,
+                            nvs.views.len()
+                        );
+                    }
+                }
             }
         }
         Command::Sfm {

@@ -30,7 +30,8 @@ pub struct MeshArgs {
     /// The mesh to write: .obj, .glb or .ply.
     #[arg(long, value_name = "OUT.{obj,glb,ply}")]
     pub output: PathBuf,
-    /// Most pivots (9 per Gaussian; the Gaussians of highest opacity are kept).
+    /// Most pivots (9 per Gaussian; the Gaussians of highest opacity are kept). A run's learned
+    /// SDF comes with its own budget (`train.mesh.max_pivots`), which is used instead.
     #[arg(long, value_name = "N", default_value_t = defaults().max_pivots)]
     pub max_pivots: usize,
     /// TSDF truncation, fraction of the camera radius.
@@ -113,6 +114,12 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         renderer: glomesh::splat::gpu::renderer::GpuRenderer::new(&ctx)?,
     };
     let learned = run.pivot_sdf.as_deref().filter(|_| !args.fuse_sdf);
+    let mut options = options;
+    if learned.is_some() {
+        // The learned values belong to pivots placed with the run's budget (its subset
+        // correction of the scales), so the extraction uses that budget.
+        options.max_pivots = run.config.train.mesh.max_pivots;
+    }
     let (mesh, stats) = glomesh::surface::extract_surface_with(
         &run.gaussians,
         &run.views,

@@ -1,6 +1,7 @@
 //! Evaluation: pose metrics against a reference, mesh accuracy against a GT mesh (SPEC §7).
 
 pub mod mesh_accuracy;
+pub mod mesh_nvs;
 pub mod pose;
 
 pub use mesh_accuracy::{

@@ -124,6 +124,7 @@ fn compact(report: &serde_json::Value) -> String {
         return report.to_string();
     };
     map.iter()
+        .filter(|(k, _)| !k.starts_with("seconds_"))
         .map(|(k, v)| match v.as_f64() {
             Some(x) if v.is_f64() => format!("{k} {x:.4}"),
             _ => format!("{k} {v}"),
@@ -148,6 +149,13 @@ impl fmt::Display for PhaseTable<'_> {
         let host = ["joint_ba"];
         for t in p.terms.iter().filter(|t| !host.contains(&t.name.as_str())) {
             rows.push((format!("  term {}", t.name), t.seconds));
+            // A term's own split (the mesh phase: readback, Delaunay, marching tets, …).
+            let report = r.terms.get(&t.name).and_then(|v| v.as_object());
+            for (key, value) in report.into_iter().flatten() {
+                if let (Some(part), Some(s)) = (key.strip_prefix("seconds_"), value.as_f64()) {
+                    rows.push((format!("    {}", part.replace('_', " ")), s));
+                }
+            }
         }
         rows.push(("  render backward".into(), p.backward.unwrap_or(0.0)));
         rows.push(("  Adam + noise + readbacks".into(), p.adam.unwrap_or(0.0)));

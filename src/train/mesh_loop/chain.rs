@@ -125,6 +125,18 @@ pub fn filter_intervals(
 /// the subset correction).
 pub fn pivot_set(geometry: &Geometry<'_>, used: &[usize], intervals: &[f64]) -> PivotSet {
     let offset = crate::mesh::pivots::subset_log_scale_offset(used.len(), geometry.len());
+    pivot_set_with_offset(geometry, used, intervals, offset)
+}
+
+/// As [`pivot_set`] with the subset correction `offset` given: the SDF resets place every
+/// Gaussian's pivots as the used subset's are placed, so that a value belongs to the point
+/// the phase (and `glomesh mesh` with the same budget) puts its pivot at.
+pub fn pivot_set_with_offset(
+    geometry: &Geometry<'_>,
+    used: &[usize],
+    intervals: &[f64],
+    offset: f64,
+) -> PivotSet {
     let mut out = PivotSet::default();
     for (&i, &interval) in used.iter().zip(intervals) {
         let mean = geometry.mean(i);
@@ -185,6 +197,11 @@ pub struct ImageLosses {
 
 /// The mesh losses of a view (SPEC §5): the mesh's per-pixel `triangle`, `mesh_depth` and
 /// `mesh_normal` (camera frame) against the splats' median depth `splat_depth`.
+///
+/// A pixel counts where the mesh covers it (MILo's mask) and the splats have a median depth
+/// there: the renderer writes 0 where the transmittance never falls to 0.5 (background), and
+/// pulling the mesh to depth 0 there would drag it to the camera. The normal loss also needs
+/// the 4 neighbours' depths (its finite differences).
 pub fn image_losses(
     triangle: &[u32],
     mesh_depth: &[f64],
@@ -193,10 +210,24 @@ pub fn image_losses(
     camera: &Pinhole,
     options: &MeshLossOptions,
 ) -> Result<ImageLosses, MeshRasterError> {
-    let mask: Vec<bool> = triangle.iter().map(|&t| t != NO_TRIANGLE).collect();
+    let (w, n) = (camera.width, splat_depth.len());
+    let has_depth = |p: usize| splat_depth[p] > 0.0;
+    let mask: Vec<bool> = (0..triangle.len().min(n))
+        .map(|p| triangle[p] != NO_TRIANGLE && has_depth(p))
+        .collect();
+    let normal_mask: Vec<bool> = (0..mask.len())
+        .map(|p| {
+            mask[p]
+                && p >= w
+                && p + w < n
+                && p % w > 0
+                && p % w + 1 < w
+                && [p - 1, p + 1, p - w, p + w].into_iter().all(has_depth)
+        })
+        .collect();
     let depth = depth_loss(mesh_depth, splat_depth, &mask, options)?;
     let splat_normal = depth_normals(splat_depth, camera)?;
-    let normal = normal_loss(mesh_normal, &splat_normal, &mask, options)?;
+    let normal = normal_loss(mesh_normal, &splat_normal, &normal_mask, options)?;
     let through_normals = depth_normals_vjp(splat_depth, camera, &normal.grad_splat_normal)?;
     let grad_splat_depth = depth
         .grad_splat_depth

@@ -342,7 +342,9 @@ impl MeshLoop {
             let all: Vec<usize> = (0..n).collect();
             let filter = self.options.filter_3d;
             let intervals = chain::filter_intervals(&read.geometry(), &all, &views, filter);
-            let every_pivot = chain::pivot_set(&read.geometry(), &all, &intervals);
+            let offset = crate::mesh::pivots::subset_log_scale_offset(state.used.len(), n);
+            let every_pivot =
+                chain::pivot_set_with_offset(&read.geometry(), &all, &intervals, offset);
             let sdf = self.fused_sdf(inputs, &views, &every_pivot)?;
             for (logit, value) in read.sdf_logits.iter_mut().zip(sdf) {
                 *logit = chain::logit_from_sdf(value) as f32;
@@ -463,6 +465,15 @@ impl MeshLoop {
         stats.smoothing_loss = losses.smoothing.value;
         stats.coverage = losses.image.covered as f64 / read.splat_depth.len().max(1) as f64;
         lap(&mut stats.seconds_mesh_raster, &mut clock);
+        if std::env::var_os("GLOMESH_MESH_DEBUG").is_some() && stats.mesh_steps % 25 == 1 {
+            let inside = sdf.iter().filter(|&&v| v <= 0.0).count();
+            let mean_log_scale = state.used.iter().map(|&i| read.log_scales[3 * i]).sum::<f32>()
+                / state.used.len().max(1) as f32;
+            eprintln!(
+                "mesh step {t}: faces {} filtered {} inside {inside}/{} ls {mean_log_scale:.3} coverage {:.4} L_MD {:.3e} L_MN {:.3e} smooth {:.3e}",
+                stats.faces, surface.filtered_faces, sdf.len(), stats.coverage, stats.depth_loss, stats.normal_loss, stats.smoothing_loss
+            );
+        }
 
         let d_raster = self.raster_backward(ctx, state, &uploaded, &losses.image)?;
         let d_vertices: Vec<[f64; 3]> = d_raster
