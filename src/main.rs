@@ -216,7 +216,8 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             positive("near", near)?;
             let mut inputs = vec![("--model", model.as_path())];
             inputs.extend(splats.as_deref().map(|p| ("--splats", p)));
-            check_output("--out", &out, &inputs, &[])?;
+            // The directory is replaced as a whole: an input inside it would go with it.
+            check_output("--out", &out, &inputs, std::slice::from_ref(&out))?;
             let sparse = glomesh::io::colmap_model::read_model(&model)?;
             // Before the GPU context: a camera that cannot be rendered is bad input.
             glomesh::splat::render_views::check_renderable(&sparse)

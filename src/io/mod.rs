@@ -8,6 +8,7 @@ pub mod ground_truth;
 pub mod images;
 pub mod lock;
 pub mod nerf_transforms;
+pub mod staged_dir;
 pub mod summary;
 
 use std::io::Write;

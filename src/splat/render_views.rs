@@ -79,13 +79,19 @@ pub enum RenderViewsError {
         name: String,
         source: Box<dyn std::error::Error + Send + Sync>,
     },
-    #[error("{}: {source}", path.display())]
-    OutputDir {
-        path: PathBuf,
-        source: std::io::Error,
+    #[error(
+        "images {first} and {second} would both be written as {stem}.png (image names are \
+         flattened to file names)"
+    )]
+    SameFileName {
+        first: String,
+        second: String,
+        stem: String,
     },
     #[error(transparent)]
     Write(#[from] ImageWriteError),
+    #[error(transparent)]
+    Staging(#[from] crate::io::staged_dir::StagedDirError),
 }
 
 /// The pinhole intrinsics of a COLMAP camera, or an error for models with distortion.
@@ -127,8 +133,24 @@ pub fn check_renderable(model: &SparseModel) -> Result<(), RenderViewsError> {
     render_jobs(model).map(|_| ())
 }
 
+/// An image's output file stem: its name without the extension, directories flattened
+/// ("cam0/001.jpg" → "cam0_001").
+fn file_stem(image: &Image) -> String {
+    Path::new(&image.name)
+        .with_extension("")
+        .to_string_lossy()
+        .replace(['/', '\\'], "_")
+}
+
+/// Whether `name` is a file `render_views` writes: a previous output directory holding only
+/// these is replaced; anything else in it is a user's file, and the render is refused.
+fn is_render_output(name: &str) -> bool {
+    name.ends_with(".png")
+}
+
 fn render_jobs(model: &SparseModel) -> Result<Vec<(&Image, Pinhole)>, RenderViewsError> {
     let mut jobs = Vec::new();
+    let mut stems = std::collections::HashMap::new();
     for image in model.images.values() {
         let camera =
             model
@@ -146,13 +168,24 @@ fn render_jobs(model: &SparseModel) -> Result<Vec<(&Image, Pinhole)>, RenderView
                 height: camera.height,
             });
         }
+        // Two images of one stem would overwrite each other's PNG without a word.
+        if let Some(first) = stems.insert(file_stem(image), &image.name) {
+            return Err(RenderViewsError::SameFileName {
+                first: first.clone(),
+                second: image.name.clone(),
+                stem: file_stem(image),
+            });
+        }
         jobs.push((image, pinhole_from_camera(camera)?));
     }
     Ok(jobs)
 }
 
 /// Renders every registered image of `model` (in image-id order) into `out_dir`, one PNG per
-/// output, named after the image with its extension replaced.
+/// output, named after the image with its extension replaced. All or none: the PNGs go to a
+/// temp sibling of `out_dir` that replaces it when every view is written
+/// ([`crate::io::staged_dir`]), so a failure leaves a previous `out_dir` as it was; an
+/// `out_dir` holding anything but PNGs is refused.
 pub fn render_views(
     gaussians: &Gaussians,
     model: &SparseModel,
@@ -161,55 +194,64 @@ pub fn render_views(
     renderer: &mut dyn FrameRenderer,
 ) -> Result<Vec<RenderedView>, RenderViewsError> {
     let jobs = render_jobs(model)?;
-    std::fs::create_dir_all(out_dir).map_err(|source| RenderViewsError::OutputDir {
-        path: out_dir.to_path_buf(),
-        source,
-    })?;
+    let staged = crate::io::staged_dir::StagedDir::new(out_dir, &is_render_output)?;
     let mut views = Vec::new();
     for (image, pinhole) in jobs {
-        let start = Instant::now();
-        let out = renderer
-            .render_frame(gaussians, &image.cam_from_world, &pinhole, &options.render)
-            .map_err(|source| RenderViewsError::Render {
-                name: image.name.clone(),
-                source,
-            })?;
-        let seconds = start.elapsed().as_secs_f64();
-        // Image names may hold directories ("cam0/001.jpg"): flatten them.
-        let stem = Path::new(&image.name)
-            .with_extension("")
-            .to_string_lossy()
-            .replace(['/', '\\'], "_");
-        let (w, h) = (pinhole.width, pinhole.height);
-        let mut files = vec![out_dir.join(format!("{stem}.png"))];
-        images::write_png(&files[0], w, h, &images::rgb_pixels(&out))?;
-        if options.depth {
-            let path = out_dir.join(format!("{stem}.depth.png"));
-            images::write_png(
-                &path,
-                w,
-                h,
-                &images::depth_pixels(&out, true, &options.color_map),
-            )?;
-            files.push(path);
+        let mut view = render_view(gaussians, image, &pinhole, staged.path(), options, renderer)?;
+        // Reported where they will be once committed.
+        for file in &mut view.files {
+            if let Some(name) = file.file_name() {
+                *file = out_dir.join(name);
+            }
         }
-        if options.normals {
-            let path = out_dir.join(format!("{stem}.normal.png"));
-            images::write_png(
-                &path,
-                w,
-                h,
-                &images::normal_pixels(&out, &options.color_map),
-            )?;
-            files.push(path);
-        }
-        let covered = out.alpha.iter().filter(|&&a| a >= 0.5).count();
-        views.push(RenderedView {
-            image: image.name.clone(),
-            files,
-            seconds,
-            coverage: covered as f64 / out.alpha.len().max(1) as f64,
-        });
+        views.push(view);
     }
+    staged.commit()?;
     Ok(views)
+}
+
+/// Renders one view and writes its PNGs into `dir`.
+fn render_view(
+    gaussians: &Gaussians,
+    image: &Image,
+    pinhole: &Pinhole,
+    dir: &Path,
+    options: &RenderViewsOptions,
+    renderer: &mut dyn FrameRenderer,
+) -> Result<RenderedView, RenderViewsError> {
+    let start = Instant::now();
+    let out = renderer
+        .render_frame(gaussians, &image.cam_from_world, pinhole, &options.render)
+        .map_err(|source| RenderViewsError::Render {
+            name: image.name.clone(),
+            source,
+        })?;
+    let seconds = start.elapsed().as_secs_f64();
+    let stem = file_stem(image);
+    let (w, h) = (pinhole.width, pinhole.height);
+    let mut files = vec![dir.join(format!("{stem}.png"))];
+    images::write_png(&files[0], w, h, &images::rgb_pixels(&out))?;
+    if options.depth {
+        let path = dir.join(format!("{stem}.depth.png"));
+        let pixels = images::depth_pixels(&out, true, &options.color_map);
+        images::write_png(&path, w, h, &pixels)?;
+        files.push(path);
+    }
+    if options.normals {
+        let path = dir.join(format!("{stem}.normal.png"));
+        images::write_png(
+            &path,
+            w,
+            h,
+            &images::normal_pixels(&out, &options.color_map),
+        )?;
+        files.push(path);
+    }
+    let covered = out.alpha.iter().filter(|&&a| a >= 0.5).count();
+    Ok(RenderedView {
+        image: image.name.clone(),
+        files,
+        seconds,
+        coverage: covered as f64 / out.alpha.len().max(1) as f64,
+    })
 }
