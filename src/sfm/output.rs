@@ -183,6 +183,16 @@ impl StagedOutputs {
         model: &SparseModel,
         format: ModelFormat,
     ) -> Result<(), OutputError> {
+        // A file there would fail the commit half-way, after other outputs were moved.
+        if dir.exists() && !dir.is_dir() {
+            return Err(OutputError::Io {
+                path: dir.to_path_buf(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotADirectory,
+                    "is a file, expected a model directory (move it or choose another output)",
+                ),
+            });
+        }
         check_replaceable(dir)?;
         let tmp = crate::io::temp_sibling(dir);
         self.staged.push((tmp.clone(), dir.to_path_buf()));

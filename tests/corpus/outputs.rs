@@ -1,6 +1,7 @@
 //! Outputs that would overwrite an input: `--output` (or `--out`, `--html`) equal to or inside an
-//! input, or an input at a path the command writes. Each is refused before anything is
-//! written, and the input keeps its bytes.
+//! input, or an input at a path the command writes; and outputs taken by a user's file (a file
+//! where a model directory goes, a file in the directory `render` replaces). Each is refused
+//! before anything is written, and the input (or the user's file) keeps its bytes.
 
 use std::path::Path;
 
@@ -65,7 +66,69 @@ pub fn cases(s: &Scratch) -> Vec<Case> {
     };
     let render = |out: &Path| args!["render", "--model", pinhole, "--splats", splats, "--out", out];
     let train = |model: &Path, output: &Path| super::train_images_args(model, &images, output);
+    // A user's file where `--text` puts its model, and in the directory `render` replaces.
+    let sfm_taken = s.file("sfm-taken/0-txt", "mine");
+    let sfm_taken = sfm_taken.parent().unwrap().to_path_buf();
+    let tri_taken = s.file("tri-taken/tri-txt", "mine");
+    let tri_taken = tri_taken.parent().unwrap().to_path_buf();
+    let renders = s.file("renders/notes.txt", "mine");
+    let renders = renders.parent().unwrap().to_path_buf();
+    let render_file = s.file("render-file/out", "mine");
+    let render_file_dir = render_file.parent().unwrap().to_path_buf();
+    // Two images whose PNGs would take one name.
+    let clash = copy("clash", &root().join("fixtures/garden-mini/sparse"));
+    let images_txt = std::fs::read_to_string(clash.join("images.txt")).unwrap();
+    let images_txt = images_txt.replace(" garden_02.png", " garden_00.jpg");
+    std::fs::write(clash.join("images.txt"), images_txt).unwrap();
+    let clash_out = s.out();
     let table: Vec<(&str, Vec<std::ffi::OsString>, Vec<String>, &Path)> = vec![
+        (
+            "sfm --text, OUTPUT/0-txt a file",
+            {
+                let mut a = sfm(&sfm_taken);
+                a.push("--text".into());
+                a
+            },
+            vec![
+                "0-txt".into(),
+                "is a file, expected a model directory".into(),
+            ],
+            &sfm_taken,
+        ),
+        (
+            "triangulate --text, OUTPUT-txt a file",
+            {
+                let mut a = triangulate(&tri_taken.join("tri"), &images);
+                a.push("--text".into());
+                a
+            },
+            vec![
+                "tri-txt".into(),
+                "is a file, expected a model directory".into(),
+            ],
+            &tri_taken,
+        ),
+        (
+            "render --out holds a user's file",
+            render(&renders),
+            vec!["holds notes.txt".into(), "would delete".into()],
+            &renders,
+        ),
+        (
+            "render --out is a file",
+            render(&render_file),
+            vec![
+                "render-file/out".into(),
+                "is a file, expected a directory".into(),
+            ],
+            &render_file_dir,
+        ),
+        (
+            "render two images of one PNG name",
+            args!["render", "--cpu", "--model", clash, "--out", clash_out],
+            vec!["garden_00.png and garden_00.jpg would both be written as garden_00.png".into()],
+            &clash_out,
+        ),
         (
             "sfm --output = --images",
             sfm(&images),
