@@ -195,8 +195,13 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> anyhow::Result<()> {
     check_output("--output", &output, &inputs, &written)?;
     // Before any work and before anything is created in the run directory.
     let checkpoint = output.join("checkpoints/latest.ckpt");
-    if args.resume && !checkpoint.is_file() {
-        return Err(glomesh::train::run::TrainRunError::NoCheckpoint(checkpoint).into());
+    if args.resume {
+        // "No checkpoint" would be wrong for a directory or a device in its place.
+        glomesh::io::check_input_file(&checkpoint)
+            .map_err(|e| anyhow::anyhow!("--resume: {}: {e}", checkpoint.display()))?;
+        if !checkpoint.is_file() {
+            return Err(glomesh::train::run::TrainRunError::NoCheckpoint(checkpoint).into());
+        }
     }
     let run = glomesh::train::run::TrainRun {
         model,
@@ -215,7 +220,16 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> anyhow::Result<()> {
     // Held until the run directory is complete: a second run into it is refused.
     let _lock = glomesh::io::lock::OutputLock::acquire(&run.output)?;
     let ctx = glomesh::gpu::GpuContext::new()?;
-    let report = glomesh::train::run::train_prepared(&ctx, &run, prepared)?;
+    let checkpoints = run.output.join("checkpoints");
+    let had_checkpoints = checkpoints.exists();
+    let report = glomesh::train::run::train_prepared(&ctx, &run, prepared);
+    if report.is_err() && !had_checkpoints {
+        // A failed start (a full disk before the first checkpoint) leaves no empty
+        // checkpoints/; remove_dir fails, keeping it, unless it is empty. The lock then
+        // removes the run directory it created if nothing else is in it.
+        let _ = std::fs::remove_dir(&checkpoints);
+    }
+    let report = report?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

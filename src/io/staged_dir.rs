@@ -60,6 +60,9 @@ impl StagedDir {
             Err(_) => {}
         }
         let tmp = super::temp_sibling(&dir);
+        if let Some(parent) = dir.parent() {
+            std::fs::create_dir_all(parent).map_err(io_err(parent))?;
+        }
         crate::sfm::output::remove_path(&tmp).map_err(io_err(&tmp))?;
         std::fs::create_dir(&tmp).map_err(io_err(&tmp))?;
         Ok(StagedDir {
@@ -216,6 +219,11 @@ mod tests {
     fn commit_replaces_and_drop_keeps_the_previous_directory() {
         let root = tempfile::tempdir().unwrap();
         let dir = root.path().join("out");
+        // Missing parents are made, as `create_dir_all` would.
+        let deep = StagedDir::new(&root.path().join("a/b/out"), &png).unwrap();
+        deep.commit().unwrap();
+        assert!(root.path().join("a/b/out").is_dir());
+        std::fs::remove_dir_all(root.path().join("a")).unwrap();
         let staged = StagedDir::new(&dir, &png).unwrap();
         std::fs::write(staged.path().join("a.png"), b"first").unwrap();
         assert!(!dir.exists());

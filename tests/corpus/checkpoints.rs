@@ -177,7 +177,7 @@ pub fn cases(s: &Scratch) -> Vec<Case> {
         Case::new(
             "checkpoint is a directory",
             train(&model, &dir_run, 4, true),
-            &["latest.ckpt", "no checkpoint"],
+            &["latest.ckpt", "is a directory, expected a file"],
         )
         .keep(&dir_run),
     );
