@@ -216,7 +216,14 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> anyhow::Result<()> {
     };
     // Inputs first (model, images, the Ceres bundle adjustment), the GPU after: bad input is
     // reported before any GPU work.
-    let prepared = glomesh::train::run::prepare_training(&run)?;
+    let prepared =
+        glomesh::train::run::prepare_training(&run).map_err(|e| match (e, &run.ground_truth) {
+            // The pose comparison's message does not know the file.
+            (glomesh::train::run::TrainRunError::PoseMetrics(m), Some(gt)) => {
+                anyhow::anyhow!("--gt {}: {m}", gt.display())
+            }
+            (e, _) => e.into(),
+        })?;
     // Held until the run directory is complete: a second run into it is refused.
     let _lock = glomesh::io::lock::OutputLock::acquire(&run.output)?;
     let ctx = glomesh::gpu::GpuContext::new()?;

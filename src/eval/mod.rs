@@ -6,4 +6,4 @@ pub mod pose;
 pub use mesh_accuracy::{
     mesh_accuracy, mesh_accuracy_files, MeshAccuracyOptions, MeshAccuracyReport,
 };
-pub use pose::{compare_poses, PoseComparison, PoseMetricsOptions, Stats};
+pub use pose::{compare_poses, PoseComparison, PoseComparisonError, PoseMetricsOptions, Stats};

@@ -104,18 +104,43 @@ pub fn auc(errors: &[f64], threshold: f64) -> f64 {
     area / (errors.len() as f64 * threshold)
 }
 
+/// Why two pose sets could not be compared.
+#[derive(Debug, thiserror::Error)]
+pub enum PoseComparisonError {
+    /// "Need 3 point pairs, got 0" named the alignment's arithmetic, not the real problem: a
+    /// reference of another scene, or images named otherwise.
+    #[error(
+        "only {matched} of the {reference} reference images share a name with the {estimate} \
+         images compared (3 are needed): is the reference of another scene?"
+    )]
+    TooFewCommonImages {
+        matched: usize,
+        reference: usize,
+        estimate: usize,
+    },
+    #[error(transparent)]
+    Alignment(#[from] Sim3Error),
+}
+
 /// Compares estimated poses with reference poses of the same images (matched by key, e.g. name).
 pub fn compare_poses<K: Ord + Clone>(
     reference: &[(K, Isometry3<f64>)],
     estimate: &[(K, Isometry3<f64>)],
     options: &PoseMetricsOptions,
-) -> Result<PoseComparison, Sim3Error> {
+) -> Result<PoseComparison, PoseComparisonError> {
     let estimate_by_key: std::collections::BTreeMap<&K, &Isometry3<f64>> =
         estimate.iter().map(|(k, p)| (k, p)).collect();
     let matched: Vec<(&Isometry3<f64>, &Isometry3<f64>)> = reference
         .iter()
         .filter_map(|(k, r)| estimate_by_key.get(k).map(|e| (r, *e)))
         .collect();
+    if matched.len() < 3 {
+        return Err(PoseComparisonError::TooFewCommonImages {
+            matched: matched.len(),
+            reference: reference.len(),
+            estimate: estimate.len(),
+        });
+    }
 
     let reference_centres: Vec<Point3<f64>> = matched.iter().map(|(r, _)| centre(r)).collect();
     let estimate_centres: Vec<Point3<f64>> = matched.iter().map(|(_, e)| centre(e)).collect();
@@ -230,6 +255,19 @@ mod tests {
         assert!((result.alignment_scale - 1.0 / 3.0).abs() < 1e-9);
         assert!(result.rotation_error_deg.max < 1e-6 && result.ate < 1e-9);
         assert!(result.auc.iter().all(|&(_, a)| (a - 1.0).abs() < 1e-6));
+    }
+
+    #[test]
+    fn fewer_than_three_common_images_say_so() {
+        let reference = ring_of_cameras(5);
+        let estimate: Vec<_> = reference.iter().map(|(k, p)| (k + 3, *p)).collect();
+        let error = compare_poses(&reference, &estimate, &PoseMetricsOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.starts_with("only 2 of the 5 reference images share a name with the 5 images"),
+            "{error}"
+        );
     }
 
     #[test]

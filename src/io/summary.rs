@@ -19,6 +19,11 @@ pub enum SummaryError {
     Image(#[from] ImageError),
     #[error("{}: no such file or directory", .0.display())]
     NotFound(PathBuf),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -100,7 +105,15 @@ pub fn summarize(path: &Path, images_dir: Option<&Path>) -> Result<Summary, Summ
             images_checked,
         }))
     } else {
-        Err(SummaryError::NotFound(path.to_path_buf()))
+        // "No such file" only when there is none: a device, a FIFO or a symlink loop is named.
+        let found = std::fs::metadata(path).and_then(|_| super::check_input_file(path));
+        Err(match found {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => SummaryError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            },
+            _ => SummaryError::NotFound(path.to_path_buf()),
+        })
     }
 }
 

@@ -251,5 +251,26 @@ pub fn cases(s: &Scratch) -> Vec<Case> {
         args!["sfm", "--database", s.path("none.db"), "--output", s.out()],
         &["none.db", "no such file"],
     ));
+    // Not "no such file" when there is one: a symlink loop, a device.
+    let looped = s.path("loop.db");
+    std::os::unix::fs::symlink(&looped, &looped).unwrap();
+    cases.push(Case::new(
+        "db a symlink loop, sfm",
+        args!["sfm", "--database", looped, "--output", s.out()],
+        &["loop.db", "symbolic links"],
+    ));
+    cases.push(Case::new(
+        "db a symlink loop, colmap-info",
+        args!["colmap-info", looped],
+        &["loop.db", "symbolic links"],
+    ));
+    cases.push(
+        Case::new(
+            "db is /dev/zero, colmap-info",
+            args!["colmap-info", "/dev/zero"],
+            &["/dev/zero", "is not a regular file"],
+        )
+        .vm_limit(1 << 20),
+    );
     cases
 }

@@ -448,7 +448,7 @@ pub fn directory_cases(s: &Scratch) -> Vec<Case> {
         Case::new(
             "cameras.bin is a directory",
             args!["colmap-info", camera_dir],
-            &["camera-dir", "cameras"],
+            &["camera-dir/cameras.bin", "is a directory, expected a file"],
         ),
         Case::new(
             "points3D.bin a symlink loop",

@@ -116,6 +116,21 @@ pub fn cases(s: &Scratch) -> Vec<Case> {
             Some(&out),
         );
     }
+    // Ground truth of another scene: no image name in common (it said "need at least 3
+    // point pairs ... got 0").
+    let out = s.out();
+    let mut a = super::train_args(&model, &out);
+    a.extend(args!["--gt", pinhole]);
+    ours(
+        "train --gt of another scene",
+        a,
+        &[
+            "--gt",
+            "garden-mini/sparse",
+            "only 0 of the 3 reference images share a name",
+        ],
+        Some(&out),
+    );
     // clap's own refusals: status 2, the option named on the first line.
     let usage: Vec<(&str, Vec<OsString>, &str)> = vec![
         ("no subcommand", args![], "Usage: glomesh <COMMAND>"),

@@ -189,8 +189,13 @@ impl ColmapDatabase {
         if path.is_dir() {
             return Err(err(DbErrorKind::IsDirectory));
         }
-        if !path.exists() {
-            return Err(err(DbErrorKind::NotFound));
+        match std::fs::metadata(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(err(DbErrorKind::NotFound))
+            }
+            // A symlink loop or a directory that cannot be read: the OS says which.
+            Err(e) => return Err(err(e.into())),
+            Ok(_) => {}
         }
         crate::io::check_input_file(&path).map_err(|e| err(e.into()))?;
         check_sqlite_header(&path).map_err(err)?;

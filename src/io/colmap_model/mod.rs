@@ -206,10 +206,27 @@ pub fn detect_format(dir: &Path) -> Result<ModelFormat, ModelError> {
             ModelErrorKind::Io(std::io::Error::new(kind, what)),
         ));
     }
-    [ModelFormat::Binary, ModelFormat::Text]
+    let formats = [ModelFormat::Binary, ModelFormat::Text];
+    if let Some(format) = formats
         .into_iter()
         .find(|format| dir.join(&file_names(*format)[0]).is_file())
-        .ok_or_else(|| ModelError::new(dir, ModelErrorKind::NoModel))
+    {
+        return Ok(format);
+    }
+    // A cameras file that is there but no file (a directory, a device, a symlink loop) is
+    // named, rather than said to be missing.
+    for format in formats {
+        let cameras = dir.join(&file_names(format)[0]);
+        if std::fs::symlink_metadata(&cameras).is_ok() {
+            let problem = std::fs::metadata(&cameras)
+                .and_then(|_| super::check_input_file(&cameras))
+                .err();
+            if let Some(e) = problem {
+                return Err(ModelError::new(&cameras, e.into()));
+            }
+        }
+    }
+    Err(ModelError::new(dir, ModelErrorKind::NoModel))
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, ModelError> {
