@@ -25,6 +25,8 @@ mod options;
 mod outputs;
 #[path = "corpus/splats.rs"]
 mod splats;
+#[path = "corpus/stages.rs"]
+mod stages;
 
 use std::ffi::OsString;
 use std::path::Path;
@@ -52,18 +54,25 @@ fn train_images_args(model: &Path, images: &Path, output: &Path) -> Vec<OsString
     ]
 }
 
-/// Every subcommand `glomesh --help` lists.
-const SUBCOMMANDS: [&str; 9] = [
-    "colmap-info",
-    "quality",
-    "eval-mesh",
-    "sfm",
-    "triangulate",
-    "compare-colmap",
-    "render",
-    "train",
-    "gpu-info",
-];
+/// Every subcommand `glomesh --help` lists (read from it, so a new one needs its cases).
+fn subcommands() -> Vec<String> {
+    let help = std::process::Command::new(env!("CARGO_BIN_EXE_glomesh"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    let help = String::from_utf8_lossy(&help.stdout).into_owned();
+    let listed = help
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "));
+    let names: Vec<String> = listed
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|name| name != "help")
+        .collect();
+    assert!(names.len() >= 12, "subcommands read from --help: {names:?}");
+    names
+}
 
 #[test]
 fn bad_input_corpus() {
@@ -79,6 +88,7 @@ fn bad_input_corpus() {
         ("checkpoints", checkpoints::cases(&s)),
         ("options", options::cases(&s)),
         ("outputs over inputs", outputs::cases(&s)),
+        ("mesh, reconstruct, report", stages::cases(&s)),
     ];
     for (group, cases) in &groups {
         println!("{group}: {} cases", cases.len());
@@ -87,8 +97,8 @@ fn bad_input_corpus() {
     let counts = count_by_subcommand(&cases);
     println!("{} cases by subcommand: {counts:?}", cases.len());
     assert!(cases.len() >= 150, "only {} cases", cases.len());
-    for command in SUBCOMMANDS {
-        assert!(counts.contains_key(command), "no case for {command}");
+    for command in subcommands() {
+        assert!(counts.contains_key(&command), "no case for {command}");
     }
     run_cases(&cases);
 }

@@ -82,7 +82,7 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> FeatureError + '_ {
 }
 
 /// The photos in `dir` (sorted by name), after checking that there are at least two, that each
-/// decodes its header, and that all have one size. Returns `(path, width, height)`.
+/// decodes its header and is not cut short, and that all have one size. Returns `(path, width, height)`.
 pub fn check_photos(dir: &Path) -> Result<Vec<(PathBuf, u32, u32)>, FeatureError> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(io_err(dir))?
@@ -104,10 +104,12 @@ pub fn check_photos(dir: &Path) -> Result<Vec<(PathBuf, u32, u32)>, FeatureError
     }
     let mut out = Vec::with_capacity(paths.len());
     for path in paths {
+        // The header alone reads a cut JPEG's size; COLMAP then extracted no features from
+        // it and the mapper said "the view graph is empty".
         let (width, height) =
-            image::image_dimensions(&path).map_err(|e| FeatureError::Unreadable {
+            crate::io::images::image_size(&path).map_err(|e| FeatureError::Unreadable {
                 path: path.clone(),
-                message: e.to_string(),
+                message: e.kind.to_string(),
             })?;
         if let Some((first, w0, h0)) = out.first().cloned() {
             if (w0, h0) != (width, height) {
