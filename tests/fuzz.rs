@@ -7,7 +7,10 @@
 //! `fuzz_smoke` (in CI) runs a few hundred inputs per target. The ignored `fuzz_<target>` tests
 //! run for `GLOMESH_FUZZ_SECS` seconds (default 60) each, e.g.
 //! `GLOMESH_FUZZ_SECS=600 cargo test --release --test fuzz -- --ignored --test-threads 2`.
-//! `GLOMESH_FUZZ_SEED` changes the generator's seed (default 1).
+//! `GLOMESH_FUZZ_SEED` changes the generator's seed (default 1). Each target's line (inputs,
+//! seconds, panics, inputs over the allocation cap) goes to stderr past the test harness's
+//! capture, so it shows without `--nocapture`, and is appended to
+//! `CARGO_TARGET_TMPDIR/fuzz-report.txt` for the README's table.
 
 #[path = "fuzz/alloc.rs"]
 mod alloc;
@@ -44,8 +47,14 @@ fn allocation_cap(input_len: usize) -> usize {
 
 struct Outcome {
     inputs: u64,
+    panics: u64,
+    over_cap: u64,
+    /// The first few failures, their inputs saved.
     failures: Vec<String>,
 }
+
+/// Failing inputs saved per target; the rest are counted.
+const SAVED_FAILURES: usize = 5;
 
 fn seed() -> u64 {
     std::env::var("GLOMESH_FUZZ_SEED")
@@ -66,10 +75,15 @@ fn save(target: &str, k: u64, input: &[u8]) -> PathBuf {
 fn fuzz(target: &Target, iterations: u64, budget: Duration) -> Outcome {
     let start = Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(seed() ^ fnv(target.name));
-    let mut failures = Vec::new();
+    let mut out = Outcome {
+        inputs: 0,
+        panics: 0,
+        over_cap: 0,
+        failures: Vec::new(),
+    };
     let mut k = 0;
     // The seeds themselves first: they must parse without a panic too.
-    while k < iterations && start.elapsed() < budget && failures.len() < 5 {
+    while k < iterations && start.elapsed() < budget {
         let input = match target.seeds.get(k as usize) {
             Some(s) => s.clone(),
             None => mutate::mutate(&mut rng, &target.seeds),
@@ -78,34 +92,51 @@ fn fuzz(target: &Target, iterations: u64, budget: Duration) -> Outcome {
         alloc::set_context(target.name, k);
         let result = std::panic::catch_unwind(AssertUnwindSafe(|| (target.parse)(&input)));
         let peak = alloc::peak();
-        if result.is_err() {
-            let path = save(target.name, k, &input);
-            failures.push(format!(
-                "{}: input {k} panicked (saved {})",
-                target.name,
-                path.display()
-            ));
+        let failure = if result.is_err() {
+            out.panics += 1;
+            Some("panicked".to_string())
         } else if peak > allocation_cap(input.len()) {
+            out.over_cap += 1;
+            Some(format!(
+                "({} bytes) allocated {peak} bytes at peak",
+                input.len()
+            ))
+        } else {
+            None
+        };
+        if let Some(what) = failure.filter(|_| out.failures.len() < SAVED_FAILURES) {
             let path = save(target.name, k, &input);
-            failures.push(format!(
-                "{}: input {k} ({} bytes) allocated {peak} bytes at peak (saved {})",
+            out.failures.push(format!(
+                "{}: input {k} {what} (saved {})",
                 target.name,
-                input.len(),
                 path.display()
             ));
         }
         k += 1;
     }
-    Outcome {
-        inputs: k,
-        failures,
-    }
+    out.inputs = k;
+    out
 }
 
 fn fnv(name: &str) -> u64 {
     name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
     })
+}
+
+/// One line per target, written past libtest's capture (which takes `print!` output only)
+/// and appended to the report file.
+fn report(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+    let path = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fuzz-report.txt");
+    if let Ok(mut file) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+    {
+        let _ = writeln!(file, "{line}");
+    }
 }
 
 fn run(names: &[&str], iterations: u64, budget: Duration) {
@@ -116,13 +147,17 @@ fn run(names: &[&str], iterations: u64, budget: Duration) {
         }
         let start = Instant::now();
         let outcome = fuzz(&target, iterations, budget);
-        println!(
-            "fuzz {:<10} {:>8} inputs in {:>7.1} s, {} failures",
+        report(&format!(
+            "fuzz {:<10} {:>9} inputs in {:>7.1} s (seed {}, {} seeds): {} panics, {} over \
+             the allocation cap",
             target.name,
             outcome.inputs,
             start.elapsed().as_secs_f64(),
-            outcome.failures.len()
-        );
+            seed(),
+            target.seeds.len(),
+            outcome.panics,
+            outcome.over_cap
+        ));
         failures.extend(outcome.failures);
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
