@@ -266,7 +266,7 @@ fn a_frame_failing_mid_way_leaves_the_previous_out_dir() {
     std::fs::create_dir(&out).expect("out");
     std::fs::write(out.join("old.png"), b"previous").expect("write");
     let model =
-        glomesh::io::colmap_model::read_model(&fixture("garden-mini/sparse")).expect("model");
+        glomesh::io::colmap_model::read_model(fixture("garden-mini/sparse")).expect("model");
     let gaussians =
         glomesh::splat::init::initial_gaussians(&model, &Default::default()).expect("init");
     let mut options = RenderViewsOptions::default();
