@@ -20,8 +20,8 @@ pub enum DelaunayChoice {
 /// tetrahedralization, an SDF fused from the splats' median-depth renders, marching
 /// tetrahedra with the edge filter, vertex colours from the splats. Writes OUTPUT (.obj, .glb or
 /// .ply) and its quality report beside it (OUTPUT.quality.json, OUTPUT.quality.html). A run
-/// trained with `--mesh` brings the SDF it learned (pivot_sdf.bin); it is used instead of a
-/// new fusion unless --fuse-sdf.
+/// trained with `--mesh` also brings the SDF it learned (pivot_sdf.bin): --learned-sdf
+/// extracts that one.
 #[derive(clap::Args)]
 pub struct MeshArgs {
     /// Run directory of `glomesh train` (splats.ply, sparse/, config.toml).
@@ -49,10 +49,11 @@ pub struct MeshArgs {
     /// Delaunay of the pivots: ours, or CGAL's (the reference).
     #[arg(long, value_enum, default_value_t = DelaunayChoice::Rust)]
     pub delaunay: DelaunayChoice,
-    /// Fuse a new SDF from the splats' depth even when the run learned one (`train --mesh`
-    /// writes pivot_sdf.bin, which is used by default).
+    /// Extract the SDF the run learned (`train --mesh` writes pivot_sdf.bin) instead of
+    /// fusing one from the splats' depth. Not the default: measured on spot-mini, the learned
+    /// SDF's mesh is far less accurate than the fused one of the same splats (docs/benchmarks.md).
     #[arg(long)]
-    pub fuse_sdf: bool,
+    pub learned_sdf: bool,
     /// Print the statistics as JSON.
     #[arg(long)]
     pub json: bool,
@@ -113,7 +114,15 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         ctx: &ctx,
         renderer: glomesh::splat::gpu::renderer::GpuRenderer::new(&ctx)?,
     };
-    let learned = run.pivot_sdf.as_deref().filter(|_| !args.fuse_sdf);
+    let learned = match (&run.pivot_sdf, args.learned_sdf) {
+        (Some(logits), true) => Some(logits.as_slice()),
+        (None, true) => anyhow::bail!(
+            "--learned-sdf: {} has no {} (train it with --mesh)",
+            args.run.display(),
+            glomesh::surface::pivot_sdf::FILE_NAME
+        ),
+        (_, false) => None,
+    };
     let mut options = options;
     if learned.is_some() {
         // The learned values belong to pivots placed with the run's budget (its subset

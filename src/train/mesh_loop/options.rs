@@ -29,18 +29,18 @@ pub struct MeshLoopOptions {
     /// lavapipe: the CPU marching tets and Delaunay run on every mesh step / reset (MILo's
     /// `verylowres` is 270k).
     pub max_pivots: usize,
-    /// Adam's rate of the SDF logits, per step (chosen: a logit crosses the occupancy band,
-    /// ±5.3, in about 500 steps).
+    /// Adam's rate of the SDF logits, per step (chosen with the smoother weights, see
+    /// `SMOOTHING_SCALE`: 0.01 let the logits random-walk across the surface between resets).
     pub sdf_lr: f64,
     /// `w_D` of L_MD (SPEC §5, MILo 0.05).
     pub depth_weight: f64,
     /// `w_N` of L_MN (SPEC §5, MILo 0.05).
     pub normal_weight: f64,
-    /// λ of the uniform Laplacian (Meshfacto 10; 0: off).
+    /// λ of the uniform Laplacian (Meshfacto 10, scaled: `SMOOTHING_SCALE`; 0: off).
     pub uniform_laplacian: f64,
-    /// λ of the edge-length loss (Meshfacto 10; 0: off).
+    /// λ of the edge-length loss (Meshfacto 10, scaled; 0: off).
     pub edge_length: f64,
-    /// λ of the normal low-pass (chosen 1, as [`SmoothingRecipe`]; 0: off).
+    /// λ of the normal low-pass (1 as [`SmoothingRecipe`], scaled; 0: off).
     pub normal_lowpass: f64,
     /// Exponent k of the normal low-pass (Meshfacto 2: keeps sharp edges).
     pub normal_k: f64,
@@ -56,6 +56,14 @@ pub struct MeshLoopOptions {
     pub edge_filter: bool,
 }
 
+/// Meshfacto's smoother weights (λ 10) are for its fine meshes, whose edges are ~10⁻³ of the
+/// scene; a lavapipe-sized mesh has edges ~100× longer, and at λ 10 its uniform Laplacian
+/// (≈ 0.3 against L_MD + L_MN ≈ 10⁻³) dissolved the surface and cost Chamfer. Measured on
+/// spot-mini (GT poses, 2,000 steps at 200², eval-mesh of the fused mesh at 90k pivots):
+/// λ 10 / lr 0.01: 0.728% Chamfer, F 0.818; λ 0.1 / lr 0.001: 0.488%, F 0.899; no mesh phase:
+/// 0.556%, F 0.848. So the recipe's weights times 0.01.
+const SMOOTHING_SCALE: f64 = 0.01;
+
 impl Default for MeshLoopOptions {
     fn default() -> Self {
         let recipe = SmoothingRecipe::default();
@@ -67,12 +75,12 @@ impl Default for MeshLoopOptions {
             sdf_reset_every: 500,
             sdf_reset_stop_fraction: 0.8,
             max_pivots: 90_000,
-            sdf_lr: 0.01,
+            sdf_lr: 0.001,
             depth_weight: 0.05,
             normal_weight: 0.05,
-            uniform_laplacian: recipe.uniform_laplacian,
-            edge_length: recipe.edge_length,
-            normal_lowpass: recipe.normal_lowpass,
+            uniform_laplacian: SMOOTHING_SCALE * recipe.uniform_laplacian,
+            edge_length: SMOOTHING_SCALE * recipe.edge_length,
+            normal_lowpass: SMOOTHING_SCALE * recipe.normal_lowpass,
             normal_k: recipe.normal_k,
             truncation: 0.1,
             min_alpha: 0.5,
