@@ -75,6 +75,7 @@ fn bad_folders_are_one_line_and_leave_nothing() {
     // No COLMAP on the PATH: named, with the install command.
     let out = glomesh(&["reconstruct", p, "--output", run_s], Some("/nonexistent"));
     one_line_error(&out, &["colmap", "apt-get install colmap"]);
+    assert!(!run.exists(), "a missing COLMAP left a run directory");
 }
 
 #[test]
@@ -148,7 +149,7 @@ fn killed_during_training_the_same_command_resumes_to_the_same_mesh() {
     std::env::set_var("LP_NUM_THREADS", "1");
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("c.toml");
-    std::fs::write(&config, "[train.train]\ncheckpoint_every = 20\n").unwrap();
+    std::fs::write(&config, "[train]\ncheckpoint_every = 20\n").unwrap();
     let images = fixture_images();
     let args = |run: &Path| -> Vec<String> {
         [
@@ -221,4 +222,211 @@ fn killed_during_training_the_same_command_resumes_to_the_same_mesh() {
         std::fs::read(whole.join("mesh.obj")).unwrap(),
         "the resumed run's mesh differs"
     );
+}
+
+fn spot() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/spot-mini")
+}
+
+fn stdout_of(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+/// The stages `ran` in a reconstruct summary, in order.
+fn ran(stdout: &str) -> Vec<String> {
+    stdout
+        .lines()
+        .filter(|l| l.contains(" ran "))
+        .filter_map(|l| l.split_whitespace().next().map(String::from))
+        .collect()
+}
+
+/// On spot-mini with its GT poses (no COLMAP), sized for a debug build: a config dumped by
+/// `train --dump-config` is reconstruct's config as it is; config.toml records every effective
+/// option; a changed option redoes its stage and the later ones; a stage whose file is gone is
+/// redone; a bad value from the file is refused before anything is rewritten; `mesh` and
+/// `report` take the reconstruct run directory as it is.
+#[test]
+fn options_and_files_decide_what_is_redone() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("train.toml");
+    let dumped = glomesh(
+        &[
+            "train",
+            "--dump-config",
+            "--steps",
+            "12",
+            "--downscale",
+            "8",
+        ],
+        None,
+    );
+    let mut text = stdout_of(&dumped);
+    text.push_str("\n[surface]\nmax_pivots = 20000\n");
+    let text = text.replace("random_points = 20000", "random_points = 1500");
+    std::fs::write(&config, text).unwrap();
+    let run = dir.path().join("run");
+    let images = spot().join("images");
+    let (gt_poses, gt_mesh) = (spot().join("sparse_gt"), spot().join("gt_mesh.obj"));
+    let args = |extra: &[&str]| -> std::process::Output {
+        let mut a = vec![
+            "reconstruct",
+            images.to_str().unwrap(),
+            "--output",
+            run.to_str().unwrap(),
+            "--gt-poses",
+            gt_poses.to_str().unwrap(),
+            "--gt-mesh",
+            gt_mesh.to_str().unwrap(),
+            "--quality",
+            "preview",
+            "--white-background",
+            "--config",
+            config.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        glomesh(&a, None)
+    };
+    let first = stdout_of(&args(&[]));
+    assert_eq!(ran(&first).len(), 5, "{first}");
+    assert!(first.contains("Chamfer"), "{first}");
+    let written = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    for line in [
+        "quality = \"preview\"",
+        "steps = 12",
+        "downscale = 8",
+        "freeze_all = true",
+    ] {
+        assert!(
+            written.contains(line),
+            "{line:?} not in config.toml:\n{written}"
+        );
+    }
+    // The same run again from its own config.toml: nothing to do.
+    let own = run.join("config.toml");
+    let again = glomesh(
+        &[
+            "reconstruct",
+            images.to_str().unwrap(),
+            "--output",
+            run.to_str().unwrap(),
+            "--gt-poses",
+            gt_poses.to_str().unwrap(),
+            "--gt-mesh",
+            gt_mesh.to_str().unwrap(),
+            "--config",
+            own.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert_eq!(ran(&stdout_of(&again)), Vec::<String>::new());
+    // More steps: training and what follows are redone, from scratch (no refused resume).
+    let more = stdout_of(&args(&["--steps", "16"]));
+    assert_eq!(ran(&more), ["03-train", "04-mesh", "05-eval"], "{more}");
+    let metrics = std::fs::read_to_string(run.join("03-train/metrics.json")).unwrap();
+    assert!(metrics.contains("\"steps\": 16"), "{metrics}");
+    // A stage's file gone: that stage and the later ones are redone.
+    std::fs::remove_file(run.join("04-mesh/mesh.glb")).unwrap();
+    let healed = stdout_of(&args(&["--steps", "16"]));
+    assert_eq!(ran(&healed), ["04-mesh", "05-eval"], "{healed}");
+    assert!(run.join("04-mesh/mesh.glb").is_file());
+    // A value from the file that the CLI would refuse: one line, nothing rewritten.
+    let before = [
+        std::fs::read(run.join("config.toml")).unwrap(),
+        std::fs::read(run.join("04-mesh/manifest.json")).unwrap(),
+    ];
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[surface]\ntruncation = 40.0\n").unwrap();
+    let out = glomesh(
+        &[
+            "reconstruct",
+            images.to_str().unwrap(),
+            "--output",
+            run.to_str().unwrap(),
+            "--config",
+            bad.to_str().unwrap(),
+        ],
+        None,
+    );
+    one_line_error(&out, &["surface.truncation = 40", "(0, 1]"]);
+    let after = [
+        std::fs::read(run.join("config.toml")).unwrap(),
+        std::fs::read(run.join("04-mesh/manifest.json")).unwrap(),
+    ];
+    assert_eq!(before, after, "a refused run rewrote the run directory");
+    // `mesh` meshes the run's 03-train; `report` finds the photos in the manifests.
+    let mesh = dir.path().join("again.obj");
+    let out = glomesh(
+        &[
+            "mesh",
+            "--run",
+            run.to_str().unwrap(),
+            "--output",
+            mesh.to_str().unwrap(),
+        ],
+        None,
+    );
+    stdout_of(&out);
+    std::fs::remove_file(run.join("report.html")).unwrap();
+    let out = glomesh(&["report", "--run", run.to_str().unwrap()], None);
+    assert!(stdout_of(&out).contains("report.html"));
+    assert!(run.join("report.html").is_file());
+}
+
+/// `reconstruct --dump-config` prints the effective options, --quality's downscale for the
+/// photos included; a file in the old `[train.train]` layout and a TOML error are one line each.
+#[test]
+fn dump_config_and_config_errors() {
+    let images = spot().join("images");
+    let out = glomesh(
+        &[
+            "reconstruct",
+            "--dump-config",
+            images.to_str().unwrap(),
+            "--quality",
+            "preview",
+        ],
+        None,
+    );
+    let text = stdout_of(&out);
+    // 400 px photos at preview's ≈ 200 px.
+    assert!(
+        text.contains("downscale = 2") && text.contains("steps = 1000"),
+        "{text}"
+    );
+    let config: glomesh::pipeline::ReconstructConfig = toml::from_str(&text).unwrap();
+    assert_eq!(config.views.downscale, 2);
+    let dir = tempfile::tempdir().unwrap();
+    let old = dir.path().join("old.toml");
+    std::fs::write(&old, "[train.train]\ncheckpoint_every = 20\n").unwrap();
+    let out = glomesh(
+        &[
+            "reconstruct",
+            "--dump-config",
+            "--config",
+            old.to_str().unwrap(),
+        ],
+        None,
+    );
+    one_line_error(&out, &["old.toml", "[train.train]", "[train]"]);
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "quality = \"preview\"\n\n[train]\nsteps = \"many\"\n").unwrap();
+    for command in ["reconstruct", "train"] {
+        let out = glomesh(
+            &[command, "--dump-config", "--config", bad.to_str().unwrap()],
+            None,
+        );
+        let needle = if command == "train" {
+            // `quality` is reconstruct's: train names it first.
+            "bad.toml:1:1: unknown field `quality`"
+        } else {
+            "bad.toml:4:9: invalid type: string \"many\""
+        };
+        one_line_error(&out, &[needle]);
+    }
 }

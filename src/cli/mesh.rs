@@ -23,7 +23,8 @@ pub enum DelaunayChoice {
 /// not yet refined against the splats' depth and normals (the mesh-in-the-loop training phase).
 #[derive(clap::Args)]
 pub struct MeshArgs {
-    /// Run directory of `glomesh train` (splats.ply, sparse/, config.toml).
+    /// Run directory of `glomesh train` (splats.ply, sparse/, config.toml), or of `glomesh
+    /// reconstruct` (its 03-train is meshed).
     #[arg(long, value_name = "RUN_DIR")]
     pub run: PathBuf,
     /// The mesh to write: .obj, .glb or .ply.
@@ -59,6 +60,17 @@ fn beside(output: &Path, ext: &str) -> PathBuf {
     output.with_file_name(name)
 }
 
+/// The training run in `run`: `run` itself, or a reconstruct run's `03-train`.
+fn training_dir(run: &Path) -> PathBuf {
+    let train = run.join(glomesh::pipeline::Stage::Train.dir_name());
+    // Without splats of its own, a reconstruct run's error then names 03-train/splats.ply.
+    if !run.join("splats.ply").exists() && train.is_dir() {
+        train
+    } else {
+        run.to_path_buf()
+    }
+}
+
 /// `glomesh mesh` (see [`MeshArgs`]).
 pub fn run(args: MeshArgs) -> anyhow::Result<()> {
     use glomesh::mesh::{report, report_html};
@@ -69,26 +81,6 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
             args.output.display()
         );
     }
-    crate::options::positive("truncation", args.truncation)?;
-    if args.max_pivots < 9 {
-        anyhow::bail!(
-            "--max-pivots {}: must be at least 9 (the pivots of one Gaussian)",
-            args.max_pivots
-        );
-    }
-    // The mesh must not replace what it is made from (splats.ply, the model, the config).
-    let inputs: Vec<(&'static str, PathBuf)> = [
-        ("splats.ply", "splats.ply"),
-        ("sparse", "sparse"),
-        ("config.toml", "config.toml"),
-    ]
-    .into_iter()
-    .map(|(label, name)| (label, args.run.join(name)))
-    .collect();
-    let inputs: Vec<(&'static str, &Path)> =
-        inputs.iter().map(|(l, p)| (*l, p.as_path())).collect();
-    let written = [beside(&args.output, "json"), beside(&args.output, "html")];
-    crate::options::check_output("--output", &args.output, &inputs, &written)?;
     let options = SurfaceOptions {
         max_pivots: args.max_pivots,
         truncation: args.truncation,
@@ -101,7 +93,23 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         },
         ..Default::default()
     };
-    let run = glomesh::surface::run_dir::read_run_dir(&args.run)?;
+    glomesh::pipeline::config::validate_surface(&options)
+        .map_err(|e| anyhow::anyhow!(e.as_flag()))?;
+    let run_dir = training_dir(&args.run);
+    // The mesh must not replace what it is made from (splats.ply, the model, the config).
+    let inputs: Vec<(&'static str, PathBuf)> = [
+        ("splats.ply", "splats.ply"),
+        ("sparse", "sparse"),
+        ("config.toml", "config.toml"),
+    ]
+    .into_iter()
+    .map(|(label, name)| (label, run_dir.join(name)))
+    .collect();
+    let inputs: Vec<(&'static str, &Path)> =
+        inputs.iter().map(|(l, p)| (*l, p.as_path())).collect();
+    let written = [beside(&args.output, "json"), beside(&args.output, "html")];
+    crate::options::check_output("--output", &args.output, &inputs, &written)?;
+    let run = glomesh::surface::run_dir::read_run_dir(&run_dir)?;
     let ctx = glomesh::gpu::GpuContext::new()?;
     let mut frames = glomesh::splat::gpu::renderer::GpuFrames {
         ctx: &ctx,

@@ -2,30 +2,41 @@
 
 use std::path::PathBuf;
 
+use glomesh::pipeline::config::SetInFile;
 use glomesh::pipeline::features::Matching;
 use glomesh::pipeline::{Quality, ReconstructConfig, Reconstruction, Stage};
 
 /// A folder of photos to a mesh: COLMAP SIFT features and matches, the global mapper, joint
 /// training of splats and poses, the mesh of the splats. Each stage writes OUTPUT/NN-stage/ with a
 /// manifest; running the same command again skips the stages that are done and resumes training
-/// from its checkpoint. Writes OUTPUT/mesh.obj, OUTPUT/mesh.glb and OUTPUT/config.toml.
+/// from its checkpoint; a changed option redoes its stage and the later ones. Writes
+/// OUTPUT/mesh.obj, OUTPUT/mesh.glb, OUTPUT/report.html and OUTPUT/config.toml (every effective
+/// option; `--config` reads it back). Options: the defaults, then --quality's steps and
+/// downscale, then a --config file, then the flags.
 #[derive(clap::Args)]
 pub struct ReconstructArgs {
     /// Folder of photos (.jpg, .jpeg, .png) of one camera and one size.
-    #[arg(value_name = "IMAGES_DIR")]
-    pub images: PathBuf,
+    #[arg(value_name = "IMAGES_DIR", required_unless_present = "dump_config")]
+    pub images: Option<PathBuf>,
     /// Run directory.
-    #[arg(long, value_name = "RUN_DIR")]
-    pub output: PathBuf,
-    /// Training size and length.
-    #[arg(long, value_enum, default_value_t = Quality::Default)]
-    pub quality: Quality,
+    #[arg(long, value_name = "RUN_DIR", required_unless_present = "dump_config")]
+    pub output: Option<PathBuf>,
+    /// Training size and length: preview (≈ 200 px, 1,000 steps), default (≈ 400 px, 3,000),
+    /// high (full size, 7,000) [default: the config file's, else default].
+    #[arg(long, value_enum)]
+    pub quality: Option<Quality>,
     /// Image pairs to match (default: exhaustive up to 200 photos, sequential above).
     #[arg(long, value_enum)]
     pub matching: Option<Matching>,
-    /// Options from a TOML file (the layout of OUTPUT/config.toml).
+    /// Options from a TOML file: the layout of OUTPUT/config.toml and of --dump-config, whose
+    /// [train], [views] and [init] are `glomesh train --dump-config`'s; missing keys keep their
+    /// defaults.
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
+    /// Print the options this run would use as TOML and exit (with IMAGES_DIR, the downscale
+    /// --quality picks for its photos).
+    #[arg(long)]
+    pub dump_config: bool,
     /// Rerun from this stage on even if its manifest matches.
     #[arg(long, value_enum)]
     pub from: Option<Stage>,
@@ -47,40 +58,62 @@ pub struct ReconstructArgs {
     pub json: bool,
 }
 
+impl ReconstructArgs {
+    /// The effective options: defaults, --quality's steps and downscale for `photos`, the
+    /// --config file, the flags; checked whatever their source.
+    fn config(&self, photos: &[(PathBuf, u32, u32)]) -> anyhow::Result<ReconstructConfig> {
+        let (mut config, set) = match &self.config {
+            Some(path) => ReconstructConfig::read(path)?,
+            None => (ReconstructConfig::default(), SetInFile::default()),
+        };
+        if let Some(quality) = self.quality {
+            config.quality = quality;
+        }
+        config.apply_quality(photos, set);
+        if self.matching.is_some() {
+            config.features.matching = self.matching;
+        }
+        if self.white_background {
+            config.views.background = [1.0; 3];
+            config.train.render.background = [1.0; 3];
+        }
+        if let Some(steps) = self.steps {
+            crate::options::at_least_one("steps", steps.into(), "must be at least 1")?;
+            config.train.steps = steps;
+        }
+        // Exact poses stay exact.
+        config.train.pose.freeze_all |= self.gt_poses.is_some();
+        config.validate()?;
+        Ok(config)
+    }
+}
+
 /// `glomesh reconstruct` (see [`ReconstructArgs`]).
 pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
-    let mut config = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            toml::from_str::<ReconstructConfig>(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?
-        }
-        None => ReconstructConfig::default(),
+    if args.dump_config {
+        let photos = match &args.images {
+            Some(dir) => glomesh::pipeline::features::check_photos(dir)?,
+            None => Vec::new(),
+        };
+        print!("{}", args.config(&photos)?.to_toml());
+        return Ok(());
+    }
+    let (Some(images), Some(output)) = (&args.images, &args.output) else {
+        anyhow::bail!("IMAGES_DIR and --output are required (clap checks them)");
     };
-    config.quality = args.quality;
-    if args.matching.is_some() {
-        config.features.matching = args.matching;
-    }
-    if args.white_background {
-        config.train.views.background = [1.0; 3];
-        config.train.train.render.background = [1.0; 3];
-    }
-    if let Some(steps) = args.steps {
-        crate::options::at_least_one("steps", steps.into(), "must be at least 1")?;
-        config.train.train.steps = steps;
-    }
-    // Bad photos are one line before any GPU or COLMAP work.
-    glomesh::pipeline::features::check_photos(&args.images)?;
-    let mut inputs = vec![("IMAGES_DIR", args.images.as_path())];
+    // Bad photos and options are one line before any GPU or COLMAP work.
+    let photos = glomesh::pipeline::features::check_photos(images)?;
+    let config = args.config(&photos)?;
+    let mut inputs = vec![("IMAGES_DIR", images.as_path())];
     inputs.extend(args.gt_poses.as_deref().map(|p| ("--gt-poses", p)));
     inputs.extend(args.gt_mesh.as_deref().map(|p| ("--gt-mesh", p)));
-    crate::options::check_output("--output", &args.output, &inputs, &[])?;
-    let _lock = glomesh::io::lock::OutputLock::acquire(&args.output)?;
+    inputs.extend(args.config.as_deref().map(|p| ("--config", p)));
+    crate::options::check_output("--output", output, &inputs, &[])?;
+    let _lock = glomesh::io::lock::OutputLock::acquire(output)?;
     let ctx = glomesh::gpu::GpuContext::new()?;
     let job = Reconstruction {
-        images: &args.images,
-        output: &args.output,
+        images,
+        output,
         config: &config,
         from: args.from,
         gt_poses: args.gt_poses.as_deref(),

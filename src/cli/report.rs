@@ -11,15 +11,25 @@ pub struct ReportArgs {
     /// Run directory of `glomesh reconstruct`.
     #[arg(long, value_name = "RUN_DIR")]
     pub run: PathBuf,
-    /// The photos the run was made from.
+    /// The photos the run was made from (default: the folder its manifests record).
     #[arg(long, value_name = "IMAGES_DIR")]
-    pub images: PathBuf,
+    pub images: Option<PathBuf>,
 }
 
 /// `glomesh report` (see [`ReportArgs`]).
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
+    let images = match args.images {
+        Some(images) => images,
+        None => glomesh::pipeline::run_images(&args.run).ok_or_else(|| {
+            anyhow::anyhow!(
+                "--run {}: no stage manifest names the photos' folder (not a reconstruct run, \
+                 or made by an older glomesh); pass --images",
+                args.run.display()
+            )
+        })?,
+    };
     let ctx = glomesh::gpu::GpuContext::new()?;
-    let path = glomesh::report::write_run_report(&ctx, &args.run, &args.images)?;
+    let path = glomesh::report::write_run_report(&ctx, &args.run, &images)?;
     println!("report   {}", path.display());
     Ok(())
 }

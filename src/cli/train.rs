@@ -67,9 +67,12 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = defaults().train.checkpoint_every)]
     pub checkpoint_every: u32,
     /// Continue from OUTPUT/checkpoints/latest.ckpt (refused if an option other than the
-    /// step count or an interval changed).
+    /// step count or an interval changed, or if --steps is below the checkpoint's step).
     #[arg(long)]
     pub resume: bool,
+    /// Train anew into an OUTPUT that holds a run (refused without --resume or --force).
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
     /// Ground-truth poses (COLMAP model or NeRF transforms JSON) for pose metrics.
     #[arg(long, value_name = "MODEL|JSON")]
     pub gt: Option<PathBuf>,
@@ -121,7 +124,7 @@ impl TrainArgs {
     /// line (`matches` tells which were).
     pub fn config(&self, matches: &ArgMatches) -> anyhow::Result<TrainConfig> {
         let mut c = match &self.config {
-            Some(path) => TrainConfig::read(path)?,
+            Some(path) => glomesh::io::toml_file::read::<TrainConfig>(path)?,
             None => TrainConfig::default(),
         };
         let given = |id: &str| matches.value_source(id) == Some(ValueSource::CommandLine);
@@ -171,6 +174,39 @@ impl TrainArgs {
     }
 }
 
+/// Refuses to train over a run in `output` unless asked to (--resume or --force), and a resume
+/// whose checkpoint is past --steps (it would stop at once and report the checkpoint's step).
+fn check_existing_run(
+    output: &std::path::Path,
+    checkpoint: &std::path::Path,
+    (resume, force): (bool, bool),
+    steps: u32,
+) -> anyhow::Result<()> {
+    if resume {
+        let at = glomesh::train::checkpoint::load(checkpoint)?.step;
+        if at > u64::from(steps) {
+            anyhow::bail!(
+                "--steps {steps}: {} is at step {at}; ask for at least {at} steps to resume, \
+                 or --force to train anew",
+                checkpoint.display()
+            );
+        }
+        return Ok(());
+    }
+    let existing = ["splats.ply", "metrics.json", "checkpoints/latest.ckpt"]
+        .map(|name| output.join(name))
+        .into_iter()
+        .find(|path| path.exists());
+    match existing {
+        Some(path) if !force => anyhow::bail!(
+            "--output {}: holds a run ({}); --resume to continue it, --force to train anew",
+            output.display(),
+            path.display()
+        ),
+        _ => Ok(()),
+    }
+}
+
 /// `glomesh train` (see [`TrainArgs`]).
 pub fn run(args: TrainArgs, matches: &ArgMatches) -> anyhow::Result<()> {
     let config = args.config(matches)?;
@@ -198,6 +234,12 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> anyhow::Result<()> {
     if args.resume && !checkpoint.is_file() {
         return Err(glomesh::train::run::TrainRunError::NoCheckpoint(checkpoint).into());
     }
+    check_existing_run(
+        &output,
+        &checkpoint,
+        (args.resume, args.force),
+        config.train.steps,
+    )?;
     let run = glomesh::train::run::TrainRun {
         model,
         images,

@@ -9,6 +9,7 @@ pub mod images;
 pub mod lock;
 pub mod nerf_transforms;
 pub mod summary;
+pub mod toml_file;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -126,6 +126,25 @@ pub fn check_photos(dir: &Path) -> Result<Vec<(PathBuf, u32, u32)>, FeatureError
     Ok(out)
 }
 
+/// Checks that `options.colmap` names a program (a path to a file, or a name found on the PATH)
+/// before anything is written: a missing COLMAP is one line, not a half-made run directory.
+pub fn check_colmap(options: &FeatureOptions) -> Result<(), FeatureError> {
+    let colmap = &options.colmap;
+    let found = if colmap.components().count() > 1 {
+        colmap.is_file()
+    } else {
+        std::env::var_os("PATH")
+            .is_some_and(|path| std::env::split_paths(&path).any(|dir| dir.join(colmap).is_file()))
+    };
+    if found {
+        Ok(())
+    } else {
+        Err(FeatureError::NoColmap {
+            colmap: colmap.clone(),
+        })
+    }
+}
+
 /// Runs `colmap <step> args…` with its output in `log`, feeding lines that match `progress`
 /// (e.g. "Processed file [3/12]") to `bar`.
 fn run_colmap(

@@ -1,7 +1,8 @@
 //! `glomesh reconstruct`: a folder of photos to a mesh, as stages that each write into
 //! `RUN/NN-stage/` with a `manifest.json` (the hash of its inputs and options, its timings).
-//! A stage whose manifest matches is skipped, so a killed run resumes at the stage it stopped in
-//! (training resumes from its checkpoint); `from` reruns from a stage on.
+//! A stage whose manifest matches and whose files are intact is skipped, so a killed run resumes
+//! at the stage it stopped in (training resumes from its checkpoint); a changed option redoes its
+//! stage and every later one from empty directories, as does `from`.
 //!
 //! 1. `01-features`: COLMAP SIFT + matching ([`features`]) into `database.db`;
 //! 2. `02-sfm`: the global mapper into `0/`;
@@ -14,66 +15,24 @@
 //! points starts from random Gaussians.
 //!
 //! The mesh is also copied to `RUN/mesh.obj` and `RUN/mesh.glb`, the run is drawn in
-//! `RUN/report.html` ([`crate::report`]); `RUN/config.toml` holds the config.
+//! `RUN/report.html` ([`crate::report`]); `RUN/config.toml` holds the effective config
+//! ([`config`]).
 
+pub mod config;
 pub mod features;
 pub mod manifest;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
+
+pub use config::{Quality, ReconstructConfig};
 
 use crate::gpu::GpuContext;
 use crate::surface::SurfaceOptions;
-use crate::train::config::TrainConfig;
-use features::{FeatureError, FeatureOptions};
+use features::FeatureError;
 use manifest::Manifest;
-
-/// How long and at what size to train (the other options keep their defaults).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Quality {
-    /// ≈ 200 px images, 1,000 steps: minutes on a laptop CPU.
-    Preview,
-    /// ≈ 400 px, 3,000 steps.
-    Default,
-    /// Full size, 7,000 steps.
-    High,
-}
-
-impl Quality {
-    /// (longest image side to train at, steps); 0: full size.
-    fn size_and_steps(self) -> (u32, u32) {
-        match self {
-            Self::Preview => (200, 1000),
-            Self::Default => (400, 3000),
-            Self::High => (0, 7000),
-        }
-    }
-}
-
-/// Everything `reconstruct` takes: one serde struct of the stages' options.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ReconstructConfig {
-    pub quality: Quality,
-    pub features: FeatureOptions,
-    /// Training; `steps` and `views.downscale` come from `quality` unless set here.
-    pub train: TrainConfig,
-    pub surface: SurfaceOptions,
-}
-
-impl Default for ReconstructConfig {
-    fn default() -> Self {
-        Self {
-            quality: Quality::Default,
-            features: FeatureOptions::default(),
-            train: TrainConfig::default(),
-            surface: SurfaceOptions::default(),
-        }
-    }
-}
 
 /// The stages, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum)]
@@ -137,6 +96,10 @@ pub enum ReconstructError {
     Accuracy(#[from] crate::eval::mesh_accuracy::MeshAccuracyError),
     #[error(transparent)]
     Report(#[from] crate::report::ReportError),
+    #[error(transparent)]
+    Config(#[from] config::BadValue),
+    #[error("--gt-mesh {}: {message}", path.display())]
+    GtMesh { path: PathBuf, message: String },
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -184,47 +147,68 @@ pub struct Reconstruction<'a> {
     pub progress: bool,
 }
 
-/// Runs every stage whose manifest does not match (module docs).
+/// Runs every stage whose manifest does not match or whose files are not intact, and every
+/// stage after one that ran (module docs). Checks everything it can before it writes anything.
 pub fn reconstruct(
     ctx: &GpuContext,
     job: &Reconstruction<'_>,
 ) -> Result<ReconstructReport, ReconstructError> {
     let photos = features::check_photos(job.images)?;
+    job.config.validate()?;
+    match job.gt_poses {
+        Some(gt) => drop(crate::io::colmap_model::read_model(gt)?),
+        None => features::check_colmap(&job.config.features)?,
+    }
+    if let Some(gt) = job.gt_mesh {
+        crate::mesh::read_mesh(gt).map_err(|e| ReconstructError::GtMesh {
+            path: gt.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    }
     std::fs::create_dir_all(job.output).map_err(io_err(job.output))?;
-    let config_text = toml::to_string(job.config).unwrap_or_default();
-    crate::io::write_atomic(&job.output.join("config.toml"), config_text.as_bytes())
-        .map_err(io_err(job.output))?;
+    let config_path = job.output.join("config.toml");
+    crate::io::write_atomic(&config_path, job.config.to_toml().as_bytes())
+        .map_err(io_err(&config_path))?;
     let mut chain = manifest::photo_list_hash(&photos);
     let mut stages = Vec::new();
     let mut summary = StageSummary::default();
+    // A stage that ran may have made other outputs (COLMAP, thread timing): the later stages
+    // are redone from them.
+    let mut redo_rest = false;
     for stage in Stage::ALL {
         if stage == Stage::Eval && job.gt_mesh.is_none() {
             continue;
         }
         let dir = job.output.join(stage.dir_name());
-        let options = stage_options(job, stage, &photos);
+        let options = stage_options(job, stage);
         let inputs = manifest::chain_hash(chain, &options);
-        let forced = job.from.is_some_and(|from| stage >= from);
-        let current = !forced && Manifest::read(&dir).is_some_and(|m| m.matches(inputs));
+        let forced = redo_rest || job.from.is_some_and(|from| stage >= from);
+        let current = !forced
+            && Manifest::read(&dir).is_some_and(|m| m.matches(inputs) && m.outputs_intact(&dir));
         let start = Instant::now();
-        if !current {
-            // A forced stage starts clean (a checkpoint of other options would refuse to
-            // resume); an unfinished one keeps its files, so training resumes.
-            if forced && dir.exists() {
+        if current {
+            summary.read_back(stage, &dir)?;
+        } else {
+            // Only a stage of these very inputs that was killed half-way keeps its files (so
+            // training resumes from its checkpoint); any other starts from an empty directory.
+            if dir.exists() && (forced || !Manifest::started_with(&dir, inputs)) {
                 std::fs::remove_dir_all(&dir).map_err(io_err(&dir))?;
             }
             std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
             Manifest::remove(&dir)?;
+            Manifest::mark_started(&dir, inputs)?;
             run_stage(ctx, job, stage, &dir, &photos, &mut summary)?;
+            let seconds = start.elapsed().as_secs_f64();
             Manifest::new(
+                &dir,
                 stage.dir_name(),
                 inputs,
                 &options,
-                start.elapsed().as_secs_f64(),
-            )
+                seconds,
+                job.images,
+            )?
             .write(&dir)?;
-        } else {
-            summary.read_back(stage, &dir)?;
+            redo_rest = true;
         }
         stages.push((
             stage.dir_name().to_string(),
@@ -256,6 +240,13 @@ pub fn reconstruct(
         accuracy: summary.accuracy,
         stages,
     })
+}
+
+/// The photos' folder of the reconstruct run in `run`, from its stages' manifests.
+pub fn run_images(run: &Path) -> Option<PathBuf> {
+    Stage::ALL
+        .iter()
+        .find_map(|stage| Manifest::read(&run.join(stage.dir_name()))?.images)
 }
 
 /// Figures the report takes from the stages (run now or read back from their outputs).
@@ -298,11 +289,7 @@ impl StageSummary {
 }
 
 /// The options that shape `stage`'s output (what its manifest hashes).
-fn stage_options(
-    job: &Reconstruction<'_>,
-    stage: Stage,
-    photos: &[(PathBuf, u32, u32)],
-) -> serde_json::Value {
+fn stage_options(job: &Reconstruction<'_>, stage: Stage) -> serde_json::Value {
     fn json(value: &impl Serialize) -> serde_json::Value {
         serde_json::to_value(value).unwrap_or(serde_json::Value::Null)
     }
@@ -311,7 +298,7 @@ fn stage_options(
         (Stage::Features, Some(_)) => serde_json::Value::Null,
         (Stage::Features, None) => json(&config.features),
         (Stage::Sfm, gt) => json(&gt),
-        (Stage::Train, gt) => json(&train_config(config, photos, gt.is_some())),
+        (Stage::Train, gt) => json(&train_config(config, gt.is_some())),
         (Stage::Mesh, _) => json(&config.surface),
         (Stage::Eval, _) => json(&(job.gt_mesh, eval_options())),
     }
@@ -322,25 +309,13 @@ fn eval_options() -> crate::eval::mesh_accuracy::MeshAccuracyOptions {
     Default::default()
 }
 
-/// The training config of a reconstruction: `quality`'s steps and downscale where the config
-/// leaves the defaults.
+/// The training config of a reconstruction: GT poses stay fixed.
 pub fn train_config(
     config: &ReconstructConfig,
-    photos: &[(PathBuf, u32, u32)],
     gt_poses: bool,
-) -> TrainConfig {
-    let mut train = config.train.clone();
-    // Exact poses stay exact.
+) -> crate::train::config::TrainConfig {
+    let mut train = config.train_config();
     train.train.pose.freeze_all |= gt_poses;
-    let defaults = TrainConfig::default();
-    let (side, steps) = config.quality.size_and_steps();
-    if train.train.steps == defaults.train.steps {
-        train.train.steps = steps;
-    }
-    if train.views.downscale == defaults.views.downscale && side > 0 {
-        let longest = photos.iter().map(|p| p.1.max(p.2)).max().unwrap_or(side);
-        train.views.downscale = (longest / side).max(1);
-    }
     train
 }
 
@@ -387,7 +362,7 @@ fn run_stage(
             crate::sfm::output::write_sfm_output(dir, &result, false)?;
             summary.registered = result.model.images.len();
         }
-        Stage::Train => summary.psnr = train_stage(ctx, job, photos, dir)?,
+        Stage::Train => summary.psnr = train_stage(ctx, job, dir)?,
         Stage::Mesh => {
             let run = crate::surface::run_dir::read_run_dir(&stage_dir(Stage::Train))?;
             let (vertices, faces) = mesh_stage(ctx, &run, &job.config.surface, dir)?;
@@ -411,10 +386,9 @@ fn run_stage(
 fn train_stage(
     ctx: &GpuContext,
     job: &Reconstruction<'_>,
-    photos: &[(PathBuf, u32, u32)],
     dir: &Path,
 ) -> Result<f64, ReconstructError> {
-    let config = train_config(job.config, photos, job.gt_poses.is_some());
+    let config = train_config(job.config, job.gt_poses.is_some());
     let resume = dir.join("checkpoints/latest.ckpt").is_file();
     let run = crate::train::run::TrainRun {
         model: job.output.join(Stage::Sfm.dir_name()).join("0"),
