@@ -275,5 +275,11 @@ fn train_killed_at_random_points_leaves_old_or_new() {
     let a = train(&previous, "2");
     let refs: Vec<&std::ffi::OsStr> = a.iter().map(|s| s.as_os_str()).collect();
     run_ok(&refs);
-    kill_test("train", &previous, &|out| train(out, "8"), 20);
+    // Each kill point trains over the previous run: --force says so.
+    let again = |out: &Path| {
+        let mut a = train(out, "8");
+        a.push("--force".into());
+        a
+    };
+    kill_test("train", &previous, &again, 20);
 }

@@ -291,3 +291,47 @@ fn a_dummy_group_is_one_table_entry() {
     let err = plain.resume_from(&path).unwrap_err().to_string();
     assert!(err.contains("dummy×2"), "{err}");
 }
+
+/// A finished run is not trained over silently: again into it is refused without --resume or
+/// --force, and a resume whose checkpoint is past --steps is refused (it would stop at once and
+/// report the checkpoint's step), each in one line.
+#[test]
+fn a_finished_run_is_resumed_or_forced_never_overwritten() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    let (model, images) = (fixture().join("sparse/0"), fixture().join("images"));
+    let args = |extra: &[&str]| -> std::process::Output {
+        let mut a = vec!["train", "--model", model.to_str().unwrap()];
+        a.extend(["--images", images.to_str().unwrap()]);
+        a.extend(["--output", run_dir.to_str().unwrap()]);
+        a.extend(["--downscale", "8", "--eval-every", "0"]);
+        a.extend_from_slice(extra);
+        glomesh(&a)
+    };
+    stdout(&args(&["--steps", "3"]));
+    let one_line = |out: &std::process::Output, needles: &[&str]| {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        for n in needles {
+            assert!(err.contains(n), "{n:?} not in {err}");
+        }
+    };
+    let splats = std::fs::read(run_dir.join("splats.ply")).unwrap();
+    one_line(
+        &args(&["--steps", "3"]),
+        &["holds a run", "--resume", "--force"],
+    );
+    one_line(
+        &args(&["--steps", "2", "--resume"]),
+        &["--steps 2", "at step 3", "at least 3"],
+    );
+    assert_eq!(std::fs::read(run_dir.join("splats.ply")).unwrap(), splats);
+    // At the checkpoint's step, a resume has nothing left to do and ends sanely.
+    stdout(&args(&["--steps", "3", "--resume"]));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.json")).unwrap();
+    assert!(metrics.contains("\"steps\": 3"), "{metrics}");
+    stdout(&args(&["--steps", "2", "--force"]));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.json")).unwrap();
+    assert!(metrics.contains("\"steps\": 2"), "{metrics}");
+}
