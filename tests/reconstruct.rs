@@ -396,7 +396,7 @@ fn dump_config_and_config_errors() {
     let text = stdout_of(&out);
     // 400 px photos at preview's ≈ 200 px.
     assert!(
-        text.contains("downscale = 2") && text.contains("steps = 1000"),
+        text.contains("downscale = 2") && text.contains("steps = 2000"),
         "{text}"
     );
     let config: glomesh::pipeline::ReconstructConfig = toml::from_str(&text).unwrap();

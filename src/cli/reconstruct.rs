@@ -21,7 +21,7 @@ pub struct ReconstructArgs {
     /// Run directory.
     #[arg(long, value_name = "RUN_DIR", required_unless_present = "dump_config")]
     pub output: Option<PathBuf>,
-    /// Training size and length: preview (≈ 200 px, 1,000 steps), default (≈ 400 px, 3,000),
+    /// Training size and length: preview (≈ 200 px, 2,000 steps), default (≈ 400 px, 3,000),
     /// high (full size, 7,000) [default: the config file's, else default].
     #[arg(long, value_enum)]
     pub quality: Option<Quality>,

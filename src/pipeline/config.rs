@@ -22,7 +22,7 @@ use crate::train::views::ViewOptions;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Quality {
-    /// ≈ 200 px images, 1,000 steps: minutes on a laptop CPU.
+    /// ≈ 200 px images, 2,000 steps: minutes on a laptop CPU (spot-mini: ≈ 0.5% Chamfer).
     Preview,
     /// ≈ 400 px, 3,000 steps.
     Default,
@@ -34,7 +34,7 @@ impl Quality {
     /// (longest image side to train at, steps); 0: full size.
     pub fn size_and_steps(self) -> (u32, u32) {
         match self {
-            Self::Preview => (200, 1000),
+            Self::Preview => (200, 2000),
             Self::Default => (400, 3000),
             Self::High => (0, 7000),
         }
@@ -66,8 +66,15 @@ pub struct ReconstructConfig {
     pub views: ViewOptions,
     /// The Gaussians made from the SfM points (`glomesh train`'s `[init]`).
     pub init: InitOptions,
+    /// The mesh stage; `min_component_faces` is 500 here (`glomesh mesh` keeps every piece).
     pub surface: SurfaceOptions,
 }
+
+/// Pieces of the mesh under this many faces are dropped by default: the TSDF meshes stray
+/// Gaussians far from the object as small closed blobs, and one of them a scene diagonal away
+/// moves the mean distances (accuracy, Chamfer) more than the whole surface. On spot-mini at
+/// 2,000 steps: Chamfer 19.6% → 0.51% (one run), 0.99% → 0.62% (another); F-score barely moves.
+pub const MIN_COMPONENT_FACES: usize = 500;
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
@@ -78,7 +85,10 @@ impl Default for ReconstructConfig {
             train: train.train,
             views: train.views,
             init: train.init,
-            surface: SurfaceOptions::default(),
+            surface: SurfaceOptions {
+                min_component_faces: MIN_COMPONENT_FACES,
+                ..Default::default()
+            },
         }
     }
 }
@@ -316,7 +326,7 @@ mod tests {
     fn quality_fills_only_what_the_file_left_out() {
         let photos = vec![(PathBuf::from("a.png"), 800, 600)];
         let mut config = ReconstructConfig::for_photos(Quality::Preview, &photos);
-        assert_eq!((config.train.steps, config.views.downscale), (1000, 4));
+        assert_eq!((config.train.steps, config.views.downscale), (2000, 4));
         config.train.steps = 5;
         config.quality = Quality::High;
         let keep = SetInFile {
