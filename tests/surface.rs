@@ -235,6 +235,28 @@ fn glomesh_mesh_writes_a_mesh_and_its_report_from_a_run() {
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("at least 9"), "{err}");
+    // Every numeric option is range-checked, in one line naming it.
+    for (flag, value, needle) in [
+        ("--truncation", "50", "--truncation 50: must lie in (0, 1]"),
+        (
+            "--fill-holes",
+            "2",
+            "--fill-holes 2: must be 0 (none) or at least 3",
+        ),
+    ] {
+        let out = glomesh(&[
+            "mesh",
+            "--run",
+            run.to_str().unwrap(),
+            "--output",
+            "x.obj",
+            flag,
+            value,
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(needle), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
     // Not a run directory: one line naming what is missing.
     let out = glomesh(&[
         "mesh",

@@ -164,7 +164,7 @@ fn finite_non_negative(section: &'static str, field: &'static str, v: f64) -> Re
 pub fn validate_surface(s: &SurfaceOptions) -> Result<(), BadValue> {
     let sec = "surface";
     let pivots = s.max_pivots;
-    let what = "must lie in [9, 100000000] (9 pivots per Gaussian)";
+    let what = "must be at least 9 (the pivots of one Gaussian) and at most 100000000";
     check(
         (9..=100_000_000).contains(&pivots),
         sec,
