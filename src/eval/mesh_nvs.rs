@@ -61,7 +61,13 @@ pub fn render_colours(
     background: [f64; 3],
 ) -> Result<(Vec<[f64; 3]>, usize), crate::mesh::raster::MeshRasterError> {
     let options = MeshRasterOptions::default();
-    let raster = rasterize(&mesh.positions, &mesh.faces, camera, cam_from_world, &options)?;
+    let raster = rasterize(
+        &mesh.positions,
+        &mesh.faces,
+        camera,
+        cam_from_world,
+        &options,
+    )?;
     let vertices = vertices_cam(&mesh.positions, cam_from_world);
     let mut covered = 0;
     let image = raster
@@ -118,8 +124,13 @@ pub fn mesh_nvs(
     let mut out = Vec::new();
     for &v in &split.test {
         let view = &views[v];
-        let (image, covered) =
-            render_colours(mesh, colours, &view.camera, &view.cam_from_world, background)?;
+        let (image, covered) = render_colours(
+            mesh,
+            colours,
+            &view.camera,
+            &view.cam_from_world,
+            background,
+        )?;
         let target: Vec<[f64; 3]> = view
             .target
             .iter()
@@ -158,7 +169,12 @@ mod tests {
             faces: vec![[0, 1, 2], [0, 2, 3]],
             ..Default::default()
         };
-        let colours = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]];
+        let colours = [
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0],
+        ];
         let camera = Pinhole {
             fx: 8.0,
             fy: 8.0,
@@ -176,7 +192,10 @@ mod tests {
         assert!(left[0] > 0.6 && left[2] < 0.4, "{left:?}");
         assert!(right[2] > 0.6 && right[0] < 0.4, "{right:?}");
         for p in [left, right] {
-            assert!((p[0] + p[2] - 1.0).abs() < 1e-9 && p[1] == 0.0, "a convex mix: {p:?}");
+            assert!(
+                (p[0] + p[2] - 1.0).abs() < 1e-9 && p[1] == 0.0,
+                "a convex mix: {p:?}"
+            );
         }
     }
 }

@@ -10,6 +10,7 @@ pub mod lock;
 pub mod nerf_transforms;
 pub mod staged_dir;
 pub mod summary;
+pub mod toml_file;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

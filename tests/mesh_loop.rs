@@ -1,0 +1,158 @@
+//! The mesh in the loop end to end on a fixture scene: `glomesh train --mesh` on spot-mini (24
+//! renders, GT poses, 100×100 views, 2,000 steps on lavapipe), then `glomesh mesh` and
+//! `glomesh eval-mesh` against the exact GT surface: a closed mesh, one component, within a
+//! stated Chamfer distance (measured 0.68% of the GT diagonal, F-score 0.78; the bound leaves
+//! room for lavapipe's thread-order float sums). The phase's report is in metrics.json, its
+//! learned SDF in pivot_sdf.bin, and a later run without `--mesh` removes that file.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn glomesh(args: &[&str]) -> Output {
+    let runtime = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_glomesh"))
+        .args(args)
+        .env("XDG_RUNTIME_DIR", runtime.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "glomesh {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/spot-mini")
+        .join(name)
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn train_with_the_mesh_phase_then_mesh_is_closed_and_near_the_gt() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let (model, images) = (fixture("sparse_gt"), fixture("images"));
+    glomesh(&[
+        "train",
+        "--model",
+        s(&model),
+        "--images",
+        s(&images),
+        "--output",
+        s(&run),
+        "--steps",
+        "2000",
+        "--downscale",
+        "4",
+        "--white-background",
+        "--freeze-poses",
+        "--eval-every",
+        "0",
+        "--mesh",
+    ]);
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
+    let mesh = &metrics["terms"]["mesh"];
+    // From ceil(2000 · 8/18) = 889 on, every step.
+    assert_eq!(mesh["mesh_steps"], 1112, "{mesh}");
+    assert!(mesh["delaunays"].as_u64().unwrap() >= 2, "{mesh}");
+    assert_eq!(
+        mesh["sdf_resets"], 2,
+        "at 889 and 1389; none from 1600 on: {mesh}"
+    );
+    assert!(mesh["faces"].as_u64().unwrap() > 1000, "{mesh}");
+    let n = metrics["num_gaussians"].as_u64().unwrap() as usize;
+    let sdf = std::fs::read(run.join("pivot_sdf.bin")).unwrap();
+    assert_eq!(
+        sdf.len(),
+        glomesh::surface::pivot_sdf::MAGIC.len() + 8 + 36 * n
+    );
+
+    let obj = dir.path().join("mesh.obj");
+    glomesh(&[
+        "mesh",
+        "--run",
+        s(&run),
+        "--output",
+        s(&obj),
+        "--min-component-faces",
+        "500",
+    ]);
+    let quality: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("mesh.obj.quality.json")).unwrap())
+            .unwrap();
+    let report = &quality["report"];
+    assert_eq!(report["boundary_edges"], 0, "closed: {report}");
+    assert_eq!(report["non_manifold_edges"], 0, "{report}");
+    assert_eq!(report["components"], 1, "{report}");
+    let eval = glomesh(&[
+        "eval-mesh",
+        s(&obj),
+        "--gt",
+        s(&fixture("gt_mesh.obj")),
+        "--json",
+        "--samples",
+        "30000",
+    ]);
+    let eval: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let chamfer = eval["chamfer"].as_f64().unwrap();
+    let f_score = eval["fscore"].as_f64().unwrap();
+    assert!(
+        chamfer < 0.015,
+        "Chamfer {chamfer} of the GT diagonal: {eval}"
+    );
+    assert!(f_score > 0.6, "F-score {f_score}: {eval}");
+
+    // The learned SDF extracts too (not the default: docs/benchmarks.md).
+    let learned = dir.path().join("learned.ply");
+    glomesh(&[
+        "mesh",
+        "--run",
+        s(&run),
+        "--output",
+        s(&learned),
+        "--learned-sdf",
+    ]);
+    assert!(glomesh::mesh::read_mesh(&learned).unwrap().faces.len() > 100);
+
+    // A run without the phase into the same directory leaves no SDF for `glomesh mesh`.
+    glomesh(&[
+        "train",
+        "--model",
+        s(&model),
+        "--images",
+        s(&images),
+        "--output",
+        s(&run),
+        "--steps",
+        "3",
+        "--downscale",
+        "8",
+        "--white-background",
+        "--freeze-poses",
+        "--force",
+    ]);
+    assert!(!run.join("pivot_sdf.bin").exists());
+    let err = Command::new(env!("CARGO_BIN_EXE_glomesh"))
+        .args([
+            "mesh",
+            "--run",
+            s(&run),
+            "--output",
+            s(&learned),
+            "--learned-sdf",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&err.stderr);
+    assert!(
+        !err.status.success() && stderr.contains("pivot_sdf.bin"),
+        "{stderr}"
+    );
+}
