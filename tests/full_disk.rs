@@ -105,9 +105,8 @@ fn train(out: &Path, steps: &str, resume: bool) -> Vec<OsString> {
         &"--eval-every",
         &"0",
     ]));
-    if resume {
-        args.push("--resume".into());
-    }
+    // A run into a directory that holds one is refused without one of the two.
+    args.push(if resume { "--resume" } else { "--force" }.into());
     args
 }
 

@@ -53,6 +53,9 @@ pub struct ReconstructArgs {
     /// The photos have a white background (renders on white): train and render on white.
     #[arg(long)]
     pub white_background: bool,
+    /// Train with the mesh in the loop (`glomesh train --mesh`; `[train.mesh]` in a config).
+    #[arg(long)]
+    pub mesh: bool,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -77,6 +80,7 @@ impl ReconstructArgs {
             config.views.background = [1.0; 3];
             config.train.render.background = [1.0; 3];
         }
+        config.train.mesh.enabled |= self.mesh;
         if let Some(steps) = self.steps {
             crate::options::at_least_one("steps", steps.into(), "must be at least 1")?;
             config.train.steps = steps;
