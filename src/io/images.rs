@@ -25,6 +25,12 @@ pub enum ImageErrorKind {
     Io(std::io::Error),
     #[error("truncated: the JPEG data ends before its end-of-image marker")]
     TruncatedJpeg,
+    #[error(
+        "declares {width}x{height} pixels in a file of {bytes} bytes, more than any photo \
+         compresses to (at most {MAX_PIXELS_PER_BYTE} pixels a byte beyond {MIN_PIXEL_BUDGET}); \
+         refused before decoding"
+    )]
+    TooManyPixels { width: u32, height: u32, bytes: u64 },
     #[error("image is {width}x{height} but camera {camera_id} is {camera_width}x{camera_height}")]
     SizeMismatch {
         width: u32,
@@ -78,18 +84,49 @@ fn jpeg_is_complete(bytes: &[u8]) -> bool {
 /// The file's bytes and a reader over them (format from the content), after the checks that
 /// the decoders do not make: a regular file, and a JPEG that is not cut short.
 fn open(path: &Path) -> Result<image::ImageReader<std::io::Cursor<Vec<u8>>>, ImageError> {
+    Ok(open_sized(path)?.0)
+}
+
+/// [`open`] and the file's size in bytes.
+fn open_sized(
+    path: &Path,
+) -> Result<(image::ImageReader<std::io::Cursor<Vec<u8>>>, u64), ImageError> {
     exists(path)?;
     let bytes = super::read_input(path).map_err(|e| error(path, ImageErrorKind::Io(e)))?;
     if bytes.starts_with(&[0xFF, 0xD8]) && !jpeg_is_complete(&bytes) {
         return Err(error(path, ImageErrorKind::TruncatedJpeg));
     }
-    image::ImageReader::new(std::io::Cursor::new(bytes))
+    let len = bytes.len() as u64;
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
-        .map_err(|e| error(path, ImageErrorKind::Io(e)))
+        .map_err(|e| error(path, ImageErrorKind::Io(e)))?;
+    Ok((reader, len))
 }
 
+/// Pixels a decoded image may have per byte of its file: deflate stops near 1000:1 on bytes (about
+/// 250 RGBA pixels a byte) and a flat JPEG near 100 pixels a byte, so a header that declares
+/// more is not an image of that file, and decoding it would allocate on the header's word
+/// (a few hundred bytes asked for gigabytes).
+pub const MAX_PIXELS_PER_BYTE: u64 = 1024;
+
+/// Pixels any file may declare whatever its size (4 MP: small files of real images pass).
+pub const MIN_PIXEL_BUDGET: u64 = 1 << 22;
+
 fn decode(path: &Path) -> Result<image::DynamicImage, ImageError> {
-    open(path)?.decode().map_err(|e| error(path, e.into()))
+    let (reader, bytes) = open_sized(path)?;
+    let decoder = reader.into_decoder().map_err(|e| error(path, e.into()))?;
+    let (width, height) = image::ImageDecoder::dimensions(&decoder);
+    if u64::from(width) * u64::from(height) > MAX_PIXELS_PER_BYTE * bytes + MIN_PIXEL_BUDGET {
+        return Err(error(
+            path,
+            ImageErrorKind::TooManyPixels {
+                width,
+                height,
+                bytes,
+            },
+        ));
+    }
+    image::DynamicImage::from_decoder(decoder).map_err(|e| error(path, e.into()))
 }
 
 /// Decodes `path` to 8-bit RGB (alpha dropped, grey expanded).
@@ -180,6 +217,35 @@ mod tests {
                 assert!((rgbf.get_pixel(x, y)[c] - a).abs() < 1e-6);
             }
         }
+    }
+
+    #[test]
+    fn a_header_beyond_the_file_is_refused_before_decoding() {
+        // The fixture JPEG with its frame header (SOF0) saying 65535×12291 pixels, as a fuzzed
+        // input did: decoding it asked for 2.6 GB.
+        let mut bytes = std::fs::read(fixture_image()).unwrap();
+        let sof = bytes
+            .windows(2)
+            .position(|w| w == [0xFF, 0xC0])
+            .expect("a baseline JPEG");
+        bytes[sof + 5..sof + 9].copy_from_slice(&[0x30, 0x03, 0xFF, 0xFF]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("huge.jpg");
+        std::fs::write(&path, &bytes).unwrap();
+        assert_eq!(
+            image_size(&path).unwrap(),
+            (65535, 12291),
+            "the header reads"
+        );
+        let err = read_rgba_f32(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("huge.jpg") && err.contains("65535x12291") && err.contains("refused"),
+            "{err}"
+        );
+        assert!(
+            read_rgba_f32(fixture_image()).is_ok(),
+            "a real photo is under the bound"
+        );
     }
 
     #[test]
