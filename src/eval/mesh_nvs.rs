@@ -107,20 +107,22 @@ pub fn mesh_nvs(
         .colors
         .as_ref()
         .ok_or_else(|| MeshNvsError::NoColours("the mesh".into()))?;
-    let run = crate::surface::run_dir::read_run_dir(run_dir)?;
+    // The run's config (split, downscale, background) and refined model; not its splats.
+    let config = crate::train::config::TrainConfig::read(&run_dir.join("config.toml"))
+        .map_err(crate::surface::run_dir::RunDirError::from)?;
     let model = crate::io::colmap_model::read_model(run_dir.join("sparse"))
         .map_err(crate::surface::run_dir::RunDirError::from)?;
     let views = crate::train::views::load_views(
         &crate::train::views::pinhole_model(&model),
         images,
-        &run.config.views,
+        &config.views,
     )?;
     let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
-    let split = crate::train::split::Split::by_name(&names, &run.config.train.split)?;
+    let split = crate::train::split::Split::by_name(&names, &config.train.split)?;
     if split.test.is_empty() {
         return Err(MeshNvsError::NoHeldOut(run_dir.to_path_buf()));
     }
-    let background = run.config.views.background.map(f64::from);
+    let background = config.views.background.map(f64::from);
     let mut out = Vec::new();
     for &v in &split.test {
         let view = &views[v];

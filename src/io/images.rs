@@ -83,14 +83,15 @@ fn jpeg_is_complete(bytes: &[u8]) -> bool {
 
 /// The file's bytes and a reader over them (format from the content), after the checks that
 /// the decoders do not make: a regular file, and a JPEG that is not cut short.
-fn open(path: &Path) -> Result<image::ImageReader<std::io::Cursor<Vec<u8>>>, ImageError> {
+fn open(path: &Path) -> Result<Reader, ImageError> {
     Ok(open_sized(path)?.0)
 }
 
+/// A reader over a file's bytes in memory.
+type Reader = image::ImageReader<std::io::Cursor<Vec<u8>>>;
+
 /// [`open`] and the file's size in bytes.
-fn open_sized(
-    path: &Path,
-) -> Result<(image::ImageReader<std::io::Cursor<Vec<u8>>>, u64), ImageError> {
+fn open_sized(path: &Path) -> Result<(Reader, u64), ImageError> {
     exists(path)?;
     let bytes = super::read_input(path).map_err(|e| error(path, ImageErrorKind::Io(e)))?;
     if bytes.starts_with(&[0xFF, 0xD8]) && !jpeg_is_complete(&bytes) {

@@ -253,18 +253,49 @@ pub fn camera_radius(views: &[SurfaceView]) -> f64 {
 /// Indices of at most `max` Gaussians: all of them, or those of highest opacity (ties by index,
 /// so the choice is deterministic), in index order.
 pub fn select_gaussians(gaussians: &Gaussians, max: usize) -> Vec<usize> {
-    let n = gaussians.len();
+    most_opaque(&gaussians.opacity_logits, max)
+}
+
+/// [`select_gaussians`] over opacity logits (f64 here, the trainer's f32 in the mesh phase):
+/// the one rule both the extraction and the mesh phase choose their pivots' Gaussians by.
+pub fn most_opaque<T: Copy + Into<f64>>(opacity_logits: &[T], max: usize) -> Vec<usize> {
+    let n = opacity_logits.len();
     if n <= max {
         return (0..n).collect();
     }
+    let logit = |i: usize| -> f64 { opacity_logits[i].into() };
     let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| {
-        let (oa, ob) = (gaussians.opacity_logits[a], gaussians.opacity_logits[b]);
-        ob.total_cmp(&oa).then(a.cmp(&b))
-    });
+    order.sort_by(|&a, &b| logit(b).total_cmp(&logit(a)).then(a.cmp(&b)));
     let mut kept: Vec<usize> = order.into_iter().take(max).collect();
     kept.sort_unstable();
     kept
+}
+
+/// A Gaussian's log-scale as its pivots use it: Mip-Splatting's 3D filter `s̃² = s² + i²` with
+/// the sampling `interval`, plus the subset correction `offset`; with `∂ log s̃ / ∂ log s` per
+/// axis (`s² / (s² + i²)`) and the largest filtered 3σ extent (the edge filter's scale).
+pub fn filtered_log_scale(log_scale: [f64; 3], interval: f64, offset: f64) -> FilteredScale {
+    let mut out = FilteredScale {
+        log_scale: [0.0; 3],
+        slope: [0.0; 3],
+        extent: 0.0,
+    };
+    for (a, l) in log_scale.into_iter().enumerate() {
+        let s2 = (2.0 * l).exp();
+        let total = s2 + interval * interval;
+        out.log_scale[a] = 0.5 * total.ln() + offset;
+        out.slope[a] = s2 / total;
+    }
+    out.extent = 3.0 * out.log_scale.iter().fold(f64::MIN, |m, &l| m.max(l)).exp();
+    out
+}
+
+/// What [`filtered_log_scale`] gives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilteredScale {
+    pub log_scale: [f64; 3],
+    pub slope: [f64; 3],
+    pub extent: f64,
 }
 
 /// Pivots and what each inherits from its Gaussian.
@@ -292,11 +323,9 @@ pub fn pivots_of(
     for &i in used {
         let mean = gaussians.means[i];
         let interval = filter_3d * sampling_interval(&mean, views);
-        let log_scale: [f64; 3] = std::array::from_fn(|a| {
-            let s = gaussians.log_scales[i][a].exp();
-            0.5 * (s * s + interval * interval).ln() + offset
-        });
-        let extent = 3.0 * log_scale.iter().fold(f64::MIN, |m, &l| m.max(l)).exp();
+        let l = gaussians.log_scales[i];
+        let filtered = filtered_log_scale([l.x, l.y, l.z], interval, offset);
+        let (log_scale, extent) = (filtered.log_scale, filtered.extent);
         let dc = gaussians.sh[i][0];
         let color = dc.map(|c| (0.5 + SH_C0 * c).clamp(0.0, 1.0));
         for p in gaussian_pivots([mean.x, mean.y, mean.z], log_scale, gaussians.quats[i]) {

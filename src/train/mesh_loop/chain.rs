@@ -23,7 +23,7 @@ use crate::mesh::raster::{
     Pinhole, NO_TRIANGLE,
 };
 use crate::mesh::{MarchingTetsOptions, MeshError};
-use crate::surface::{sampling_interval, SurfaceView};
+use crate::surface::{filtered_log_scale, sampling_interval, SurfaceView};
 
 /// `2 / 0.99`: the slope of sdf in occupancy (SPEC §5).
 const SDF_PER_OCCUPANCY: f64 = 2.0 / 0.99;
@@ -76,22 +76,9 @@ impl Geometry<'_> {
     }
 }
 
-/// Indices of at most `max` Gaussians: all, or those of highest opacity (ties by index), in
-/// index order (as [`crate::surface::select_gaussians`]).
+/// Indices of at most `max` Gaussians, the most opaque ([`crate::surface::most_opaque`]).
 pub fn select_used(opacity_logits: &[f32], max: usize) -> Vec<usize> {
-    let n = opacity_logits.len();
-    if n <= max {
-        return (0..n).collect();
-    }
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| {
-        opacity_logits[b]
-            .total_cmp(&opacity_logits[a])
-            .then(a.cmp(&b))
-    });
-    let mut kept: Vec<usize> = order.into_iter().take(max).collect();
-    kept.sort_unstable();
-    kept
+    crate::surface::most_opaque(opacity_logits, max)
 }
 
 /// The pivots of the used Gaussians (9 each, in [`gaussian_pivots`] order) and what their
@@ -139,22 +126,13 @@ pub fn pivot_set_with_offset(
 ) -> PivotSet {
     let mut out = PivotSet::default();
     for (&i, &interval) in used.iter().zip(intervals) {
-        let mean = geometry.mean(i);
-        let mut filtered = [0.0; 3];
-        let mut slope = [0.0; 3];
-        for (a, l) in geometry.log_scale(i).into_iter().enumerate() {
-            let s2 = (2.0 * l).exp();
-            let total = s2 + interval * interval;
-            filtered[a] = 0.5 * total.ln() + offset;
-            slope[a] = s2 / total;
-        }
-        let extent = 3.0 * filtered.iter().fold(f64::MIN, |m, &l| m.max(l)).exp();
-        for p in gaussian_pivots(mean, filtered, geometry.quat(i)) {
+        let f = filtered_log_scale(geometry.log_scale(i), interval, offset);
+        for p in gaussian_pivots(geometry.mean(i), f.log_scale, geometry.quat(i)) {
             out.positions.push(p);
-            out.extent.push(extent);
+            out.extent.push(f.extent);
         }
-        out.filtered_log_scale.push(filtered);
-        out.filter_slope.push(slope);
+        out.filtered_log_scale.push(f.log_scale);
+        out.filter_slope.push(f.slope);
     }
     out
 }

@@ -74,8 +74,12 @@ pub struct MeshLoopStats {
     pub seconds_delaunay: f64,
     pub seconds_sdf_reset: f64,
     pub seconds_marching_tets: f64,
+    /// The mesh rasterized in the step's view and read back.
     pub seconds_mesh_raster: f64,
     pub seconds_losses_smoothers: f64,
+    /// The rasterizer's backward in wgpu and its readback.
+    pub seconds_mesh_raster_backward: f64,
+    /// The chain's backward on the CPU and the gradient uploads.
     pub seconds_backward: f64,
 }
 
@@ -369,6 +373,7 @@ impl MeshLoop {
         state: &mut LoopState,
         mesh: (&crate::mesh::TriMesh, &UploadedMesh),
         splat_depth: &[f64],
+        clock: &mut Instant,
     ) -> Result<StepLosses, TrainingError> {
         let ctx = inputs.ctx;
         let fail = |e: &dyn std::fmt::Display| TrainingError::MeshPhase {
@@ -399,6 +404,7 @@ impl MeshLoop {
         let images = kernels
             .read_images(ctx, encoder, &state.frame)
             .map_err(|e| fail(&e))?;
+        lap(&mut state.stats.seconds_mesh_raster, clock);
         let mesh_depth: Vec<f64> = images.depth.iter().map(|&d| f64::from(d)).collect();
         let mesh_normal: Vec<[f64; 3]> = images
             .normal
@@ -423,6 +429,7 @@ impl MeshLoop {
             .options
             .smoothing()
             .loss(&mesh.0.positions, &mesh.0.faces);
+        lap(&mut state.stats.seconds_losses_smoothers, clock);
         Ok(StepLosses { image, smoothing })
     }
 
@@ -459,14 +466,20 @@ impl MeshLoop {
         let mesh = &surface.mesh;
         let uploaded =
             UploadedMesh::new(ctx, &mesh.positions, &mesh.faces).map_err(|e| fail(&e))?;
-        let losses = self.losses(inputs, state, (mesh, &uploaded), &read.splat_depth)?;
+        let losses = self.losses(
+            inputs,
+            state,
+            (mesh, &uploaded),
+            &read.splat_depth,
+            &mut clock,
+        )?;
         let stats = &mut state.stats;
         (stats.depth_loss, stats.normal_loss) = (losses.image.depth, losses.image.normal);
         stats.smoothing_loss = losses.smoothing.value;
         stats.coverage = losses.image.covered as f64 / read.splat_depth.len().max(1) as f64;
-        lap(&mut stats.seconds_mesh_raster, &mut clock);
 
-        let d_raster = self.raster_backward(ctx, state, &uploaded, &losses.image)?;
+        let d_raster = self.raster_backward(inputs, state, &uploaded, &losses.image)?;
+        lap(&mut state.stats.seconds_mesh_raster_backward, &mut clock);
         let d_vertices: Vec<[f64; 3]> = d_raster
             .iter()
             .zip(&losses.smoothing.grad)
@@ -501,11 +514,12 @@ impl MeshLoop {
     /// The rasterizer's backward of the last forward: world-frame vertex gradients (one sync).
     fn raster_backward(
         &self,
-        ctx: &GpuContext,
+        inputs: &GpuInputs<'_>,
         state: &LoopState,
         mesh: &UploadedMesh,
         losses: &chain::ImageLosses,
     ) -> Result<Vec<[f64; 3]>, TrainingError> {
+        let ctx = inputs.ctx;
         let none = wgpu::BufferUsages::empty();
         let depth: Vec<f32> = losses.grad_mesh_depth.iter().map(|&g| g as f32).collect();
         let normal: Vec<f32> = losses
@@ -535,7 +549,7 @@ impl MeshLoop {
                 BackwardOptions::best_for(ctx),
             )
             .map_err(|e| TrainingError::MeshPhase {
-                step: 0,
+                step: inputs.step,
                 message: e.to_string(),
             })?;
         let raw = ctx.submit_and_read::<f32>(encoder, &[(&grads, 3 * mesh.num_vertices as u64)])?;
