@@ -10,8 +10,8 @@
 # Env: GLOMESH (default target/release/glomesh), JSON_DIR (keep each run's JSON there).
 set -euo pipefail
 root=${1:?database root (see scripts/make-bench-databases.sh)}; shift
-scenes=("$@"); [ ${#scenes[@]} -gt 0 ] || scenes=(ethiopian-head statue british_museum cake ET
-  sacre-coeur lund nerf-chair nerf-chair-noprior spot-render spot-render-noprior)
+scenes=("$@"); [ ${#scenes[@]} -gt 0 ] || scenes=(ethiopian-head ethiopian-head-masked statue
+  british_museum cake ET sacre-coeur lund nerf-chair nerf-chair-noprior spot-render spot-render-noprior)
 glomesh=${GLOMESH:-target/release/glomesh}
 json_dir=${JSON_DIR:-$(mktemp -d)}
 mkdir -p "$json_dir"

@@ -10,12 +10,16 @@
 #   spot-render: the 48 exact-pose renders with the GT intrinsics as the prior;
 #   spot-render-noprior: the same without the prior.
 #   ethiopian-head: every second of the 66 photos (33), one shared camera, no prior.
+#   ethiopian-head-masked: the same 33 with the set's object masks (binarized at 128, COLMAP's
+#                `--ImageReader.mask_path`): its background does not move with the head, so
+#                without masks the capture is not one rigid scene (see src/pipeline/masks.rs).
 #   statue, british_museum, cake, ET: sfm-dev's sets, one shared camera, no prior.
 # Usage: scripts/make-bench-databases.sh SHARED_DATA_DIR OUT_DIR [scene ...]
 set -euo pipefail
 data=${1:?shared data dir}; out=${2:?output dir}; shift 2
 scenes=("$@"); [ ${#scenes[@]} -gt 0 ] || scenes=(nerf-chair nerf-chair-noprior spot-render
-  spot-render-noprior sacre-coeur lund ethiopian-head statue british_museum cake ET)
+  spot-render-noprior sacre-coeur lund ethiopian-head ethiopian-head-masked statue british_museum
+  cake ET)
 export QT_QPA_PLATFORM=offscreen
 mkdir -p "$out"
 
@@ -79,6 +83,20 @@ PY
       ls "$data/ethiopian-head/images" | sort | awk 'NR % 2 == 1' |
         while read -r f; do cp "$data/ethiopian-head/images/$f" "$dir/images/"; done
       extract_and_match "$dir" --ImageReader.single_camera 1
+      ;;
+    ethiopian-head-masked)
+      ls "$data/ethiopian-head/images" | sort | awk 'NR % 2 == 1' |
+        while read -r f; do cp "$data/ethiopian-head/images/$f" "$dir/images/"; done
+      python3 - "$data/ethiopian-head/masks" "$dir" <<'PY'
+import os, sys
+from PIL import Image
+src, dst = sys.argv[1], sys.argv[2]
+os.makedirs(f"{dst}/masks", exist_ok=True)
+for name in os.listdir(f"{dst}/images"):
+    mask = Image.open(f"{src}/{os.path.splitext(name)[0]}.png").convert("L")
+    mask.point(lambda v: 255 if v >= 128 else 0).save(f"{dst}/masks/{name}.png")
+PY
+      extract_and_match "$dir" --ImageReader.single_camera 1 --ImageReader.mask_path "$dir/masks"
       ;;
     british_museum)
       # Internet photos of different sizes: one camera per image (single_camera would skip them).

@@ -430,3 +430,67 @@ fn dump_config_and_config_errors() {
         one_line_error(&out, &[needle]);
     }
 }
+
+/// `--masks`: COLMAP's SIFT keeps features only where the mask shows the object (here the left
+/// half of three lund-mini photos, masks named by stem as users keep them); without masks the
+/// same photos have features on both halves.
+#[test]
+fn masks_keep_the_features_on_the_object() {
+    use glomesh::io::colmap_db::ColmapDatabase;
+    use glomesh::pipeline::features::{check_photos, extract_and_match, FeatureOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let (photos_dir, masks) = (dir.path().join("photos"), dir.path().join("masks"));
+    std::fs::create_dir_all(&photos_dir).unwrap();
+    std::fs::create_dir_all(&masks).unwrap();
+    let mut sources: Vec<_> = std::fs::read_dir(fixture_images())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    sources.sort();
+    for source in &sources[..3] {
+        std::fs::copy(source, photos_dir.join(source.file_name().unwrap())).unwrap();
+    }
+    let photos = check_photos(&photos_dir).unwrap();
+    let (width, height) = (photos[0].1, photos[0].2);
+    for (photo, _, _) in &photos {
+        let stem = photo.file_stem().unwrap().to_str().unwrap();
+        image::GrayImage::from_fn(width, height, |x, _| {
+            image::Luma([if x < width / 2 { 255 } else { 0 }])
+        })
+        .save(masks.join(format!("{stem}.png")))
+        .unwrap();
+    }
+    let options = FeatureOptions {
+        max_features: 1024,
+        ..FeatureOptions::default()
+    };
+    let largest_x = |masks: Option<&Path>, name: &str| -> Vec<(usize, f32)> {
+        let out = dir.path().join(name);
+        std::fs::create_dir_all(&out).unwrap();
+        let db = extract_and_match(&photos_dir, masks, &out, &photos, &options, false).unwrap();
+        let db = ColmapDatabase::open(&db).unwrap();
+        db.images()
+            .unwrap()
+            .keys()
+            .map(|&id| {
+                let k = db.keypoints(id).unwrap().unwrap();
+                let xs: Vec<f32> = k.data.chunks(k.cols).map(|row| row[0]).collect();
+                (xs.len(), xs.iter().copied().fold(0.0, f32::max))
+            })
+            .collect()
+    };
+    let half = width as f32 / 2.0;
+    let masked = largest_x(Some(&masks), "masked");
+    assert_eq!(masked.len(), 3);
+    for &(count, max_x) in &masked {
+        assert!(count > 100, "{masked:?}");
+        assert!(max_x <= half + 1.0, "{masked:?} beyond x = {half}");
+    }
+    let unmasked = largest_x(None, "unmasked");
+    assert!(
+        unmasked.iter().all(|&(_, x)| x > half + 50.0),
+        "{unmasked:?}"
+    );
+    // The masks are written binarized in COLMAP's naming beside the database.
+    assert!(dir.path().join("masked/masks/01.jpg.png").is_file());
+}

@@ -50,6 +50,11 @@ pub struct ReconstructArgs {
     /// The true surface (.obj, .ply, .off, .glb): measure the mesh against it (05-eval).
     #[arg(long, value_name = "MESH")]
     pub gt_mesh: Option<PathBuf>,
+    /// Object masks, one per photo (`PHOTO.png` as COLMAP names them, or `STEM.png`; white or
+    /// ≥ 128 = object): features only on the object. For captures whose background does not move
+    /// with the object (a turntable, an object turned in front of a fixed camera).
+    #[arg(long, value_name = "DIR")]
+    pub masks: Option<PathBuf>,
     /// The photos have a white background (renders on white): train and render on white.
     #[arg(long)]
     pub white_background: bool,
@@ -108,9 +113,13 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     // Bad photos and options are one line before any GPU or COLMAP work.
     let photos = glomesh::pipeline::features::check_photos(images)?;
     let config = args.config(&photos)?;
+    if args.masks.is_some() && args.gt_poses.is_some() {
+        anyhow::bail!("--masks: --gt-poses skips the features stage, which the masks are for");
+    }
     let mut inputs = vec![("IMAGES_DIR", images.as_path())];
     inputs.extend(args.gt_poses.as_deref().map(|p| ("--gt-poses", p)));
     inputs.extend(args.gt_mesh.as_deref().map(|p| ("--gt-mesh", p)));
+    inputs.extend(args.masks.as_deref().map(|p| ("--masks", p)));
     inputs.extend(args.config.as_deref().map(|p| ("--config", p)));
     crate::options::check_output("--output", output, &inputs, &[])?;
     let _lock = glomesh::io::lock::OutputLock::acquire(output)?;
@@ -122,6 +131,7 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         from: args.from,
         gt_poses: args.gt_poses.as_deref(),
         gt_mesh: args.gt_mesh.as_deref(),
+        masks: args.masks.as_deref(),
         progress: true,
     };
     let report = glomesh::pipeline::reconstruct(&ctx, &job)?;

@@ -135,6 +135,11 @@ pub fn read_rgb8(path: impl AsRef<Path>) -> Result<image::RgbImage, ImageError> 
     Ok(decode(path.as_ref())?.into_rgb8())
 }
 
+/// Decodes `path` to 8-bit grey (colour to luma, alpha dropped).
+pub fn read_luma8(path: impl AsRef<Path>) -> Result<image::GrayImage, ImageError> {
+    Ok(decode(path.as_ref())?.into_luma8())
+}
+
 /// Decodes `path` to RGB f32 in [0, 1] (sRGB values as stored, no linearization).
 pub fn read_rgb_f32(path: impl AsRef<Path>) -> Result<image::Rgb32FImage, ImageError> {
     Ok(decode(path.as_ref())?.into_rgb32f())

@@ -64,6 +64,8 @@ pub enum FeatureError {
         w0: u32,
         h0: u32,
     },
+    #[error("{}: {message}", path.display())]
+    Mask { path: PathBuf, message: String },
     #[error("`{}` not found: install COLMAP (`apt-get install colmap`) or pass its path", colmap.display())]
     NoColmap { colmap: PathBuf },
     #[error("colmap {step} failed (exit {code}); its log: {}", log.display())]
@@ -214,14 +216,21 @@ pub fn bracket_progress(line: &str) -> Option<(u64, u64)> {
     Some((done.trim().parse().ok()?, total.trim().parse().ok()?))
 }
 
-/// Extracts and matches SIFT features of the photos in `images` into `dir/database.db`.
+/// Extracts and matches SIFT features of the photos in `images` into `dir/database.db`; with
+/// `masks`, only where the photo's mask shows the object ([`super::masks`], written binarized
+/// to `dir/masks`).
 pub fn extract_and_match(
     images: &Path,
+    masks: Option<&Path>,
     dir: &Path,
     photos: &[(PathBuf, u32, u32)],
     options: &FeatureOptions,
     progress: bool,
 ) -> Result<PathBuf, FeatureError> {
+    let mask_dir = masks
+        .map(|m| super::masks::prepare_masks(m, photos, &dir.join("masks")))
+        .transpose()?
+        .map(|d| d.to_string_lossy().to_string());
     let count = photos.len();
     // COLMAP reads subfolders too: give it exactly the photos that were checked and hashed.
     let list_path = dir.join("image_list.txt");
@@ -244,7 +253,7 @@ pub fn extract_and_match(
         indicatif::ProgressBar::hidden()
     };
     bar.set_message("features");
-    let extract = [
+    let mut extract = vec![
         "--database_path",
         &db,
         "--image_path",
@@ -258,6 +267,9 @@ pub fn extract_and_match(
         "--SiftExtraction.max_num_features",
         &max,
     ];
+    if let Some(mask_dir) = &mask_dir {
+        extract.extend(["--ImageReader.mask_path", mask_dir]);
+    }
     run_colmap(
         options,
         "feature_extractor",

@@ -123,6 +123,19 @@ pub fn photo_list_hash(photos: &[(PathBuf, u32, u32)]) -> u64 {
     h
 }
 
+/// The mask files in `dir` (names, sizes, modification times; sorted), so that a changed mask
+/// redoes the features stage.
+pub fn mask_list_hash(dir: &Path) -> u64 {
+    let mut files: Vec<(PathBuf, u32, u32)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok().map(|e| (e.path(), 0, 0)))
+        .filter(|(p, _, _)| p.is_file())
+        .collect();
+    files.sort();
+    photo_list_hash(&files)
+}
+
 /// The next link of the chain: `previous` and this stage's options.
 pub fn chain_hash(previous: u64, options: &serde_json::Value) -> u64 {
     fnv(

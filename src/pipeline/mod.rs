@@ -21,6 +21,7 @@
 pub mod config;
 pub mod features;
 pub mod manifest;
+pub mod masks;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -144,6 +145,8 @@ pub struct Reconstruction<'a> {
     pub gt_poses: Option<&'a Path>,
     /// The true surface: the eval stage measures the mesh against it.
     pub gt_mesh: Option<&'a Path>,
+    /// Object masks of the photos: features only on the object ([`masks`]).
+    pub masks: Option<&'a Path>,
     pub progress: bool,
 }
 
@@ -154,6 +157,11 @@ pub fn reconstruct(
     job: &Reconstruction<'_>,
 ) -> Result<ReconstructReport, ReconstructError> {
     let photos = features::check_photos(job.images)?;
+    if let Some(dir) = job.masks {
+        for (photo, _, _) in &photos {
+            masks::find_mask(dir, photo)?;
+        }
+    }
     job.config.validate()?;
     match job.gt_poses {
         Some(gt) => drop(crate::io::colmap_model::read_model(gt)?),
@@ -296,7 +304,13 @@ fn stage_options(job: &Reconstruction<'_>, stage: Stage) -> serde_json::Value {
     let config = job.config;
     match (stage, job.gt_poses) {
         (Stage::Features, Some(_)) => serde_json::Value::Null,
-        (Stage::Features, None) => json(&config.features),
+        (Stage::Features, None) => match job.masks {
+            None => json(&config.features),
+            Some(masks) => serde_json::json!({
+                "features": json(&config.features),
+                "masks": manifest::mask_list_hash(masks),
+            }),
+        },
         (Stage::Sfm, gt) => json(&gt),
         (Stage::Train, gt) => json(&train_config(config, gt.is_some())),
         (Stage::Mesh, _) => json(&config.surface),
@@ -342,6 +356,7 @@ fn run_stage(
         Stage::Features => {
             features::extract_and_match(
                 job.images,
+                job.masks,
                 dir,
                 photos,
                 &job.config.features,

@@ -40,6 +40,12 @@ pub struct SanityOptions {
     /// pin a model (spot-render, 48 texture-poor renders: 6 images on 58 points, 7.9° from the
     /// exact poses, where COLMAP makes no model at all).
     pub min_points: usize,
+    /// Every camera's focal over its larger image side must lie in this range (COLMAP
+    /// `Mapper.min_focal_length_ratio` 0.1 and `max_focal_length_ratio` 10, its bogus-camera
+    /// test). A focal that runs off to 1e6 px turns the cameras affine: bundle adjustment then
+    /// fits any rotation about the optical axes (ethiopian-head with its static matches removed:
+    /// 903 → 1,008,024 px at 0.46 px, 64.7% silhouette consistency).
+    pub focal_ratio_range: (f64, f64),
 }
 
 impl Default for SanityOptions {
@@ -51,6 +57,7 @@ impl Default for SanityOptions {
             min_in_front_fraction: 0.99,
             min_median_triangulation_angle_deg: 1.0,
             min_points: 100,
+            focal_ratio_range: (0.1, 10.0),
         }
     }
 }
@@ -110,6 +117,18 @@ pub fn check_model(model: &SparseModel, options: &SanityOptions) -> Result<Model
         .find(|(_, p)| !p.xyz.iter().all(|v| v.is_finite()))
     {
         return Err(format!("point {} is not finite", id.0));
+    }
+    for camera in model.cameras.values() {
+        let ratio = camera.mean_focal() / camera.width.max(camera.height).max(1) as f64;
+        let (low, high) = options.focal_ratio_range;
+        if !(low..=high).contains(&ratio) {
+            return Err(format!(
+                "camera {} ended at a focal of {:.1} px, {ratio:.3}× its larger side (outside \
+                 {low}–{high}×): the focal is not determined by these images",
+                camera.id.0,
+                camera.mean_focal()
+            ));
+        }
     }
     let centres: Vec<Point3<f64>> = model
         .images
@@ -186,6 +205,7 @@ pub fn check_model(model: &SparseModel, options: &SanityOptions) -> Result<Model
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camera::{Camera, CameraModel};
     use crate::geometry::pose_from_rotation_centre;
     use crate::ids::{CameraId, ImageId, Point3DId};
     use crate::io::colmap_model::{Image, Point3D};
@@ -246,6 +266,27 @@ mod tests {
         // Points 250 ring radii away: rays within 0.5° of one another.
         let error = check_model(&ring_model(2.0, 500.0), &options).unwrap_err();
         assert!(error.contains("triangulation angle"), "{error}");
+
+        // A focal within COLMAP's 0.1–10× of the larger side passes; one that ran off to an
+        // affine camera does not.
+        let mut model = ring_model(1.0, 3.0);
+        let camera = |f: f64| {
+            Camera::new(
+                CameraId(1),
+                CameraModel::SimplePinhole,
+                800,
+                600,
+                vec![f, 400.0, 300.0],
+            )
+            .unwrap()
+        };
+        model.cameras.insert(CameraId(1), camera(700.0));
+        check_model(&model, &options).unwrap();
+        model.cameras.insert(CameraId(1), camera(1.0e6));
+        let error = check_model(&model, &options).unwrap_err();
+        assert!(error.contains("focal is not determined"), "{error}");
+        model.cameras.insert(CameraId(1), camera(50.0));
+        assert!(check_model(&model, &options).is_err());
 
         let mut model = ring_model(1.0, 3.0);
         model.points.values_mut().next().unwrap().xyz.x = f64::NAN;

@@ -61,6 +61,14 @@ pub struct SfmOptions {
     /// 29/6/5 (0.01°), nerf-chair 7/1 → 6/1 (identical). Holding the scale as well
     /// (`Gauge::FirstPoseAndScale`) converged as fast but costs 4× per linear solve: its
     /// 2-dof translation block forces Ceres' dynamic Schur eliminator.
+    /// Function tolerance 1e-4 (GLOMAP: 1e-5; the early rounds' value, see
+    /// `early_round_function_tolerance`) for the final solve too. *Chosen*: after retriangulation
+    /// the final solve crawls as the early rounds do (trust-region ratio 2, Huber's linear zone):
+    /// on ethiopian-head with masks iterations 9–46 lowered the cost by 0.05%, at 17 ms each.
+    /// Measured (release, 2026-12-20, `sfm_speed default,ftol1e-4`): ethiopian-head masked 2.72 →
+    /// 1.78 s (0.149° → 0.145° from COLMAP's model), sacre-coeur 0.81 → 0.42 s (0.079° →
+    /// 0.061°), british_museum 0.78 → 0.72 s (0.400° → 0.404°), nerf-chair 1.165° → 1.166° and
+    /// without its prior 0.809° → 0.808° from the exact poses; statue, ET, lund within 0.05°.
     pub bundle_adjustment: BundleAdjustmentOptions,
     /// Bundle adjustment solves its reduced camera system densely (Ceres DENSE_SCHUR) instead of
     /// with `bundle_adjustment.solver.linear_solver` when at most this many images are registered;
@@ -99,8 +107,8 @@ pub struct SfmOptions {
     /// infinity: LM keeps taking steps of the same length on them at ≈ 0.1% cost decrease per
     /// iteration, so the round runs into its iteration cap, and the filter removes them anyway.
     pub drop_small_angle_points_before_bundle_adjustment: bool,
-    /// Function tolerance of each BA round before retriangulation; the final BA keeps
-    /// `bundle_adjustment.solver.function_tolerance` (1e-5, GLOMAP). *Chosen*: 1e-4. An early
+    /// Function tolerance of each BA round before retriangulation; the final BA takes
+    /// `bundle_adjustment.solver.function_tolerance` (1e-4 too, see there). *Chosen*: 1e-4. An early
     /// round only prepares the filter, and after its large steps it spends its last iterations
     /// on relative decreases between 1e-5 and 1e-4 (sacre-coeur's first round: iterations 10–24
     /// lowered the cost by 0.03%). Measured (release, 2026-12-13): BA iterations sacre-coeur
@@ -178,6 +186,7 @@ impl Default for SfmOptions {
                 BundleAdjustmentOptions {
                     solver: SolverOptions {
                         use_nonmonotonic_steps: true,
+                        function_tolerance: 1e-4,
                         ..defaults.solver.clone()
                     },
                     ..defaults

@@ -1,0 +1,161 @@
+//! Object masks for the features stage: COLMAP's feature extractor reads one mask per photo
+//! (`--ImageReader.mask_path`, `<photo name>.png`, features where the mask is 0 dropped), so
+//! SIFT sees only the object.
+//!
+//! Why a user brings them: a capture whose background does not move with the object (a
+//! turntable, an object turned by hand in front of a fixed camera, a museum piece photographed
+//! with other visitors walking by) is not one rigid scene, and no mapper can make one model of
+//! it. ethiopian-head, every second of its 66 photos: without masks COLMAP's model and ours put
+//! 67% and 84% of the object points' projections inside the object's silhouettes; with its masks
+//! 95.7% (COLMAP, 22 of 33 images) and 96.5% (ours, 31 of 33).
+//!
+//! The masks a user has are rarely in COLMAP's naming or binary: a mask is found as
+//! `<photo name>.png` (COLMAP's) or `<photo stem>.png`, decoded whatever its format and depth,
+//! and written out as 0 (below half grey: background) or 255 (object).
+
+use std::path::{Path, PathBuf};
+
+use super::features::FeatureError;
+
+/// Grey levels at or above this are the object (half of 8-bit white), below it the background.
+pub const OBJECT_THRESHOLD: u8 = 128;
+
+/// The mask file of `photo` in `masks`: `NAME.png` (COLMAP's naming), else `STEM.png`.
+pub fn find_mask(masks: &Path, photo: &Path) -> Result<PathBuf, FeatureError> {
+    let name = photo
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let stem = photo
+        .file_stem()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let candidates = [
+        masks.join(format!("{name}.png")),
+        masks.join(format!("{stem}.png")),
+    ];
+    candidates
+        .iter()
+        .find(|p| p.is_file())
+        .cloned()
+        .ok_or_else(|| FeatureError::Mask {
+            path: masks.to_path_buf(),
+            message: format!("no mask for {name} (looked for {name}.png and {stem}.png)"),
+        })
+}
+
+/// Checks a mask for every photo (found by [`find_mask`], the photo's size, some object pixels)
+/// and writes them binarized to `out/<photo name>.png`. Returns `out`.
+pub fn prepare_masks(
+    masks: &Path,
+    photos: &[(PathBuf, u32, u32)],
+    out: &Path,
+) -> Result<PathBuf, FeatureError> {
+    let mask_error = |path: &Path, message: String| FeatureError::Mask {
+        path: path.to_path_buf(),
+        message,
+    };
+    if !masks.is_dir() {
+        return Err(mask_error(masks, "not a directory of masks".into()));
+    }
+    std::fs::create_dir_all(out).map_err(|source| FeatureError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    for (photo, width, height) in photos {
+        let path = find_mask(masks, photo)?;
+        let mut grey = crate::io::images::read_luma8(&path)
+            .map_err(|e| mask_error(&path, e.kind.to_string()))?;
+        if grey.dimensions() != (*width, *height) {
+            return Err(mask_error(
+                &path,
+                format!(
+                    "{}×{}, but its photo is {width}×{height}",
+                    grey.width(),
+                    grey.height()
+                ),
+            ));
+        }
+        let mut object = 0usize;
+        for value in grey.iter_mut() {
+            let inside = *value >= OBJECT_THRESHOLD;
+            object += usize::from(inside);
+            *value = if inside { 255 } else { 0 };
+        }
+        if object == 0 {
+            return Err(mask_error(
+                &path,
+                format!("keeps no pixel of its photo (none at or above {OBJECT_THRESHOLD})"),
+            ));
+        }
+        let name = photo.file_name().unwrap_or_default().to_string_lossy();
+        let target = out.join(format!("{name}.png"));
+        let mut bytes = Vec::new();
+        grey.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| mask_error(&target, e.to_string()))?;
+        crate::io::write_atomic(&target, &bytes).map_err(|source| FeatureError::Io {
+            path: target.clone(),
+            source,
+        })?;
+    }
+    Ok(out.to_path_buf())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write_grey(path: &Path, width: u32, height: u32, value: impl Fn(u32, u32) -> u8) {
+        image::GrayImage::from_fn(width, height, |x, y| image::Luma([value(x, y)]))
+            .save(path)
+            .unwrap();
+    }
+
+    #[test]
+    fn masks_are_found_by_name_or_stem_binarized_and_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let (masks, out) = (dir.path().join("masks"), dir.path().join("out"));
+        std::fs::create_dir_all(&masks).unwrap();
+        let photos = vec![
+            (dir.path().join("a.jpg"), 8, 4),
+            (dir.path().join("b.jpg"), 8, 4),
+        ];
+        // a: COLMAP's naming, soft edge; b: same stem, an RGB mask.
+        write_grey(&masks.join("a.jpg.png"), 8, 4, |x, _| (x * 36) as u8);
+        image::RgbImage::from_fn(8, 4, |x, _| image::Rgb([if x < 2 { 255 } else { 10 }; 3]))
+            .save(masks.join("b.png"))
+            .unwrap();
+        prepare_masks(&masks, &photos, &out).unwrap();
+        let a = image::open(out.join("a.jpg.png")).unwrap().into_luma8();
+        // 36·x ≥ 128 from x = 4 on.
+        let row: Vec<u8> = (0..8).map(|x| a.get_pixel(x, 1)[0]).collect();
+        assert_eq!(row, [0, 0, 0, 0, 255, 255, 255, 255]);
+        let b = image::open(out.join("b.jpg.png")).unwrap().into_luma8();
+        assert_eq!(b.get_pixel(1, 0)[0], 255);
+        assert_eq!(b.get_pixel(2, 0)[0], 0);
+
+        // Missing, wrong size, all background: one message naming the file.
+        let missing = vec![(dir.path().join("c.jpg"), 8, 4)];
+        let error = prepare_masks(&masks, &missing, &out)
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("no mask for c.jpg"), "{error}");
+        let wrong = vec![(dir.path().join("a.jpg"), 9, 4)];
+        let error = prepare_masks(&masks, &wrong, &out).unwrap_err().to_string();
+        assert!(
+            error.contains("a.jpg.png") && error.contains("photo is 9×4"),
+            "{error}"
+        );
+        write_grey(&masks.join("d.png"), 8, 4, |_, _| 100);
+        let dark = vec![(dir.path().join("d.jpg"), 8, 4)];
+        let error = prepare_masks(&masks, &dark, &out).unwrap_err().to_string();
+        assert!(error.contains("keeps no pixel"), "{error}");
+        let error = prepare_masks(&masks.join("a.jpg.png"), &photos, &out)
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("not a directory"), "{error}");
+    }
+}
