@@ -493,4 +493,11 @@ fn masks_keep_the_features_on_the_object() {
     );
     // The masks are written binarized in COLMAP's naming beside the database.
     assert!(dir.path().join("masked/masks/01.jpg.png").is_file());
+    // And the photos composited onto white for training.
+    let on_white = image::open(dir.path().join("masked/photos-on-white/01.jpg"))
+        .unwrap()
+        .into_rgb8();
+    assert_eq!(on_white.dimensions(), (width, height));
+    let right = on_white.get_pixel(width - 5, height / 2).0;
+    assert!(right.iter().all(|&c| c >= 250), "{right:?}");
 }

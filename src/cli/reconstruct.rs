@@ -51,8 +51,9 @@ pub struct ReconstructArgs {
     #[arg(long, value_name = "MESH")]
     pub gt_mesh: Option<PathBuf>,
     /// Object masks, one per photo (`PHOTO.png` as COLMAP names them, or `STEM.png`; white or
-    /// ≥ 128 = object): features only on the object. For captures whose background does not move
-    /// with the object (a turntable, an object turned in front of a fixed camera).
+    /// ≥ 128 = object): features only on the object, and training on the photos composited onto
+    /// white (implies --white-background), so the mesh is the object's. For captures whose
+    /// background does not move with the object (a turntable, a piece on a plinth).
     #[arg(long, value_name = "DIR")]
     pub masks: Option<PathBuf>,
     /// The photos have a white background (renders on white): train and render on white.
@@ -81,7 +82,8 @@ impl ReconstructArgs {
         if self.matching.is_some() {
             config.features.matching = self.matching;
         }
-        if self.white_background {
+        // With masks, training reads the photos composited onto white.
+        if self.white_background || self.masks.is_some() {
             config.views.background = [1.0; 3];
             config.train.render.background = [1.0; 3];
         }

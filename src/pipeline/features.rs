@@ -216,9 +216,12 @@ pub fn bracket_progress(line: &str) -> Option<(u64, u64)> {
     Some((done.trim().parse().ok()?, total.trim().parse().ok()?))
 }
 
+/// Where the features stage puts the photos composited onto white by their masks.
+pub const PHOTOS_ON_WHITE: &str = "photos-on-white";
+
 /// Extracts and matches SIFT features of the photos in `images` into `dir/database.db`; with
-/// `masks`, only where the photo's mask shows the object ([`super::masks`], written binarized
-/// to `dir/masks`).
+/// `masks`, only where the photo's mask shows the object ([`super::masks`]: written binarized
+/// to `dir/masks`, and the photos composited onto white to `dir/`[`PHOTOS_ON_WHITE`]).
 pub fn extract_and_match(
     images: &Path,
     masks: Option<&Path>,
@@ -228,7 +231,10 @@ pub fn extract_and_match(
     progress: bool,
 ) -> Result<PathBuf, FeatureError> {
     let mask_dir = masks
-        .map(|m| super::masks::prepare_masks(m, photos, &dir.join("masks")))
+        .map(|m| {
+            let on_white = dir.join(PHOTOS_ON_WHITE);
+            super::masks::prepare_masks(m, photos, &dir.join("masks"), Some(&on_white))
+        })
         .transpose()?
         .map(|d| d.to_string_lossy().to_string());
     let count = photos.len();

@@ -45,11 +45,15 @@ pub fn find_mask(masks: &Path, photo: &Path) -> Result<PathBuf, FeatureError> {
 }
 
 /// Checks a mask for every photo (found by [`find_mask`], the photo's size, some object pixels)
-/// and writes them binarized to `out/<photo name>.png`. Returns `out`.
+/// and writes them binarized to `out/<photo name>.png`; with `on_white`, also each photo
+/// composited onto white by its mask (grey/255 as alpha, so soft edges stay soft) to
+/// `on_white/<photo name>` (JPEG at quality 95 or PNG, by the name), which training reads:
+/// the background then holds no Gaussians and the mesh is the object's. Returns `out`.
 pub fn prepare_masks(
     masks: &Path,
     photos: &[(PathBuf, u32, u32)],
     out: &Path,
+    on_white: Option<&Path>,
 ) -> Result<PathBuf, FeatureError> {
     let mask_error = |path: &Path, message: String| FeatureError::Mask {
         path: path.to_path_buf(),
@@ -58,14 +62,21 @@ pub fn prepare_masks(
     if !masks.is_dir() {
         return Err(mask_error(masks, "not a directory of masks".into()));
     }
-    std::fs::create_dir_all(out).map_err(|source| FeatureError::Io {
-        path: out.to_path_buf(),
-        source,
-    })?;
+    for dir in std::iter::once(out).chain(on_white) {
+        std::fs::create_dir_all(dir).map_err(|source| FeatureError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
     for (photo, width, height) in photos {
         let path = find_mask(masks, photo)?;
         let mut grey = crate::io::images::read_luma8(&path)
             .map_err(|e| mask_error(&path, e.kind.to_string()))?;
+        if let Some(dir) = on_white {
+            if grey.dimensions() == (*width, *height) {
+                composite_on_white(photo, &grey, dir)?;
+            }
+        }
         if grey.dimensions() != (*width, *height) {
             return Err(mask_error(
                 &path,
@@ -104,6 +115,48 @@ pub fn prepare_masks(
     Ok(out.to_path_buf())
 }
 
+/// `photo` over white with `grey` as its alpha, written to `dir/<photo name>`.
+fn composite_on_white(
+    photo: &Path,
+    grey: &image::GrayImage,
+    dir: &Path,
+) -> Result<(), FeatureError> {
+    let mut rgb = crate::io::images::read_rgb8(photo).map_err(|e| FeatureError::Unreadable {
+        path: photo.to_path_buf(),
+        message: e.kind.to_string(),
+    })?;
+    for (pixel, alpha) in rgb.pixels_mut().zip(grey.iter()) {
+        let a = u32::from(*alpha);
+        for c in pixel.0.iter_mut() {
+            *c = ((u32::from(*c) * a + 255 * (255 - a) + 127) / 255) as u8;
+        }
+    }
+    let name = photo.file_name().unwrap_or_default();
+    let target = dir.join(name);
+    let jpeg = target
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("jpg") || e.eq_ignore_ascii_case("jpeg"));
+    let mut bytes = Vec::new();
+    let mut cursor = std::io::Cursor::new(&mut bytes);
+    let encoded = if jpeg {
+        rgb.write_with_encoder(image::codecs::jpeg::JpegEncoder::new_with_quality(
+            &mut cursor,
+            95,
+        ))
+    } else {
+        rgb.write_to(&mut cursor, image::ImageFormat::Png)
+    };
+    encoded.map_err(|e| FeatureError::Mask {
+        path: target.clone(),
+        message: e.to_string(),
+    })?;
+    crate::io::write_atomic(&target, &bytes).map_err(|source| FeatureError::Io {
+        path: target,
+        source,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -120,40 +173,55 @@ mod tests {
         let (masks, out) = (dir.path().join("masks"), dir.path().join("out"));
         std::fs::create_dir_all(&masks).unwrap();
         let photos = vec![
-            (dir.path().join("a.jpg"), 8, 4),
-            (dir.path().join("b.jpg"), 8, 4),
+            (dir.path().join("a.png"), 8, 4),
+            (dir.path().join("b.png"), 8, 4),
         ];
+        for (photo, _, _) in &photos {
+            image::RgbImage::from_pixel(8, 4, image::Rgb([10, 20, 30]))
+                .save(photo)
+                .unwrap();
+        }
         // a: COLMAP's naming, soft edge; b: same stem, an RGB mask.
-        write_grey(&masks.join("a.jpg.png"), 8, 4, |x, _| (x * 36) as u8);
+        write_grey(&masks.join("a.png.png"), 8, 4, |x, _| (x * 36) as u8);
         image::RgbImage::from_fn(8, 4, |x, _| image::Rgb([if x < 2 { 255 } else { 10 }; 3]))
             .save(masks.join("b.png"))
             .unwrap();
-        prepare_masks(&masks, &photos, &out).unwrap();
-        let a = image::open(out.join("a.jpg.png")).unwrap().into_luma8();
+        let on_white = dir.path().join("on_white");
+        prepare_masks(&masks, &photos, &out, Some(&on_white)).unwrap();
+        let a = image::open(out.join("a.png.png")).unwrap().into_luma8();
         // 36·x ≥ 128 from x = 4 on.
         let row: Vec<u8> = (0..8).map(|x| a.get_pixel(x, 1)[0]).collect();
         assert_eq!(row, [0, 0, 0, 0, 255, 255, 255, 255]);
-        let b = image::open(out.join("b.jpg.png")).unwrap().into_luma8();
+        let b = image::open(out.join("b.png.png")).unwrap().into_luma8();
         assert_eq!(b.get_pixel(1, 0)[0], 255);
         assert_eq!(b.get_pixel(2, 0)[0], 0);
+        // The photo over white, the soft mask as alpha: x = 0 is white, x = 7 (252/255) is
+        // nearly the photo's colour.
+        let a = image::open(on_white.join("a.png")).unwrap().into_rgb8();
+        assert_eq!(a.get_pixel(0, 0).0, [255, 255, 255]);
+        assert_eq!(a.get_pixel(7, 0).0, [13, 23, 33]);
 
         // Missing, wrong size, all background: one message naming the file.
         let missing = vec![(dir.path().join("c.jpg"), 8, 4)];
-        let error = prepare_masks(&masks, &missing, &out)
+        let error = prepare_masks(&masks, &missing, &out, None)
             .unwrap_err()
             .to_string();
         assert!(error.contains("no mask for c.jpg"), "{error}");
-        let wrong = vec![(dir.path().join("a.jpg"), 9, 4)];
-        let error = prepare_masks(&masks, &wrong, &out).unwrap_err().to_string();
+        let wrong = vec![(dir.path().join("a.png"), 9, 4)];
+        let error = prepare_masks(&masks, &wrong, &out, None)
+            .unwrap_err()
+            .to_string();
         assert!(
-            error.contains("a.jpg.png") && error.contains("photo is 9×4"),
+            error.contains("a.png.png") && error.contains("photo is 9×4"),
             "{error}"
         );
         write_grey(&masks.join("d.png"), 8, 4, |_, _| 100);
         let dark = vec![(dir.path().join("d.jpg"), 8, 4)];
-        let error = prepare_masks(&masks, &dark, &out).unwrap_err().to_string();
+        let error = prepare_masks(&masks, &dark, &out, None)
+            .unwrap_err()
+            .to_string();
         assert!(error.contains("keeps no pixel"), "{error}");
-        let error = prepare_masks(&masks.join("a.jpg.png"), &photos, &out)
+        let error = prepare_masks(&masks.join("a.png.png"), &photos, &out, None)
             .unwrap_err()
             .to_string();
         assert!(error.contains("not a directory"), "{error}");

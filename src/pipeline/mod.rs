@@ -309,6 +309,7 @@ fn stage_options(job: &Reconstruction<'_>, stage: Stage) -> serde_json::Value {
             Some(masks) => serde_json::json!({
                 "features": json(&config.features),
                 "masks": manifest::mask_list_hash(masks),
+                "outputs": ["masks", features::PHOTOS_ON_WHITE],
             }),
         },
         (Stage::Sfm, gt) => json(&gt),
@@ -405,9 +406,17 @@ fn train_stage(
 ) -> Result<f64, ReconstructError> {
     let config = train_config(job.config, job.gt_poses.is_some());
     let resume = dir.join("checkpoints/latest.ckpt").is_file();
+    // With masks, training sees the object on white (the config's background is white then).
+    let images = match job.masks {
+        Some(_) => job
+            .output
+            .join(Stage::Features.dir_name())
+            .join(features::PHOTOS_ON_WHITE),
+        None => job.images.to_path_buf(),
+    };
     let run = crate::train::run::TrainRun {
         model: job.output.join(Stage::Sfm.dir_name()).join("0"),
-        images: job.images.to_path_buf(),
+        images,
         output: dir.to_path_buf(),
         options: config.train,
         views: config.views,
