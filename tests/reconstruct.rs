@@ -69,6 +69,32 @@ fn bad_folders_are_one_line_and_leave_nothing() {
         None,
     );
     one_line_error(&out, &["--output", "IMAGES_DIR"]);
+    // Masks: a missing one, and masks with --gt-poses (which skips the features stage).
+    let masks = dir.path().join("masks");
+    std::fs::create_dir(&masks).unwrap();
+    let m = masks.to_str().unwrap();
+    one_line_error(
+        &glomesh(&["reconstruct", p, "--output", run_s, "--masks", m], None),
+        &["no mask for a.jpg", "a.jpg.png", "a.png"],
+    );
+    let gt = spot().join("sparse_gt");
+    let gt = gt.to_str().unwrap();
+    one_line_error(
+        &glomesh(
+            &[
+                "reconstruct",
+                p,
+                "--output",
+                run_s,
+                "--masks",
+                m,
+                "--gt-poses",
+                gt,
+            ],
+            None,
+        ),
+        &["--masks", "--gt-poses"],
+    );
     // Photos in a subfolder are not read (COLMAP gets the checked list).
     std::fs::create_dir(photos.join("sub")).unwrap();
     std::fs::write(photos.join("sub/c.jpg"), b"not a jpeg").unwrap();

@@ -113,11 +113,14 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         anyhow::bail!("IMAGES_DIR and --output are required (clap checks them)");
     };
     // Bad photos and options are one line before any GPU or COLMAP work.
-    let photos = glomesh::pipeline::features::check_photos(images)?;
-    let config = args.config(&photos)?;
     if args.masks.is_some() && args.gt_poses.is_some() {
         anyhow::bail!("--masks: --gt-poses skips the features stage, which the masks are for");
     }
+    let photos = glomesh::pipeline::features::check_photos(images)?;
+    if let Some(masks) = &args.masks {
+        glomesh::pipeline::masks::check_masks(masks, &photos)?;
+    }
+    let config = args.config(&photos)?;
     let mut inputs = vec![("IMAGES_DIR", images.as_path())];
     inputs.extend(args.gt_poses.as_deref().map(|p| ("--gt-poses", p)));
     inputs.extend(args.gt_mesh.as_deref().map(|p| ("--gt-mesh", p)));

@@ -44,6 +44,20 @@ pub fn find_mask(masks: &Path, photo: &Path) -> Result<PathBuf, FeatureError> {
         })
 }
 
+/// Checks that every photo has a mask file in `masks` ([`find_mask`]); sizes and contents are
+/// checked when the features stage reads them.
+pub fn check_masks(masks: &Path, photos: &[(PathBuf, u32, u32)]) -> Result<(), FeatureError> {
+    if !masks.is_dir() {
+        return Err(FeatureError::Mask {
+            path: masks.to_path_buf(),
+            message: "not a directory of masks".into(),
+        });
+    }
+    photos
+        .iter()
+        .try_for_each(|(photo, _, _)| find_mask(masks, photo).map(drop))
+}
+
 /// Checks a mask for every photo (found by [`find_mask`], the photo's size, some object pixels)
 /// and writes them binarized to `out/<photo name>.png`; with `on_white`, also each photo
 /// composited onto white by its mask (grey/255 as alpha, so soft edges stay soft) to
@@ -59,9 +73,7 @@ pub fn prepare_masks(
         path: path.to_path_buf(),
         message,
     };
-    if !masks.is_dir() {
-        return Err(mask_error(masks, "not a directory of masks".into()));
-    }
+    check_masks(masks, photos)?;
     for dir in std::iter::once(out).chain(on_white) {
         std::fs::create_dir_all(dir).map_err(|source| FeatureError::Io {
             path: dir.to_path_buf(),

@@ -158,9 +158,7 @@ pub fn reconstruct(
 ) -> Result<ReconstructReport, ReconstructError> {
     let photos = features::check_photos(job.images)?;
     if let Some(dir) = job.masks {
-        for (photo, _, _) in &photos {
-            masks::find_mask(dir, photo)?;
-        }
+        masks::check_masks(dir, &photos)?;
     }
     job.config.validate()?;
     match job.gt_poses {
