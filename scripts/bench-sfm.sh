@@ -47,5 +47,8 @@ for s in scenes:
     reg = f"{ours['stats']['registered_images']}/{n} / " + (f"{col['stats']['registered_images']}/{n}" if col else "failed")
     rep = f"{ours['stats']['mean_reprojection_error_px']:.2f} / " + (f"{col['stats']['mean_reprojection_error_px']:.2f}" if col else "—")
     cs = col["wall_seconds"] if col else r["colmap_failure"]["wall_seconds"]
-    print(f"| {s} | {reg} | {rep} | {rot(r.get('ours_vs_ground_truth'))} | {rot(r.get('colmap_vs_ground_truth'))} | {rot(r.get('ours_vs_colmap'))} | {ours['wall_seconds']:.2f} | {cs:.2f} | {r['speedup']:.1f}× |")
+    gt = rot(r.get('ours_vs_ground_truth'))
+    if r.get('ours_vs_ground_truth_on_colmaps_images'):
+        gt += f"; on COLMAP's: {rot(r['ours_vs_ground_truth_on_colmaps_images'])}"
+    print(f"| {s} | {reg} | {rep} | {gt} | {rot(r.get('colmap_vs_ground_truth'))} | {rot(r.get('ours_vs_colmap'))} | {ours['wall_seconds']:.2f} | {cs:.2f} | {r['speedup']:.1f}× |")
 PY

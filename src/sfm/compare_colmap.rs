@@ -105,6 +105,10 @@ pub struct ColmapComparison {
     /// Against the ground truth, when one was given: (ours, COLMAP's).
     pub ours_vs_ground_truth: Option<PoseComparison>,
     pub colmap_vs_ground_truth: Option<PoseComparison>,
+    /// Ours against the ground truth on the images COLMAP registered only, when it registered
+    /// fewer than we did: the like-for-like figure beside `colmap_vs_ground_truth` (extra
+    /// images come from weaker pairs).
+    pub ours_vs_ground_truth_on_colmaps_images: Option<PoseComparison>,
     /// Centres against the images' GPS priors (`prior_t*` as latitude, longitude, altitude, in
     /// local metres), when every image has one: (ours, COLMAP's). Rotation errors are
     /// meaningless here (GPS has no orientation); read the centre errors (metres) and ATE.
@@ -360,6 +364,19 @@ pub fn compare_with_colmap(
                     .and_then(|c| align(reference, c, "colmap vs ground truth")),
             ),
         };
+        let ours_vs_ground_truth_on_colmaps_images = match (&reference, &colmap) {
+            (Some(reference), Some(c)) if c.images.len() < ours.model.images.len() => {
+                let names: std::collections::BTreeSet<&str> =
+                    c.images.values().map(|i| i.name.as_str()).collect();
+                let subset: Vec<_> = reference
+                    .iter()
+                    .filter(|(name, _)| names.contains(name.as_str()))
+                    .cloned()
+                    .collect();
+                align(&subset, &ours.model, "ours vs ground truth on COLMAP's images")
+            }
+            _ => None,
+        };
         let (ours_vs_gps, colmap_vs_gps) = match &gps {
             None => (None, None),
             Some(reference) => (
@@ -385,6 +402,7 @@ pub fn compare_with_colmap(
             ours_vs_colmap,
             ours_vs_ground_truth,
             colmap_vs_ground_truth,
+            ours_vs_ground_truth_on_colmaps_images,
             ours_vs_gps,
             colmap_vs_gps,
             colmap_models,
@@ -493,6 +511,9 @@ impl std::fmt::Display for ColmapComparison {
         }
         if let Some(p) = &self.colmap_vs_ground_truth {
             pose_line("colmap vs ground truth", p)?;
+        }
+        if let Some(p) = &self.ours_vs_ground_truth_on_colmaps_images {
+            pose_line("ours vs ground truth on colmap's images", p)?;
         }
         for failure in &self.alignment_failures {
             writeln!(f, "not aligned: {failure}")?;
