@@ -63,8 +63,8 @@ fn train_with_the_mesh_phase_then_mesh_is_closed_and_near_the_gt() {
     assert_eq!(mesh["mesh_steps"], 1112, "{mesh}");
     assert!(mesh["delaunays"].as_u64().unwrap() >= 2, "{mesh}");
     assert_eq!(
-        mesh["sdf_resets"], 2,
-        "at 889 and 1389; none from 1600 on: {mesh}"
+        mesh["sdf_resets"], 3,
+        "at 889, 1389 and 1889 (resets run to the end): {mesh}"
     );
     assert!(mesh["faces"].as_u64().unwrap() > 1000, "{mesh}");
     let n = metrics["num_gaussians"].as_u64().unwrap() as usize;

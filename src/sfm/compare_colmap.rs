@@ -373,7 +373,11 @@ pub fn compare_with_colmap(
                     .filter(|(name, _)| names.contains(name.as_str()))
                     .cloned()
                     .collect();
-                align(&subset, &ours.model, "ours vs ground truth on COLMAP's images")
+                align(
+                    &subset,
+                    &ours.model,
+                    "ours vs ground truth on COLMAP's images",
+                )
             }
             _ => None,
         };

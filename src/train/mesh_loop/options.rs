@@ -22,8 +22,13 @@ pub struct MeshLoopOptions {
     /// The SDF is reset by TSDF fusion at the phase's start and every this many steps of it
     /// (MILo `sdf_reset_interval` 500; 0: only at the start) ...
     pub sdf_reset_every: u32,
-    /// ... until this fraction of the run's steps; after it the SDF only learns (MILo stops its
-    /// resets before the end, chosen here: 0.8).
+    /// ... until this fraction of the run's steps; after it the SDF only learns. MILo stops its
+    /// resets before the end; *chosen*: 1.0 (reset to the end), because the learned values go
+    /// stale where Gaussians move: on spot-mini (GT poses, 2,000 steps at 200², one run each)
+    /// `glomesh mesh --learned-sdf` measured a Chamfer of 2.29% with the last reset at step 1,389
+    /// (stop 0.8), 2.65% with the SDF's rate at 0 (so learning is not what breaks it), and
+    /// 0.70% (F-score 0.37 → 0.77) with the last reset at 1,889 (stop 1.0); the fused mesh
+    /// stayed at 0.52–0.54%.
     pub sdf_reset_stop_fraction: f64,
     /// Most pivots (9 per Gaussian; above it the most opaque Gaussians are used). Sized for
     /// lavapipe: the CPU marching tets and Delaunay run on every mesh step / reset (MILo's
@@ -73,7 +78,7 @@ impl Default for MeshLoopOptions {
             every: 1,
             delaunay_every: 500,
             sdf_reset_every: 500,
-            sdf_reset_stop_fraction: 0.8,
+            sdf_reset_stop_fraction: 1.0,
             max_pivots: 90_000,
             sdf_lr: 0.001,
             depth_weight: 0.05,
