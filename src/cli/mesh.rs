@@ -44,6 +44,11 @@ pub struct MeshArgs {
     /// Close boundary loops of at most this many edges (0: none).
     #[arg(long, value_name = "MAX_EDGES", default_value_t = defaults().fill_holes)]
     pub fill_holes: usize,
+    /// Simplify by edge collapse within this fraction of the mesh's extent (meshoptimizer's
+    /// quadric error; 0: off), e.g. 0.001: about 70% fewer faces and most needles and caps gone
+    /// at the same accuracy, but a closed mesh may open at a few edges (docs/benchmarks.md).
+    #[arg(long, value_name = "F", default_value_t = defaults().simplify_error)]
+    pub simplify_error: f64,
     /// Keep faces whose crossing edges span empty space (no GOF/MILo edge filter).
     #[arg(long)]
     pub no_edge_filter: bool,
@@ -93,6 +98,7 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         truncation: args.truncation,
         min_component_faces: args.min_component_faces,
         fill_holes: args.fill_holes,
+        simplify_error: args.simplify_error,
         edge_filter: !args.no_edge_filter,
         delaunay: match args.delaunay {
             DelaunayChoice::Rust => DelaunayBackend::Rust,

@@ -35,6 +35,7 @@ pub mod read;
 pub mod report;
 pub mod report_html;
 pub mod self_intersect;
+pub mod simplify;
 pub mod smoothers;
 pub mod spatial;
 pub mod tet_file;

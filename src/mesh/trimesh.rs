@@ -41,6 +41,28 @@ impl TriMesh {
     }
 
     /// Checks the invariants of the type; the message names the first offending element.
+    /// The mesh of `faces` (indices into this mesh) with only the vertices they use, in the
+    /// order of first use, their colours and normals carried along.
+    pub fn with_faces(&self, faces: &[[u32; 3]]) -> TriMesh {
+        let mut remap = vec![u32::MAX; self.positions.len()];
+        let mut order = Vec::new();
+        for f in faces {
+            for &v in f {
+                if remap[v as usize] == u32::MAX {
+                    remap[v as usize] = order.len() as u32;
+                    order.push(v as usize);
+                }
+            }
+        }
+        let pick = |values: &Vec<[f64; 3]>| order.iter().map(|&v| values[v]).collect();
+        TriMesh {
+            positions: pick(&self.positions),
+            faces: faces.iter().map(|f| f.map(|v| remap[v as usize])).collect(),
+            normals: self.normals.as_ref().map(pick),
+            colors: self.colors.as_ref().map(pick),
+        }
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         if let Some(i) = self
             .positions

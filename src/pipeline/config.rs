@@ -230,6 +230,15 @@ pub fn validate_surface(s: &SurfaceOptions) -> Result<(), BadValue> {
         what,
     )?;
     finite_non_negative(sec, "filter_3d", s.filter_3d)?;
+    let e = s.simplify_error;
+    let what = "must lie in [0, 0.1] (a fraction of the mesh's extent; 0: off)";
+    check(
+        e.is_finite() && (0.0..=0.1).contains(&e),
+        sec,
+        "simplify_error",
+        e,
+        what,
+    )?;
     let h = s.fill_holes;
     let what = "must be 0 (none) or at least 3 (a loop has 3 edges or more)";
     check(h == 0 || h >= 3, sec, "fill_holes", h, what)?;

@@ -54,6 +54,13 @@ pub struct SurfaceOptions {
     /// Close boundary loops of at most this many edges ([`crate::mesh::fill_holes`]: each
     /// loop triangulated in its best-fit plane by spade's constrained Delaunay; 0: none).
     pub fill_holes: usize,
+    /// Simplify the mesh by edge collapse within this fraction of its extent
+    /// ([`crate::mesh::simplify`]; 0: off). *Chosen*: 0, opt-in. Measured on spot-mini (GT
+    /// poses, 2,000 steps, fused SDF, 270k pivots) at 1e-3: 169,678 → 51,486 faces, needles and
+    /// caps 12.0% → 2.8% of the faces, Chamfer 0.541% → 0.541% of the GT diagonal, F-score 0.869
+    /// → 0.869, mesh-NVS 16.85 → 17.01 dB; but the closed mesh gains 10 boundary edges and its
+    /// self-intersecting face pairs go from 3 to 44, so it is not the default yet.
+    pub simplify_error: f64,
     /// Delaunay of the pivots: ours (default) or CGAL's, the reference.
     #[serde(skip)]
     pub delaunay: DelaunayBackend,
@@ -69,6 +76,7 @@ impl Default for SurfaceOptions {
             edge_filter: true,
             min_component_faces: 0,
             fill_holes: 0,
+            simplify_error: 0.0,
             delaunay: DelaunayBackend::default(),
         }
     }
@@ -95,6 +103,8 @@ pub struct SurfaceStats {
     pub tsdf_unseen: usize,
     pub faces_filtered: usize,
     pub faces_in_small_components: usize,
+    /// What simplification did (faces before and after, the repairs).
+    pub simplify: crate::mesh::simplify::SimplifyStats,
     pub holes_filled: usize,
     pub vertices: usize,
     pub faces: usize,
@@ -221,6 +231,13 @@ pub fn extract_surface_with(
         let before = mesh.faces.len();
         mesh = without_small_components(&mesh, options.min_component_faces);
         stats.faces_in_small_components = before - mesh.faces.len();
+    }
+    if options.simplify_error > 0.0 {
+        let simplify = crate::mesh::simplify::SimplifyOptions {
+            relative_error: options.simplify_error,
+            ..Default::default()
+        };
+        (mesh, stats.simplify) = crate::mesh::simplify::simplify(&mesh, &simplify);
     }
     if options.fill_holes > 0 {
         let (filled, fill) = crate::mesh::fill_holes(&mesh, options.fill_holes);
@@ -369,21 +386,5 @@ pub fn without_small_components(mesh: &TriMesh, min_faces: usize) -> TriMesh {
         .filter(|(_, &r)| faces_of_root[r] >= min_faces)
         .map(|(f, _)| *f)
         .collect();
-    let mut remap = vec![u32::MAX; n];
-    let mut out = TriMesh::default();
-    let mut colors = mesh.colors.as_ref().map(|_| Vec::new());
-    for f in &kept {
-        for &v in f {
-            if remap[v as usize] == u32::MAX {
-                remap[v as usize] = out.positions.len() as u32;
-                out.positions.push(mesh.positions[v as usize]);
-                if let (Some(c), Some(src)) = (&mut colors, &mesh.colors) {
-                    c.push(src[v as usize]);
-                }
-            }
-        }
-    }
-    out.faces = kept.iter().map(|f| f.map(|v| remap[v as usize])).collect();
-    out.colors = colors;
-    out
+    mesh.with_faces(&kept)
 }
