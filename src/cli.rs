@@ -149,10 +149,14 @@ pub enum Command {
         json: bool,
     },
     /// Map a database with `glomesh sfm` and with COLMAP 3.8's `mapper` (same run, a copy of the
-    /// database), and print one table: models, wall times, pose agreement.
+    /// database), and print one table: models, wall times, pose agreement; with --gt, both
+    /// against the ground truth, and ours on the images COLMAP registered too when it registered
+    /// fewer (the like-for-like line).
     CompareColmap {
+        /// A COLMAP database with verified matches (not modified; COLMAP maps a copy).
         #[arg(long, value_name = "DB")]
         database: PathBuf,
+        /// The database's images (COLMAP reads them to colour its points).
         #[arg(long, value_name = "DIR")]
         images: PathBuf,
         /// Ground truth to compare both against: a COLMAP sparse model directory or a NeRF

@@ -50,10 +50,11 @@ pub struct ReconstructArgs {
     /// The true surface (.obj, .ply, .off, .glb): measure the mesh against it (05-eval).
     #[arg(long, value_name = "MESH")]
     pub gt_mesh: Option<PathBuf>,
-    /// Object masks, one per photo (`PHOTO.png` as COLMAP names them, or `STEM.png`; white or
-    /// ≥ 128 = object): features only on the object, and training on the photos composited onto
-    /// white (implies --white-background), so the mesh is the object's. For captures whose
-    /// background does not move with the object (a turntable, a piece on a plinth).
+    /// Object masks, one per photo (`PHOTO.png` as COLMAP names them, or `STEM.png`; grey ≥ 128,
+    /// or a cut-out's alpha ≥ 128, is object): features only on the object, and training on the
+    /// photos blended onto white with the mask as alpha (implies --white-background), so the
+    /// mesh is the object's. For captures whose background does not move with the object (a
+    /// turntable, a piece on a plinth). An input like IMAGES_DIR: give it again with --config.
     #[arg(long, value_name = "DIR")]
     pub masks: Option<PathBuf>,
     /// The photos have a white background (renders on white): train and render on white.

@@ -135,9 +135,20 @@ pub fn read_rgb8(path: impl AsRef<Path>) -> Result<image::RgbImage, ImageError> 
     Ok(decode(path.as_ref())?.into_rgb8())
 }
 
-/// Decodes `path` to 8-bit grey (colour to luma, alpha dropped).
-pub fn read_luma8(path: impl AsRef<Path>) -> Result<image::GrayImage, ImageError> {
-    Ok(decode(path.as_ref())?.into_luma8())
+/// Decodes a mask to 8-bit grey: its alpha channel where it has one that is not opaque
+/// everywhere (a cut-out), else its grey (colour to luma).
+pub fn read_mask8(path: impl AsRef<Path>) -> Result<image::GrayImage, ImageError> {
+    let image = decode(path.as_ref())?;
+    if image.color().has_alpha() {
+        let rgba = image.to_rgba8();
+        if rgba.pixels().any(|p| p[3] < 255) {
+            let (w, h) = rgba.dimensions();
+            return Ok(image::GrayImage::from_fn(w, h, |x, y| {
+                image::Luma([rgba.get_pixel(x, y)[3]])
+            }));
+        }
+    }
+    Ok(image.into_luma8())
 }
 
 /// Decodes `path` to RGB f32 in [0, 1] (sRGB values as stored, no linearization).

@@ -10,8 +10,11 @@
 //! 95.7% (COLMAP, 22 of 33 images) and 96.5% (ours, 31 of 33).
 //!
 //! The masks a user has are rarely in COLMAP's naming or binary: a mask is found as
-//! `<photo name>.png` (COLMAP's) or `<photo stem>.png`, decoded whatever its format and depth,
-//! and written out as 0 (below half grey: background) or 255 (object).
+//! `<photo name>.png` (COLMAP's) or `<photo stem>.png` (the first when both exist), decoded
+//! whatever its format and depth (a cut-out's alpha channel is the mask when it is not opaque
+//! everywhere, else the grey), and written out as 0 (below half grey: background) or 255
+//! (object). The photos for training are blended onto white with the mask's grey as alpha,
+//! so soft edges stay soft.
 
 use std::path::{Path, PathBuf};
 
@@ -82,7 +85,7 @@ pub fn prepare_masks(
     }
     for (photo, width, height) in photos {
         let path = find_mask(masks, photo)?;
-        let mut grey = crate::io::images::read_luma8(&path)
+        let mut grey = crate::io::images::read_mask8(&path)
             .map_err(|e| mask_error(&path, e.kind.to_string()))?;
         if let Some(dir) = on_white {
             if grey.dimensions() == (*width, *height) {
@@ -212,6 +215,18 @@ mod tests {
         let a = image::open(on_white.join("a.png")).unwrap().into_rgb8();
         assert_eq!(a.get_pixel(0, 0).0, [255, 255, 255]);
         assert_eq!(a.get_pixel(7, 0).0, [13, 23, 33]);
+
+        // A cut-out: white everywhere, the object in the alpha channel (x < 3).
+        image::RgbaImage::from_fn(8, 4, |x, _| {
+            image::Rgba([255, 255, 255, if x < 3 { 255 } else { 0 }])
+        })
+        .save(masks.join("e.png"))
+        .unwrap();
+        std::fs::copy(dir.path().join("a.png"), dir.path().join("e.png")).unwrap();
+        let cut_out = vec![(dir.path().join("e.png"), 8, 4)];
+        prepare_masks(&masks, &cut_out, &out, None).unwrap();
+        let e = image::open(out.join("e.png.png")).unwrap().into_luma8();
+        assert_eq!((e.get_pixel(2, 0)[0], e.get_pixel(3, 0)[0]), (255, 0));
 
         // Missing, wrong size, all background: one message naming the file.
         let missing = vec![(dir.path().join("c.jpg"), 8, 4)];

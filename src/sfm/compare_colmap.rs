@@ -489,10 +489,12 @@ impl std::fmt::Display for ColmapComparison {
         let mut pose_line = |what: &str, p: &PoseComparison| {
             writeln!(
                 f,
-                "{what}: {} common images, rotation error mean {:.3}° median {:.3}° max {:.3}°, \
-                 centre error mean {:.4} median {:.4} max {:.4} (reference units), ATE {:.4}, \
-                 AUC {}",
+                "{what}: {} common images of {} in the reference, rotation error mean {:.3}° \
+                 median {:.3}° max {:.3}°, centre error mean {:.4} median {:.4} max {:.4} \
+                 (reference units), ATE {:.4}, AUC (images missing from the model count as \
+                 failures) {}",
                 p.matched_images,
+                p.reference_images,
                 p.rotation_error_deg.mean,
                 p.rotation_error_deg.median,
                 p.rotation_error_deg.max,
