@@ -118,6 +118,7 @@ fn photos_to_a_mesh_and_a_rerun_skips_every_stage() {
         "preview",
         "--steps",
         "40",
+        "--compare-colmap",
     ];
     let out = glomesh(&args, None);
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
@@ -138,6 +139,22 @@ fn photos_to_a_mesh_and_a_rerun_skips_every_stage() {
     let mesh = glomesh::mesh::read_mesh(run.join("mesh.obj")).unwrap();
     assert!(mesh.faces.len() > 100, "{} faces", mesh.faces.len());
     assert!(stdout.contains("of 12 photos registered"), "{stdout}");
+    // --compare-colmap: COLMAP's mapper on the same database, compared, and in the report.
+    let comparison: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("02-sfm/compare-colmap.json")).unwrap())
+            .unwrap();
+    let model = glomesh::io::colmap_model::read_model(run.join("02-sfm/0")).unwrap();
+    assert_eq!(
+        comparison["ours"]["stats"]["registered_images"],
+        model.images.len(),
+        "{comparison}"
+    );
+    assert!(
+        comparison["colmap"].is_object() || comparison["colmap_failure"].is_object(),
+        "{comparison}"
+    );
+    let report = std::fs::read_to_string(run.join("report.html")).unwrap();
+    assert!(report.contains(r#"<section id="colmap">"#));
     let again = glomesh(&args, None);
     let stdout = String::from_utf8_lossy(&again.stdout);
     assert!(

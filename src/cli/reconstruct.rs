@@ -57,6 +57,11 @@ pub struct ReconstructArgs {
     /// turntable, a piece on a plinth). An input like IMAGES_DIR: give it again with --config.
     #[arg(long, value_name = "DIR")]
     pub masks: Option<PathBuf>,
+    /// The SfM stage also runs COLMAP's mapper on the same database and compares the two
+    /// models (registered images, reprojection error, rotations, wall times):
+    /// RUN/02-sfm/compare-colmap.json and a section of the report.
+    #[arg(long)]
+    pub compare_colmap: bool,
     /// The photos have a white background (renders on white): train and render on white.
     #[arg(long)]
     pub white_background: bool,
@@ -114,6 +119,9 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         anyhow::bail!("IMAGES_DIR and --output are required (clap checks them)");
     };
     // Bad photos and options are one line before any GPU or COLMAP work.
+    if args.compare_colmap && args.gt_poses.is_some() {
+        anyhow::bail!("--compare-colmap: --gt-poses skips the SfM stage that it compares");
+    }
     if args.masks.is_some() && args.gt_poses.is_some() {
         anyhow::bail!("--masks: --gt-poses skips the features stage, which the masks are for");
     }
@@ -138,6 +146,7 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         gt_poses: args.gt_poses.as_deref(),
         gt_mesh: args.gt_mesh.as_deref(),
         masks: args.masks.as_deref(),
+        compare_colmap: args.compare_colmap,
         progress: true,
     };
     let report = glomesh::pipeline::reconstruct(&ctx, &job)?;

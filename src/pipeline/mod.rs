@@ -76,6 +76,8 @@ pub enum ReconstructError {
     #[error(transparent)]
     SfmOutput(#[from] crate::sfm::output::OutputError),
     #[error(transparent)]
+    CompareColmap(#[from] crate::sfm::compare_colmap::CompareError),
+    #[error(transparent)]
     Train(#[from] crate::train::run::TrainRunError),
     #[error(transparent)]
     RunDir(#[from] crate::surface::run_dir::RunDirError),
@@ -134,6 +136,9 @@ pub struct ReconstructReport {
     pub stages: Vec<(String, f64, bool)>,
 }
 
+/// The SfM stage's comparison with COLMAP's mapper (with [`Reconstruction::compare_colmap`]).
+pub const COMPARE_COLMAP_JSON: &str = "compare-colmap.json";
+
 /// The job: photos in, run directory out.
 pub struct Reconstruction<'a> {
     pub images: &'a Path,
@@ -147,6 +152,9 @@ pub struct Reconstruction<'a> {
     pub gt_mesh: Option<&'a Path>,
     /// Object masks of the photos: features only on the object ([`masks`]).
     pub masks: Option<&'a Path>,
+    /// The SfM stage also maps the database with COLMAP's mapper and compares the two
+    /// (`02-sfm/compare-colmap.json`, a section of the report).
+    pub compare_colmap: bool,
     pub progress: bool,
 }
 
@@ -310,6 +318,10 @@ fn stage_options(job: &Reconstruction<'_>, stage: Stage) -> serde_json::Value {
                 "outputs": ["masks", features::PHOTOS_ON_WHITE],
             }),
         },
+        (Stage::Sfm, gt) if job.compare_colmap => serde_json::json!({
+            "gt_poses": json(&gt),
+            "compare_colmap": true,
+        }),
         (Stage::Sfm, gt) => json(&gt),
         (Stage::Train, gt) => json(&train_config(config, gt.is_some())),
         (Stage::Mesh, _) => json(&config.surface),
@@ -370,8 +382,25 @@ fn run_stage(
             } else {
                 crate::sfm::Progress::Hidden
             };
-            let mut result =
-                crate::sfm::run_global_sfm(&db, &crate::sfm::SfmOptions::default(), progress)?;
+            let options = crate::sfm::SfmOptions::default();
+            let mut result = if job.compare_colmap {
+                drop(db);
+                let compare = crate::sfm::compare_colmap::CompareOptions {
+                    sfm: options,
+                    work_dir: Some(dir.join("colmap")),
+                    ..Default::default()
+                };
+                let (comparison, ours) =
+                    crate::sfm::compare_colmap::compare_with_colmap_keeping_ours(
+                        &db_path, job.images, None, &compare,
+                    )?;
+                let path = dir.join(COMPARE_COLMAP_JSON);
+                let json = serde_json::to_vec_pretty(&comparison).unwrap_or_default();
+                crate::io::write_atomic(&path, &json).map_err(io_err(&path))?;
+                ours
+            } else {
+                crate::sfm::run_global_sfm(&db, &options, progress)?
+            };
             crate::sfm::output::colour_points(&mut result.model, job.images)?;
             crate::sfm::output::write_sfm_output(dir, &result, false)?;
             summary.registered = result.model.images.len();

@@ -17,6 +17,14 @@ pub const TRAIN_DIR: &str = "03-train";
 pub const SFM_MODEL: &str = "02-sfm/0";
 pub const MESH_OBJ: &str = "04-mesh/mesh.obj";
 pub const QUALITY_JSON: &str = "04-mesh/mesh.obj.quality.json";
+/// Written by the SfM stage with `reconstruct --compare-colmap`.
+pub const COMPARE_COLMAP_JSON: &str = "02-sfm/compare-colmap.json";
+
+/// The SfM stage's comparison with COLMAP, when the run made one.
+pub fn read_colmap_comparison(run: &Path) -> Option<serde_json::Value> {
+    let bytes = std::fs::read(run.join(COMPARE_COLMAP_JSON)).ok()?;
+    serde_json::from_slice(&bytes).ok()
+}
 
 /// The parts of `metrics.json` ([`crate::train::report::TrainReport`]) the report shows.
 #[derive(Clone, Debug, Default, Deserialize)]

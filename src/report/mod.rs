@@ -191,6 +191,9 @@ pub fn run_report_html(
     ));
     body.push_str(&sections::inputs(&thumbs, photos.len()));
     body.push_str(&cameras_section(run, &all_held_out, options)?);
+    if let Some(comparison) = data::read_colmap_comparison(run) {
+        body.push_str(&sections::colmap_comparison(&comparison));
+    }
     body.push_str(&sections::held_out(
         &held_out,
         &metrics,

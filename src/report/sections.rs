@@ -350,3 +350,58 @@ pub fn memory(m: &TrainMetrics, report_process_mib: f64) -> String {
     );
     section("memory", "Peak memory", &body)
 }
+
+/// `02-sfm/compare-colmap.json` (`reconstruct --compare-colmap`) as a table: our mapper beside
+/// COLMAP's, and how far apart their poses are.
+pub fn colmap_comparison(c: &serde_json::Value) -> String {
+    let stat = |mapper: &str, key: &str| -> String {
+        match &c[mapper]["stats"][key] {
+            serde_json::Value::Null => "–".into(),
+            v if v.is_f64() => format!("{:.3}", v.as_f64().unwrap_or(f64::NAN)),
+            v => v.to_string(),
+        }
+    };
+    let mut body =
+        String::from("<table><tr><th></th><th>glomesh sfm</th><th>colmap mapper</th></tr>");
+    let wall = |mapper: &str| {
+        c[mapper]["wall_seconds"]
+            .as_f64()
+            .map_or("–".into(), |s| format!("{s:.2} s"))
+    };
+    let mut rows: Vec<(String, String, String)> = [
+        "registered_images",
+        "points",
+        "observations",
+        "mean_track_length",
+        "mean_reprojection_error_px",
+    ]
+    .iter()
+    .map(|k| (k.replace('_', " "), stat("ours", k), stat("colmap", k)))
+    .collect();
+    rows.push(("wall time".into(), wall("ours"), wall("colmap")));
+    for (label, ours, colmap) in rows {
+        let _ = write!(
+            body,
+            "<tr><th>{}</th><td>{}</td><td>{}</td></tr>",
+            escape(&label),
+            escape(&ours),
+            escape(&colmap)
+        );
+    }
+    body.push_str("</table>");
+    let r = &c["ours_vs_colmap"]["rotation_error_deg"];
+    let line = match (r["mean"].as_f64(), r["max"].as_f64()) {
+        (Some(mean), Some(max)) => format!(
+            "Our poses against COLMAP's on {} common images: rotation error {mean:.3}° mean, \
+             {max:.3}° max; COLMAP's mapper took {:.1}× our time.",
+            c["ours_vs_colmap"]["matched_images"],
+            c["speedup"].as_f64().unwrap_or(f64::NAN)
+        ),
+        _ => match c["colmap_failure"]["reason"].as_str() {
+            Some(reason) => format!("COLMAP's mapper made no model: {reason}."),
+            None => "The two models share too few images to compare their poses.".into(),
+        },
+    };
+    let _ = write!(body, "<p>{}</p>", escape(&line));
+    section("colmap", "SfM against COLMAP", &body)
+}

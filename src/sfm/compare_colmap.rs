@@ -16,7 +16,7 @@ use crate::io::colmap_model::{read_model, ModelError, ModelStats, SparseModel};
 use crate::io::ground_truth::read_ground_truth;
 use crate::io::nerf_transforms::NerfError;
 
-use super::mapper::{run_global_sfm, Progress, SfmError, SfmOptions};
+use super::mapper::{run_global_sfm, Progress, SfmError, SfmOptions, SfmResult};
 
 /// Options for [`compare_with_colmap`].
 #[derive(Clone, Debug)]
@@ -273,6 +273,17 @@ pub fn compare_with_colmap(
     ground_truth: Option<&Path>,
     options: &CompareOptions,
 ) -> Result<ColmapComparison, CompareError> {
+    compare_with_colmap_keeping_ours(database, images, ground_truth, options).map(|(c, _)| c)
+}
+
+/// [`compare_with_colmap`], also returning our mapper's result (`glomesh reconstruct
+/// --compare-colmap` writes it as its SfM stage's model).
+pub fn compare_with_colmap_keeping_ours(
+    database: &Path,
+    images: &Path,
+    ground_truth: Option<&Path>,
+    options: &CompareOptions,
+) -> Result<(ColmapComparison, SfmResult), CompareError> {
     let (work, remove_work) = match &options.work_dir {
         Some(dir) => (dir.clone(), false),
         None => (
@@ -390,7 +401,7 @@ pub fn compare_with_colmap(
                 }),
             ),
         };
-        Ok(ColmapComparison {
+        let comparison = ColmapComparison {
             database: database.display().to_string(),
             input_images,
             ours: MapperRow {
@@ -411,7 +422,8 @@ pub fn compare_with_colmap(
             colmap_vs_gps,
             colmap_models,
             alignment_failures,
-        })
+        };
+        Ok((comparison, ours))
     })();
     if remove_work {
         let _ = std::fs::remove_dir_all(&work);
