@@ -77,6 +77,14 @@ fn bad_folders_are_one_line_and_leave_nothing() {
         &glomesh(&["reconstruct", p, "--output", run_s, "--masks", m], None),
         &["no mask for a.jpg", "a.jpg.png", "a.png"],
     );
+    image::GrayImage::new(10, 10)
+        .save(masks.join("a.jpg.png"))
+        .unwrap();
+    one_line_error(
+        &glomesh(&["reconstruct", p, "--output", run_s, "--masks", m], None),
+        &["a.jpg.png", "10×10, but its photo is"],
+    );
+    assert!(!run.exists(), "a wrong-size mask left a run directory");
     let gt = spot().join("sparse_gt");
     let gt = gt.to_str().unwrap();
     one_line_error(

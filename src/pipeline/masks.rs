@@ -47,18 +47,38 @@ pub fn find_mask(masks: &Path, photo: &Path) -> Result<PathBuf, FeatureError> {
         })
 }
 
-/// Checks that every photo has a mask file in `masks` ([`find_mask`]); sizes and contents are
-/// checked when the features stage reads them.
+fn size_error(path: PathBuf, (w, h): (u32, u32), (width, height): (u32, u32)) -> FeatureError {
+    FeatureError::Mask {
+        path,
+        message: format!("{w}×{h}, but its photo is {width}×{height}"),
+    }
+}
+
+/// Checks that every photo has a mask file in `masks` ([`find_mask`]) whose header declares the
+/// photo's size; contents are checked when the features stage decodes them.
 pub fn check_masks(masks: &Path, photos: &[(PathBuf, u32, u32)]) -> Result<(), FeatureError> {
     if !masks.is_dir() {
+        let what = if masks.exists() {
+            "not a directory of masks"
+        } else {
+            "no such directory of masks"
+        };
         return Err(FeatureError::Mask {
             path: masks.to_path_buf(),
-            message: "not a directory of masks".into(),
+            message: what.into(),
         });
     }
-    photos
-        .iter()
-        .try_for_each(|(photo, _, _)| find_mask(masks, photo).map(drop))
+    photos.iter().try_for_each(|(photo, width, height)| {
+        let path = find_mask(masks, photo)?;
+        let (w, h) = crate::io::images::image_size(&path).map_err(|e| FeatureError::Mask {
+            path: path.clone(),
+            message: e.kind.to_string(),
+        })?;
+        if (w, h) != (*width, *height) {
+            return Err(size_error(path, (w, h), (*width, *height)));
+        }
+        Ok(())
+    })
 }
 
 /// Checks a mask for every photo (found by [`find_mask`], the photo's size, some object pixels)
@@ -87,20 +107,13 @@ pub fn prepare_masks(
         let path = find_mask(masks, photo)?;
         let mut grey = crate::io::images::read_mask8(&path)
             .map_err(|e| mask_error(&path, e.kind.to_string()))?;
-        if let Some(dir) = on_white {
-            if grey.dimensions() == (*width, *height) {
-                composite_on_white(photo, &grey, dir)?;
-            }
-        }
+        // The header's size was checked with the others (`check_masks`); a decoder that
+        // disagrees with its header is refused all the same.
         if grey.dimensions() != (*width, *height) {
-            return Err(mask_error(
-                &path,
-                format!(
-                    "{}×{}, but its photo is {width}×{height}",
-                    grey.width(),
-                    grey.height()
-                ),
-            ));
+            return Err(size_error(path, grey.dimensions(), (*width, *height)));
+        }
+        if let Some(dir) = on_white {
+            composite_on_white(photo, &grey, dir)?;
         }
         let mut object = 0usize;
         for value in grey.iter_mut() {
