@@ -160,43 +160,15 @@ fn finite_non_negative(section: &'static str, field: &'static str, v: f64) -> Re
     check(ok, section, field, v, "must be a finite number >= 0")
 }
 
-/// The checks of the mesh phase's options (`[train.mesh]`, as `glomesh train` makes them).
+/// The checks of the mesh phase's options (`[train.mesh]`): the phase's own
+/// ([`MeshLoopOptions::check`](crate::train::mesh_loop::MeshLoopOptions::check)).
 fn validate_mesh_phase(m: &crate::train::mesh_loop::MeshLoopOptions) -> Result<(), BadValue> {
-    let sec = "train.mesh";
-    let fraction = "must lie in [0, 1]";
-    for (field, v) in [
-        ("start_fraction", m.start_fraction),
-        ("sdf_reset_stop_fraction", m.sdf_reset_stop_fraction),
-        ("min_alpha", m.min_alpha),
-    ] {
-        check((0.0..=1.0).contains(&v), sec, field, v, fraction)?;
-    }
-    for (field, v) in [
-        ("sdf_lr", m.sdf_lr),
-        ("depth_weight", m.depth_weight),
-        ("normal_weight", m.normal_weight),
-        ("uniform_laplacian", m.uniform_laplacian),
-        ("edge_length", m.edge_length),
-        ("normal_lowpass", m.normal_lowpass),
-        ("normal_k", m.normal_k),
-        ("filter_3d", m.filter_3d),
-    ] {
-        finite_non_negative(sec, field, v)?;
-    }
-    let t = m.truncation;
-    let what = "must be a fraction of the camera radius in (0, 10]";
-    check(t > 0.0 && t <= 10.0, sec, "truncation", t, what)?;
-    check(m.every >= 1, sec, "every", m.every, "must be at least 1")?;
-    let d = m.delaunay_every;
-    check(d >= 1, sec, "delaunay_every", d, "must be at least 1")?;
-    let p = m.max_pivots;
-    check(
-        p >= 9,
-        sec,
-        "max_pivots",
-        p,
-        "must be at least 9 (one Gaussian)",
-    )
+    m.check().map_err(|e| BadValue {
+        section: "train.mesh",
+        field: e.field,
+        value: e.value,
+        what: e.what,
+    })
 }
 
 /// The checks of the mesh stage's options (also `glomesh mesh`'s flags).
@@ -408,5 +380,17 @@ mod tests {
         config.views.downscale = 1;
         config.features.max_features = 0;
         assert_eq!(config.validate().unwrap_err().field, "max_features");
+        // `[train.mesh]` through the phase's own check, named with its section.
+        let mut config = ReconstructConfig::default();
+        config.train.mesh.sdf_reset_stop_fraction = 1.5;
+        let error = config.validate().unwrap_err();
+        assert_eq!(
+            (error.section, error.field),
+            ("train.mesh", "sdf_reset_stop_fraction")
+        );
+        assert_eq!(
+            error.to_string(),
+            "train.mesh.sdf_reset_stop_fraction = 1.5: must lie in [0, 1]"
+        );
     }
 }

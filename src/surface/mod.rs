@@ -189,22 +189,12 @@ pub fn extract_surface_with(
     let start = Instant::now();
     let tau = options.truncation * camera_radius(views);
     stats.truncation_world = tau;
-    let depth_views: Vec<DepthView<'_>> = views
-        .iter()
-        .zip(&depths)
-        .map(|(v, (depth, alpha))| DepthView {
-            cam_from_world: v.cam_from_world,
-            camera: v.camera,
-            depth,
-            alpha,
-        })
-        .collect();
     let (sdf, tsdf): (Vec<f64>, TsdfStats) = match learned_sdf {
         Some(logits) => (
             crate::train::mesh_loop::chain::used_sdf(logits, &used),
             TsdfStats::default(),
         ),
-        None => fuse_tsdf(&pivots.positions, &depth_views, tau, options.min_alpha),
+        None => fuse_views(&pivots.positions, views, &depths, tau, options.min_alpha),
     };
     (stats.tsdf_observed, stats.tsdf_hidden, stats.tsdf_unseen) =
         (tsdf.observed, tsdf.hidden, tsdf.unseen);
@@ -254,6 +244,27 @@ pub fn extract_surface_with(
         )));
     }
     Ok((mesh, stats))
+}
+
+/// The TSDF of `points` ([`fuse_tsdf`]) from one `(median depth, opacity)` map per view.
+pub fn fuse_views(
+    points: &[[f64; 3]],
+    views: &[SurfaceView],
+    maps: &[(Vec<f64>, Vec<f64>)],
+    tau: f64,
+    min_alpha: f64,
+) -> (Vec<f64>, TsdfStats) {
+    let depth_views: Vec<DepthView<'_>> = views
+        .iter()
+        .zip(maps)
+        .map(|(v, (depth, alpha))| DepthView {
+            cam_from_world: v.cam_from_world,
+            camera: v.camera,
+            depth,
+            alpha,
+        })
+        .collect();
+    fuse_tsdf(points, &depth_views, tau, min_alpha)
 }
 
 /// The largest distance of a camera centre from the centres' mean (1 for a single camera).

@@ -116,21 +116,26 @@ impl MeshLoopOptions {
         (self.sdf_reset_stop_fraction * f64::from(steps)).ceil() as u32
     }
 
-    /// One line naming the first option out of its range.
-    pub fn check(&self) -> Result<(), String> {
-        let fraction = |name: &str, v: f64| {
-            if (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!(
-                    "train.mesh.{name} = {v}: need a fraction in [0, 1]"
-                ))
-            }
+    /// The first option out of its range (`glomesh train` prints it; `reconstruct`'s config
+    /// check names the same field).
+    pub fn check(&self) -> Result<(), BadMeshOption> {
+        let bad = |field, value: &dyn ToString, what| {
+            Err(BadMeshOption {
+                field,
+                value: value.to_string(),
+                what,
+            })
         };
-        fraction("start_fraction", self.start_fraction)?;
-        fraction("sdf_reset_stop_fraction", self.sdf_reset_stop_fraction)?;
-        fraction("min_alpha", self.min_alpha)?;
-        for (name, v) in [
+        for (field, v) in [
+            ("start_fraction", self.start_fraction),
+            ("sdf_reset_stop_fraction", self.sdf_reset_stop_fraction),
+            ("min_alpha", self.min_alpha),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(field, &v, "must lie in [0, 1]");
+            }
+        }
+        for (field, v) in [
             ("sdf_lr", self.sdf_lr),
             ("depth_weight", self.depth_weight),
             ("normal_weight", self.normal_weight),
@@ -141,24 +146,39 @@ impl MeshLoopOptions {
             ("filter_3d", self.filter_3d),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("train.mesh.{name} = {v}: need a finite value ≥ 0"));
+                return bad(field, &v, "must be a finite number >= 0");
             }
         }
-        if !(self.truncation.is_finite() && self.truncation > 0.0 && self.truncation <= 10.0) {
-            return Err(format!(
-                "train.mesh.truncation = {}: need a fraction of the camera radius in (0, 10]",
-                self.truncation
-            ));
+        let t = self.truncation;
+        if !(t.is_finite() && t > 0.0 && t <= 10.0) {
+            return bad(
+                "truncation",
+                &t,
+                "must be a fraction of the camera radius in (0, 10]",
+            );
         }
-        if self.every == 0 || self.delaunay_every == 0 {
-            return Err("train.mesh.every and train.mesh.delaunay_every must be ≥ 1".into());
+        if self.every == 0 {
+            return bad("every", &self.every, "must be at least 1");
+        }
+        if self.delaunay_every == 0 {
+            return bad("delaunay_every", &self.delaunay_every, "must be at least 1");
         }
         if self.max_pivots < 9 {
-            return Err(format!(
-                "train.mesh.max_pivots = {}: need at least 9 (one Gaussian)",
-                self.max_pivots
-            ));
+            return bad(
+                "max_pivots",
+                &self.max_pivots,
+                "must be at least 9 (one Gaussian)",
+            );
         }
         Ok(())
     }
+}
+
+/// An option of `[train.mesh]` out of its range: `train.mesh.field = value: what`.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("train.mesh.{field} = {value}: {what}")]
+pub struct BadMeshOption {
+    pub field: &'static str,
+    pub value: String,
+    pub what: &'static str,
 }

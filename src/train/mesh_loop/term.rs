@@ -31,7 +31,6 @@ use crate::mesh::raster::gpu::{
 use crate::mesh::raster::{MeshLossOptions, MeshRasterOptions};
 use crate::splat::camera::Pinhole;
 use crate::splat::gpu::renderer::GpuRenderer;
-use crate::surface::tsdf::{fuse_tsdf, DepthView};
 use crate::surface::SurfaceView;
 use crate::train::mcmc::{self, McmcOptions};
 use crate::train::params::{LrRule, ParamGroup, Relocation, LOG_SCALES, MEANS, QUATS};
@@ -220,18 +219,14 @@ impl MeshLoop {
             let alpha: Vec<f64> = raw[1].chunks_exact(4).map(|c| f64::from(c[3])).collect();
             maps.push((depth, alpha));
         }
-        let depth_views: Vec<DepthView<'_>> = views
-            .iter()
-            .zip(&maps)
-            .map(|(v, (depth, alpha))| DepthView {
-                cam_from_world: v.cam_from_world,
-                camera: v.camera,
-                depth,
-                alpha,
-            })
-            .collect();
         let tau = self.options.truncation * crate::surface::camera_radius(views);
-        let (sdf, _) = fuse_tsdf(&pivots.positions, &depth_views, tau, self.options.min_alpha);
+        let (sdf, _) = crate::surface::fuse_views(
+            &pivots.positions,
+            views,
+            &maps,
+            tau,
+            self.options.min_alpha,
+        );
         Ok(sdf)
     }
 }
