@@ -3,6 +3,7 @@
 #include <CGAL/Delaunay_triangulation_3.h>
 #include <CGAL/Delaunay_triangulation_cell_base_3.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Polygon_mesh_processing/repair_degeneracies.h>
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Polygon_mesh_processing/shape_predicates.h>
 #include <CGAL/Surface_mesh.h>
@@ -20,6 +21,8 @@
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "glomesh/src/bridge/cgal.rs.h"
 
 namespace glomesh {
 namespace {
@@ -282,6 +285,58 @@ rust::Vec<uint32_t> cgal_self_intersections(rust::Slice<const double> vertices_x
     out.push_back(static_cast<uint32_t>(pr.first));
     out.push_back(static_cast<uint32_t>(pr.second));
   }
+  return out;
+}
+
+DegenerateRepairFfi cgal_remove_almost_degenerate_faces(rust::Slice<const double> vertices_xyz,
+                                                        rust::Slice<const uint32_t> faces,
+                                                        rust::Slice<const uint32_t> locked_vertices,
+                                                        double needle_threshold, double cap_threshold_cos) {
+  const std::vector<Point> points = to_points(vertices_xyz);
+  if (faces.size() % 3 != 0) throw std::invalid_argument("face indices are not a multiple of 3");
+  if (!(needle_threshold >= 1.0)) throw std::invalid_argument("needle threshold must be >= 1");
+  if (!(cap_threshold_cos >= -1.0 && cap_threshold_cos <= 0.0))
+    throw std::invalid_argument("cap threshold (a cosine) must lie in [-1, 0]");
+  check_indices(faces, points.size(), "face vertex");
+  check_indices(locked_vertices, points.size(), "locked vertex");
+  const std::size_t num_faces = faces.size() / 3;
+  Mesh mesh;
+  mesh.reserve(static_cast<Mesh::size_type>(points.size()), static_cast<Mesh::size_type>(3 * num_faces),
+               static_cast<Mesh::size_type>(num_faces));
+  for (const Point& p : points) mesh.add_vertex(p);
+  const uint32_t* f = faces.data();
+  for (std::size_t i = 0; i < num_faces; ++i) {
+    const Mesh::Face_index fi = mesh.add_face(Mesh::Vertex_index(f[3 * i]), Mesh::Vertex_index(f[3 * i + 1]),
+                                              Mesh::Vertex_index(f[3 * i + 2]));
+    if (fi == Mesh::null_face())
+      throw std::runtime_error("Surface_mesh refused face " + std::to_string(i) +
+                               " (non-manifold or inconsistently oriented)");
+  }
+  // Vertices no face uses stay isolated; remove them first so that the output names only used ones.
+  for (Mesh::Vertex_index v : mesh.vertices())
+    if (mesh.is_isolated(v)) mesh.remove_vertex(v);
+
+  // A locked vertex is never removed, and an edge between two locked vertices is never flipped.
+  auto vertex_locked = mesh.add_property_map<Mesh::Vertex_index, bool>("v:locked", false).first;
+  auto edge_locked = mesh.add_property_map<Mesh::Edge_index, bool>("e:locked", false).first;
+  for (uint32_t v : locked_vertices) vertex_locked[Mesh::Vertex_index(v)] = true;
+  for (Mesh::Edge_index e : mesh.edges())
+    if (vertex_locked[mesh.vertex(e, 0)] && vertex_locked[mesh.vertex(e, 1)]) edge_locked[e] = true;
+
+  DegenerateRepairFfi out;
+  out.converged = PMP::experimental::remove_almost_degenerate_faces(
+      mesh, cap_threshold_cos, needle_threshold, /*collapse_length_threshold=*/0.0,
+      CGAL::parameters::vertex_is_constrained_map(vertex_locked).edge_is_constrained_map(edge_locked));
+  // Removed elements are only marked; the index map skips them. Vertex indices are input indices.
+  std::vector<uint32_t> compact(mesh.number_of_vertices() + mesh.number_of_removed_vertices(), UINT32_MAX);
+  for (Mesh::Vertex_index v : mesh.vertices()) {
+    compact[static_cast<std::size_t>(v)] = static_cast<uint32_t>(out.vertex_origin.size());
+    out.vertex_origin.push_back(static_cast<uint32_t>(v));
+  }
+  out.faces.reserve(3 * mesh.number_of_faces());
+  for (Mesh::Face_index fi : mesh.faces())
+    for (Mesh::Vertex_index v : CGAL::vertices_around_face(mesh.halfedge(fi), mesh))
+      out.faces.push_back(compact[static_cast<std::size_t>(v)]);
   return out;
 }
 

@@ -10,6 +10,8 @@
 
 namespace glomesh {
 
+struct DegenerateRepairFfi;
+
 rust::String cgal_version();
 
 // A finished 3D Delaunay triangulation (EPICK, vertex info = input index). Opaque to Rust.
@@ -59,5 +61,16 @@ void cgal_face_predicates(rust::Slice<const double> vertices_xyz, rust::Slice<co
 // Throws when Surface_mesh refuses a face (non-manifold or inconsistently oriented input).
 rust::Vec<uint32_t> cgal_self_intersections(rust::Slice<const double> vertices_xyz,
                                             rust::Slice<const uint32_t> faces);
+
+// CGAL's PMP::experimental::remove_almost_degenerate_faces on a Surface_mesh built from an oriented
+// manifold triangle mesh: needles (longest/shortest edge >= needle_threshold) lose their shortest
+// edge by collapse onto one of its ends, caps (cos of the largest angle <= cap_threshold_cos) have
+// the edge opposite that angle flipped. Vertices never move, so every output vertex names the input
+// vertex it is (vertex_origin). Locked vertices are never removed and edges between two of them
+// never flipped. Throws when Surface_mesh refuses a face (non-manifold input).
+DegenerateRepairFfi cgal_remove_almost_degenerate_faces(rust::Slice<const double> vertices_xyz,
+                                                        rust::Slice<const uint32_t> faces,
+                                                        rust::Slice<const uint32_t> locked_vertices,
+                                                        double needle_threshold, double cap_threshold_cos);
 
 }  // namespace glomesh

@@ -1,6 +1,7 @@
 //! Hole filling (`mesh::fill_holes`): a cube missing a side, a sphere missing a cap (closed,
 //! consistently oriented, Euler characteristic 2 afterwards), loops over the edge limit left alone,
-//! and a loop whose best-fit projection overlaps itself skipped.
+//! and loops skipped where no patch fits: a best-fit projection that overlaps itself, a chord
+//! the mesh already has, a patch that would cross the surface.
 
 mod support;
 
@@ -161,4 +162,56 @@ fn a_pinched_boundary_is_left_alone() {
     assert_eq!(same, mesh);
     assert_eq!(stats.filled, 0);
     assert!(stats.skipped_non_manifold >= 1, "{stats:?}");
+}
+
+/// A square sheet (z = 0, normal +z) with a rhombus hole a, b, c, d, and a closed tetrahedron
+/// standing on the hole's short diagonal a–c. The hole's planar triangulation needs the chord
+/// a–c, which the tetrahedron already has (it would make a non-manifold edge); the sheet's outer
+/// rim triangulates onto the sheet itself (coplanar faces folding onto each other).
+#[test]
+fn loops_whose_patch_would_be_non_manifold_or_cross_the_surface_stay_open() {
+    let positions = vec![
+        [-3.0, -3.0, 0.0], // 0 o1
+        [3.0, -3.0, 0.0],  // 1 o2
+        [3.0, 3.0, 0.0],   // 2 o3
+        [-3.0, 3.0, 0.0],  // 3 o4
+        [-1.0, 0.0, 0.0],  // 4 a
+        [0.0, -2.0, 0.0],  // 5 b
+        [1.0, 0.0, 0.0],   // 6 c
+        [0.0, 2.0, 0.0],   // 7 d
+        [0.0, 0.3, 1.0],   // 8 t
+        [0.0, -0.3, 1.0],  // 9 u
+    ];
+    let sheet = [
+        [0, 1, 5],
+        [1, 6, 5],
+        [1, 2, 6],
+        [2, 7, 6],
+        [2, 3, 7],
+        [3, 4, 7],
+        [3, 0, 4],
+        [0, 5, 4],
+    ];
+    let tetrahedron = [[4, 6, 8], [6, 4, 9], [6, 9, 8], [4, 8, 9]];
+    let mesh = TriMesh::new(
+        positions,
+        sheet.iter().chain(&tetrahedron).copied().collect(),
+    );
+    assert_eq!(boundary_and_non_manifold_edges(&mesh.faces), (8, 0));
+    let (out, stats) = fill_holes(&mesh, 8);
+    assert_eq!(out, mesh, "{stats:?}");
+    assert_eq!(stats.loops, 2, "{stats:?}");
+    assert_eq!(stats.filled, 0, "{stats:?}");
+    assert_eq!(stats.skipped_existing_edge, 1, "{stats:?}");
+    assert_eq!(stats.skipped_self_intersecting, 1, "{stats:?}");
+    // Without the tetrahedron the hole closes; the rim still may not.
+    let sheet_only = TriMesh::new(mesh.positions.clone(), sheet.to_vec());
+    let (closed, stats) = fill_holes(&sheet_only, 8);
+    assert_eq!(
+        (stats.filled, stats.skipped_self_intersecting),
+        (1, 1),
+        "{stats:?}"
+    );
+    assert_eq!(closed.faces.len(), sheet.len() + 2);
+    assert_eq!(boundary_and_non_manifold_edges(&closed.faces), (4, 0));
 }

@@ -10,6 +10,14 @@ use super::BridgeError;
 
 #[cxx::bridge(namespace = "glomesh")]
 mod ffi {
+    /// What `cgal_remove_almost_degenerate_faces` leaves: the input index of each kept vertex,
+    /// three output indices per face, and whether CGAL treated every bad face it could.
+    struct DegenerateRepairFfi {
+        vertex_origin: Vec<u32>,
+        faces: Vec<u32>,
+        converged: bool,
+    }
+
     unsafe extern "C++" {
         include!("cgal_bridge.h");
 
@@ -46,6 +54,14 @@ mod ffi {
         ) -> Result<()>;
 
         fn cgal_self_intersections(vertices_xyz: &[f64], faces: &[u32]) -> Result<Vec<u32>>;
+
+        fn cgal_remove_almost_degenerate_faces(
+            vertices_xyz: &[f64],
+            faces: &[u32],
+            locked_vertices: &[u32],
+            needle_threshold: f64,
+            cap_threshold_cos: f64,
+        ) -> Result<DegenerateRepairFfi>;
     }
 }
 
@@ -53,6 +69,7 @@ const CONTEXT_DELAUNAY: &str = "CGAL Delaunay triangulation";
 const CONTEXT_CHECK: &str = "CGAL tetrahedralization check";
 const CONTEXT_FACES: &str = "CGAL face predicates";
 const CONTEXT_SELF_INTERSECTIONS: &str = "CGAL self-intersections";
+const CONTEXT_REPAIR: &str = "CGAL almost-degenerate face removal";
 
 fn error(context: &'static str, message: impl Into<String>) -> BridgeError {
     BridgeError {
@@ -474,20 +491,7 @@ pub fn face_predicates(
 ) -> Result<Vec<FaceClasses>, BridgeError> {
     check_points(CONTEXT_FACES, "vertex", vertices)?;
     check_indices(CONTEXT_FACES, "face", faces, vertices.len())?;
-    if !(needle_threshold >= 1.0 && needle_threshold.is_finite()) {
-        return Err(error(
-            CONTEXT_FACES,
-            format!("needle threshold {needle_threshold} must be a finite ratio >= 1"),
-        ));
-    }
-    if !(-1.0..=0.0).contains(&cap_threshold_cos) {
-        return Err(error(
-            CONTEXT_FACES,
-            format!(
-                "cap threshold {cap_threshold_cos} must be a cosine in [-1, 0] (an angle of 90° to 180°)"
-            ),
-        ));
-    }
+    check_face_thresholds(CONTEXT_FACES, needle_threshold, cap_threshold_cos)?;
     // Surface_mesh indexes with u32 and the soup has 3 vertices per face.
     if faces.len() > (u32::MAX / 3) as usize {
         return Err(error(
@@ -514,6 +518,29 @@ pub fn face_predicates(
         .collect())
 }
 
+/// The needle and cap thresholds of [`face_predicates`] and [`remove_almost_degenerate_faces`].
+fn check_face_thresholds(
+    context: &'static str,
+    needle_threshold: f64,
+    cap_threshold_cos: f64,
+) -> Result<(), BridgeError> {
+    if !(needle_threshold >= 1.0 && needle_threshold.is_finite()) {
+        return Err(error(
+            context,
+            format!("needle threshold {needle_threshold} must be a finite ratio >= 1"),
+        ));
+    }
+    if !(-1.0..=0.0).contains(&cap_threshold_cos) {
+        return Err(error(
+            context,
+            format!(
+                "cap threshold {cap_threshold_cos} must be a cosine in [-1, 0] (an angle of 90° to 180°)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Self-intersecting face pairs by CGAL's `PMP::self_intersections` (faces sharing vertex
 /// indices are adjacent, as in [`crate::mesh::self_intersect`]); each pair smaller index first,
 /// sorted. The cross-check of `mesh::self_intersect`.
@@ -535,4 +562,62 @@ pub fn self_intersections(
     pairs.sort_unstable();
     pairs.dedup();
     Ok(pairs)
+}
+
+/// What [`remove_almost_degenerate_faces`] returns.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DegenerateRepair {
+    /// For each output vertex, the input vertex it is (vertices never move).
+    pub vertex_origin: Vec<u32>,
+    /// The faces, indexing the output vertices.
+    pub faces: Vec<[u32; 3]>,
+    /// False when CGAL stopped with bad faces it could neither collapse nor flip.
+    pub converged: bool,
+}
+
+/// Removes needles and caps (thresholds as in [`face_predicates`]) by CGAL's
+/// `PMP::experimental::remove_almost_degenerate_faces`: a needle's shortest edge collapses onto
+/// one of its ends (the one that changes the enclosed volume least, when the collapse keeps the
+/// mesh manifold and turns no face over), a cap's longest edge is flipped (when that makes it
+/// better). No vertex moves, so attributes follow through [`DegenerateRepair::vertex_origin`].
+/// `locked` vertices are never removed, and edges between two of them never flipped.
+///
+/// Errors: non-finite coordinates, indices past the last vertex, thresholds out of range, a face
+/// Surface_mesh refuses (non-manifold or inconsistently oriented connectivity).
+pub fn remove_almost_degenerate_faces(
+    vertices: &[[f64; 3]],
+    faces: &[[u32; 3]],
+    locked: &[u32],
+    needle_threshold: f64,
+    cap_threshold_cos: f64,
+) -> Result<DegenerateRepair, BridgeError> {
+    check_points(CONTEXT_REPAIR, "vertex", vertices)?;
+    check_indices(CONTEXT_REPAIR, "face", faces, vertices.len())?;
+    check_face_thresholds(CONTEXT_REPAIR, needle_threshold, cap_threshold_cos)?;
+    if let Some(v) = locked.iter().find(|&&v| v as usize >= vertices.len()) {
+        return Err(error(
+            CONTEXT_REPAIR,
+            format!(
+                "locked vertex {v} refers past the last of {} vertices",
+                vertices.len()
+            ),
+        ));
+    }
+    let out = ffi::cgal_remove_almost_degenerate_faces(
+        vertices.as_flattened(),
+        faces.as_flattened(),
+        locked,
+        needle_threshold,
+        cap_threshold_cos,
+    )
+    .map_err(from_cxx(CONTEXT_REPAIR))?;
+    Ok(DegenerateRepair {
+        vertex_origin: out.vertex_origin,
+        faces: out
+            .faces
+            .chunks_exact(3)
+            .map(|f| [f[0], f[1], f[2]])
+            .collect(),
+        converged: out.converged,
+    })
 }

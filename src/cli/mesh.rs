@@ -45,13 +45,17 @@ pub struct MeshArgs {
     #[arg(long, value_name = "MAX_EDGES", default_value_t = defaults().fill_holes)]
     pub fill_holes: usize,
     /// Simplify by edge collapse within this fraction of the mesh's extent (meshoptimizer's
-    /// quadric error; 0: off), e.g. 0.001: about 70% fewer faces and most needles and caps gone
-    /// at the same accuracy, but a closed mesh may open at a few edges (docs/benchmarks.md).
+    /// quadric error; 0: off): at 0.001 about 70% fewer faces at the same accuracy on spot-render
+    /// (docs/benchmarks.md).
     #[arg(long, value_name = "F", default_value_t = defaults().simplify_error)]
     pub simplify_error: f64,
     /// Keep faces whose crossing edges span empty space (no GOF/MILo edge filter).
     #[arg(long)]
     pub no_edge_filter: bool,
+    /// Keep the needles and caps marching tetrahedra make (by default CGAL collapses a needle's
+    /// short edge and flips a cap's long one; no vertex moves).
+    #[arg(long)]
+    pub keep_needles_and_caps: bool,
     /// Delaunay of the pivots: ours, or CGAL's (the reference).
     #[arg(long, value_enum, default_value_t = DelaunayChoice::Rust)]
     pub delaunay: DelaunayChoice,
@@ -100,6 +104,7 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         fill_holes: args.fill_holes,
         simplify_error: args.simplify_error,
         edge_filter: !args.no_edge_filter,
+        remove_needles_and_caps: !args.keep_needles_and_caps,
         delaunay: match args.delaunay {
             DelaunayChoice::Rust => DelaunayBackend::Rust,
             DelaunayChoice::Cgal => DelaunayBackend::Cgal,
@@ -180,7 +185,31 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
             stats.views,
             stats.faces_filtered
         );
+        println!("{}", clean_up_line(&stats));
         println!("quality {}", beside(&args.output, "html").display());
     }
     Ok(())
+}
+
+/// What the clean-up after marching tets did, in one line.
+fn clean_up_line(stats: &glomesh::surface::SurfaceStats) -> String {
+    let mut parts = Vec::new();
+    let simplify = &stats.simplify;
+    if simplify.faces_before != simplify.faces_after {
+        parts.push(format!(
+            "simplified {} → {} faces",
+            simplify.faces_before, simplify.faces_after
+        ));
+    }
+    parts.push(format!("{} holes closed", stats.holes_filled));
+    let repair = &stats.repair;
+    match &repair.skipped {
+        Some(why) => parts.push(format!("needles and caps kept ({why})")),
+        None if repair.faces_before > 0 => parts.push(format!(
+            "needles and caps removed ({} → {} faces)",
+            repair.faces_before, repair.faces_after
+        )),
+        None => {}
+    }
+    format!("clean-up: {}", parts.join("; "))
 }

@@ -70,7 +70,8 @@ impl Tetrahedralizer for RustBackend {
 /// |---------------------|----------------------|--------------------|
 /// | dev, opt-level 1    | 0.41 / 0.47 (0.87×)  | 4.47 / 4.92 (0.91×) |
 /// | opt-level 3 (`--config 'profile.dev.package.glomesh.opt-level=3'`) | 0.30 / 0.45 (0.67×) | 3.88 / 5.46 (0.71×) |
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum DelaunayBackend {
     /// [`CgalBackend`].
     Cgal,

@@ -10,8 +10,8 @@ use robust::{orient2d, Coord};
 use serde::{Deserialize, Serialize};
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
-use super::self_intersect::segments_meet_2d;
-use super::trimesh::{edge_faces, TriMesh};
+use super::self_intersect::{intersecting_pairs, segments_meet_2d};
+use super::trimesh::{edge_faces, unique_edges, TriMesh};
 
 /// What [`fill_holes`] did with each boundary loop.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -30,13 +30,23 @@ pub struct FillStats {
     /// Boundary chains left open because they pass a vertex with several boundary edges leaving
     /// it (a pinch), or do not close.
     pub skipped_non_manifold: usize,
+    /// Loops left open because their triangulation would add an edge the mesh already has
+    /// (a chord between two loop vertices joined elsewhere: a non-manifold edge).
+    #[serde(default)]
+    pub skipped_existing_edge: usize,
+    /// Loops left open because their patch would cross the rest of the surface.
+    #[serde(default)]
+    pub skipped_self_intersecting: usize,
 }
 
 /// `mesh` with every boundary loop of at most `max_edges` edges closed, and what was done. Faces
 /// with an index out of range are ignored when finding loops; no vertex is added.
 pub fn fill_holes(mesh: &TriMesh, max_edges: usize) -> (TriMesh, FillStats) {
-    let mut out = mesh.clone();
     let mut stats = FillStats::default();
+    let mut edges: std::collections::HashSet<[u32; 2]> =
+        unique_edges(&mesh.faces).into_iter().collect();
+    // Each filled loop's triangles, in order.
+    let mut patches: Vec<Vec<[u32; 3]>> = Vec::new();
     for chain in boundary_chains(mesh) {
         stats.loops += 1;
         let Chain::Closed(lp) = chain else {
@@ -47,13 +57,72 @@ pub fn fill_holes(mesh: &TriMesh, max_edges: usize) -> (TriMesh, FillStats) {
             stats.skipped_too_long += 1;
             continue;
         }
-        match triangulate_loop(&mesh.positions, &lp) {
-            Some(tris) => {
-                stats.filled += 1;
-                stats.faces_added += tris.len();
-                out.faces.extend(tris);
+        let Some(tris) = triangulate_loop(&mesh.positions, &lp) else {
+            stats.skipped_self_overlapping += 1;
+            continue;
+        };
+        let n = lp.len();
+        let on_loop = |a: u32, b: u32| {
+            (0..n).any(|i| {
+                let (p, q) = (lp[i], lp[(i + 1) % n]);
+                (p, q) == (a, b) || (q, p) == (a, b)
+            })
+        };
+        let chords: Vec<[u32; 2]> = unique_edges(&tris)
+            .into_iter()
+            .filter(|&[a, b]| !on_loop(a, b))
+            .collect();
+        if chords.iter().any(|e| edges.contains(e)) {
+            stats.skipped_existing_edge += 1;
+            continue;
+        }
+        edges.extend(chords);
+        patches.push(tris);
+    }
+    // A patch that crosses the surface (a hole in a fold, a loop that is not flat) stays open.
+    let mut out = mesh.clone();
+    let first_new = out.faces.len();
+    let patch_of: Vec<usize> = patches
+        .iter()
+        .enumerate()
+        .flat_map(|(k, p)| std::iter::repeat_n(k, p.len()))
+        .collect();
+    out.faces.extend(patches.iter().flatten());
+    let mut crossing = vec![false; patches.len()];
+    let pairs = if patches.is_empty() {
+        Vec::new()
+    } else {
+        intersecting_pairs(&out).0
+    };
+    let patch = |f: u32| (f as usize).checked_sub(first_new).map(|i| patch_of[i]);
+    // First the patches that cross the mesh; then of two that cross each other, the larger.
+    for &[a, b] in &pairs {
+        match (patch(a), patch(b)) {
+            (Some(k), None) | (None, Some(k)) => crossing[k] = true,
+            (Some(i), Some(j)) if i == j => crossing[i] = true,
+            _ => {}
+        }
+    }
+    for &[a, b] in &pairs {
+        if let (Some(i), Some(j)) = (patch(a), patch(b)) {
+            if !crossing[i] && !crossing[j] {
+                let larger = if patches[i].len() >= patches[j].len() {
+                    i
+                } else {
+                    j
+                };
+                crossing[larger] = true;
             }
-            None => stats.skipped_self_overlapping += 1,
+        }
+    }
+    out.faces.truncate(first_new);
+    for (patch, crosses) in patches.iter().zip(&crossing) {
+        if *crosses {
+            stats.skipped_self_intersecting += 1;
+        } else {
+            stats.filled += 1;
+            stats.faces_added += patch.len();
+            out.faces.extend(patch);
         }
     }
     (out, stats)

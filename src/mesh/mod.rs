@@ -12,6 +12,7 @@
 //! - [`smoothers`]: Meshfacto's smoothing losses with their gradients in the vertices.
 //! - [`raster`]: the differentiable mesh rasterizer (f64 reference, GPU kernels) and MILo's
 //!   mesh depth/normal losses.
+//! - [`repair`]: needles and caps out of a final mesh (CGAL's almost-degenerate face removal).
 //! - [`quality`]: the quality report of SPEC §6; [`face_class`]: its exact per-face classes;
 //!   [`self_intersect`]: its count of self-intersecting face pairs.
 //! - [`quality_cgal`]: the face-by-face cross-check of those classes against CGAL.
@@ -32,6 +33,7 @@ pub mod quality;
 pub mod quality_cgal;
 pub mod raster;
 pub mod read;
+pub mod repair;
 pub mod report;
 pub mod report_html;
 pub mod self_intersect;

@@ -41,8 +41,23 @@ pub struct SelfIntersections {
 
 /// The self-intersections of `mesh` (see the module documentation for adjacent faces).
 pub fn self_intersections(mesh: &TriMesh) -> SelfIntersections {
+    let (hits, candidate_pairs) = intersecting_pairs(mesh);
+    let mut faces: Vec<u32> = hits.iter().flatten().copied().collect();
+    faces.sort_unstable();
+    faces.dedup();
+    SelfIntersections {
+        pairs: hits.len(),
+        faces: faces.len(),
+        first_pairs: hits.iter().take(LISTED_PAIRS).copied().collect(),
+        candidate_pairs,
+    }
+}
+
+/// Every self-intersecting face pair of `mesh` (smaller index first, ascending), and how many
+/// candidate pairs were tested exactly.
+pub fn intersecting_pairs(mesh: &TriMesh) -> (Vec<[u32; 2]>, usize) {
     let Some(index) = SurfaceIndex::new(mesh) else {
-        return SelfIntersections::default();
+        return (Vec::new(), 0);
     };
     let mut candidates: Vec<[u32; 2]> = Vec::new();
     let mut workspace = BvhWorkspace::default();
@@ -60,15 +75,7 @@ pub fn self_intersections(mesh: &TriMesh) -> SelfIntersections {
         .collect();
     hits.sort_unstable();
     hits.dedup();
-    let mut faces: Vec<u32> = hits.iter().flatten().copied().collect();
-    faces.sort_unstable();
-    faces.dedup();
-    SelfIntersections {
-        pairs: hits.len(),
-        faces: faces.len(),
-        first_pairs: hits.iter().take(LISTED_PAIRS).copied().collect(),
-        candidate_pairs: candidates.len(),
-    }
+    (hits, candidates.len())
 }
 
 /// Whether faces `a` and `b` of `mesh` (valid, non-zero area) intersect beyond their shared

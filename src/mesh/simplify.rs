@@ -6,10 +6,12 @@
 //! out as many thin triangles: on spot-mini (fused SDF, 270k pivots) 12% of the faces were
 //! needles or caps. Collapsing the edges whose removal moves the surface by less than the bound
 //! takes most of them (SPEC §6's classes) and 70% of the faces, and leaves the Chamfer distance to
-//! the true surface as it was (docs/benchmarks.md). Not yet clean enough to be `glomesh mesh`'s
-//! default: there it opened 10 edges of a closed mesh and added self-intersections.
+//! the true surface as it was (docs/benchmarks.md).
 //!
 //! What the collapses can leave, and what is done about it:
+//! - folds (two faces on one vertex triple, edges of more than two faces) and faces pushed
+//!   through another sheet (more self-intersecting pairs than the input had): the input's
+//!   two-ring of their vertices is locked and the simplification run again;
 //! - two faces on the same three vertices (a thin pocket collapsed flat): both are removed;
 //! - edges with more than two faces (non-manifold): their faces are removed;
 //! - the small holes those removals open (and any other boundary loop of at most
@@ -19,6 +21,7 @@ use std::collections::HashMap;
 
 use serde::Serialize;
 
+use super::self_intersect::intersecting_pairs;
 use super::trimesh::edge_faces;
 use super::TriMesh;
 
@@ -87,6 +90,21 @@ fn folded_vertices(faces: &[[u32; 3]]) -> Vec<u32> {
     out
 }
 
+/// When `faces` (over `mesh`'s vertices) have more self-intersecting pairs than `before`, the
+/// vertices of the faces in those pairs.
+fn crossing_vertices(mesh: &TriMesh, faces: &[[u32; 3]], before: usize) -> Vec<u32> {
+    let candidate = TriMesh::new(mesh.positions.clone(), faces.to_vec());
+    let pairs = intersecting_pairs(&candidate).0;
+    if pairs.len() <= before {
+        return Vec::new();
+    }
+    pairs
+        .iter()
+        .flatten()
+        .flat_map(|&f| faces[f as usize])
+        .collect()
+}
+
 /// `mesh` simplified within `options.relative_error` of its extent and repaired (module docs);
 /// colours and normals follow the kept vertices. Border vertices stay where they are.
 pub fn simplify(mesh: &TriMesh, options: &SimplifyOptions) -> (TriMesh, SimplifyStats) {
@@ -109,9 +127,11 @@ pub fn simplify(mesh: &TriMesh, options: &SimplifyOptions) -> (TriMesh, Simplify
         return (mesh.clone(), stats);
     };
     // Collapses that fold two sheets together leave faces on one vertex triple or edges of more
-    // than two faces; the original mesh's two-ring of the vertices they touch is locked and the
-    // simplification run again from the start, so those parts stay as marching tets made them.
+    // than two faces, and collapses near another sheet can push a face through it; the original
+    // mesh's two-ring of the vertices they touch is locked and the simplification run again
+    // from the start, so those parts stay as marching tets made them.
     let rings = super::trimesh::vertex_neighbors(mesh.positions.len(), &mesh.faces);
+    let crossings_before = intersecting_pairs(mesh).0.len();
     let mut lock = vec![false; mesh.positions.len()];
     let mut faces = Vec::new();
     for round in 0..=LOCK_ROUNDS {
@@ -127,7 +147,8 @@ pub fn simplify(mesh: &TriMesh, options: &SimplifyOptions) -> (TriMesh, Simplify
         );
         stats.relative_error = f64::from(error);
         faces = kept.chunks_exact(3).map(|f| [f[0], f[1], f[2]]).collect();
-        let bad = folded_vertices(&faces);
+        let mut bad = folded_vertices(&faces);
+        bad.extend(crossing_vertices(mesh, &faces, crossings_before));
         if bad.is_empty() || round == LOCK_ROUNDS {
             break;
         }
@@ -181,7 +202,7 @@ pub fn simplify(mesh: &TriMesh, options: &SimplifyOptions) -> (TriMesh, Simplify
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::mesh::delaunay::{DelaunayBackend, Tetrahedralizer};
     use crate::mesh::trimesh::{boundary_and_non_manifold_edges, connected_components};
@@ -190,7 +211,7 @@ mod tests {
 
     /// The marching-tets mesh of a unit sphere's SDF over the Delaunay of jittered grid points:
     /// the thin triangles that marching tets makes.
-    fn sphere_mesh() -> TriMesh {
+    pub(crate) fn sphere_mesh() -> TriMesh {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut points = Vec::new();
         let steps = 22;

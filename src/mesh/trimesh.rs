@@ -40,7 +40,6 @@ impl TriMesh {
         }
     }
 
-    /// Checks the invariants of the type; the message names the first offending element.
     /// The mesh of `faces` (indices into this mesh) with only the vertices they use, in the
     /// order of first use, their colours and normals carried along.
     pub fn with_faces(&self, faces: &[[u32; 3]]) -> TriMesh {
@@ -63,6 +62,7 @@ impl TriMesh {
         }
     }
 
+    /// Checks the invariants of the type; the message names the first offending element.
     pub fn validate(&self) -> Result<(), String> {
         if let Some(i) = self
             .positions
@@ -188,6 +188,67 @@ pub fn vertex_neighbors(vertex_count: usize, faces: &[[u32; 3]]) -> Vec<Vec<u32>
     nbrs
 }
 
+/// `faces` with every pinched vertex split: where the faces around a vertex form several fans
+/// (groups joined through edges at that vertex), each fan past the first gets a vertex of its
+/// own, numbered from `vertex_count` on. Returns the faces and, for each vertex of the result,
+/// the input vertex it copies.
+pub fn split_pinched_vertices(
+    vertex_count: usize,
+    faces: &[[u32; 3]],
+) -> (Vec<[u32; 3]>, Vec<u32>) {
+    let mut around = vec![Vec::new(); vertex_count];
+    for (f, face) in faces.iter().enumerate() {
+        for &v in face {
+            around[v as usize].push(f as u32);
+        }
+    }
+    let mut out = faces.to_vec();
+    let mut origin: Vec<u32> = (0..vertex_count as u32).collect();
+    for (v, incident) in around.iter().enumerate() {
+        // Union-find over the incident faces, joined by the other vertex of a shared edge.
+        let mut parent: Vec<usize> = (0..incident.len()).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let mut by_neighbour: std::collections::HashMap<u32, usize> = Default::default();
+        for (k, &f) in incident.iter().enumerate() {
+            for u in faces[f as usize] {
+                if u as usize == v {
+                    continue;
+                }
+                if let Some(&j) = by_neighbour.get(&u) {
+                    let (a, b) = (root(&mut parent, k), root(&mut parent, j));
+                    parent[a] = b;
+                } else {
+                    by_neighbour.insert(u, k);
+                }
+            }
+        }
+        let mut copy_of_root: std::collections::HashMap<usize, u32> = Default::default();
+        let first = (!incident.is_empty()).then(|| root(&mut parent, 0));
+        for (k, &f) in incident.iter().enumerate() {
+            let r = root(&mut parent, k);
+            if Some(r) == first {
+                continue;
+            }
+            let copy = *copy_of_root.entry(r).or_insert_with(|| {
+                origin.push(v as u32);
+                (origin.len() - 1) as u32
+            });
+            for w in &mut out[f as usize] {
+                if *w as usize == v {
+                    *w = copy;
+                }
+            }
+        }
+    }
+    (out, origin)
+}
+
 /// Counts of boundary edges (one face) and non-manifold edges (three or more faces).
 pub fn boundary_and_non_manifold_edges(faces: &[[u32; 3]]) -> (usize, usize) {
     let ef = edge_faces(faces);
@@ -276,4 +337,24 @@ pub(crate) fn add_assign(a: &mut [f64; 3], b: [f64; 3]) {
     a[0] += b[0];
     a[1] += b[1];
     a[2] += b[2];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pinched_vertex_gets_one_copy_per_extra_fan() {
+        // Two triangles meeting only at vertex 0, and a third sharing an edge with the first.
+        let faces = [[0, 1, 2], [0, 3, 4], [0, 2, 5]];
+        let (split, origin) = split_pinched_vertices(6, &faces);
+        assert_eq!(origin, vec![0, 1, 2, 3, 4, 5, 0]);
+        assert_eq!(split, vec![[0, 1, 2], [6, 3, 4], [0, 2, 5]]);
+        // A manifold fan is left as it is.
+        let fan = [[0, 1, 2], [0, 2, 3], [0, 3, 1]];
+        assert_eq!(
+            split_pinched_vertices(4, &fan),
+            (fan.to_vec(), vec![0, 1, 2, 3])
+        );
+    }
 }

@@ -4,7 +4,9 @@
 //! tetrahedralization, an SDF per pivot by TSDF fusion of the splats' median-depth renders
 //! ([`tsdf`]), marching tetrahedra with the edge filter (a face is dropped where a crossing edge
 //! is longer than the sum of its pivots' Gaussians' largest 3σ extents), vertex colours from
-//! the Gaussians' base colour, and optionally small components removed.
+//! the Gaussians' base colour, optionally small components removed, then simplification
+//! ([`crate::mesh::simplify`]), small holes closed ([`crate::mesh::fill_holes`]) and needles and
+//! caps removed ([`crate::mesh::repair`]).
 //!
 //! [`extract_surface`] works on any [`FrameRenderer`] (the GPU renderer in the CLI, the f64
 //! reference in tests), so every step below it is plain CPU code.
@@ -53,14 +55,22 @@ pub struct SurfaceOptions {
     pub min_component_faces: usize,
     /// Close boundary loops of at most this many edges ([`crate::mesh::fill_holes`]: each
     /// loop triangulated in its best-fit plane by spade's constrained Delaunay; 0: none).
+    /// *Chosen*: 32. The edge filter leaves small holes in closed surfaces, and where they fall
+    /// varies with thread-order float sums: over 12 spot-mini runs (GT poses, 2,000 steps) the
+    /// meshes had 0–37 boundary edges in loops of 3–24 edges; a scene's open rim is far longer.
     pub fill_holes: usize,
     /// Simplify the mesh by edge collapse within this fraction of its extent
-    /// ([`crate::mesh::simplify`]; 0: off). *Chosen*: 0, opt-in. Measured on spot-mini (GT
-    /// poses, 2,000 steps, fused SDF, 270k pivots) at 1e-3: 169,678 → 51,486 faces, needles and
-    /// caps 12.0% → 2.8% of the faces, Chamfer 0.541% → 0.541% of the GT diagonal, F-score 0.869
-    /// → 0.869, mesh-NVS 16.85 → 17.01 dB; but the closed mesh gains 10 boundary edges and its
-    /// self-intersecting face pairs go from 3 to 44, so it is not the default yet.
+    /// ([`crate::mesh::simplify`]; 0: off). *Chosen*: 1e-3. Measured (`glomesh mesh
+    /// --min-component-faces 500`, fused SDF, with the needle and cap removal after it), 0 /
+    /// 3e-4 / 1e-3: spot-render (48 GT-pose views, 2,000 steps) 95,832 / 61,862 / 30,178 faces,
+    /// Chamfer 0.646 / 0.645 / 0.647% of the GT diagonal, F-score 0.791 / 0.792 / 0.791, mesh-NVS
+    /// 17.40 / 17.42 / 17.46 dB; spot-mini 128,590 / 93,688 / 50,690 faces, Chamfer 0.677 /
+    /// 0.677 / 0.677%. Closed and free of self-intersections throughout.
     pub simplify_error: f64,
+    /// Remove needles and caps last ([`crate::mesh::repair`], at the quality report's
+    /// thresholds; no vertex moves). *Chosen*: on. Measured on spot-render as above, without
+    /// simplification: needles and caps 12.4% → 1.3% of the faces, Chamfer 0.644 → 0.646%.
+    pub remove_needles_and_caps: bool,
     /// Delaunay of the pivots: ours (default) or CGAL's, the reference.
     #[serde(skip)]
     pub delaunay: DelaunayBackend,
@@ -75,8 +85,9 @@ impl Default for SurfaceOptions {
             filter_3d: 0.2,
             edge_filter: true,
             min_component_faces: 0,
-            fill_holes: 0,
-            simplify_error: 0.0,
+            fill_holes: 32,
+            simplify_error: 1e-3,
+            remove_needles_and_caps: true,
             delaunay: DelaunayBackend::default(),
         }
     }
@@ -106,6 +117,8 @@ pub struct SurfaceStats {
     /// What simplification did (faces before and after, the repairs).
     pub simplify: crate::mesh::simplify::SimplifyStats,
     pub holes_filled: usize,
+    /// What the needle and cap removal did.
+    pub repair: crate::mesh::repair::RepairStats,
     pub vertices: usize,
     pub faces: usize,
     /// Faces per Gaussian of the scene (Meshfacto's leanness figure).
@@ -232,6 +245,16 @@ pub fn extract_surface_with(
     if options.fill_holes > 0 {
         let (filled, fill) = crate::mesh::fill_holes(&mesh, options.fill_holes);
         (mesh, stats.holes_filled) = (filled, fill.filled);
+    }
+    if options.remove_needles_and_caps {
+        let classes = crate::mesh::QualityOptions::default();
+        (mesh, stats.repair) = crate::mesh::repair::remove_needles_and_caps(&mesh, &classes);
+    }
+    if options.min_component_faces > 0 && options.simplify_error > 0.0 {
+        // A collapse can pinch a few faces off.
+        let before = mesh.faces.len();
+        mesh = without_small_components(&mesh, options.min_component_faces);
+        stats.faces_in_small_components += before - mesh.faces.len();
     }
     stats.seconds_marching_tets = start.elapsed().as_secs_f64();
     stats.vertices = mesh.positions.len();

@@ -59,6 +59,8 @@ pub struct MeshLoopOptions {
     pub filter_3d: f64,
     /// MILo/GOF's edge filter in marching tets.
     pub edge_filter: bool,
+    /// The pivots' Delaunay: "rust" (ours, default) or "cgal" (the reference).
+    pub delaunay: crate::mesh::delaunay::DelaunayBackend,
 }
 
 /// Meshfacto's smoother weights (λ 10) are for its fine meshes, whose edges are ~10⁻³ of the
@@ -91,6 +93,7 @@ impl Default for MeshLoopOptions {
             min_alpha: 0.5,
             filter_3d: 0.2,
             edge_filter: true,
+            delaunay: Default::default(),
         }
     }
 }

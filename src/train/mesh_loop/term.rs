@@ -23,7 +23,7 @@ use super::chain::{self, Geometry, PivotSet};
 use super::MeshLoopOptions;
 use crate::gpu::add_assign::AddAssign;
 use crate::gpu::GpuContext;
-use crate::mesh::delaunay::{DelaunayBackend, Tetrahedralizer};
+use crate::mesh::delaunay::Tetrahedralizer;
 use crate::mesh::raster::gpu::{
     BackwardOptions, MeshCotangents, MeshRasterFrame, MeshRasterKernels, MeshView, UploadedMesh,
     Visibility,
@@ -323,7 +323,9 @@ impl MeshLoop {
             state.intervals =
                 chain::filter_intervals(&read.geometry(), &state.used, &views, filter);
             let pivots = chain::pivot_set(&read.geometry(), &state.used, &state.intervals);
-            state.tets = DelaunayBackend::default()
+            state.tets = self
+                .options
+                .delaunay
                 .tetrahedralize(&pivots.positions)
                 .map_err(|e| TrainingError::MeshPhase {
                     step: t,
