@@ -66,8 +66,8 @@ pub enum Command {
         cap_angle: f64,
     },
     /// Mesh accuracy against a ground-truth mesh: accuracy (mesh -> GT), completeness (GT ->
-    /// mesh), Chamfer and F-score at tau, on uniform surface samples; distances as % of the GT
-    /// bounding-box diagonal.
+    /// mesh), Chamfer and F-score at tau, on uniform surface samples; distances relative to the
+    /// GT bounding-box diagonal (in % in the text, as fractions in --json).
     EvalMesh {
         /// The mesh to evaluate (OBJ, PLY, OFF, glTF).
         mesh: PathBuf,

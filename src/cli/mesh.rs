@@ -38,7 +38,8 @@ pub struct MeshArgs {
     /// TSDF truncation, fraction of the camera radius.
     #[arg(long, value_name = "F", default_value_t = defaults().truncation)]
     pub truncation: f64,
-    /// Remove connected components of fewer faces than this (0: keep all).
+    /// Remove connected components of fewer faces than this (0: keep all): stray blobs far
+    /// from the object would dominate the mean distances.
     #[arg(long, value_name = "N", default_value_t = defaults().min_component_faces)]
     pub min_component_faces: usize,
     /// Close boundary loops of at most this many edges (0: none).
@@ -185,31 +186,52 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
             stats.views,
             stats.faces_filtered
         );
-        println!("{}", clean_up_line(&stats));
+        println!("{}", clean_up_line(&stats, &options));
         println!("quality {}", beside(&args.output, "html").display());
     }
     Ok(())
 }
 
 /// What the clean-up after marching tets did, in one line.
-fn clean_up_line(stats: &glomesh::surface::SurfaceStats) -> String {
-    let mut parts = Vec::new();
+fn clean_up_line(stats: &glomesh::surface::SurfaceStats, options: &SurfaceOptions) -> String {
+    let mut parts = vec![format!(
+        "{} faces from marching tets",
+        stats.faces_marching_tets
+    )];
+    if options.min_component_faces > 0 {
+        parts.push(format!(
+            "{} in pieces under {} faces dropped",
+            stats.faces_in_small_components, options.min_component_faces
+        ));
+    }
     let simplify = &stats.simplify;
-    if simplify.faces_before != simplify.faces_after {
+    if options.simplify_error > 0.0 {
         parts.push(format!(
             "simplified {} → {} faces",
             simplify.faces_before, simplify.faces_after
         ));
     }
-    parts.push(format!("{} holes closed", stats.holes_filled));
+    let holes = stats.holes_filled + simplify.holes_filled;
+    parts.push(if options.fill_holes > 0 {
+        format!("{holes} holes of up to {} edges closed", options.fill_holes)
+    } else {
+        format!("holes left open (--fill-holes 0; {holes} closed after simplifying)")
+    });
     let repair = &stats.repair;
-    match &repair.skipped {
-        Some(why) => parts.push(format!("needles and caps kept ({why})")),
-        None if repair.faces_before > 0 => parts.push(format!(
-            "needles and caps removed ({} → {} faces)",
-            repair.faces_before, repair.faces_after
-        )),
-        None => {}
+    if options.remove_needles_and_caps {
+        parts.push(match &repair.skipped {
+            Some(why) => format!("needles and caps kept: {why}"),
+            None => format!(
+                "needles and caps removed ({} → {} faces{})",
+                repair.faces_before,
+                repair.faces_after,
+                if repair.converged {
+                    ""
+                } else {
+                    "; some could be neither collapsed nor flipped"
+                }
+            ),
+        });
     }
     format!("clean-up: {}", parts.join("; "))
 }

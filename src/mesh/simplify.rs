@@ -28,8 +28,9 @@ use super::TriMesh;
 /// Options of [`simplify`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimplifyOptions {
-    /// The largest distance a collapse may move the surface, as a fraction of the mesh's extent
-    /// (meshoptimizer's relative error; 0 turns simplification off).
+    /// The largest distance a collapse may move the surface, as a fraction of the extent of the
+    /// mesh's largest piece (the most faces; floaters far off would otherwise set the scale and
+    /// let the collapses erase the object). 0 turns simplification off.
     pub relative_error: f64,
     /// Boundary loops of at most this many edges are closed afterwards.
     pub fill_holes: usize,
@@ -49,7 +50,7 @@ impl Default for SimplifyOptions {
 pub struct SimplifyStats {
     pub faces_before: usize,
     pub faces_after: usize,
-    /// The error meshoptimizer reports, relative to the mesh's extent.
+    /// The error meshoptimizer reports, relative to the extent of the largest piece.
     pub relative_error: f64,
     /// Reruns with vertices locked, and how many were locked in the end.
     pub lock_rounds: usize,
@@ -90,6 +91,33 @@ fn folded_vertices(faces: &[[u32; 3]]) -> Vec<u32> {
     out
 }
 
+/// The largest side of the bounding box of the connected piece with the most faces.
+fn main_piece_extent(mesh: &TriMesh) -> f64 {
+    let piece = super::trimesh::vertex_components(mesh.positions.len(), &mesh.faces);
+    let mut faces_of: HashMap<u32, usize> = HashMap::new();
+    for f in &mesh.faces {
+        *faces_of.entry(piece[f[0] as usize]).or_default() += 1;
+    }
+    let Some((&main, _)) = faces_of
+        .iter()
+        .max_by_key(|&(&p, &n)| (n, std::cmp::Reverse(p)))
+    else {
+        return 0.0;
+    };
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for (p, _) in mesh
+        .positions
+        .iter()
+        .zip(&piece)
+        .filter(|(_, &c)| c == main)
+    {
+        for k in 0..3 {
+            (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k]));
+        }
+    }
+    (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max)
+}
+
 /// When `faces` (over `mesh`'s vertices) have more self-intersecting pairs than `before`, the
 /// vertices of the faces in those pairs.
 fn crossing_vertices(mesh: &TriMesh, faces: &[[u32; 3]], before: usize) -> Vec<u32> {
@@ -126,6 +154,16 @@ pub fn simplify(mesh: &TriMesh, options: &SimplifyOptions) -> (TriMesh, Simplify
     let Ok(adapter) = meshopt::VertexDataAdapter::new(bytes, 12, 0) else {
         return (mesh.clone(), stats);
     };
+    // meshoptimizer's errors are relative to the extent of all the vertices.
+    let (whole, main) = (
+        f64::from(meshopt::simplify_scale(&adapter)),
+        main_piece_extent(mesh),
+    );
+    let to_meshopt = if whole > 0.0 && main > 0.0 {
+        main / whole
+    } else {
+        1.0
+    };
     // Collapses that fold two sheets together leave faces on one vertex triple or edges of more
     // than two faces, and collapses near another sheet can push a face through it; the original
     // mesh's two-ring of the vertices they touch is locked and the simplification run again
@@ -141,11 +179,11 @@ pub fn simplify(mesh: &TriMesh, options: &SimplifyOptions) -> (TriMesh, Simplify
             &adapter,
             &lock,
             0,
-            options.relative_error as f32,
+            (options.relative_error * to_meshopt) as f32,
             meshopt::SimplifyOptions::LockBorder,
             Some(&mut error),
         );
-        stats.relative_error = f64::from(error);
+        stats.relative_error = f64::from(error) / to_meshopt;
         faces = kept.chunks_exact(3).map(|f| [f[0], f[1], f[2]]).collect();
         let mut bad = folded_vertices(&faces);
         bad.extend(crossing_vertices(mesh, &faces, crossings_before));

@@ -66,15 +66,9 @@ pub struct ReconstructConfig {
     pub views: ViewOptions,
     /// The Gaussians made from the SfM points (`glomesh train`'s `[init]`).
     pub init: InitOptions,
-    /// The mesh stage; `min_component_faces` is 500 here (`glomesh mesh` keeps every piece).
+    /// The mesh stage (`glomesh mesh`'s options).
     pub surface: SurfaceOptions,
 }
-
-/// Pieces of the mesh under this many faces are dropped by default: the TSDF meshes stray
-/// Gaussians far from the object as small closed blobs, and one of them a scene diagonal away
-/// moves the mean distances (accuracy, Chamfer) more than the whole surface. On spot-mini at
-/// 2,000 steps: Chamfer 19.6% → 0.51% (one run), 0.99% → 0.62% (another); F-score barely moves.
-pub const MIN_COMPONENT_FACES: usize = 500;
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
@@ -85,10 +79,7 @@ impl Default for ReconstructConfig {
             train: train.train,
             views: train.views,
             init: train.init,
-            surface: SurfaceOptions {
-                min_component_faces: MIN_COMPONENT_FACES,
-                ..Default::default()
-            },
+            surface: SurfaceOptions::default(),
         }
     }
 }

@@ -51,7 +51,11 @@ pub struct SurfaceOptions {
     pub filter_3d: f64,
     /// Drop faces whose crossing edges are longer than their pivots' extents (MILo/GOF).
     pub edge_filter: bool,
-    /// Remove connected components with fewer faces than this (0: keep everything).
+    /// Remove connected components with fewer faces than this (0: keep everything). *Chosen*:
+    /// 500. The TSDF meshes stray Gaussians far from the object as small closed blobs, and one of
+    /// them a scene diagonal away moves the mean distances (accuracy, Chamfer) more than the
+    /// whole surface: on spot-mini at 2,000 steps, Chamfer 19.6% → 0.51% (one run), 0.99% →
+    /// 0.62% (another), the F-score barely moving.
     pub min_component_faces: usize,
     /// Close boundary loops of at most this many edges ([`crate::mesh::fill_holes`]: each
     /// loop triangulated in its best-fit plane by spade's constrained Delaunay; 0: none).
@@ -84,7 +88,7 @@ impl Default for SurfaceOptions {
             min_alpha: 0.5,
             filter_3d: 0.2,
             edge_filter: true,
-            min_component_faces: 0,
+            min_component_faces: 500,
             fill_holes: 32,
             simplify_error: 1e-3,
             remove_needles_and_caps: true,
@@ -113,6 +117,8 @@ pub struct SurfaceStats {
     pub tsdf_hidden: usize,
     pub tsdf_unseen: usize,
     pub faces_filtered: usize,
+    /// Faces out of marching tets (after the edge filter), before any clean-up.
+    pub faces_marching_tets: usize,
     pub faces_in_small_components: usize,
     /// What simplification did (faces before and after, the repairs).
     pub simplify: crate::mesh::simplify::SimplifyStats,
@@ -230,10 +236,18 @@ pub fn extract_surface_with(
             })
             .collect(),
     );
+    stats.faces_marching_tets = mesh.faces.len();
     if options.min_component_faces > 0 {
         let before = mesh.faces.len();
         mesh = without_small_components(&mesh, options.min_component_faces);
         stats.faces_in_small_components = before - mesh.faces.len();
+        if mesh.faces.is_empty() && before > 0 {
+            return Err(SurfaceError::Empty(format!(
+                "every piece of the {before}-face mesh has fewer than {} faces \
+                 (min_component_faces)",
+                options.min_component_faces
+            )));
+        }
     }
     if options.simplify_error > 0.0 {
         let simplify = crate::mesh::simplify::SimplifyOptions {
