@@ -45,9 +45,9 @@ pub struct MeshArgs {
     /// Close boundary loops of at most this many edges (0: none).
     #[arg(long, value_name = "MAX_EDGES", default_value_t = defaults().fill_holes)]
     pub fill_holes: usize,
-    /// Simplify by edge collapse within this fraction of the mesh's extent (meshoptimizer's
-    /// quadric error; 0: off): at 0.001 about 70% fewer faces at the same accuracy on spot-render
-    /// (docs/benchmarks.md).
+    /// Simplify by edge collapse within this fraction of the largest piece's extent
+    /// (meshoptimizer's quadric error; 0: off): at 0.001 about 70% fewer faces at the same
+    /// accuracy on spot-render (docs/benchmarks.md).
     #[arg(long, value_name = "F", default_value_t = defaults().simplify_error)]
     pub simplify_error: f64,
     /// Keep faces whose crossing edges span empty space (no GOF/MILo edge filter).
@@ -91,8 +91,12 @@ fn training_dir(run: &Path) -> PathBuf {
 /// `glomesh mesh` (see [`MeshArgs`]).
 pub fn run(args: MeshArgs) -> anyhow::Result<()> {
     use glomesh::mesh::{report, report_html};
-    let ext = args.output.extension().and_then(|e| e.to_str());
-    if !matches!(ext, Some("obj" | "glb" | "ply")) {
+    let ext = args
+        .output
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if !matches!(ext.as_deref(), Some("obj" | "glb" | "ply")) {
         anyhow::bail!(
             "{}: --output must end in .obj, .glb or .ply",
             args.output.display()
@@ -128,6 +132,11 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
         inputs.iter().map(|(l, p)| (*l, p.as_path())).collect();
     let written = [beside(&args.output, "json"), beside(&args.output, "html")];
     crate::options::check_output("--output", &args.output, &inputs, &written)?;
+    // Before the work, not after it: a directory that cannot be made fails now.
+    if let Some(parent) = args.output.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .map_err(|e| anyhow::anyhow!("--output {}: {e}", parent.display()))?;
+    }
     let run = glomesh::surface::run_dir::read_run_dir(&run_dir)?;
     let ctx = glomesh::gpu::GpuContext::new()?;
     let mut frames = glomesh::splat::gpu::renderer::GpuFrames {

@@ -63,7 +63,7 @@ pub struct SurfaceOptions {
     /// varies with thread-order float sums: over 12 spot-mini runs (GT poses, 2,000 steps) the
     /// meshes had 0–37 boundary edges in loops of 3–24 edges; a scene's open rim is far longer.
     pub fill_holes: usize,
-    /// Simplify the mesh by edge collapse within this fraction of its extent
+    /// Simplify the mesh by edge collapse within this fraction of its largest piece's extent
     /// ([`crate::mesh::simplify`]; 0: off). *Chosen*: 1e-3. Measured (`glomesh mesh
     /// --min-component-faces 500`, fused SDF, with the needle and cap removal after it), 0 /
     /// 3e-4 / 1e-3: spot-render (48 GT-pose views, 2,000 steps) 95,832 / 61,862 / 30,178 faces,
@@ -123,6 +123,8 @@ pub struct SurfaceStats {
     /// What simplification did (faces before and after, the repairs).
     pub simplify: crate::mesh::simplify::SimplifyStats,
     pub holes_filled: usize,
+    /// What hole filling did with each boundary loop (why the open ones stayed open).
+    pub fill: crate::mesh::FillStats,
     /// What the needle and cap removal did.
     pub repair: crate::mesh::repair::RepairStats,
     pub vertices: usize,
@@ -134,6 +136,8 @@ pub struct SurfaceStats {
     pub seconds_delaunay: f64,
     pub seconds_tsdf: f64,
     pub seconds_marching_tets: f64,
+    /// Small pieces, simplification, hole filling, needles and caps.
+    pub seconds_clean_up: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -237,6 +241,8 @@ pub fn extract_surface_with(
             .collect(),
     );
     stats.faces_marching_tets = mesh.faces.len();
+    stats.seconds_marching_tets = start.elapsed().as_secs_f64();
+    let start = Instant::now();
     if options.min_component_faces > 0 {
         let before = mesh.faces.len();
         mesh = without_small_components(&mesh, options.min_component_faces);
@@ -258,7 +264,7 @@ pub fn extract_surface_with(
     }
     if options.fill_holes > 0 {
         let (filled, fill) = crate::mesh::fill_holes(&mesh, options.fill_holes);
-        (mesh, stats.holes_filled) = (filled, fill.filled);
+        (mesh, stats.holes_filled, stats.fill) = (filled, fill.filled, fill);
     }
     if options.remove_needles_and_caps {
         let classes = crate::mesh::QualityOptions::default();
@@ -270,7 +276,7 @@ pub fn extract_surface_with(
         mesh = without_small_components(&mesh, options.min_component_faces);
         stats.faces_in_small_components += before - mesh.faces.len();
     }
-    stats.seconds_marching_tets = start.elapsed().as_secs_f64();
+    stats.seconds_clean_up = start.elapsed().as_secs_f64();
     stats.vertices = mesh.positions.len();
     stats.faces = mesh.faces.len();
     stats.faces_per_gaussian = stats.faces as f64 / gaussians.len() as f64;
