@@ -140,16 +140,7 @@ fn merged(mesh: &TriMesh, origin: &[u32], faces: &[[u32; 3]]) -> (TriMesh, Vec<u
         .map(|f| f.map(|v| origin[v as usize]))
         .filter(|[a, b, c]| a != b && b != c && a != c)
         .collect();
-    let out = mesh.with_faces(&faces);
-    // with_faces numbers the vertices in order of first use.
-    let mut kept = Vec::with_capacity(out.positions.len());
-    let mut seen = vec![false; mesh.positions.len()];
-    for &v in faces.iter().flatten() {
-        if !std::mem::replace(&mut seen[v as usize], true) {
-            kept.push(v);
-        }
-    }
-    (out, kept)
+    mesh.with_faces_and_origin(&faces)
 }
 
 #[cfg(test)]

@@ -43,6 +43,11 @@ impl TriMesh {
     /// The mesh of `faces` (indices into this mesh) with only the vertices they use, in the
     /// order of first use, their colours and normals carried along.
     pub fn with_faces(&self, faces: &[[u32; 3]]) -> TriMesh {
+        self.with_faces_and_origin(faces).0
+    }
+
+    /// As [`TriMesh::with_faces`], with the index in this mesh of each vertex kept.
+    pub fn with_faces_and_origin(&self, faces: &[[u32; 3]]) -> (TriMesh, Vec<u32>) {
         let mut remap = vec![u32::MAX; self.positions.len()];
         let mut order = Vec::new();
         for f in faces {
@@ -54,12 +59,13 @@ impl TriMesh {
             }
         }
         let pick = |values: &Vec<[f64; 3]>| order.iter().map(|&v| values[v]).collect();
-        TriMesh {
+        let mesh = TriMesh {
             positions: pick(&self.positions),
             faces: faces.iter().map(|f| f.map(|v| remap[v as usize])).collect(),
             normals: self.normals.as_ref().map(pick),
             colors: self.colors.as_ref().map(pick),
-        }
+        };
+        (mesh, order.into_iter().map(|v| v as u32).collect())
     }
 
     /// Checks the invariants of the type; the message names the first offending element.
