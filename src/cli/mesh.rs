@@ -179,7 +179,18 @@ pub fn run(args: MeshArgs) -> anyhow::Result<()> {
     glomesh::io::write_atomic(&beside(&args.output, "json"), &json)?;
     report_html::write_quality_html(beside(&args.output, "html"), &doc, &mesh, &quality_options)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&stats)?);
+        // What it did and the options it did it with (the pivots' Delaunay is in the flags).
+        #[derive(serde::Serialize)]
+        struct Printed<'a> {
+            #[serde(flatten)]
+            stats: &'a glomesh::surface::SurfaceStats,
+            options: &'a SurfaceOptions,
+        }
+        let printed = Printed {
+            stats: &stats,
+            options: &options,
+        };
+        println!("{}", serde_json::to_string_pretty(&printed)?);
     } else {
         println!(
             "{}: {} vertices, {} faces ({:.2} per Gaussian) from {} of {} Gaussians, {} pivots, \
@@ -221,7 +232,24 @@ fn clean_up_line(stats: &glomesh::surface::SurfaceStats, options: &SurfaceOption
         ));
     }
     let holes = stats.holes_filled + simplify.holes_filled;
-    parts.push(if options.fill_holes > 0 {
+    let fill = &stats.fill;
+    let open = fill.skipped_too_long
+        + fill.skipped_self_overlapping
+        + fill.skipped_non_manifold
+        + fill.skipped_existing_edge
+        + fill.skipped_self_intersecting;
+    parts.push(if options.fill_holes > 0 && open > 0 {
+        format!(
+            "{holes} holes of up to {} edges closed, {open} left open ({} longer, {} not flat, \
+             {} pinched, {} would repeat an edge, {} would cross the surface)",
+            options.fill_holes,
+            fill.skipped_too_long,
+            fill.skipped_self_overlapping,
+            fill.skipped_non_manifold,
+            fill.skipped_existing_edge,
+            fill.skipped_self_intersecting
+        )
+    } else if options.fill_holes > 0 {
         format!("{holes} holes of up to {} edges closed", options.fill_holes)
     } else {
         format!("holes left open (--fill-holes 0; {holes} closed after simplifying)")
