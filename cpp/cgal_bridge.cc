@@ -53,6 +53,31 @@ void check_indices(rust::Slice<const uint32_t> indices, std::size_t num_points, 
                               std::to_string(num_points));
 }
 
+void check_face_thresholds(double needle_threshold, double cap_threshold_cos) {
+  if (!(needle_threshold >= 1.0)) throw std::invalid_argument("needle threshold must be >= 1");
+  if (!(cap_threshold_cos >= -1.0 && cap_threshold_cos <= 0.0))
+    throw std::invalid_argument("cap threshold (a cosine) must lie in [-1, 0]");
+}
+
+// A Surface_mesh whose vertex i is point i and whose faces share vertices by index (3 per face,
+// indices already checked). Throws when Surface_mesh refuses a face.
+Mesh indexed_mesh(const std::vector<Point>& points, rust::Slice<const uint32_t> faces) {
+  const std::size_t num_faces = faces.size() / 3;
+  Mesh mesh;
+  mesh.reserve(static_cast<Mesh::size_type>(points.size()), static_cast<Mesh::size_type>(3 * num_faces),
+               static_cast<Mesh::size_type>(num_faces));
+  for (const Point& p : points) mesh.add_vertex(p);
+  const uint32_t* f = faces.data();
+  for (std::size_t i = 0; i < num_faces; ++i) {
+    const Mesh::Face_index fi = mesh.add_face(Mesh::Vertex_index(f[3 * i]), Mesh::Vertex_index(f[3 * i + 1]),
+                                              Mesh::Vertex_index(f[3 * i + 2]));
+    if (fi == Mesh::null_face())
+      throw std::runtime_error("Surface_mesh refused face " + std::to_string(i) +
+                               " (non-manifold or inconsistently oriented)");
+  }
+  return mesh;
+}
+
 }  // namespace
 
 rust::String cgal_version() { return rust::String(CGAL_VERSION_STR); }
@@ -229,9 +254,7 @@ void cgal_face_predicates(rust::Slice<const double> vertices_xyz, rust::Slice<co
   if (faces.size() % 3 != 0) throw std::invalid_argument("face indices are not a multiple of 3");
   const std::size_t num_faces = faces.size() / 3;
   if (flags_out.size() != num_faces) throw std::invalid_argument("face flag output size mismatch");
-  if (!(needle_threshold >= 1.0)) throw std::invalid_argument("needle threshold must be >= 1");
-  if (!(cap_threshold_cos >= -1.0 && cap_threshold_cos <= 0.0))
-    throw std::invalid_argument("cap threshold (a cosine) must lie in [-1, 0]");
+  check_face_thresholds(needle_threshold, cap_threshold_cos);
   check_indices(faces, points.size(), "face vertex");
 
   // A soup: every face gets its own three vertices, so add_face cannot fail on non-manifold or
@@ -266,17 +289,7 @@ rust::Vec<uint32_t> cgal_self_intersections(rust::Slice<const double> vertices_x
   const std::vector<Point> points = to_points(vertices_xyz);
   if (faces.size() % 3 != 0) throw std::invalid_argument("face indices are not a multiple of 3");
   check_indices(faces, points.size(), "face vertex");
-  const std::size_t num_faces = faces.size() / 3;
-  Mesh mesh;
-  for (const Point& p : points) mesh.add_vertex(p);
-  const uint32_t* f = faces.data();
-  for (std::size_t i = 0; i < num_faces; ++i) {
-    const Mesh::Face_index fi = mesh.add_face(Mesh::Vertex_index(f[3 * i]), Mesh::Vertex_index(f[3 * i + 1]),
-                                              Mesh::Vertex_index(f[3 * i + 2]));
-    if (fi == Mesh::null_face())
-      throw std::runtime_error("Surface_mesh refused face " + std::to_string(i) +
-                               " (non-manifold or inconsistently oriented)");
-  }
+  Mesh mesh = indexed_mesh(points, faces);
   std::vector<std::pair<Mesh::Face_index, Mesh::Face_index>> pairs;
   PMP::self_intersections(mesh, std::back_inserter(pairs));
   rust::Vec<uint32_t> out;
@@ -294,24 +307,10 @@ DegenerateRepairFfi cgal_remove_almost_degenerate_faces(rust::Slice<const double
                                                         double needle_threshold, double cap_threshold_cos) {
   const std::vector<Point> points = to_points(vertices_xyz);
   if (faces.size() % 3 != 0) throw std::invalid_argument("face indices are not a multiple of 3");
-  if (!(needle_threshold >= 1.0)) throw std::invalid_argument("needle threshold must be >= 1");
-  if (!(cap_threshold_cos >= -1.0 && cap_threshold_cos <= 0.0))
-    throw std::invalid_argument("cap threshold (a cosine) must lie in [-1, 0]");
+  check_face_thresholds(needle_threshold, cap_threshold_cos);
   check_indices(faces, points.size(), "face vertex");
   check_indices(locked_vertices, points.size(), "locked vertex");
-  const std::size_t num_faces = faces.size() / 3;
-  Mesh mesh;
-  mesh.reserve(static_cast<Mesh::size_type>(points.size()), static_cast<Mesh::size_type>(3 * num_faces),
-               static_cast<Mesh::size_type>(num_faces));
-  for (const Point& p : points) mesh.add_vertex(p);
-  const uint32_t* f = faces.data();
-  for (std::size_t i = 0; i < num_faces; ++i) {
-    const Mesh::Face_index fi = mesh.add_face(Mesh::Vertex_index(f[3 * i]), Mesh::Vertex_index(f[3 * i + 1]),
-                                              Mesh::Vertex_index(f[3 * i + 2]));
-    if (fi == Mesh::null_face())
-      throw std::runtime_error("Surface_mesh refused face " + std::to_string(i) +
-                               " (non-manifold or inconsistently oriented)");
-  }
+  Mesh mesh = indexed_mesh(points, faces);
   // Vertices no face uses stay isolated; remove them first so that the output names only used ones.
   for (Mesh::Vertex_index v : mesh.vertices())
     if (mesh.is_isolated(v)) mesh.remove_vertex(v);
