@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+pub mod features;
 pub mod mesh;
 pub mod reconstruct;
 pub mod report;
@@ -200,6 +201,7 @@ pub enum Command {
         #[arg(long, default_value_t = 0.01)]
         near: f64,
     },
+    Features(features::FeaturesArgs),
     #[command(long_about = None)]
     Train(train::TrainArgs),
     #[command(long_about = None)]

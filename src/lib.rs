@@ -20,6 +20,7 @@
 pub mod bridge;
 pub mod camera;
 pub mod eval;
+pub mod features;
 pub mod geometry;
 pub mod gpu;
 pub mod ids;

@@ -299,6 +299,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
                 views.len()
             );
         }
+        Command::Features(args) => cli::features::run(args)?,
         Command::Mesh(args) => cli::mesh::run(args)?,
         Command::Reconstruct(args) => cli::reconstruct::run(args)?,
         Command::Report(args) => cli::report::run(args)?,

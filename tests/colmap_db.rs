@@ -325,9 +325,7 @@ fn synthetic_database_round_trips_every_field() {
         w.add_keypoints(image.id, k).unwrap();
         w.add_descriptors(
             image.id,
-            &Descriptors {
-                data: (0..k.len() * 128).map(|i| (i % 251) as u8).collect(),
-            },
+            &Descriptors::sift((0..k.len() * 128).map(|i| (i % 251) as u8).collect()),
         )
         .unwrap();
     }

@@ -6,6 +6,9 @@
 
 pub mod absolute_pose;
 pub mod essential;
+pub mod fundamental;
+pub mod homography;
+pub mod lo_msac;
 pub mod polynomial;
 pub mod pose;
 pub mod quaternion;

@@ -449,27 +449,28 @@ impl ColmapDatabase {
             return Ok(None);
         };
         let id = i64::from(image_id.0);
-        if cols != DESCRIPTOR_DIM as i64 && rows > 0 {
+        if !(1..=1024).contains(&cols) && rows > 0 {
             return Err(self.bad(
                 "descriptors",
                 "image_id",
                 id,
-                format!("cols is {cols}, expected {DESCRIPTOR_DIM}"),
+                format!("cols is {cols}, expected 1 to 1024 (SIFT: {DESCRIPTOR_DIM})"),
             ));
         }
+        let cols = cols.max(1);
         let data = data.unwrap_or_default();
-        if rows < 0 || data.len() as u64 != rows as u64 * DESCRIPTOR_DIM as u64 {
+        if rows < 0 || data.len() as u64 != rows as u64 * cols as u64 {
             return Err(self.bad(
                 "descriptors",
                 "image_id",
                 id,
-                format!(
-                    "data has {} bytes, expected {rows}x{DESCRIPTOR_DIM}",
-                    data.len()
-                ),
+                format!("data has {} bytes, expected {rows}x{cols}", data.len()),
             ));
         }
-        Ok(Some(Descriptors { data }))
+        Ok(Some(Descriptors {
+            cols: cols as usize,
+            data,
+        }))
     }
 
     fn pair_rows(

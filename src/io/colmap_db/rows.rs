@@ -81,15 +81,34 @@ impl Keypoints {
     }
 }
 
-/// SIFT descriptors of one image, rows × 128 u8.
+/// Descriptors of one image, rows × `cols` u8: SIFT's 128, or path F's 64 XFeat values quantized
+/// by [`Descriptors::from_unit_f32`] (COLMAP stores every descriptor as uint8).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Descriptors {
+    pub cols: usize,
     pub data: Vec<u8>,
 }
 
 impl Descriptors {
+    /// SIFT descriptors (128 columns).
+    pub fn sift(data: Vec<u8>) -> Self {
+        Descriptors {
+            cols: DESCRIPTOR_DIM,
+            data,
+        }
+    }
+
+    /// L2-normalized f32 descriptors (components in [−1, 1]) as u8: round(127.5·(v + 1)).
+    pub fn from_unit_f32(values: &[f32], cols: usize) -> Self {
+        let data = values
+            .iter()
+            .map(|v| (127.5 * (v.clamp(-1.0, 1.0) + 1.0)).round() as u8)
+            .collect();
+        Descriptors { cols, data }
+    }
+
     pub fn len(&self) -> usize {
-        self.data.len() / DESCRIPTOR_DIM
+        self.data.len().checked_div(self.cols).unwrap_or(0)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -97,7 +116,7 @@ impl Descriptors {
     }
 
     pub fn row(&self, i: usize) -> &[u8] {
-        &self.data[i * DESCRIPTOR_DIM..(i + 1) * DESCRIPTOR_DIM]
+        &self.data[i * self.cols..(i + 1) * self.cols]
     }
 }
 

@@ -163,7 +163,7 @@ impl DatabaseWriter {
                 params![
                     image_id.0,
                     descriptors.len() as i64,
-                    DESCRIPTOR_DIM as i64,
+                    descriptors.cols as i64,
                     descriptors.data
                 ],
             )

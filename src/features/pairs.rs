@@ -1,0 +1,313 @@
+//! Which image pairs to match: every pair, neighbours in name order, or neighbours by a global
+//! descriptor (retrieval), so that the pairs grow linearly with the images.
+//!
+//! The global descriptor is VLAD (Jégou et al., CVPR 2010) of the images' own XFeat descriptors
+//! over a small codebook learned from the capture by k-means. GloSplat-F retrieves with MegaLoc,
+//! which is not available here; VLAD needs no second network and is what the help text names.
+
+use std::collections::BTreeSet;
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::xfeat::{XFeatFeatures, DESCRIPTOR_DIM};
+
+/// How pairs are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum PairMode {
+    /// Every pair: n(n−1)/2, best for up to a few hundred photos.
+    Exhaustive,
+    /// Each photo with the next `overlap` photos in name order (video frames).
+    Sequential,
+    /// Each photo with its `k` nearest photos by a global descriptor (VLAD of XFeat
+    /// descriptors), plus the sequential neighbours when the names are numbered in order.
+    Retrieval,
+}
+
+/// Options of the pair selection.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PairOptions {
+    pub mode: PairMode,
+    /// Retrieval: neighbours per photo (GloSplat-F's k = 20, SPEC §8).
+    pub k: usize,
+    /// Sequential: following photos per photo (COLMAP's `SequentialMatching.overlap` is 10);
+    /// retrieval adds this many too where the names are numbered.
+    pub overlap: usize,
+    /// VLAD codebook size (Jégou et al. use 16–256; 32 keeps the descriptor at 2,048 values).
+    pub vlad_words: usize,
+    /// Seed of the k-means initialisation.
+    pub seed: u64,
+}
+
+impl Default for PairOptions {
+    fn default() -> Self {
+        Self {
+            mode: PairMode::Retrieval,
+            k: 20,
+            overlap: 10,
+            vlad_words: 32,
+            seed: 0,
+        }
+    }
+}
+
+/// Pairs (i, j) with i < j of `names.len()` images (indices into `names`), sorted.
+pub fn select_pairs(
+    names: &[String],
+    features: &[XFeatFeatures],
+    options: &PairOptions,
+) -> Vec<(usize, usize)> {
+    let n = names.len();
+    let mut pairs = BTreeSet::new();
+    match options.mode {
+        PairMode::Exhaustive => add_all(n, &mut pairs),
+        PairMode::Sequential => add_sequential(n, options.overlap, &mut pairs),
+        PairMode::Retrieval => {
+            if options.k + 1 >= n {
+                add_all(n, &mut pairs);
+            } else {
+                let vlad = vlad_descriptors(features, options.vlad_words, options.seed);
+                add_nearest(&vlad, options.k, &mut pairs);
+                if names_are_numbered(names) {
+                    add_sequential(n, options.overlap.min(options.k), &mut pairs);
+                }
+            }
+        }
+    }
+    pairs.into_iter().collect()
+}
+
+fn add_all(n: usize, pairs: &mut BTreeSet<(usize, usize)>) {
+    for i in 0..n {
+        for j in i + 1..n {
+            pairs.insert((i, j));
+        }
+    }
+}
+
+fn add_sequential(n: usize, overlap: usize, pairs: &mut BTreeSet<(usize, usize)>) {
+    for i in 0..n {
+        for j in i + 1..(i + 1 + overlap).min(n) {
+            pairs.insert((i, j));
+        }
+    }
+}
+
+/// Each image with its `k` most similar others (cosine of the global descriptors); a pair found
+/// from either side is kept once.
+fn add_nearest(global: &[Vec<f32>], k: usize, pairs: &mut BTreeSet<(usize, usize)>) {
+    let n = global.len();
+    for i in 0..n {
+        let mut sims: Vec<(f32, usize)> = (0..n)
+            .filter(|&j| j != i)
+            .map(|j| (dot(&global[i], &global[j]), j))
+            .collect();
+        sims.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        for &(_, j) in sims.iter().take(k) {
+            pairs.insert((i.min(j), i.max(j)));
+        }
+    }
+}
+
+/// True when every name is one shared prefix, a number, and a shared suffix (`IMG_0012.jpg`,
+/// `frame_00012.png`): a capture order worth adding sequential pairs for.
+pub fn names_are_numbered(names: &[String]) -> bool {
+    let split = |name: &str| -> Option<(String, String)> {
+        let stem_end = name.rfind('.').unwrap_or(name.len());
+        let stem = &name[..stem_end];
+        let digits_start = stem.trim_end_matches(|c: char| c.is_ascii_digit()).len();
+        (digits_start < stem.len()).then(|| {
+            (
+                stem[..digits_start].to_string(),
+                name[stem_end..].to_string(),
+            )
+        })
+    };
+    let mut keys = names.iter().map(|n| split(n));
+    match keys.next() {
+        Some(Some(first)) => keys.all(|k| k.as_ref() == Some(&first)),
+        _ => false,
+    }
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// k-means codebook (`words` centres) from a sample of all images' descriptors.
+fn codebook(features: &[XFeatFeatures], words: usize, seed: u64) -> Vec<[f32; DESCRIPTOR_DIM]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut all: Vec<&[f32]> = features
+        .iter()
+        .flat_map(|f| (0..f.len()).map(move |i| f.descriptor(i)))
+        .collect();
+    all.shuffle(&mut rng);
+    // 500 descriptors per word is plenty for a codebook this size and bounds the cost.
+    all.truncate(500 * words);
+    let words = words.min(all.len()).max(1);
+    let mut centres: Vec<[f32; DESCRIPTOR_DIM]> = all
+        .iter()
+        .take(words)
+        .map(|d| std::array::from_fn(|k| d[k]))
+        .collect();
+    if centres.is_empty() {
+        return vec![[0.0; DESCRIPTOR_DIM]];
+    }
+    for _ in 0..15 {
+        let mut sums = vec![[0f32; DESCRIPTOR_DIM]; centres.len()];
+        let mut counts = vec![0usize; centres.len()];
+        for d in &all {
+            let w = nearest_word(&centres, d);
+            counts[w] += 1;
+            for k in 0..DESCRIPTOR_DIM {
+                sums[w][k] += d[k];
+            }
+        }
+        for (c, (s, &n)) in centres.iter_mut().zip(sums.iter().zip(&counts)) {
+            if n > 0 {
+                *c = std::array::from_fn(|k| s[k] / n as f32);
+            }
+        }
+    }
+    centres
+}
+
+fn nearest_word(centres: &[[f32; DESCRIPTOR_DIM]], d: &[f32]) -> usize {
+    let mut best = (f32::INFINITY, 0);
+    for (w, c) in centres.iter().enumerate() {
+        let dist: f32 = c.iter().zip(d).map(|(a, b)| (a - b) * (a - b)).sum();
+        if dist < best.0 {
+            best = (dist, w);
+        }
+    }
+    best.1
+}
+
+/// VLAD per image: residuals to the nearest word summed per word, signed square root, each
+/// word's block L2-normalized (intra-normalization, Arandjelović & Zisserman 2013), then the whole.
+pub fn vlad_descriptors(features: &[XFeatFeatures], words: usize, seed: u64) -> Vec<Vec<f32>> {
+    let centres = codebook(features, words, seed);
+    features
+        .iter()
+        .map(|f| {
+            let mut v = vec![0f32; centres.len() * DESCRIPTOR_DIM];
+            for i in 0..f.len() {
+                let d = f.descriptor(i);
+                let w = nearest_word(&centres, d);
+                for k in 0..DESCRIPTOR_DIM {
+                    v[w * DESCRIPTOR_DIM + k] += d[k] - centres[w][k];
+                }
+            }
+            for x in v.iter_mut() {
+                *x = x.signum() * x.abs().sqrt();
+            }
+            for block in v.chunks_mut(DESCRIPTOR_DIM) {
+                normalize(block);
+            }
+            normalize(&mut v);
+            v
+        })
+        .collect()
+}
+
+fn normalize(v: &mut [f32]) {
+    let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    if n > 0.0 {
+        v.iter_mut().for_each(|x| *x /= n);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(n: usize) -> Vec<String> {
+        (0..n).map(|i| format!("IMG_{i:04}.jpg")).collect()
+    }
+
+    /// Images whose descriptors are one of three "places": noisy copies of a place's own set.
+    fn three_places(per_place: usize) -> Vec<XFeatFeatures> {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        use rand::Rng;
+        let places: Vec<Vec<f32>> = (0..3)
+            .map(|_| {
+                (0..200 * DESCRIPTOR_DIM)
+                    .map(|_| rng.gen_range(-1.0..1.0))
+                    .collect()
+            })
+            .collect();
+        (0..3 * per_place)
+            .map(|i| {
+                let place = &places[i % 3];
+                let mut descriptors = Vec::new();
+                for r in 0..200 {
+                    let mut d: Vec<f32> = (0..DESCRIPTOR_DIM)
+                        .map(|k| place[r * DESCRIPTOR_DIM + k] + rng.gen_range(-0.2..0.2))
+                        .collect();
+                    normalize(&mut d);
+                    descriptors.extend(d);
+                }
+                XFeatFeatures {
+                    keypoints: vec![[0.0, 0.0]; 200],
+                    scores: vec![1.0; 200],
+                    descriptors,
+                    image_size: (64, 64),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn exhaustive_and_sequential_counts() {
+        let f = vec![XFeatFeatures::default(); 6];
+        let mut o = PairOptions {
+            mode: PairMode::Exhaustive,
+            ..Default::default()
+        };
+        assert_eq!(select_pairs(&names(6), &f, &o).len(), 15);
+        o.mode = PairMode::Sequential;
+        o.overlap = 2;
+        assert_eq!(
+            select_pairs(&names(6), &f, &o),
+            vec![
+                (0, 1),
+                (0, 2),
+                (1, 2),
+                (1, 3),
+                (2, 3),
+                (2, 4),
+                (3, 4),
+                (3, 5),
+                (4, 5)
+            ]
+        );
+    }
+
+    #[test]
+    fn retrieval_pairs_images_of_the_same_place_and_grows_linearly() {
+        let f = three_places(8); // 24 images, place = index mod 3
+        let unordered: Vec<String> = (0..24)
+            .map(|i| format!("photo-{}.jpg", (b'a' + i as u8) as char))
+            .collect();
+        let o = PairOptions {
+            k: 5,
+            ..Default::default()
+        };
+        let pairs = select_pairs(&unordered, &f, &o);
+        assert!(pairs.len() <= 24 * 5 && pairs.len() >= 24 * 5 / 2);
+        let same = pairs.iter().filter(|(i, j)| i % 3 == j % 3).count();
+        assert_eq!(same, pairs.len(), "every retrieved pair shows one place");
+    }
+
+    #[test]
+    fn numbered_names_are_recognised() {
+        assert!(names_are_numbered(&names(3)));
+        assert!(!names_are_numbered(&["a1.jpg".into(), "b2.jpg".into()]));
+        assert!(!names_are_numbered(&["cat.jpg".into(), "dog.jpg".into()]));
+        assert!(!names_are_numbered(&["x1.jpg".into(), "x2.png".into()]));
+    }
+}

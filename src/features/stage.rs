@@ -1,0 +1,401 @@
+//! Path F as one stage: a folder of photos → XFeat features → pairs → matches → geometric
+//! verification → a COLMAP 3.8 `database.db`, written atomically, with per-stage timings.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Camera, CameraModel};
+use crate::ids::{CameraId, ImageId};
+use crate::io::colmap_db::{
+    DatabaseWriter, DbCamera, DbError, DbErrorKind, DbImage, Descriptors, Keypoints, TwoViewConfig,
+};
+
+use super::lighterglue::{LighterGlue, LighterGlueError, LighterGlueOptions};
+use super::pairs::{select_pairs, PairOptions};
+use super::verify::{matcher_row, verify_pair, VerifyOptions};
+use super::weights::{self, WeightsError};
+use super::xfeat::{to_colmap_xy, XFeat, XFeatError, XFeatFeatures, XFeatOptions, DESCRIPTOR_DIM};
+
+/// The matcher of each pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Matcher {
+    /// LighterGlue (XFeat's 6-layer LightGlue): GloSplat-F's matcher.
+    Lighterglue,
+    /// Mutual nearest neighbours of the descriptors (XFeat's own `match`): ~50× cheaper, fewer
+    /// and noisier matches.
+    Mnn,
+}
+
+/// Options of path F.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PathFOptions {
+    pub xfeat: XFeatOptions,
+    pub pairs: PairOptions,
+    pub matcher: Matcher,
+    pub lighterglue: LighterGlueOptions,
+    /// MNN: minimum cosine similarity (XFeat's `match` default 0.82).
+    pub min_cossim: f32,
+    pub verify: VerifyOptions,
+    /// One camera per image instead of one per image size (COLMAP's `single_camera` off).
+    pub camera_per_image: bool,
+    /// The directory holding `xfeat.pt` and `xfeat-lighterglue.pt` (None: $GLOMESH_XFEAT_WEIGHTS,
+    /// then the fetch script's cache).
+    pub weights: Option<PathBuf>,
+}
+
+impl Default for PathFOptions {
+    fn default() -> Self {
+        Self {
+            xfeat: XFeatOptions::default(),
+            pairs: PairOptions::default(),
+            matcher: Matcher::Lighterglue,
+            lighterglue: LighterGlueOptions::default(),
+            min_cossim: 0.82,
+            verify: VerifyOptions::default(),
+            camera_per_image: false,
+            weights: None,
+        }
+    }
+}
+
+/// What the stage did, and how long each step took.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PathFReport {
+    pub images: usize,
+    pub cameras: usize,
+    pub keypoints_per_image: f64,
+    pub pairs: usize,
+    pub matches_per_pair: f64,
+    /// Pairs whose verification found a geometry (any config but DEGENERATE/UNDEFINED).
+    pub verified_pairs: usize,
+    pub inliers_per_verified_pair: f64,
+    pub seconds_load: f64,
+    pub seconds_extract: f64,
+    pub seconds_pairs: f64,
+    pub seconds_match: f64,
+    pub seconds_verify: f64,
+    pub seconds_write: f64,
+    pub seconds_total: f64,
+    pub ms_per_image_extract: f64,
+    pub ms_per_pair_match: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PathFError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {found} photo(s) (.jpg, .jpeg, .png; subfolders are not read); matching needs at least 2", dir.display())]
+    TooFewPhotos { dir: PathBuf, found: usize },
+    #[error("{}: not a readable image: {message}", path.display())]
+    Unreadable { path: PathBuf, message: String },
+    #[error("{}: {source}", path.display())]
+    Extract { path: PathBuf, source: XFeatError },
+    #[error(transparent)]
+    Weights(#[from] WeightsError),
+    #[error(transparent)]
+    Model(#[from] XFeatError),
+    #[error(transparent)]
+    Matcher(#[from] LighterGlueError),
+    #[error("{} ↔ {}: {message}", a, b)]
+    Match {
+        a: String,
+        b: String,
+        message: String,
+    },
+    #[error(transparent)]
+    Database(#[from] DbError),
+}
+
+/// The photos in `dir`, sorted by name.
+pub fn list_photos(dir: &Path) -> Result<Vec<PathBuf>, PathFError> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|source| PathFError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let ext = p
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(str::to_ascii_lowercase);
+            p.is_file() && matches!(ext.as_deref(), Some("jpg" | "jpeg" | "png"))
+        })
+        .collect();
+    paths.sort();
+    if paths.len() < 2 {
+        return Err(PathFError::TooFewPhotos {
+            dir: dir.to_path_buf(),
+            found: paths.len(),
+        });
+    }
+    // Before any work: decoders fill a cut-short JPEG with grey instead of failing.
+    for path in &paths {
+        crate::io::images::image_size(path).map_err(|e| PathFError::Unreadable {
+            path: path.clone(),
+            message: e.kind.to_string(),
+        })?;
+    }
+    Ok(paths)
+}
+
+fn progress(shown: bool, len: usize, what: &str) -> indicatif::ProgressBar {
+    let bar = if shown {
+        indicatif::ProgressBar::new(len as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what:>8} {{bar:30}} {{pos}}/{{len}} {{per_sec}} eta {{eta}}"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Runs path F on the photos in `images` and writes `database` (which must not exist).
+pub fn run(
+    images: &Path,
+    database: &Path,
+    options: &PathFOptions,
+    show_progress: bool,
+) -> Result<PathFReport, PathFError> {
+    let start = Instant::now();
+    let mut report = PathFReport::default();
+    let paths = list_photos(images)?;
+    let dir = options.weights.clone().unwrap_or_else(weights::weights_dir);
+    let xfeat = XFeat::load(&weights::weights_file(&dir, weights::XFEAT_FILE)?)?;
+    let glue = match options.matcher {
+        Matcher::Lighterglue => Some(LighterGlue::load(&weights::weights_file(
+            &dir,
+            weights::LIGHTERGLUE_FILE,
+        )?)?),
+        Matcher::Mnn => None,
+    };
+    if database.exists() {
+        return Err(DbError {
+            path: database.to_path_buf(),
+            kind: DbErrorKind::Exists,
+        }
+        .into());
+    }
+    report.seconds_load = start.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let bar = progress(show_progress, paths.len(), "extract");
+    let mut features = Vec::with_capacity(paths.len());
+    for path in &paths {
+        let rgb = image::open(path)
+            .map_err(|e| PathFError::Unreadable {
+                path: path.clone(),
+                message: e.to_string(),
+            })?
+            .to_rgb8();
+        let (w, h) = rgb.dimensions();
+        let f = xfeat
+            .detect_and_compute(rgb.as_raw(), w, h, &options.xfeat)
+            .map_err(|source| PathFError::Extract {
+                path: path.clone(),
+                source,
+            })?;
+        features.push(f);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    report.seconds_extract = t.elapsed().as_secs_f64();
+
+    let names: Vec<String> = paths
+        .iter()
+        .map(|p| {
+            p.file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    let t = Instant::now();
+    let pairs = select_pairs(&names, &features, &options.pairs);
+    report.seconds_pairs = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let bar = progress(show_progress, pairs.len(), "match");
+    let mut matches = Vec::with_capacity(pairs.len());
+    for &(i, j) in &pairs {
+        let (a, b) = (&features[i], &features[j]);
+        let m = match &glue {
+            Some(glue) => glue
+                .match_pair(
+                    &a.keypoints,
+                    &a.descriptors,
+                    a.image_size,
+                    &b.keypoints,
+                    &b.descriptors,
+                    b.image_size,
+                    &options.lighterglue,
+                )?
+                .into_iter()
+                .map(|m| [m.index0, m.index1])
+                .collect(),
+            None => super::mnn::mutual_nearest(a, b, options.min_cossim).map_err(|e| {
+                PathFError::Match {
+                    a: names[i].clone(),
+                    b: names[j].clone(),
+                    message: e.to_string(),
+                }
+            })?,
+        };
+        matches.push(m);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    report.seconds_match = t.elapsed().as_secs_f64();
+
+    let cameras = cameras_for(&features, options.camera_per_image);
+    let camera_of =
+        |i: usize| &cameras[camera_index(&features, &cameras, i, options.camera_per_image)];
+    let colmap_xy: Vec<Vec<[f64; 2]>> = features
+        .iter()
+        .map(|f| {
+            f.keypoints
+                .iter()
+                .map(|&p| {
+                    let q = to_colmap_xy(p);
+                    [q[0] as f64, q[1] as f64]
+                })
+                .collect()
+        })
+        .collect();
+    let t = Instant::now();
+    let id = |i: usize| ImageId(i as u32 + 1);
+    let geometries: Vec<_> = pairs
+        .par_iter()
+        .zip(&matches)
+        .map(|(&(i, j), m)| {
+            // Below the minimum inlier count COLMAP's matcher writes an UNDEFINED row.
+            matcher_row(
+                verify_pair(
+                    camera_of(i),
+                    camera_of(j),
+                    &colmap_xy[i],
+                    &colmap_xy[j],
+                    m,
+                    id(i),
+                    id(j),
+                    &options.verify,
+                ),
+                &options.verify,
+            )
+        })
+        .collect();
+    report.seconds_verify = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let mut db = DatabaseWriter::create(database)?;
+    for c in &cameras {
+        db.add_camera(c)?;
+    }
+    for (i, f) in features.iter().enumerate() {
+        let camera_id = camera_of(i).camera.id;
+        db.add_image(&DbImage::new(id(i), names[i].clone(), camera_id))?;
+        let xy: Vec<[f32; 2]> = f.keypoints.iter().map(|&p| to_colmap_xy(p)).collect();
+        db.add_keypoints(id(i), &Keypoints::from_xy(&xy))?;
+        db.add_descriptors(
+            id(i),
+            &Descriptors::from_unit_f32(&f.descriptors, DESCRIPTOR_DIM),
+        )?;
+    }
+    for ((&(i, j), m), g) in pairs.iter().zip(&matches).zip(&geometries) {
+        db.add_matches(id(i), id(j), m)?;
+        db.add_two_view_geometry(g)?;
+    }
+    db.finish()?;
+    report.seconds_write = t.elapsed().as_secs_f64();
+
+    let verified: Vec<_> = geometries
+        .iter()
+        .filter(|g| {
+            !matches!(
+                g.config,
+                TwoViewConfig::Degenerate | TwoViewConfig::Undefined
+            )
+        })
+        .collect();
+    report.images = features.len();
+    report.cameras = cameras.len();
+    report.keypoints_per_image = mean(features.iter().map(XFeatFeatures::len));
+    report.pairs = pairs.len();
+    report.matches_per_pair = mean(matches.iter().map(Vec::len));
+    report.verified_pairs = verified.len();
+    report.inliers_per_verified_pair = mean(verified.iter().map(|g| g.inlier_matches.len()));
+    report.seconds_total = start.elapsed().as_secs_f64();
+    report.ms_per_image_extract = 1e3 * report.seconds_extract / features.len().max(1) as f64;
+    report.ms_per_pair_match = 1e3 * report.seconds_match / pairs.len().max(1) as f64;
+    Ok(report)
+}
+
+fn mean(values: impl Iterator<Item = usize>) -> f64 {
+    let (sum, n) = values.fold((0usize, 0usize), |(s, n), v| (s + v, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        sum as f64 / n as f64
+    }
+}
+
+/// COLMAP's default camera for an image without EXIF focal: SIMPLE_RADIAL, focal 1.2·max(w, h),
+/// not a prior (our mapper calibrates it from the fundamental matrices).
+fn default_camera(id: CameraId, (w, h): (u32, u32)) -> DbCamera {
+    let model = CameraModel::SimpleRadial;
+    let focal = 1.2 * f64::from(w.max(h));
+    let params = model.default_params(focal, u64::from(w), u64::from(h));
+    DbCamera {
+        camera: Camera {
+            id,
+            model,
+            width: u64::from(w),
+            height: u64::from(h),
+            params,
+        },
+        prior_focal_length: false,
+    }
+}
+
+/// One camera per image, or one per distinct image size (in order of first appearance).
+fn cameras_for(features: &[XFeatFeatures], per_image: bool) -> Vec<DbCamera> {
+    let mut sizes: Vec<(u32, u32)> = Vec::new();
+    for f in features {
+        if per_image || !sizes.contains(&f.image_size) {
+            sizes.push(f.image_size);
+        }
+    }
+    sizes
+        .into_iter()
+        .enumerate()
+        .map(|(k, s)| default_camera(CameraId(k as u32 + 1), s))
+        .collect()
+}
+
+fn camera_index(
+    features: &[XFeatFeatures],
+    cameras: &[DbCamera],
+    i: usize,
+    per_image: bool,
+) -> usize {
+    if per_image {
+        return i;
+    }
+    let (w, h) = features[i].image_size;
+    cameras
+        .iter()
+        .position(|c| c.camera.width == u64::from(w) && c.camera.height == u64::from(h))
+        .unwrap_or(0)
+}
