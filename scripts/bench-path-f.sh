@@ -19,6 +19,7 @@ now() { date +%s.%N; }
 
 for set in "${sets[@]}"; do
   dir="$out/$set"; rm -rf "$dir"; mkdir -p "$dir/images"
+  echo "bench-path-f: $set" >&2
   single=(--ImageReader.single_camera 1); per_image=()
   case "$set" in
     statue|cake|ET) cp "$root/sfm-dev/$set/images/"* "$dir/images/" ;;
@@ -58,7 +59,7 @@ def load(p):
     try: return json.load(open(p))
     except Exception: return None
 def registered(sfm):
-    return sfm["stats"]["registered_images"] if sfm and "stats" in sfm else 0
+    return sfm.get("registered_images", 0) if sfm else 0
 print("| set | photos | A: SIFT ms/photo, ms/pair | F: XFeat ms/photo, LighterGlue ms/pair | A images → model s | F images → model s | speed-up | registered A / F / COLMAP on F's db | F vs A rotation mean / max |")
 print("|---|---:|---|---|---:|---:|---:|---|---|")
 for s in sets:
