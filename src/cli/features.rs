@@ -12,8 +12,9 @@ use glomesh::features::stage::{self, Matcher, PathFOptions};
 ///
 /// Retrieval uses VLAD of each photo's own XFeat descriptors over a codebook learned from the
 /// photos; GloSplat-F uses MegaLoc there, which is not available here.
-/// Focal lengths are not read from EXIF: every camera starts at COLMAP's guess 1.2·max(w, h),
-/// without a prior, and `glomesh sfm` calibrates it from the fundamental matrices.
+/// Focal lengths: EXIF's 35 mm-equivalent focal as a prior (COLMAP's first route; its
+/// sensor-width table is not used), else COLMAP's guess 1.2·max(w, h) without a prior, which
+/// `glomesh sfm` calibrates from the fundamental matrices.
 #[derive(clap::Args)]
 pub struct FeaturesArgs {
     /// The photos (.jpg, .jpeg, .png; subfolders are not read).
@@ -62,23 +63,36 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
     if args.max_keypoints == 0 {
         anyhow::bail!("--max-keypoints must be at least 1");
     }
+    if args.k == 0 || args.overlap == 0 {
+        anyhow::bail!("--k and --overlap must be at least 1 (0 chooses no pair)");
+    }
     if let Some(parent) = args.database.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .map_err(|e| anyhow::anyhow!("{}: {e}", parent.display()))?;
     }
     let show = !args.json && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let report = stage::run(&args.images, &args.database, &options, show)?;
+    if !report.images_without_keypoints.is_empty() {
+        eprintln!(
+            "warning: no keypoints in {} photo(s) (flat or black?): {}",
+            report.images_without_keypoints.len(),
+            report.images_without_keypoints.join(", ")
+        );
+    }
+    if report.verified_pairs == 0 {
+        eprintln!("warning: no pair verified: `glomesh sfm` has nothing to map in this database");
+    }
     if args.json {
         let mut value = serde_json::to_value(&report)?;
         value["options"] = serde_json::to_value(&options)?;
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         println!(
-            "features {} photos, {} camera(s), {:.0} keypoints per photo ({:.0} ms per photo)",
+            "features {} photos, {} camera(s), {:.0} keypoints per photo on average ({:.0} ms per photo)",
             report.images, report.cameras, report.keypoints_per_image, report.ms_per_image_extract
         );
         println!(
-            "matches  {} pairs, {:.0} matches per pair ({:.0} ms per pair); {} verified, {:.0} inliers each",
+            "matches  {} pairs, {:.1} matches per pair ({:.0} ms per pair); {} verified, with {:.0} inliers per verified pair",
             report.pairs,
             report.matches_per_pair,
             report.ms_per_pair_match,

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Camera, CameraModel};
 use crate::ids::{CameraId, ImageId};
 use crate::io::colmap_db::{
-    DatabaseWriter, DbCamera, DbError, DbErrorKind, DbImage, Descriptors, Keypoints, TwoViewConfig,
+    DatabaseWriter, DbCamera, DbError, DbImage, Descriptors, Keypoints, TwoViewConfig,
 };
 
 use super::lighterglue::{LighterGlue, LighterGlueError, LighterGlueOptions};
@@ -66,7 +66,11 @@ impl Default for PathFOptions {
 /// What the stage did, and how long each step took.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PathFReport {
+    /// The weights directory used.
+    pub weights: PathBuf,
     pub images: usize,
+    /// Photos in which XFeat found no keypoint (flat or black images).
+    pub images_without_keypoints: Vec<String>,
     pub cameras: usize,
     pub keypoints_per_image: f64,
     pub pairs: usize,
@@ -181,13 +185,10 @@ pub fn run(
         )?)?),
         Matcher::Mnn => None,
     };
-    if database.exists() {
-        return Err(DbError {
-            path: database.to_path_buf(),
-            kind: DbErrorKind::Exists,
-        }
-        .into());
-    }
+    // Opened before the work, so that an existing file or an unwritable folder is refused at
+    // once; dropped on any error below, it leaves nothing behind.
+    let mut db = DatabaseWriter::create(database)?;
+    report.weights = dir;
     report.seconds_load = start.elapsed().as_secs_f64();
 
     let t = Instant::now();
@@ -259,7 +260,12 @@ pub fn run(
     bar.finish_and_clear();
     report.seconds_match = t.elapsed().as_secs_f64();
 
-    let cameras = cameras_for(&features, options.camera_per_image);
+    let priors: Vec<Option<f64>> = paths
+        .iter()
+        .zip(&features)
+        .map(|(p, f)| crate::io::exif::focal_prior_px(p, f.image_size.0, f.image_size.1))
+        .collect();
+    let cameras = cameras_for(&features, &priors, options.camera_per_image);
     let camera_of =
         |i: usize| &cameras[camera_index(&features, &cameras, i, options.camera_per_image)];
     let colmap_xy: Vec<Vec<[f64; 2]>> = features
@@ -299,7 +305,6 @@ pub fn run(
     report.seconds_verify = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let mut db = DatabaseWriter::create(database)?;
     for c in &cameras {
         db.add_camera(c)?;
     }
@@ -330,6 +335,12 @@ pub fn run(
         })
         .collect();
     report.images = features.len();
+    report.images_without_keypoints = features
+        .iter()
+        .zip(&names)
+        .filter(|(f, _)| f.is_empty())
+        .map(|(_, n)| n.clone())
+        .collect();
     report.cameras = cameras.len();
     report.keypoints_per_image = mean(features.iter().map(XFeatFeatures::len));
     report.pairs = pairs.len();
@@ -351,11 +362,12 @@ fn mean(values: impl Iterator<Item = usize>) -> f64 {
     }
 }
 
-/// COLMAP's default camera for an image without EXIF focal: SIMPLE_RADIAL, focal 1.2·max(w, h),
-/// not a prior (our mapper calibrates it from the fundamental matrices).
-fn default_camera(id: CameraId, (w, h): (u32, u32)) -> DbCamera {
+/// COLMAP's default camera: SIMPLE_RADIAL, the EXIF focal as a prior where the photo has one,
+/// else the guess 1.2·max(w, h) without a prior (our mapper calibrates it from the fundamental
+/// matrices).
+fn default_camera(id: CameraId, (w, h): (u32, u32), prior: Option<f64>) -> DbCamera {
     let model = CameraModel::SimpleRadial;
-    let focal = 1.2 * f64::from(w.max(h));
+    let focal = prior.unwrap_or(1.2 * f64::from(w.max(h)));
     let params = model.default_params(focal, u64::from(w), u64::from(h));
     DbCamera {
         camera: Camera {
@@ -365,22 +377,31 @@ fn default_camera(id: CameraId, (w, h): (u32, u32)) -> DbCamera {
             height: u64::from(h),
             params,
         },
-        prior_focal_length: false,
+        prior_focal_length: prior.is_some(),
     }
 }
 
-/// One camera per image, or one per distinct image size (in order of first appearance).
-fn cameras_for(features: &[XFeatFeatures], per_image: bool) -> Vec<DbCamera> {
-    let mut sizes: Vec<(u32, u32)> = Vec::new();
-    for f in features {
-        if per_image || !sizes.contains(&f.image_size) {
-            sizes.push(f.image_size);
+/// One camera per image, or one per distinct image size (in order of first appearance, with the
+/// first such photo's EXIF prior).
+fn cameras_for(
+    features: &[XFeatFeatures],
+    priors: &[Option<f64>],
+    per_image: bool,
+) -> Vec<DbCamera> {
+    let mut firsts: Vec<usize> = Vec::new();
+    for (i, f) in features.iter().enumerate() {
+        if per_image
+            || !firsts
+                .iter()
+                .any(|&k| features[k].image_size == f.image_size)
+        {
+            firsts.push(i);
         }
     }
-    sizes
+    firsts
         .into_iter()
         .enumerate()
-        .map(|(k, s)| default_camera(CameraId(k as u32 + 1), s))
+        .map(|(k, i)| default_camera(CameraId(k as u32 + 1), features[i].image_size, priors[i]))
         .collect()
 }
 

@@ -4,6 +4,7 @@
 
 pub mod colmap_db;
 pub mod colmap_model;
+pub mod exif;
 pub mod ground_truth;
 pub mod images;
 pub mod lock;

@@ -110,3 +110,23 @@ fn config_ids() {
         "PLANAR_OR_PANORAMIC"
     );
 }
+
+#[test]
+fn a_writer_dropped_before_finish_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("never.db");
+    let mut w = DatabaseWriter::create(&path).unwrap();
+    w.add_image(&DbImage::new(ImageId(1), "a.jpg", crate::ids::CameraId(1)))
+        .unwrap();
+    drop(w);
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
+    // And a finished one is there, without its temp file.
+    let w = DatabaseWriter::create(&path).unwrap();
+    w.finish().unwrap();
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, vec!["never.db".to_string()]);
+}

@@ -42,6 +42,25 @@ pub struct DatabaseWriter {
     conn: Connection,
     tmp: PathBuf,
     path: PathBuf,
+    /// Removes the temp file (and its journal) unless `finish` renamed it: a writer dropped on an
+    /// error or a full disk leaves nothing behind.
+    guard: TempGuard,
+}
+
+struct TempGuard {
+    tmp: PathBuf,
+    armed: bool,
+}
+
+impl Drop for TempGuard {
+    fn drop(&mut self) {
+        if self.armed {
+            let _ = std::fs::remove_file(&self.tmp);
+            let mut journal = self.tmp.clone().into_os_string();
+            journal.push("-journal");
+            let _ = std::fs::remove_file(journal);
+        }
+    }
 }
 
 impl std::fmt::Debug for DatabaseWriter {
@@ -65,7 +84,13 @@ impl DatabaseWriter {
         }
         let tmp = crate::io::temp_sibling(&path);
         let _ = std::fs::remove_file(&tmp);
-        let conn = Connection::open(&tmp).map_err(|e| err(e.into()))?;
+        // An empty file is a valid new SQLite database; creating it first turns an unwritable
+        // folder into the OS's own words instead of SQLite's "unable to open database file".
+        std::fs::File::create(&tmp).map_err(|e| err(e.into()))?;
+        let conn = Connection::open(&tmp).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(e.into())
+        })?;
         let setup = || -> rusqlite::Result<()> {
             for statement in SCHEMA {
                 conn.execute_batch(statement)?;
@@ -73,8 +98,17 @@ impl DatabaseWriter {
             conn.pragma_update(None, "user_version", COLMAP_USER_VERSION)?;
             conn.execute_batch("BEGIN")
         };
+        let guard = TempGuard {
+            tmp: tmp.clone(),
+            armed: true,
+        };
         setup().map_err(|e| err(e.into()))?;
-        Ok(DatabaseWriter { conn, tmp, path })
+        Ok(DatabaseWriter {
+            conn,
+            tmp,
+            path,
+            guard,
+        })
     }
 
     fn err(&self, e: rusqlite::Error) -> DbError {
@@ -226,7 +260,12 @@ impl DatabaseWriter {
 
     /// Commits, closes and renames the database into place.
     pub fn finish(self) -> Result<(), DbError> {
-        let DatabaseWriter { conn, tmp, path } = self;
+        let DatabaseWriter {
+            conn,
+            tmp,
+            path,
+            mut guard,
+        } = self;
         let err = |kind| DbError {
             path: path.clone(),
             kind,
@@ -235,6 +274,8 @@ impl DatabaseWriter {
         // Rollback-journal mode, not COLMAP's WAL: read-only readers of a WAL database leave
         // `-shm`/`-wal` files behind, and COLMAP switches a database to WAL itself on open.
         conn.close().map_err(|(_, e)| err(e.into()))?;
-        std::fs::rename(&tmp, &path).map_err(|e| err(e.into()))
+        std::fs::rename(&tmp, &path).map_err(|e| err(e.into()))?;
+        guard.armed = false;
+        Ok(())
     }
 }
