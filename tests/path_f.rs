@@ -232,6 +232,17 @@ fn bad_input_is_one_clear_line() {
         "{line}"
     );
 
+    // A file name a COLMAP database cannot hold as text.
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        let odd = images.join(std::ffi::OsStr::from_bytes(b"caf\xe9.jpg"));
+        std::fs::copy(fixture("lund-mini").join("images/03.jpg"), &odd).unwrap();
+        let line = one_error_line(&run(None));
+        assert!(line.contains("not UTF-8"), "{line}");
+        std::fs::remove_file(&odd).unwrap();
+    }
+
     // No weights: the message names the fetch command.
     std::fs::copy(
         fixture("lund-mini").join("images/02.jpg"),

@@ -143,6 +143,13 @@ pub fn list_photos(dir: &Path) -> Result<Vec<PathBuf>, PathFError> {
     }
     // Before any work: decoders fill a cut-short JPEG with grey instead of failing.
     for path in &paths {
+        if path.file_name().and_then(|n| n.to_str()).is_none() {
+            return Err(PathFError::Unreadable {
+                path: path.clone(),
+                message: "the file name is not UTF-8 (a COLMAP database stores names as text)"
+                    .to_string(),
+            });
+        }
         crate::io::images::image_size(path).map_err(|e| PathFError::Unreadable {
             path: path.clone(),
             message: e.kind.to_string(),
