@@ -1,4 +1,5 @@
-//! The later stages: `mesh` (a run directory missing its splats or with bad ones, bad options,
+//! The later stages: `features` (one photo, a cut JPEG, a bad option, an existing database),
+//! `mesh` (a run directory missing its splats or with bad ones, bad options,
 //! an output over its input), `reconstruct` (too few photos, photos of two sizes, a cut JPEG,
 //! an output inside the photos, a bad config) and `report` (no reconstruct run). Each fails
 //! before any GPU or COLMAP work.
@@ -156,8 +157,63 @@ fn report_cases(s: &Scratch) -> Vec<Case> {
     ]
 }
 
+/// `features` (path F): bad photo folders and options are refused before the networks run or
+/// the database is opened; a refused run leaves the output folder as it was.
+fn features_cases(s: &Scratch) -> Vec<Case> {
+    let photos = lund().join("images");
+    let copy = |name: &str, files: &[&str]| {
+        let dir = s.path(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in files {
+            std::fs::copy(photos.join(f), dir.join(f)).unwrap();
+        }
+        dir
+    };
+    let one = copy("features-one", &["01.jpg"]);
+    let two = copy("features-two", &["01.jpg", "02.jpg"]);
+    let cut = copy("features-cut", &["01.jpg", "02.jpg"]);
+    let bytes = std::fs::read(cut.join("02.jpg")).unwrap();
+    std::fs::write(cut.join("02.jpg"), &bytes[..bytes.len() / 2]).unwrap();
+    let out = s.out();
+    let existing = s.file("features-existing.db", "not a database");
+    let features = |dir: &std::path::Path, db: &std::path::Path, extra: &[&str]| {
+        let mut a = args!["features", "--images", dir, "--database", db];
+        a.extend(extra.iter().map(std::ffi::OsString::from));
+        a
+    };
+    let db = out.join("f.db");
+    vec![
+        Case::new(
+            "features one photo",
+            features(&one, &db, &[]),
+            &["features-one", "1 photo(s)", "at least 2"],
+        )
+        .keep(&out),
+        Case::new(
+            "features a cut JPEG",
+            features(&cut, &db, &[]),
+            &["features-cut/02.jpg", "truncated"],
+        )
+        .keep(&out)
+        .keep(&cut),
+        Case::new(
+            "features --k 0",
+            features(&two, &db, &["--k", "0"]),
+            &["--k", "at least 1"],
+        )
+        .keep(&out),
+        Case::new(
+            "features --database exists",
+            features(&two, &existing, &[]),
+            &["features-existing.db", "exists"],
+        )
+        .keep(&existing),
+    ]
+}
+
 pub fn cases(s: &Scratch) -> Vec<Case> {
     let mut cases = mesh_cases(s);
+    cases.extend(features_cases(s));
     cases.extend(reconstruct_cases(s));
     cases.extend(report_cases(s));
     cases
