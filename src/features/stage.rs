@@ -120,21 +120,10 @@ pub enum PathFError {
 
 /// The photos in `dir`, sorted by name.
 pub fn list_photos(dir: &Path) -> Result<Vec<PathBuf>, PathFError> {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|source| PathFError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            let ext = p
-                .extension()
-                .and_then(|e| e.to_str())
-                .map(str::to_ascii_lowercase);
-            p.is_file() && matches!(ext.as_deref(), Some("jpg" | "jpeg" | "png"))
-        })
-        .collect();
-    paths.sort();
+    let paths = crate::io::images::photos_in(dir).map_err(|source| PathFError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     if paths.len() < 2 {
         return Err(PathFError::TooFewPhotos {
             dir: dir.to_path_buf(),
@@ -272,20 +261,16 @@ pub fn run(
         .zip(&features)
         .map(|(p, f)| crate::io::exif::focal_prior_px(p, f.image_size.0, f.image_size.1))
         .collect();
-    let cameras = cameras_for(&features, &priors, options.camera_per_image);
-    let camera_of =
-        |i: usize| &cameras[camera_index(&features, &cameras, i, options.camera_per_image)];
-    let colmap_xy: Vec<Vec<[f64; 2]>> = features
+    let (cameras, camera_of_image) = cameras_for(&features, &priors, options.camera_per_image);
+    let camera_of = |i: usize| &cameras[camera_of_image[i]];
+    // COLMAP's pixel convention, once: the database stores it, the verification reads it.
+    let colmap_xy: Vec<Vec<[f32; 2]>> = features
         .iter()
-        .map(|f| {
-            f.keypoints
-                .iter()
-                .map(|&p| {
-                    let q = to_colmap_xy(p);
-                    [q[0] as f64, q[1] as f64]
-                })
-                .collect()
-        })
+        .map(|f| f.keypoints.iter().map(|&p| to_colmap_xy(p)).collect())
+        .collect();
+    let colmap_xy_f64: Vec<Vec<[f64; 2]>> = colmap_xy
+        .iter()
+        .map(|xy| xy.iter().map(|q| [q[0] as f64, q[1] as f64]).collect())
         .collect();
     let t = Instant::now();
     let id = |i: usize| ImageId(i as u32 + 1);
@@ -298,8 +283,8 @@ pub fn run(
                 verify_pair(
                     camera_of(i),
                     camera_of(j),
-                    &colmap_xy[i],
-                    &colmap_xy[j],
+                    &colmap_xy_f64[i],
+                    &colmap_xy_f64[j],
                     m,
                     id(i),
                     id(j),
@@ -318,8 +303,7 @@ pub fn run(
     for (i, f) in features.iter().enumerate() {
         let camera_id = camera_of(i).camera.id;
         db.add_image(&DbImage::new(id(i), names[i].clone(), camera_id))?;
-        let xy: Vec<[f32; 2]> = f.keypoints.iter().map(|&p| to_colmap_xy(p)).collect();
-        db.add_keypoints(id(i), &Keypoints::from_xy(&xy))?;
+        db.add_keypoints(id(i), &Keypoints::from_xy(&colmap_xy[i]))?;
         db.add_descriptors(
             id(i),
             &Descriptors::from_unit_f32(&f.descriptors, DESCRIPTOR_DIM),
@@ -389,41 +373,26 @@ fn default_camera(id: CameraId, (w, h): (u32, u32), prior: Option<f64>) -> DbCam
 }
 
 /// One camera per image, or one per distinct image size (in order of first appearance, with the
-/// first such photo's EXIF prior).
+/// first such photo's EXIF prior); and each image's index into those cameras.
 fn cameras_for(
     features: &[XFeatFeatures],
     priors: &[Option<f64>],
     per_image: bool,
-) -> Vec<DbCamera> {
-    let mut firsts: Vec<usize> = Vec::new();
+) -> (Vec<DbCamera>, Vec<usize>) {
+    let mut cameras: Vec<DbCamera> = Vec::new();
+    let mut camera_of_image = Vec::with_capacity(features.len());
     for (i, f) in features.iter().enumerate() {
-        if per_image
-            || !firsts
-                .iter()
-                .any(|&k| features[k].image_size == f.image_size)
-        {
-            firsts.push(i);
-        }
+        let (w, h) = f.image_size;
+        let shared = cameras
+            .iter()
+            .position(|c| c.camera.width == u64::from(w) && c.camera.height == u64::from(h))
+            .filter(|_| !per_image);
+        let index = shared.unwrap_or_else(|| {
+            let id = CameraId(cameras.len() as u32 + 1);
+            cameras.push(default_camera(id, f.image_size, priors[i]));
+            cameras.len() - 1
+        });
+        camera_of_image.push(index);
     }
-    firsts
-        .into_iter()
-        .enumerate()
-        .map(|(k, i)| default_camera(CameraId(k as u32 + 1), features[i].image_size, priors[i]))
-        .collect()
-}
-
-fn camera_index(
-    features: &[XFeatFeatures],
-    cameras: &[DbCamera],
-    i: usize,
-    per_image: bool,
-) -> usize {
-    if per_image {
-        return i;
-    }
-    let (w, h) = features[i].image_size;
-    cameras
-        .iter()
-        .position(|c| c.camera.width == u64::from(w) && c.camera.height == u64::from(h))
-        .unwrap_or(0)
+    (cameras, camera_of_image)
 }

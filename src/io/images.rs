@@ -5,6 +5,23 @@ use std::path::{Path, PathBuf};
 
 use crate::camera::Camera;
 
+/// The photos directly in `dir` (`.jpg`, `.jpeg`, `.png` in any case; subfolders are not read),
+/// sorted by name.
+pub fn photos_in(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let ext = p
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(str::to_ascii_lowercase);
+            p.is_file() && matches!(ext.as_deref(), Some("jpg" | "jpeg" | "png"))
+        })
+        .collect();
+    paths.sort();
+    Ok(paths)
+}
+
 /// An image-file error, naming the file.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {kind}", path.display())]

@@ -86,18 +86,7 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> FeatureError + '_ {
 /// The photos in `dir` (sorted by name), after checking that there are at least two, that each
 /// decodes its header and is not cut short, and that all have one size. Returns `(path, width, height)`.
 pub fn check_photos(dir: &Path) -> Result<Vec<(PathBuf, u32, u32)>, FeatureError> {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(io_err(dir))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            let ext = p
-                .extension()
-                .and_then(|e| e.to_str())
-                .map(str::to_ascii_lowercase);
-            p.is_file() && matches!(ext.as_deref(), Some("jpg" | "jpeg" | "png"))
-        })
-        .collect();
-    paths.sort();
+    let paths = crate::io::images::photos_in(dir).map_err(io_err(dir))?;
     if paths.len() < 2 {
         return Err(FeatureError::TooFewPhotos {
             dir: dir.to_path_buf(),

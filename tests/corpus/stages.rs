@@ -64,16 +64,19 @@ fn mesh_cases(s: &Scratch) -> Vec<Case> {
     ]
 }
 
-fn reconstruct_cases(s: &Scratch) -> Vec<Case> {
+/// A folder `name` in the scratch dir with these lund-mini photos.
+fn lund_photos(s: &Scratch, name: &str, files: &[&str]) -> std::path::PathBuf {
     let photos = lund().join("images");
-    let copy = |name: &str, files: &[&str]| {
-        let dir = s.path(name);
-        std::fs::create_dir_all(&dir).unwrap();
-        for f in files {
-            std::fs::copy(photos.join(f), dir.join(f)).unwrap();
-        }
-        dir
-    };
+    let dir = s.path(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in files {
+        std::fs::copy(photos.join(f), dir.join(f)).unwrap();
+    }
+    dir
+}
+
+fn reconstruct_cases(s: &Scratch) -> Vec<Case> {
+    let copy = |name: &str, files: &[&str]| lund_photos(s, name, files);
     let none = copy("photos-none", &[]);
     let one = copy("photos-one", &["01.jpg"]);
     let two = copy("photos-two", &["01.jpg", "02.jpg"]);
@@ -160,15 +163,7 @@ fn report_cases(s: &Scratch) -> Vec<Case> {
 /// `features` (path F): bad photo folders and options are refused before the networks run or
 /// the database is opened; a refused run leaves the output folder as it was.
 fn features_cases(s: &Scratch) -> Vec<Case> {
-    let photos = lund().join("images");
-    let copy = |name: &str, files: &[&str]| {
-        let dir = s.path(name);
-        std::fs::create_dir_all(&dir).unwrap();
-        for f in files {
-            std::fs::copy(photos.join(f), dir.join(f)).unwrap();
-        }
-        dir
-    };
+    let copy = |name: &str, files: &[&str]| lund_photos(s, name, files);
     let one = copy("features-one", &["01.jpg"]);
     let two = copy("features-two", &["01.jpg", "02.jpg"]);
     let cut = copy("features-cut", &["01.jpg", "02.jpg"]);
