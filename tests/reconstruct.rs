@@ -5,13 +5,31 @@ use std::path::Path;
 use std::process::Command;
 
 fn glomesh(args: &[&str], path_env: Option<&str>) -> std::process::Output {
+    match path_env {
+        Some(path) => glomesh_with(args, &[("PATH", path)]),
+        None => glomesh_with(args, &[]),
+    }
+}
+
+fn glomesh_with(args: &[&str], envs: &[(&str, &str)]) -> std::process::Output {
     let runtime = tempfile::tempdir().unwrap();
     let mut command = Command::new(env!("CARGO_BIN_EXE_glomesh"));
     command.args(args).env("XDG_RUNTIME_DIR", runtime.path());
-    if let Some(path) = path_env {
-        command.env("PATH", path);
-    }
+    command.envs(envs.iter().copied());
     command.output().expect("glomesh runs")
+}
+
+/// The first `n` lund-mini photos copied into `dir`.
+fn lund_photos(dir: &Path, n: usize) {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut sources: Vec<_> = std::fs::read_dir(fixture_images())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    sources.sort();
+    for source in &sources[..n] {
+        std::fs::copy(source, dir.join(source.file_name().unwrap())).unwrap();
+    }
 }
 
 fn fixture_images() -> std::path::PathBuf {
@@ -110,6 +128,126 @@ fn bad_folders_are_one_line_and_leave_nothing() {
     let out = glomesh(&["reconstruct", p, "--output", run_s], Some("/nonexistent"));
     one_line_error(&out, &["colmap", "apt-get install colmap"]);
     assert!(!run.exists(), "a missing COLMAP left a run directory");
+}
+
+/// `--features xfeat` and `--matching retrieval`: what a path cannot do is one line before
+/// anything is written (retrieval without path F, masks with it, weights not fetched).
+#[test]
+fn path_f_options_are_one_line_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let photos = dir.path().join("photos");
+    lund_photos(&photos, 2);
+    let p = photos.to_str().unwrap();
+    let run = dir.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let with = |extra: &[&'static str]| {
+        let mut args = vec!["reconstruct", p, "--output", run_s];
+        args.extend_from_slice(extra);
+        args
+    };
+    for extra in [
+        &["--matching", "retrieval"][..],
+        &["--features", "colmap", "--matching", "retrieval"],
+    ] {
+        one_line_error(
+            &glomesh(&with(extra), None),
+            &["matching retrieval", "--features xfeat"],
+        );
+    }
+    let masks = dir.path().join("masks");
+    std::fs::create_dir(&masks).unwrap();
+    for photo in std::fs::read_dir(&photos).unwrap() {
+        let photo = photo.unwrap().path();
+        let (w, h) = image::image_dimensions(&photo).unwrap();
+        let name = format!("{}.png", photo.file_name().unwrap().to_str().unwrap());
+        image::GrayImage::from_pixel(w, h, image::Luma([255]))
+            .save(masks.join(name))
+            .unwrap();
+    }
+    let m = masks.to_str().unwrap();
+    one_line_error(
+        &glomesh(
+            &[with(&["--features", "xfeat", "--masks"]), vec![m]].concat(),
+            None,
+        ),
+        &["--masks", "path F", "--features colmap"],
+    );
+    // Weights not fetched: named with the command that fetches them, even without COLMAP.
+    let empty = dir.path().join("weights");
+    std::fs::create_dir(&empty).unwrap();
+    let envs = [
+        ("GLOMESH_XFEAT_WEIGHTS", empty.to_str().unwrap()),
+        ("PATH", "/nonexistent"),
+    ];
+    one_line_error(
+        &glomesh_with(&with(&["--features", "xfeat"]), &envs),
+        &["xfeat.pt", "bash scripts/fetch-xfeat-weights.sh"],
+    );
+    // Path F needs no COLMAP, unless it is to be compared with COLMAP's mapper (checked after
+    // the weights are found: these are placeholders, never read).
+    for name in ["xfeat.pt", "xfeat-lighterglue.pt"] {
+        std::fs::write(empty.join(name), b"").unwrap();
+    }
+    let envs = [
+        ("GLOMESH_XFEAT_WEIGHTS", empty.to_str().unwrap()),
+        ("PATH", "/nonexistent"),
+    ];
+    let compare = with(&["--features", "xfeat", "--compare-colmap"]);
+    one_line_error(
+        &glomesh_with(&compare, &envs),
+        &["colmap", "apt-get install colmap"],
+    );
+    assert!(!run.exists(), "a refused option left a run directory");
+}
+
+/// Path F as the features stage: a COLMAP database of every photo with XFeat keypoints and
+/// verified pairs, and its report with the pairs it chose; a rerun replaces the database.
+/// Needs the weights (`bash scripts/fetch-xfeat-weights.sh`, which scripts/test.sh runs).
+#[test]
+fn xfeat_features_stage_writes_a_database_and_its_report() {
+    use glomesh::features::stage::Matcher;
+    use glomesh::io::colmap_db::ColmapDatabase;
+    use glomesh::pipeline::features::{
+        check_photos, extract_and_match, Extractor, FeatureOptions, PATH_F_REPORT,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let photos_dir = dir.path().join("photos");
+    lund_photos(&photos_dir, 4);
+    let photos = check_photos(&photos_dir).unwrap();
+    let mut options = FeatureOptions {
+        extractor: Extractor::Xfeat,
+        ..FeatureOptions::default()
+    };
+    // MNN keeps the test quick; LighterGlue has its own tests against PyTorch.
+    options.xfeat.matcher = Matcher::Mnn;
+    options.xfeat.xfeat.max_keypoints = 1024;
+    let out = dir.path().join("01-features");
+    std::fs::create_dir_all(&out).unwrap();
+    for _ in 0..2 {
+        let db = extract_and_match(&photos_dir, None, &out, &photos, &options, false).unwrap();
+        let db = ColmapDatabase::open(&db).unwrap();
+        let images = db.images().unwrap();
+        assert_eq!(images.len(), 4);
+        for &id in images.keys() {
+            let k = db.keypoints(id).unwrap().unwrap();
+            let count = k.data.len() / k.cols;
+            assert!((200..=1024).contains(&count), "{count} keypoints");
+        }
+        // Four photos of one facade: retrieval pairs all six, nearly all verified with many inliers.
+        let verified: Vec<_> = db
+            .two_view_geometries()
+            .unwrap()
+            .into_iter()
+            .filter(|g| g.inlier_matches.len() >= 100)
+            .collect();
+        assert!(verified.len() >= 5, "{} verified pairs", verified.len());
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(PATH_F_REPORT)).unwrap()).unwrap();
+        assert_eq!(report["images"], 4);
+        assert_eq!(report["pairs"], 6);
+        assert_eq!(report["options"]["pairs"]["mode"], "retrieval");
+        assert_eq!(report["options"]["matcher"], "mnn");
+    }
 }
 
 #[test]
@@ -491,16 +629,8 @@ fn masks_keep_the_features_on_the_object() {
     use glomesh::pipeline::features::{check_photos, extract_and_match, FeatureOptions};
     let dir = tempfile::tempdir().unwrap();
     let (photos_dir, masks) = (dir.path().join("photos"), dir.path().join("masks"));
-    std::fs::create_dir_all(&photos_dir).unwrap();
+    lund_photos(&photos_dir, 3);
     std::fs::create_dir_all(&masks).unwrap();
-    let mut sources: Vec<_> = std::fs::read_dir(fixture_images())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    sources.sort();
-    for source in &sources[..3] {
-        std::fs::copy(source, photos_dir.join(source.file_name().unwrap())).unwrap();
-    }
     let photos = check_photos(&photos_dir).unwrap();
     let (width, height) = (photos[0].1, photos[0].2);
     for (photo, _, _) in &photos {

@@ -3,10 +3,11 @@
 use std::path::PathBuf;
 
 use glomesh::pipeline::config::SetInFile;
-use glomesh::pipeline::features::Matching;
+use glomesh::pipeline::features::{Extractor, Matching};
 use glomesh::pipeline::{Quality, ReconstructConfig, Reconstruction, Stage};
 
-/// A folder of photos to a mesh: COLMAP SIFT features and matches, the global mapper, joint
+/// A folder of photos to a mesh: features and matches (COLMAP SIFT, or XFeat + LighterGlue with
+/// --features xfeat), the global mapper, joint
 /// training of splats and poses, the mesh of the splats. Each stage writes OUTPUT/NN-stage/ with a
 /// manifest; running the same command again skips the stages that are done and resumes training
 /// from its checkpoint; a changed option redoes its stage and the later ones. Writes
@@ -25,7 +26,13 @@ pub struct ReconstructArgs {
     /// high (full size, 7,000) [default: the config file's, else default].
     #[arg(long, value_enum)]
     pub quality: Option<Quality>,
-    /// Image pairs to match (default: exhaustive up to 200 photos, sequential above).
+    /// Features and matcher: colmap (SIFT, COLMAP's exhaustive or sequential matcher) or xfeat
+    /// (path F: XFeat + LighterGlue on the CPU, as `glomesh features`; weights from
+    /// `bash scripts/fetch-xfeat-weights.sh`) [default: the config file's, else colmap].
+    #[arg(long, value_enum)]
+    pub features: Option<Extractor>,
+    /// Image pairs to match (default: colmap exhaustive up to 200 photos and sequential above;
+    /// xfeat retrieval, which is every pair up to 21 photos). Retrieval needs --features xfeat.
     #[arg(long, value_enum)]
     pub matching: Option<Matching>,
     /// Options from a TOML file: the layout of OUTPUT/config.toml and of --dump-config, whose
@@ -85,6 +92,9 @@ impl ReconstructArgs {
             config.quality = quality;
         }
         config.apply_quality(photos, set);
+        if let Some(extractor) = self.features {
+            config.features.extractor = extractor;
+        }
         if self.matching.is_some() {
             config.features.matching = self.matching;
         }

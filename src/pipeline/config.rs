@@ -300,6 +300,25 @@ impl ReconstructConfig {
             max,
             "must be at least 1",
         )?;
+        let xfeat = &self.features.xfeat;
+        let sec = "features.xfeat";
+        let keypoints = xfeat.xfeat.max_keypoints;
+        check(
+            keypoints >= 1,
+            sec,
+            "max_keypoints",
+            keypoints,
+            "must be at least 1",
+        )?;
+        let what = "must be at least 1 (0 chooses no pair)";
+        check(xfeat.pairs.k >= 1, sec, "k", xfeat.pairs.k, what)?;
+        check(
+            xfeat.pairs.overlap >= 1,
+            sec,
+            "overlap",
+            xfeat.pairs.overlap,
+            what,
+        )?;
         validate_surface(&self.surface)
     }
 
@@ -371,6 +390,10 @@ mod tests {
         config.views.downscale = 1;
         config.features.max_features = 0;
         assert_eq!(config.validate().unwrap_err().field, "max_features");
+        let mut config = ReconstructConfig::default();
+        config.features.xfeat.pairs.k = 0;
+        let err = config.validate().unwrap_err();
+        assert_eq!((err.section, err.field), ("features.xfeat", "k"));
         // `[train.mesh]` through the phase's own check, named with its section.
         let mut config = ReconstructConfig::default();
         config.train.mesh.sdf_reset_stop_fraction = 1.5;

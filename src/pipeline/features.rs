@@ -1,13 +1,29 @@
-//! Stage 1 of `reconstruct` (path A): COLMAP's SIFT feature extractor and matcher run as
-//! subprocesses into a `database.db`, their logs kept beside it, their progress lines parsed into
-//! a progress bar. The photos are checked first (count, readable, one size), so a bad folder is
-//! one line here, not a COLMAP log.
+//! Stage 1 of `reconstruct`: features and matches of the photos in a COLMAP `database.db`.
+//! Path A runs COLMAP's SIFT feature extractor and matcher as subprocesses, their logs kept
+//! beside the database, their progress lines parsed into a progress bar; path F runs XFeat and
+//! LighterGlue in-process ([`crate::features::stage`]), its report in `features.json`. The photos
+//! are checked first (count, readable, one size), so a bad folder is one line here, not a log.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use serde::{Deserialize, Serialize};
+
+use crate::features::pairs::PairMode;
+use crate::features::stage::{PathFError, PathFOptions};
+
+/// Which features and matcher make the database.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Extractor {
+    /// Path A: COLMAP's SIFT and its matcher (subprocesses).
+    #[default]
+    Colmap,
+    /// Path F: XFeat keypoints and LighterGlue matches, in-process on the CPU
+    /// (`glomesh features`; weights from `scripts/fetch-xfeat-weights.sh`).
+    Xfeat,
+}
 
 /// How image pairs are chosen for matching.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -17,27 +33,69 @@ pub enum Matching {
     Exhaustive,
     /// Each photo with its neighbours in name order (COLMAP `sequential_matcher`): video frames.
     Sequential,
+    /// Each photo with its nearest photos by a global descriptor (path F's VLAD retrieval;
+    /// every pair while the photos are no more than its `k` + 1).
+    Retrieval,
+}
+
+impl From<Matching> for PairMode {
+    fn from(matching: Matching) -> Self {
+        match matching {
+            Matching::Exhaustive => Self::Exhaustive,
+            Matching::Sequential => Self::Sequential,
+            Matching::Retrieval => Self::Retrieval,
+        }
+    }
+}
+
+impl From<PairMode> for Matching {
+    fn from(mode: PairMode) -> Self {
+        match mode {
+            PairMode::Exhaustive => Self::Exhaustive,
+            PairMode::Sequential => Self::Sequential,
+            PairMode::Retrieval => Self::Retrieval,
+        }
+    }
 }
 
 /// Options of the features stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FeatureOptions {
-    /// `None`: exhaustive up to 200 photos, sequential above (COLMAP's own advice).
+    /// Path A (COLMAP SIFT) or path F (XFeat + LighterGlue).
+    pub extractor: Extractor,
+    /// `None`: path A exhaustive up to 200 photos and sequential above (COLMAP's own advice);
+    /// path F its `xfeat.pairs.mode` (retrieval, GloSplat-F's pairs: every pair up to
+    /// `xfeat.pairs.k` + 1 photos). Set, it overrides `xfeat.pairs.mode`.
     pub matching: Option<Matching>,
-    /// SIFT features per image (COLMAP's default 8192; 4096 halves matching time).
+    /// Path A: SIFT features per image (COLMAP's default 8192; 4096 halves matching time).
     pub max_features: u32,
-    /// The COLMAP binary.
+    /// The COLMAP binary (path A, and `--compare-colmap`).
     pub colmap: PathBuf,
+    /// Path F's options (`glomesh features`' flags).
+    pub xfeat: PathFOptions,
 }
 
 impl Default for FeatureOptions {
     fn default() -> Self {
         Self {
+            extractor: Extractor::Colmap,
             matching: None,
             max_features: 4096,
             colmap: PathBuf::from("colmap"),
+            xfeat: PathFOptions::default(),
         }
+    }
+}
+
+impl FeatureOptions {
+    /// The pairs matched for `photos` photos.
+    pub fn matching_for(&self, photos: usize) -> Matching {
+        self.matching.unwrap_or(match self.extractor {
+            Extractor::Xfeat => self.xfeat.pairs.mode.into(),
+            Extractor::Colmap if photos <= 200 => Matching::Exhaustive,
+            Extractor::Colmap => Matching::Sequential,
+        })
     }
 }
 
@@ -68,6 +126,18 @@ pub enum FeatureError {
     Mask { path: PathBuf, message: String },
     #[error("`{}` not found: install COLMAP (`apt-get install colmap`) or pass its path", colmap.display())]
     NoColmap { colmap: PathBuf },
+    /// Boxed: path F's errors are large, and this enum is returned by every check.
+    #[error(transparent)]
+    PathF(Box<PathFError>),
+    #[error(
+        "matching retrieval: COLMAP's vocabulary-tree matcher needs a tree file that is not \
+         installed; use --features xfeat for retrieval, or exhaustive or sequential matching"
+    )]
+    RetrievalNeedsXfeat,
+    #[error(
+        "--masks: path F (--features xfeat) does not read masks yet; use --features colmap with masks"
+    )]
+    MasksNeedColmap,
     #[error("colmap {step} failed (exit {code}); its log: {}", log.display())]
     Colmap {
         step: &'static str,
@@ -135,6 +205,51 @@ pub fn check_colmap(options: &FeatureOptions) -> Result<(), FeatureError> {
         Err(FeatureError::NoColmap {
             colmap: colmap.clone(),
         })
+    }
+}
+
+impl From<PathFError> for FeatureError {
+    fn from(error: PathFError) -> Self {
+        Self::PathF(Box::new(error))
+    }
+}
+
+/// Checks, before anything is written, that the chosen path can run: COLMAP found (path A, or
+/// `colmap_too` for a comparison), path F's weights present, and no option it cannot honour.
+pub fn check_extractor(
+    options: &FeatureOptions,
+    masks: bool,
+    photos: usize,
+    colmap_too: bool,
+) -> Result<(), FeatureError> {
+    match options.extractor {
+        Extractor::Colmap => {
+            if options.matching_for(photos) == Matching::Retrieval {
+                return Err(FeatureError::RetrievalNeedsXfeat);
+            }
+            check_colmap(options)
+        }
+        Extractor::Xfeat => {
+            if masks {
+                return Err(FeatureError::MasksNeedColmap);
+            }
+            let dir = options
+                .xfeat
+                .weights
+                .clone()
+                .unwrap_or_else(crate::features::weights::weights_dir);
+            let mut files = vec![crate::features::weights::XFEAT_FILE];
+            if options.xfeat.matcher == crate::features::stage::Matcher::Lighterglue {
+                files.push(crate::features::weights::LIGHTERGLUE_FILE);
+            }
+            for name in files {
+                crate::features::weights::weights_file(&dir, name).map_err(PathFError::from)?;
+            }
+            if colmap_too {
+                check_colmap(options)?;
+            }
+            Ok(())
+        }
     }
 }
 
@@ -208,9 +323,32 @@ pub fn bracket_progress(line: &str) -> Option<(u64, u64)> {
 /// Where the features stage puts the photos composited onto white by their masks.
 pub const PHOTOS_ON_WHITE: &str = "photos-on-white";
 
-/// Extracts and matches SIFT features of the photos in `images` into `dir/database.db`; with
-/// `masks`, only where the photo's mask shows the object ([`super::masks`]: written binarized
-/// to `dir/masks`, and the photos composited onto white to `dir/`[`PHOTOS_ON_WHITE`]).
+/// The options that shape the database (what the stage's manifest hashes): the chosen path's,
+/// path F's with the pairs it will match in `xfeat.pairs.mode`.
+pub fn options_in_effect(options: &FeatureOptions) -> serde_json::Value {
+    let mut options = options.clone();
+    if options.extractor == Extractor::Xfeat {
+        // Path F's matching does not depend on the photo count.
+        options.xfeat.pairs.mode = options.matching_for(0).into();
+        options.matching = None;
+    }
+    let mut value = serde_json::to_value(&options).unwrap_or_default();
+    if let Some(map) = value.as_object_mut() {
+        match options.extractor {
+            Extractor::Colmap => map.remove("xfeat"),
+            Extractor::Xfeat => map.remove("max_features"),
+        };
+    }
+    value
+}
+
+/// Path F's report in the features stage's folder.
+pub const PATH_F_REPORT: &str = "features.json";
+
+/// Extracts and matches features of the photos in `images` into `dir/database.db` by the
+/// options' extractor ([`Extractor`]). Path A with `masks` keeps SIFT features only where the
+/// photo's mask shows the object ([`super::masks`]: written binarized to `dir/masks`, and the
+/// photos composited onto white to `dir/`[`PHOTOS_ON_WHITE`]).
 pub fn extract_and_match(
     images: &Path,
     masks: Option<&Path>,
@@ -219,6 +357,13 @@ pub fn extract_and_match(
     options: &FeatureOptions,
     progress: bool,
 ) -> Result<PathBuf, FeatureError> {
+    if options.extractor == Extractor::Xfeat {
+        if masks.is_some() {
+            return Err(FeatureError::MasksNeedColmap);
+        }
+        return xfeat_extract_and_match(images, dir, photos.len(), options, progress);
+    }
+
     let mask_dir = masks
         .map(|m| {
             let on_white = dir.join(PHOTOS_ON_WHITE);
@@ -272,14 +417,10 @@ pub fn extract_and_match(
         &dir.join("feature_extractor.log"),
         &bar,
     )?;
-    let matching = options.matching.unwrap_or(if count <= 200 {
-        Matching::Exhaustive
-    } else {
-        Matching::Sequential
-    });
-    let step = match matching {
+    let step = match options.matching_for(count) {
         Matching::Exhaustive => "exhaustive_matcher",
         Matching::Sequential => "sequential_matcher",
+        Matching::Retrieval => return Err(FeatureError::RetrievalNeedsXfeat),
     };
     bar.set_message("matches");
     let args = ["--database_path", &db, "--SiftMatching.use_gpu", "0"];
@@ -288,9 +429,84 @@ pub fn extract_and_match(
     Ok(database)
 }
 
+/// Path F into `dir/database.db`, its report (counts, per-step seconds, options) in
+/// `dir/`[`PATH_F_REPORT`].
+fn xfeat_extract_and_match(
+    images: &Path,
+    dir: &Path,
+    count: usize,
+    options: &FeatureOptions,
+    progress: bool,
+) -> Result<PathBuf, FeatureError> {
+    let database = dir.join("database.db");
+    if database.exists() {
+        std::fs::remove_file(&database).map_err(io_err(&database))?;
+    }
+    let mut path_f = options.xfeat.clone();
+    path_f.pairs.mode = options.matching_for(count).into();
+    let report = crate::features::stage::run(images, &database, &path_f, progress)?;
+    if report.verified_pairs == 0 {
+        eprintln!("warning: path F verified no pair: the mapper has nothing to map");
+    }
+    let mut value = serde_json::to_value(&report).unwrap_or_default();
+    value["options"] = serde_json::to_value(&path_f).unwrap_or_default();
+    let json = serde_json::to_vec_pretty(&value).unwrap_or_default();
+    let path = dir.join(PATH_F_REPORT);
+    crate::io::write_atomic(&path, &json).map_err(io_err(&path))?;
+    Ok(database)
+}
+
 #[cfg(test)]
 mod tests {
-    use super::bracket_progress;
+    use super::*;
+
+    #[test]
+    fn each_path_matches_its_own_default_pairs() {
+        let colmap = FeatureOptions::default();
+        assert_eq!(colmap.matching_for(200), Matching::Exhaustive);
+        assert_eq!(colmap.matching_for(201), Matching::Sequential);
+        let mut xfeat = FeatureOptions {
+            extractor: Extractor::Xfeat,
+            ..FeatureOptions::default()
+        };
+        assert_eq!(xfeat.matching_for(5000), Matching::Retrieval);
+        xfeat.xfeat.pairs.mode = PairMode::Sequential;
+        assert_eq!(xfeat.matching_for(3), Matching::Sequential);
+        xfeat.matching = Some(Matching::Exhaustive);
+        assert_eq!(xfeat.matching_for(3), Matching::Exhaustive);
+    }
+
+    #[test]
+    fn the_manifest_hashes_only_the_chosen_paths_options() {
+        let colmap = FeatureOptions::default();
+        let value = options_in_effect(&colmap);
+        assert!(value.get("xfeat").is_none() && value.get("max_features").is_some());
+        // Path A's result does not change with path F's options.
+        let mut other = colmap.clone();
+        other.xfeat.pairs.k = 5;
+        assert_eq!(options_in_effect(&other), value);
+        let xfeat = FeatureOptions {
+            extractor: Extractor::Xfeat,
+            ..FeatureOptions::default()
+        };
+        let value = options_in_effect(&xfeat);
+        assert!(value.get("max_features").is_none());
+        assert_eq!(value["xfeat"]["pairs"]["mode"], "retrieval");
+        // `--matching retrieval` is what path F does by default: the same stage.
+        let said = FeatureOptions {
+            matching: Some(Matching::Retrieval),
+            ..xfeat.clone()
+        };
+        assert_eq!(options_in_effect(&said), value);
+        let exhaustive = FeatureOptions {
+            matching: Some(Matching::Exhaustive),
+            ..xfeat
+        };
+        assert_eq!(
+            options_in_effect(&exhaustive)["xfeat"]["pairs"]["mode"],
+            "exhaustive"
+        );
+    }
 
     #[test]
     fn colmap_progress_lines_parse() {

@@ -4,7 +4,8 @@
 //! at the stage it stopped in (training resumes from its checkpoint); a changed option redoes its
 //! stage and every later one from empty directories, as does `from`.
 //!
-//! 1. `01-features`: COLMAP SIFT + matching ([`features`]) into `database.db`;
+//! 1. `01-features`: COLMAP SIFT + matching, or path F's XFeat + LighterGlue ([`features`]),
+//!    into `database.db`;
 //! 2. `02-sfm`: the global mapper into `0/`;
 //! 3. `03-train`: joint training (`glomesh train`'s run directory);
 //! 4. `04-mesh`: the surface of the trained splats ([`crate::surface`]), with its quality report;
@@ -171,7 +172,12 @@ pub fn reconstruct(
     job.config.validate()?;
     match job.gt_poses {
         Some(gt) => drop(crate::io::colmap_model::read_model(gt)?),
-        None => features::check_colmap(&job.config.features)?,
+        None => features::check_extractor(
+            &job.config.features,
+            job.masks.is_some(),
+            photos.len(),
+            job.compare_colmap,
+        )?,
     }
     if let Some(gt) = job.gt_mesh {
         crate::mesh::read_mesh(gt).map_err(|e| ReconstructError::GtMesh {
@@ -311,9 +317,9 @@ fn stage_options(job: &Reconstruction<'_>, stage: Stage) -> serde_json::Value {
     match (stage, job.gt_poses) {
         (Stage::Features, Some(_)) => serde_json::Value::Null,
         (Stage::Features, None) => match job.masks {
-            None => json(&config.features),
+            None => features::options_in_effect(&config.features),
             Some(masks) => serde_json::json!({
-                "features": json(&config.features),
+                "features": features::options_in_effect(&config.features),
                 "masks": manifest::mask_list_hash(masks),
                 "outputs": ["masks", features::PHOTOS_ON_WHITE],
             }),
