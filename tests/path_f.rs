@@ -27,6 +27,11 @@ fn features(args: &[&std::ffi::OsStr], env: Option<(&str, &str)>) -> Output {
     cmd.output().expect("run glomesh")
 }
 
+/// Borrowed views of owned arguments, for [`features`].
+fn os(args: &[std::ffi::OsString]) -> Vec<&std::ffi::OsStr> {
+    args.iter().map(|a| a.as_os_str()).collect()
+}
+
 fn one_error_line(out: &Output) -> String {
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!out.status.success(), "exit status 0; stderr: {stderr}");
@@ -185,6 +190,71 @@ fn spot_mini_renders_to_a_database_that_colmap_and_glomesh_map() {
         colmap.stats.registered_images
     );
     assert!(comparison.ours.stats.registered_images >= 12);
+}
+
+/// `--max-image-size`: photos above it are extracted scaled down and their keypoints scaled
+/// back to the photo's pixels, so the inliers still lie on the exact epipolar lines at full size.
+#[test]
+fn large_photos_are_extracted_scaled_down_in_their_own_pixels() {
+    let work = tempfile::tempdir().unwrap();
+    let images = work.path().join("images");
+    std::fs::create_dir(&images).unwrap();
+    let mut views: Vec<PathBuf> = std::fs::read_dir(fixture("spot-mini").join("images"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    views.sort();
+    for view in &views[..8] {
+        std::fs::copy(view, images.join(view.file_name().unwrap())).unwrap();
+    }
+    let db = work.path().join("f.db");
+    let args = |size: &str| -> Vec<std::ffi::OsString> {
+        vec![
+            "--images".into(),
+            images.clone().into(),
+            "--database".into(),
+            db.clone().into(),
+            "--max-image-size".into(),
+            size.into(),
+        ]
+    };
+    let line = one_error_line(&features(&os(&args("16")), None));
+    assert!(line.contains("--max-image-size"), "{line}");
+    // The renders are 400²: extracted at 256².
+    let out = features(&os(&args("256")), None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let database = ColmapDatabase::open(&db).unwrap();
+    let mut largest = 0f32;
+    for &id in database.images().unwrap().keys() {
+        let k = database.keypoints(id).unwrap().unwrap();
+        for i in 0..k.len() {
+            let [x, y] = k.xy(i);
+            assert!((0.0..=400.0).contains(&x) && (0.0..=400.0).contains(&y));
+            largest = largest.max(x.max(y));
+        }
+    }
+    assert!(
+        largest > 300.0,
+        "keypoints not scaled back: largest {largest}"
+    );
+    let gt = glomesh::io::colmap_model::read_model(fixture("spot-mini").join("sparse_gt")).unwrap();
+    let mut checked = 0;
+    for g in database.two_view_geometries().unwrap() {
+        if g.image_id2.0 != g.image_id1.0 + 1 || g.inlier_matches.len() < 15 {
+            continue;
+        }
+        let (median, _) =
+            against_exact_geometry(&database, &gt, g.image_id1, g.image_id2, &g.inlier_matches);
+        eprintln!("{}-{}: median {median:.2} px", g.image_id1.0, g.image_id2.0);
+        // Whole pixels at 0.64 of the size: about 1.5 px from the exact lines.
+        assert!(median < 3.0, "{}-{}", g.image_id1.0, g.image_id2.0);
+        checked += 1;
+    }
+    assert!(checked >= 4, "{checked} neighbouring pairs verified");
 }
 
 #[test]

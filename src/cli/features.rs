@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use glomesh::features::pairs::PairMode;
 use glomesh::features::stage::{self, Matcher, PathFOptions};
+use glomesh::features::xfeat::STRIDE;
 
 /// Path F: XFeat keypoints and descriptors, pairs by retrieval (or every pair, or neighbours in
 /// name order), LighterGlue matches, geometric verification (E, F and H with COLMAP's
@@ -26,6 +27,10 @@ pub struct FeaturesArgs {
     /// Keypoints per photo, best first.
     #[arg(long, default_value_t = 4096)]
     pub max_keypoints: usize,
+    /// Photos with a larger long side are scaled down to it for XFeat (keypoints in the photo's
+    /// pixels; COLMAP's SiftExtraction.max_image_size).
+    #[arg(long, default_value_t = 3200)]
+    pub max_image_size: u32,
     /// How pairs are chosen.
     #[arg(long, value_enum, default_value_t = PairMode::Retrieval)]
     pub pairs: PairMode,
@@ -54,6 +59,7 @@ pub struct FeaturesArgs {
 pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
     let mut options = PathFOptions::default();
     options.xfeat.max_keypoints = args.max_keypoints;
+    options.xfeat.max_image_size = args.max_image_size;
     options.pairs.mode = args.pairs;
     options.pairs.k = args.k;
     options.pairs.overlap = args.overlap;
@@ -62,6 +68,9 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
     options.weights = args.weights;
     if args.max_keypoints == 0 {
         anyhow::bail!("--max-keypoints must be at least 1");
+    }
+    if args.max_image_size < STRIDE {
+        anyhow::bail!("--max-image-size must be at least {STRIDE} (XFeat's stride)");
     }
     if args.k == 0 || args.overlap == 0 {
         anyhow::bail!("--k and --overlap must be at least 1 (0 chooses no pair)");

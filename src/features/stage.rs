@@ -191,15 +191,14 @@ pub fn run(
     let bar = progress(show_progress, paths.len(), "extract");
     let mut features = Vec::with_capacity(paths.len());
     for path in &paths {
-        let rgb = image::open(path)
-            .map_err(|e| PathFError::Unreadable {
-                path: path.clone(),
-                message: e.to_string(),
-            })?
-            .to_rgb8();
-        let (w, h) = rgb.dimensions();
+        // The format from the content, and the checks of every other reader (a cut JPEG, a
+        // header that declares more pixels than the file can hold).
+        let rgb = crate::io::images::read_rgb8(path).map_err(|e| PathFError::Unreadable {
+            path: path.clone(),
+            message: e.kind.to_string(),
+        })?;
         let f = xfeat
-            .detect_and_compute(rgb.as_raw(), w, h, &options.xfeat)
+            .detect_and_compute_photo(&rgb, &options.xfeat)
             .map_err(|source| PathFError::Extract {
                 path: path.clone(),
                 source,

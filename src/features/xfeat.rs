@@ -27,6 +27,11 @@ pub struct XFeatOptions {
     pub max_keypoints: usize,
     /// Heatmap threshold of the NMS (reference `detection_threshold` 0.05).
     pub detection_threshold: f32,
+    /// Photos whose long side is larger are scaled down to it before XFeat runs
+    /// ([`XFeat::detect_and_compute_photo`]), keypoints scaled back to the photo's pixels:
+    /// COLMAP's `SiftExtraction.max_image_size` default 3200, which bounds the time and memory
+    /// of a 12 MP phone photo.
+    pub max_image_size: u32,
 }
 
 impl Default for XFeatOptions {
@@ -34,6 +39,7 @@ impl Default for XFeatOptions {
         Self {
             max_keypoints: 4096,
             detection_threshold: 0.05,
+            max_image_size: 3200,
         }
     }
 }
@@ -266,6 +272,32 @@ impl XFeat {
             keypoint_logits,
             reliability,
         })
+    }
+
+    /// [`Self::detect_and_compute`] on a photo, first scaled down (triangle filter, which
+    /// averages over the footprint) to `options.max_image_size` on its long side where larger;
+    /// keypoints and `image_size` are the photo's, in XFeat's convention (x scaled by W / W').
+    pub fn detect_and_compute_photo(
+        &self,
+        photo: &image::RgbImage,
+        options: &XFeatOptions,
+    ) -> Result<XFeatFeatures, XFeatError> {
+        let (width, height) = photo.dimensions();
+        let long = width.max(height);
+        if long <= options.max_image_size {
+            return self.detect_and_compute(photo.as_raw(), width, height, options);
+        }
+        let scale = f64::from(options.max_image_size) / f64::from(long);
+        let side = |n: u32| ((f64::from(n) * scale).round() as u32).max(1);
+        let (w, h) = (side(width), side(height));
+        let small = image::imageops::resize(photo, w, h, image::imageops::FilterType::Triangle);
+        let mut features = self.detect_and_compute(small.as_raw(), w, h, options)?;
+        let (sx, sy) = (width as f32 / w as f32, height as f32 / h as f32);
+        for p in &mut features.keypoints {
+            *p = [p[0] * sx, p[1] * sy];
+        }
+        features.image_size = (width, height);
+        Ok(features)
     }
 
     /// `detectAndCompute` on an RGB image (8-bit, row-major, `width`×`height`×3).

@@ -300,9 +300,9 @@ impl ReconstructConfig {
             max,
             "must be at least 1",
         )?;
-        let xfeat = &self.features.xfeat;
-        let sec = "features.xfeat";
-        let keypoints = xfeat.xfeat.max_keypoints;
+        let (extractor, pairs) = (&self.features.xfeat.xfeat, &self.features.xfeat.pairs);
+        let sec = "features.xfeat.xfeat";
+        let keypoints = extractor.max_keypoints;
         check(
             keypoints >= 1,
             sec,
@@ -310,15 +310,14 @@ impl ReconstructConfig {
             keypoints,
             "must be at least 1",
         )?;
+        let size = extractor.max_image_size;
+        let what = "must be at least 32 (XFeat's stride)";
+        let stride = crate::features::xfeat::STRIDE;
+        check(size >= stride, sec, "max_image_size", size, what)?;
+        let sec = "features.xfeat.pairs";
         let what = "must be at least 1 (0 chooses no pair)";
-        check(xfeat.pairs.k >= 1, sec, "k", xfeat.pairs.k, what)?;
-        check(
-            xfeat.pairs.overlap >= 1,
-            sec,
-            "overlap",
-            xfeat.pairs.overlap,
-            what,
-        )?;
+        check(pairs.k >= 1, sec, "k", pairs.k, what)?;
+        check(pairs.overlap >= 1, sec, "overlap", pairs.overlap, what)?;
         validate_surface(&self.surface)
     }
 
@@ -393,7 +392,7 @@ mod tests {
         let mut config = ReconstructConfig::default();
         config.features.xfeat.pairs.k = 0;
         let err = config.validate().unwrap_err();
-        assert_eq!((err.section, err.field), ("features.xfeat", "k"));
+        assert_eq!((err.section, err.field), ("features.xfeat.pairs", "k"));
         // `[train.mesh]` through the phase's own check, named with its section.
         let mut config = ReconstructConfig::default();
         config.train.mesh.sdf_reset_stop_fraction = 1.5;
