@@ -229,11 +229,21 @@ fn large_photos_are_extracted_scaled_down_in_their_own_pixels() {
     );
     let database = ColmapDatabase::open(&db).unwrap();
     let mut largest = 0f32;
+    // XFeat's whole pixels k of the 256² image, centre-aligned back to the photo in COLMAP's
+    // convention: x = (k + ½)·400/256.
+    let scale = 400.0 / 256.0;
     for &id in database.images().unwrap().keys() {
         let k = database.keypoints(id).unwrap().unwrap();
         for i in 0..k.len() {
             let [x, y] = k.xy(i);
             assert!((0.0..=400.0).contains(&x) && (0.0..=400.0).contains(&y));
+            for v in [x, y] {
+                let pixel = v / scale - 0.5;
+                assert!(
+                    (pixel - pixel.round()).abs() < 1e-3,
+                    "{v} is not on the 256² grid"
+                );
+            }
             largest = largest.max(x.max(y));
         }
     }

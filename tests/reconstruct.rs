@@ -183,19 +183,48 @@ fn path_f_options_are_one_line_before_any_work() {
         &glomesh_with(&with(&["--features", "xfeat"]), &envs),
         &["xfeat.pt", "bash scripts/fetch-xfeat-weights.sh"],
     );
-    // Path F needs no COLMAP, unless it is to be compared with COLMAP's mapper (checked after
-    // the weights are found: these are placeholders, never read).
+    // Unreadable weights are found before any work too.
     for name in ["xfeat.pt", "xfeat-lighterglue.pt"] {
         std::fs::write(empty.join(name), b"").unwrap();
     }
+    let envs = [("GLOMESH_XFEAT_WEIGHTS", empty.to_str().unwrap())];
+    one_line_error(
+        &glomesh_with(&with(&["--features", "xfeat"]), &envs),
+        &["xfeat.pt", "not a readable PyTorch weights file"],
+    );
+    // Photos too small for XFeat at the extraction size: both sizes named.
+    let config = dir.path().join("small.toml");
+    std::fs::write(
+        &config,
+        "[features]\nextractor = \"xfeat\"\n[features.xfeat.xfeat]\nmax_image_size = 40\n",
+    )
+    .unwrap();
+    let small = [with(&["--config"]), vec![config.to_str().unwrap()]].concat();
+    one_line_error(
+        &glomesh(&small, None),
+        &["512×384", "40×30", "max_image_size 40"],
+    );
+    // Path F needs no COLMAP, unless it is to be compared with COLMAP's mapper (checked after
+    // the weights, which are the fetched ones here).
+    let weights = glomesh::features::weights::weights_dir();
     let envs = [
-        ("GLOMESH_XFEAT_WEIGHTS", empty.to_str().unwrap()),
+        ("GLOMESH_XFEAT_WEIGHTS", weights.to_str().unwrap()),
         ("PATH", "/nonexistent"),
     ];
     let compare = with(&["--features", "xfeat", "--compare-colmap"]);
     one_line_error(
         &glomesh_with(&compare, &envs),
         &["colmap", "apt-get install colmap"],
+    );
+    // With exact poses there is no features stage to choose.
+    let gt = spot().join("sparse_gt");
+    let gt_poses = [
+        with(&["--features", "xfeat", "--gt-poses"]),
+        vec![gt.to_str().unwrap()],
+    ];
+    one_line_error(
+        &glomesh(&gt_poses.concat(), None),
+        &["--features", "--gt-poses"],
     );
     assert!(!run.exists(), "a refused option left a run directory");
 }

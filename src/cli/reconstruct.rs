@@ -32,7 +32,8 @@ pub struct ReconstructArgs {
     #[arg(long, value_enum)]
     pub features: Option<Extractor>,
     /// Image pairs to match (default: colmap exhaustive up to 200 photos and sequential above;
-    /// xfeat retrieval, which is every pair up to 21 photos). Retrieval needs --features xfeat.
+    /// xfeat its [features.xfeat.pairs] mode, retrieval, which pairs every photo while they are
+    /// no more than k + 1). Sets that mode too. Retrieval needs --features xfeat.
     #[arg(long, value_enum)]
     pub matching: Option<Matching>,
     /// Options from a TOML file: the layout of OUTPUT/config.toml and of --dump-config, whose
@@ -95,8 +96,10 @@ impl ReconstructArgs {
         if let Some(extractor) = self.features {
             config.features.extractor = extractor;
         }
-        if self.matching.is_some() {
-            config.features.matching = self.matching;
+        if let Some(matching) = self.matching {
+            // Path F's pairs are its own option: the flag sets both, so they agree.
+            config.features.matching = Some(matching);
+            config.features.xfeat.pairs.mode = matching.into();
         }
         // With masks, training reads the photos composited onto white.
         if self.white_background || self.masks.is_some() {
@@ -135,11 +138,17 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     if args.masks.is_some() && args.gt_poses.is_some() {
         anyhow::bail!("--masks: --gt-poses skips the features stage, which the masks are for");
     }
+    if args.gt_poses.is_some() && (args.features.is_some() || args.matching.is_some()) {
+        anyhow::bail!("--features, --matching: --gt-poses skips the features stage");
+    }
     let photos = glomesh::pipeline::features::check_photos(images)?;
+    let config = args.config(&photos)?;
     if let Some(masks) = &args.masks {
+        if config.features.extractor == Extractor::Xfeat {
+            return Err(glomesh::pipeline::features::FeatureError::MasksNeedColmap.into());
+        }
         glomesh::pipeline::masks::check_masks(masks, &photos)?;
     }
-    let config = args.config(&photos)?;
     let mut inputs = vec![("IMAGES_DIR", images.as_path())];
     inputs.extend(args.gt_poses.as_deref().map(|p| ("--gt-poses", p)));
     inputs.extend(args.gt_mesh.as_deref().map(|p| ("--gt-mesh", p)));

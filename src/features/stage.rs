@@ -17,7 +17,9 @@ use super::lighterglue::{LighterGlue, LighterGlueError, LighterGlueOptions};
 use super::pairs::{select_pairs, PairOptions};
 use super::verify::{matcher_row, verify_pair, VerifyOptions};
 use super::weights::{self, WeightsError};
-use super::xfeat::{to_colmap_xy, XFeat, XFeatError, XFeatFeatures, XFeatOptions, DESCRIPTOR_DIM};
+use super::xfeat::{
+    extraction_size, to_colmap_xy, XFeat, XFeatError, XFeatFeatures, XFeatOptions, DESCRIPTOR_DIM,
+};
 
 /// The matcher of each pair.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -118,8 +120,9 @@ pub enum PathFError {
     Database(#[from] DbError),
 }
 
-/// The photos in `dir`, sorted by name.
-pub fn list_photos(dir: &Path) -> Result<Vec<PathBuf>, PathFError> {
+/// The photos in `dir`, sorted by name, each readable and large enough for XFeat at its
+/// extraction size.
+pub fn list_photos(dir: &Path, options: &XFeatOptions) -> Result<Vec<PathBuf>, PathFError> {
     let paths = crate::io::images::photos_in(dir).map_err(|source| PathFError::Io {
         path: dir.to_path_buf(),
         source,
@@ -131,20 +134,53 @@ pub fn list_photos(dir: &Path) -> Result<Vec<PathBuf>, PathFError> {
         });
     }
     // Before any work: decoders fill a cut-short JPEG with grey instead of failing.
-    for path in &paths {
-        if path.file_name().and_then(|n| n.to_str()).is_none() {
-            return Err(PathFError::Unreadable {
-                path: path.clone(),
-                message: "the file name is not UTF-8 (a COLMAP database stores names as text)"
-                    .to_string(),
-            });
-        }
-        crate::io::images::image_size(path).map_err(|e| PathFError::Unreadable {
+    if let Some(path) = paths
+        .iter()
+        .find(|p| p.file_name().and_then(|n| n.to_str()).is_none())
+    {
+        return Err(PathFError::Unreadable {
             path: path.clone(),
-            message: e.kind.to_string(),
+            message: "the file name is not UTF-8 (a COLMAP database stores names as text)"
+                .to_string(),
+        });
+    }
+    for path in &paths {
+        let (width, height) =
+            crate::io::images::image_size(path).map_err(|e| PathFError::Unreadable {
+                path: path.clone(),
+                message: e.kind.to_string(),
+            })?;
+        extraction_size(width, height, options).map_err(|source| PathFError::Extract {
+            path: path.clone(),
+            source,
         })?;
     }
     Ok(paths)
+}
+
+/// XFeat, and LighterGlue when it is the matcher, with the directory they were read from.
+pub struct Networks {
+    pub xfeat: XFeat,
+    pub lighterglue: Option<LighterGlue>,
+    pub weights: PathBuf,
+}
+
+/// Loads the networks `options` need: from `options.weights`, else [`weights::weights_dir`].
+pub fn load_networks(options: &PathFOptions) -> Result<Networks, PathFError> {
+    let dir = options.weights.clone().unwrap_or_else(weights::weights_dir);
+    let xfeat = XFeat::load(&weights::weights_file(&dir, weights::XFEAT_FILE)?)?;
+    let lighterglue = match options.matcher {
+        Matcher::Lighterglue => Some(LighterGlue::load(&weights::weights_file(
+            &dir,
+            weights::LIGHTERGLUE_FILE,
+        )?)?),
+        Matcher::Mnn => None,
+    };
+    Ok(Networks {
+        xfeat,
+        lighterglue,
+        weights: dir,
+    })
 }
 
 fn progress(shown: bool, len: usize, what: &str) -> indicatif::ProgressBar {
@@ -171,16 +207,12 @@ pub fn run(
 ) -> Result<PathFReport, PathFError> {
     let start = Instant::now();
     let mut report = PathFReport::default();
-    let paths = list_photos(images)?;
-    let dir = options.weights.clone().unwrap_or_else(weights::weights_dir);
-    let xfeat = XFeat::load(&weights::weights_file(&dir, weights::XFEAT_FILE)?)?;
-    let glue = match options.matcher {
-        Matcher::Lighterglue => Some(LighterGlue::load(&weights::weights_file(
-            &dir,
-            weights::LIGHTERGLUE_FILE,
-        )?)?),
-        Matcher::Mnn => None,
-    };
+    let paths = list_photos(images, &options.xfeat)?;
+    let Networks {
+        xfeat,
+        lighterglue: glue,
+        weights: dir,
+    } = load_networks(options)?;
     // Opened before the work, so that an existing file or an unwritable folder is refused at
     // once; dropped on any error below, it leaves nothing behind.
     let mut db = DatabaseWriter::create(database)?;

@@ -70,6 +70,32 @@ impl XFeatFeatures {
     }
 }
 
+/// The size a `width`×`height` photo is extracted at: scaled down to `options.max_image_size`
+/// on its long side where larger, or an error naming both sizes where a side would be under
+/// XFeat's stride.
+pub fn extraction_size(
+    width: u32,
+    height: u32,
+    options: &XFeatOptions,
+) -> Result<(u32, u32), XFeatError> {
+    let long = width.max(height);
+    let (w, h) = if long <= options.max_image_size {
+        (width, height)
+    } else {
+        let scale = f64::from(options.max_image_size) / f64::from(long);
+        let side = |n: u32| ((f64::from(n) * scale).round() as u32).max(1);
+        (side(width), side(height))
+    };
+    if w < STRIDE || h < STRIDE {
+        return Err(XFeatError::TooSmall {
+            width,
+            height,
+            scaled: ((w, h) != (width, height)).then_some((w, h, options.max_image_size)),
+        });
+    }
+    Ok((w, h))
+}
+
 /// XFeat's keypoint (x, y) in COLMAP's convention (pixel centres at +0.5).
 pub fn to_colmap_xy(p: [f32; 2]) -> [f32; 2] {
     [p[0] + 0.5, p[1] + 0.5]
@@ -79,10 +105,14 @@ pub fn to_colmap_xy(p: [f32; 2]) -> [f32; 2] {
 pub enum XFeatError {
     #[error(transparent)]
     Weights(#[from] WeightsError),
-    #[error(
-        "the image is {width}×{height}; XFeat needs at least {STRIDE}×{STRIDE} pixels (its stride)"
-    )]
-    TooSmall { width: u32, height: u32 },
+    #[error("the image is {width}×{height}{}; XFeat needs at least {STRIDE}×{STRIDE} pixels (its stride)",
+        scaled.map(|(w, h, max)| format!(", {w}×{h} at max_image_size {max}")).unwrap_or_default())]
+    TooSmall {
+        width: u32,
+        height: u32,
+        /// The size at `max_image_size` (the third value), where the photo was scaled down.
+        scaled: Option<(u32, u32, u32)>,
+    },
     #[error("XFeat: {0}")]
     Tensor(#[from] candle_core::Error),
 }
@@ -275,26 +305,24 @@ impl XFeat {
     }
 
     /// [`Self::detect_and_compute`] on a photo, first scaled down (triangle filter, which
-    /// averages over the footprint) to `options.max_image_size` on its long side where larger;
-    /// keypoints and `image_size` are the photo's, in XFeat's convention (x scaled by W / W').
+    /// averages over the footprint) to [`extraction_size`] where it is larger; keypoints and
+    /// `image_size` are the photo's, scaled back centre-aligned as the resize samples
+    /// ((x + ½)·s − ½ in XFeat's integer-centre convention, COLMAP's and hloc's rule).
     pub fn detect_and_compute_photo(
         &self,
         photo: &image::RgbImage,
         options: &XFeatOptions,
     ) -> Result<XFeatFeatures, XFeatError> {
         let (width, height) = photo.dimensions();
-        let long = width.max(height);
-        if long <= options.max_image_size {
+        let (w, h) = extraction_size(width, height, options)?;
+        if (w, h) == (width, height) {
             return self.detect_and_compute(photo.as_raw(), width, height, options);
         }
-        let scale = f64::from(options.max_image_size) / f64::from(long);
-        let side = |n: u32| ((f64::from(n) * scale).round() as u32).max(1);
-        let (w, h) = (side(width), side(height));
         let small = image::imageops::resize(photo, w, h, image::imageops::FilterType::Triangle);
         let mut features = self.detect_and_compute(small.as_raw(), w, h, options)?;
         let (sx, sy) = (width as f32 / w as f32, height as f32 / h as f32);
         for p in &mut features.keypoints {
-            *p = [p[0] * sx, p[1] * sy];
+            *p = [(p[0] + 0.5) * sx - 0.5, (p[1] + 0.5) * sy - 0.5];
         }
         features.image_size = (width, height);
         Ok(features)
@@ -309,7 +337,11 @@ impl XFeat {
         options: &XFeatOptions,
     ) -> Result<XFeatFeatures, XFeatError> {
         if width < STRIDE || height < STRIDE {
-            return Err(XFeatError::TooSmall { width, height });
+            return Err(XFeatError::TooSmall {
+                width,
+                height,
+                scaled: None,
+            });
         }
         let input = self.preprocess(rgb, width, height)?;
         let (_, _, h32, w32) = input.dims4()?;

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::features::FeatureOptions;
+use super::features::{Extractor, FeatureOptions, Matching};
 use crate::splat::init::InitOptions;
 use crate::surface::SurfaceOptions;
 use crate::train::config::TrainConfig;
@@ -300,7 +300,21 @@ impl ReconstructConfig {
             max,
             "must be at least 1",
         )?;
+        if self.features.extractor == Extractor::Xfeat {
+            self.validate_path_f()?;
+        }
+        validate_surface(&self.surface)
+    }
+
+    /// `[features.xfeat]`, checked only when path F runs.
+    fn validate_path_f(&self) -> Result<(), BadValue> {
         let (extractor, pairs) = (&self.features.xfeat.xfeat, &self.features.xfeat.pairs);
+        if let Some(matching) = self.features.matching {
+            let mode = Matching::from(pairs.mode);
+            let what = "disagrees with [features.xfeat.pairs] mode, path F's pairs: set one";
+            let name = format!("{matching:?}").to_lowercase();
+            check(matching == mode, "features", "matching", name, what)?;
+        }
         let sec = "features.xfeat.xfeat";
         let keypoints = extractor.max_keypoints;
         check(
@@ -317,8 +331,7 @@ impl ReconstructConfig {
         let sec = "features.xfeat.pairs";
         let what = "must be at least 1 (0 chooses no pair)";
         check(pairs.k >= 1, sec, "k", pairs.k, what)?;
-        check(pairs.overlap >= 1, sec, "overlap", pairs.overlap, what)?;
-        validate_surface(&self.surface)
+        check(pairs.overlap >= 1, sec, "overlap", pairs.overlap, what)
     }
 
     /// The training stage's config.
@@ -389,10 +402,25 @@ mod tests {
         config.views.downscale = 1;
         config.features.max_features = 0;
         assert_eq!(config.validate().unwrap_err().field, "max_features");
+        // Path F's section: checked when path F runs, its pairs agreeing with `matching`.
         let mut config = ReconstructConfig::default();
         config.features.xfeat.pairs.k = 0;
+        assert!(
+            config.validate().is_ok(),
+            "path A does not read [features.xfeat]"
+        );
+        config.features.extractor = Extractor::Xfeat;
         let err = config.validate().unwrap_err();
         assert_eq!((err.section, err.field), ("features.xfeat.pairs", "k"));
+        config.features.xfeat.pairs.k = 20;
+        config.features.xfeat.xfeat.max_image_size = 16;
+        assert_eq!(config.validate().unwrap_err().field, "max_image_size");
+        config.features.xfeat.xfeat.max_image_size = 3200;
+        config.features.matching = Some(Matching::Exhaustive);
+        let err = config.validate().unwrap_err();
+        assert_eq!((err.section, err.field), ("features", "matching"));
+        config.features.xfeat.pairs.mode = crate::features::pairs::PairMode::Exhaustive;
+        assert!(config.validate().is_ok());
         // `[train.mesh]` through the phase's own check, named with its section.
         let mut config = ReconstructConfig::default();
         config.train.mesh.sdf_reset_stop_fraction = 1.5;

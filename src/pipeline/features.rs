@@ -66,7 +66,8 @@ pub struct FeatureOptions {
     pub extractor: Extractor,
     /// `None`: path A exhaustive up to 200 photos and sequential above (COLMAP's own advice);
     /// path F its `xfeat.pairs.mode` (retrieval, GloSplat-F's pairs: every pair up to
-    /// `xfeat.pairs.k` + 1 photos). Set, it overrides `xfeat.pairs.mode`.
+    /// `xfeat.pairs.k` + 1 photos). With path F, a value must agree with that mode
+    /// (`--matching` sets both).
     pub matching: Option<Matching>,
     /// Path A: SIFT features per image (COLMAP's default 8192; 4096 halves matching time).
     pub max_features: u32,
@@ -130,8 +131,8 @@ pub enum FeatureError {
     #[error(transparent)]
     PathF(Box<PathFError>),
     #[error(
-        "matching retrieval: COLMAP's vocabulary-tree matcher needs a tree file that is not \
-         installed; use --features xfeat for retrieval, or exhaustive or sequential matching"
+        "matching retrieval (--matching or [features] matching): only path F chooses pairs by \
+         retrieval; use --features xfeat, or exhaustive or sequential matching with COLMAP"
     )]
     RetrievalNeedsXfeat,
     #[error(
@@ -215,36 +216,30 @@ impl From<PathFError> for FeatureError {
 }
 
 /// Checks, before anything is written, that the chosen path can run: COLMAP found (path A, or
-/// `colmap_too` for a comparison), path F's weights present, and no option it cannot honour.
+/// `colmap_too` for a comparison), path F's weights readable and every photo large enough at
+/// its extraction size, and no option the path cannot honour.
 pub fn check_extractor(
     options: &FeatureOptions,
-    masks: bool,
-    photos: usize,
+    photos: &[(PathBuf, u32, u32)],
     colmap_too: bool,
 ) -> Result<(), FeatureError> {
     match options.extractor {
         Extractor::Colmap => {
-            if options.matching_for(photos) == Matching::Retrieval {
+            if options.matching_for(photos.len()) == Matching::Retrieval {
                 return Err(FeatureError::RetrievalNeedsXfeat);
             }
             check_colmap(options)
         }
         Extractor::Xfeat => {
-            if masks {
-                return Err(FeatureError::MasksNeedColmap);
+            for (path, width, height) in photos {
+                crate::features::xfeat::extraction_size(*width, *height, &options.xfeat.xfeat)
+                    .map_err(|source| PathFError::Extract {
+                        path: path.clone(),
+                        source,
+                    })?;
             }
-            let dir = options
-                .xfeat
-                .weights
-                .clone()
-                .unwrap_or_else(crate::features::weights::weights_dir);
-            let mut files = vec![crate::features::weights::XFEAT_FILE];
-            if options.xfeat.matcher == crate::features::stage::Matcher::Lighterglue {
-                files.push(crate::features::weights::LIGHTERGLUE_FILE);
-            }
-            for name in files {
-                crate::features::weights::weights_file(&dir, name).map_err(PathFError::from)?;
-            }
+            // Reading the weights (well under a second) finds missing and corrupt files alike.
+            crate::features::stage::load_networks(&options.xfeat)?;
             if colmap_too {
                 check_colmap(options)?;
             }
@@ -335,11 +330,24 @@ pub fn options_in_effect(options: &FeatureOptions) -> serde_json::Value {
     let mut value = serde_json::to_value(&options).unwrap_or_default();
     if let Some(map) = value.as_object_mut() {
         match options.extractor {
-            Extractor::Colmap => map.remove("xfeat"),
+            // Exactly the keys path A hashed before path F existed: its runs are not redone.
+            Extractor::Colmap => {
+                map.remove("xfeat");
+                map.remove("extractor")
+            }
             Extractor::Xfeat => map.remove("max_features"),
         };
     }
     value
+}
+
+/// `dir/database.db`, an older one removed (a rerun of the stage starts from nothing).
+fn fresh_database(dir: &Path) -> Result<PathBuf, FeatureError> {
+    let database = dir.join("database.db");
+    if database.exists() {
+        std::fs::remove_file(&database).map_err(io_err(&database))?;
+    }
+    Ok(database)
 }
 
 /// Path F's report in the features stage's folder.
@@ -380,10 +388,7 @@ pub fn extract_and_match(
         .collect();
     std::fs::write(&list_path, names).map_err(io_err(&list_path))?;
     let list = list_path.to_string_lossy().to_string();
-    let database = dir.join("database.db");
-    if database.exists() {
-        std::fs::remove_file(&database).map_err(io_err(&database))?;
-    }
+    let database = fresh_database(dir)?;
     let db = database.to_string_lossy().to_string();
     let img = images.to_string_lossy().to_string();
     let max = options.max_features.to_string();
@@ -438,10 +443,7 @@ fn xfeat_extract_and_match(
     options: &FeatureOptions,
     progress: bool,
 ) -> Result<PathBuf, FeatureError> {
-    let database = dir.join("database.db");
-    if database.exists() {
-        std::fs::remove_file(&database).map_err(io_err(&database))?;
-    }
+    let database = fresh_database(dir)?;
     let mut path_f = options.xfeat.clone();
     path_f.pairs.mode = options.matching_for(count).into();
     let report = crate::features::stage::run(images, &database, &path_f, progress)?;
@@ -480,7 +482,10 @@ mod tests {
     fn the_manifest_hashes_only_the_chosen_paths_options() {
         let colmap = FeatureOptions::default();
         let value = options_in_effect(&colmap);
-        assert!(value.get("xfeat").is_none() && value.get("max_features").is_some());
+        // Path A hashes the keys it hashed before path F existed, so its runs are not redone.
+        let mut keys: Vec<&String> = value.as_object().unwrap().keys().collect();
+        keys.sort();
+        assert_eq!(keys, ["colmap", "matching", "max_features"]);
         // Path A's result does not change with path F's options.
         let mut other = colmap.clone();
         other.xfeat.pairs.k = 5;

@@ -166,18 +166,17 @@ pub fn reconstruct(
     job: &Reconstruction<'_>,
 ) -> Result<ReconstructReport, ReconstructError> {
     let photos = features::check_photos(job.images)?;
+    let path_f = job.config.features.extractor == features::Extractor::Xfeat;
+    if job.masks.is_some() && path_f && job.gt_poses.is_none() {
+        return Err(features::FeatureError::MasksNeedColmap.into());
+    }
     if let Some(dir) = job.masks {
         masks::check_masks(dir, &photos)?;
     }
     job.config.validate()?;
     match job.gt_poses {
         Some(gt) => drop(crate::io::colmap_model::read_model(gt)?),
-        None => features::check_extractor(
-            &job.config.features,
-            job.masks.is_some(),
-            photos.len(),
-            job.compare_colmap,
-        )?,
+        None => features::check_extractor(&job.config.features, &photos, job.compare_colmap)?,
     }
     if let Some(gt) = job.gt_mesh {
         crate::mesh::read_mesh(gt).map_err(|e| ReconstructError::GtMesh {
@@ -393,6 +392,7 @@ fn run_stage(
                 drop(db);
                 let compare = crate::sfm::compare_colmap::CompareOptions {
                     sfm: options,
+                    colmap: job.config.features.colmap.clone(),
                     work_dir: Some(dir.join("colmap")),
                     ..Default::default()
                 };
