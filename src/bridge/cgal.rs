@@ -603,21 +603,41 @@ pub fn remove_almost_degenerate_faces(
             ),
         ));
     }
-    let out = ffi::cgal_remove_almost_degenerate_faces(
-        vertices.as_flattened(),
-        faces.as_flattened(),
-        locked,
-        needle_threshold,
-        cap_threshold_cos,
-    )
-    .map_err(from_cxx(CONTEXT_REPAIR))?;
-    Ok(DegenerateRepair {
-        vertex_origin: out.vertex_origin,
-        faces: out
-            .faces
-            .chunks_exact(3)
-            .map(|f| [f[0], f[1], f[2]])
-            .collect(),
-        converged: out.converged,
+    // In a child process: CGAL 5.5 crashes on some meshes here ([`super::isolated`]).
+    let bytes = super::isolated::in_child(|| {
+        let out = ffi::cgal_remove_almost_degenerate_faces(
+            vertices.as_flattened(),
+            faces.as_flattened(),
+            locked,
+            needle_threshold,
+            cap_threshold_cos,
+        );
+        match out {
+            Ok(out) => {
+                let mut bytes = vec![0, u8::from(out.converged)];
+                super::isolated::put_u32s(&mut bytes, &out.vertex_origin);
+                super::isolated::put_u32s(&mut bytes, &out.faces);
+                bytes
+            }
+            Err(e) => [&[1u8][..], e.what().as_bytes()].concat(),
+        }
     })
+    .map_err(|e| error(CONTEXT_REPAIR, format!("CGAL {e}")))?;
+    match bytes.split_first() {
+        Some((0, rest)) => {
+            let mut at = 1;
+            let vertex_origin = super::isolated::take_u32s(rest, &mut at);
+            let flat = super::isolated::take_u32s(rest, &mut at);
+            let (Some(vertex_origin), Some(flat)) = (vertex_origin, flat) else {
+                return Err(error(CONTEXT_REPAIR, "the child's result was cut short"));
+            };
+            Ok(DegenerateRepair {
+                vertex_origin,
+                faces: flat.chunks_exact(3).map(|f| [f[0], f[1], f[2]]).collect(),
+                converged: rest.first() == Some(&1),
+            })
+        }
+        Some((_, message)) => Err(error(CONTEXT_REPAIR, String::from_utf8_lossy(message))),
+        None => Err(error(CONTEXT_REPAIR, "the child returned nothing")),
+    }
 }

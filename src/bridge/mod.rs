@@ -5,6 +5,7 @@ pub mod bundle_adjustment;
 mod ceres;
 pub mod cgal;
 pub mod global_positioning;
+pub mod isolated;
 pub mod solver;
 
 /// An error raised on the C++ side (a thrown exception or a failed precondition), carried as text.

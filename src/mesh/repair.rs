@@ -7,7 +7,8 @@
 //! shortest edge onto one of its ends and flips the edge opposite a cap's wide angle, each only
 //! where the mesh stays manifold and no face turns over. No vertex moves and none is created,
 //! so the surface moves by at most a needle's short edge or a cap's height, and every attribute
-//! (colours, normals) follows its vertex.
+//! (colours, normals) follows its vertex. CGAL 5.5 crashes on a few meshes here; the call runs in
+//! a child process ([`crate::bridge::isolated`]), and such a mesh comes back as it was.
 
 use serde::Serialize;
 
@@ -37,8 +38,8 @@ pub struct RepairStats {
     pub lock_rounds: usize,
     pub locked_vertices: usize,
     /// Why the mesh came back as it was: an invalid mesh (an index out of range, a non-finite
-    /// coordinate), non-manifold connectivity (CGAL's Surface_mesh refuses it), or every round
-    /// added self-intersections.
+    /// coordinate), non-manifold connectivity (CGAL's Surface_mesh refuses it), CGAL crashed, or
+    /// every round added self-intersections.
     pub skipped: Option<String>,
 }
 
