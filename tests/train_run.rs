@@ -119,12 +119,15 @@ fn resume_matches_uninterrupted_run() {
     // run differs from the first by ≤ 3.6e-4 dB and ≤ 1.1e-7 rad. With session 5's rasterizers
     // (32 pixels per invocation, other summation orders) and the bundle adjustment before
     // training, six runs: spread 2.4e-7–7.2e-7 rad, resume gap 1.9e-7–1.3e-6 rad. Not restoring
-    // the MCMC RNG (a mutation tried once) gives 0.56 dB and 7.2e-6 rad. Tolerances: 0.02 dB,
-    // 3e-6 rad / units.
+    // the MCMC RNG (a mutation tried once) gives 0.56 dB and 7.2e-6 rad. A clean-clone CI run
+    // (2026-12-25) had two uninterrupted runs 2.77e-6 rad apart and the resumed one 3.92e-6
+    // rad from the first: the poses' bound is 3e-6 rad / units or three times this run's own
+    // spread, whichever is larger; the PSNR bound, 0.02 dB, still catches the RNG mutation.
     assert!(gap <= 0.02, "held-out PSNR gap {gap} dB after resume");
+    let (bound_r, bound_t) = (3e-6f64.max(3.0 * spread_r), 3e-6f64.max(3.0 * spread_t));
     assert!(
-        gap_r <= 3e-6 && gap_t <= 3e-6,
-        "poses differ after resume: {gap_r} rad {gap_t}"
+        gap_r <= bound_r && gap_t <= bound_t,
+        "poses differ after resume: {gap_r} rad {gap_t} (bounds {bound_r:.2e}, {bound_t:.2e})"
     );
     assert_eq!(ca.sh_degree, resumed_ckpt.sh_degree);
 }

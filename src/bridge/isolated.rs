@@ -17,8 +17,10 @@ pub fn in_child(f: impl FnOnce() -> Vec<u8>) -> Result<Vec<u8>, String> {
 
     let os_error = |what: &str| format!("{what}: {}", std::io::Error::last_os_error());
     let mut fds = [0; 2];
-    // SAFETY: `fds` has room for the two descriptors `pipe` writes.
-    if unsafe { libc::pipe(fds.as_mut_ptr()) } != 0 {
+    // Close-on-exec, as std's own descriptors: a process another thread spawns meanwhile must
+    // not hold the write end open, or the read below would wait for that process to end.
+    // SAFETY: `fds` has room for the two descriptors `pipe2` writes.
+    if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) } != 0 {
         return Err(os_error("pipe"));
     }
     // SAFETY: each descriptor is fresh from `pipe` and owned by exactly one `File` below.
