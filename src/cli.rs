@@ -119,6 +119,26 @@ pub enum Command {
         #[arg(long, value_enum, default_value_t = MapperChoice::Auto)]
         mapper: MapperChoice,
     },
+    /// Retrieval pairs of a COLMAP database's images, as COLMAP's match list: each image with
+    /// its K nearest by VLAD of its own descriptors (e.g. the SIFT of COLMAP's
+    /// feature_extractor), plus OVERLAP neighbours in name order where the names are numbered;
+    /// every pair while the images are no more than K + 1. Then `colmap matches_importer
+    /// --database_path DB --match_list_path PAIRS.txt --match_type pairs` matches just those:
+    /// COLMAP's vocab_tree_matcher without a vocabulary-tree file.
+    Pairs {
+        /// COLMAP `database.db` with descriptors.
+        #[arg(long, value_name = "DB")]
+        database: PathBuf,
+        /// The match list to write (one `NAME1 NAME2` line per pair).
+        #[arg(long, value_name = "PAIRS.txt")]
+        output: PathBuf,
+        /// Nearest images per image (GloSplat-F's k = 20).
+        #[arg(long, default_value_t = 20)]
+        k: usize,
+        /// Following images per image for numbered names (COLMAP's sequential overlap, 10).
+        #[arg(long, default_value_t = 10)]
+        overlap: usize,
+    },
     /// Triangulate a database's verified matches with a model's fixed cameras and poses (COLMAP's
     /// `point_triangulator`): writes OUTPUT (binary model with tracks), OUTPUT-txt with --text.
     /// Images are matched by name.

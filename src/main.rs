@@ -7,7 +7,8 @@ mod cli;
 mod options;
 use cli::{Cli, Command, MapperChoice};
 use options::{
-    above_zero, check_output, check_triangulate_output, in_range, non_negative, positive,
+    above_zero, at_least_one, check_output, check_triangulate_output, in_range, non_negative,
+    positive,
 };
 
 fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
@@ -160,6 +161,41 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
                 print!("{}", result.stats);
                 println!("model        {}", paths.model.display());
             }
+        }
+        Command::Pairs {
+            database,
+            output,
+            k,
+            overlap,
+        } => {
+            use glomesh::features::db_retrieval as dr;
+            at_least_one("k", k as u64, "must be at least 1 (0 chooses no pair)")?;
+            at_least_one("overlap", overlap as u64, "must be at least 1")?;
+            check_output("--output", &output, &[("--database", &database)], &[])?;
+            let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
+            let mut names: Vec<String> = database.images()?.into_values().map(|i| i.name).collect();
+            names.sort();
+            if let Some(name) = names.iter().find(|n| !dr::name_fits_match_list(n)) {
+                anyhow::bail!(
+                    "{}: image `{name}` has a space in its name, which COLMAP's match list \
+                     cannot hold",
+                    database.path().display()
+                );
+            }
+            let options = glomesh::features::pairs::PairOptions {
+                k,
+                overlap,
+                ..Default::default()
+            };
+            let pairs = dr::database_pairs(&database, &names, &options)?;
+            glomesh::io::write_atomic(&output, dr::match_list(&names, &pairs).as_bytes())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", output.display()))?;
+            println!(
+                "{} pairs of {} images: {}",
+                pairs.len(),
+                names.len(),
+                output.display()
+            );
         }
         Command::Triangulate {
             database,

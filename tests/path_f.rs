@@ -267,6 +267,70 @@ fn large_photos_are_extracted_scaled_down_in_their_own_pixels() {
     assert!(checked >= 4, "{checked} neighbouring pairs verified");
 }
 
+/// `--masks` (COLMAP's convention, `<photo name>.png`): keypoints only where the mask is not 0.
+/// The masks keep the left half of each render, where spot's head is in some views and its
+/// body in others: without them keypoints fall on both halves.
+#[test]
+fn masks_keep_only_the_keypoints_on_the_object() {
+    let work = tempfile::tempdir().unwrap();
+    let (images, masks) = (work.path().join("images"), work.path().join("masks"));
+    std::fs::create_dir(&images).unwrap();
+    std::fs::create_dir(&masks).unwrap();
+    let mut views: Vec<PathBuf> = std::fs::read_dir(fixture("spot-mini").join("images"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    views.sort();
+    for view in &views[..3] {
+        let name = view.file_name().unwrap().to_str().unwrap();
+        std::fs::copy(view, images.join(name)).unwrap();
+        let (w, h) = image::image_dimensions(view).unwrap();
+        let left =
+            image::GrayImage::from_fn(w, h, |x, _| image::Luma([if x < w / 2 { 255 } else { 0 }]));
+        left.save(masks.join(format!("{name}.png"))).unwrap();
+    }
+    // Keypoints' largest x per run (COLMAP's convention: pixel centres at + ½).
+    let run = |with_masks: bool| -> (f32, usize) {
+        let db = work.path().join(format!("masked-{with_masks}.db"));
+        let mut args: Vec<std::ffi::OsString> = vec![
+            "--images".into(),
+            images.clone().into(),
+            "--database".into(),
+            db.clone().into(),
+            "--matcher".into(),
+            "mnn".into(),
+        ];
+        if with_masks {
+            args.extend(["--masks".into(), masks.clone().into()]);
+        }
+        let out = features(&os(&args), None);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let database = ColmapDatabase::open(&db).unwrap();
+        let (mut largest, mut count) = (0f32, 0);
+        for &id in database.images().unwrap().keys() {
+            let k = database.keypoints(id).unwrap().unwrap();
+            count += k.len();
+            largest = (0..k.len()).map(|i| k.xy(i)[0]).fold(largest, f32::max);
+        }
+        (largest, count)
+    };
+    let (largest, all) = run(false);
+    assert!(
+        largest > 250.0,
+        "the unmasked keypoints reach x = {largest} only"
+    );
+    let (largest, kept) = run(true);
+    assert!(
+        largest <= 200.5,
+        "a keypoint at x = {largest}, on the masked-out half"
+    );
+    assert!(kept > 100 && kept < all, "{kept} of {all} keypoints kept");
+}
+
 #[test]
 fn bad_input_is_one_clear_line() {
     let work = tempfile::tempdir().unwrap();

@@ -130,8 +130,8 @@ fn bad_folders_are_one_line_and_leave_nothing() {
     assert!(!run.exists(), "a missing COLMAP left a run directory");
 }
 
-/// `--features xfeat` and `--matching retrieval`: what a path cannot do is one line before
-/// anything is written (retrieval without path F, masks with it, weights not fetched).
+/// `--features xfeat`: what path F cannot do is one line before anything is written (weights
+/// not fetched or unreadable, photos too small, COLMAP missing for a comparison).
 #[test]
 fn path_f_options_are_one_line_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
@@ -145,33 +145,6 @@ fn path_f_options_are_one_line_before_any_work() {
         args.extend_from_slice(extra);
         args
     };
-    for extra in [
-        &["--matching", "retrieval"][..],
-        &["--features", "colmap", "--matching", "retrieval"],
-    ] {
-        one_line_error(
-            &glomesh(&with(extra), None),
-            &["matching retrieval", "--features xfeat"],
-        );
-    }
-    let masks = dir.path().join("masks");
-    std::fs::create_dir(&masks).unwrap();
-    for photo in std::fs::read_dir(&photos).unwrap() {
-        let photo = photo.unwrap().path();
-        let (w, h) = image::image_dimensions(&photo).unwrap();
-        let name = format!("{}.png", photo.file_name().unwrap().to_str().unwrap());
-        image::GrayImage::from_pixel(w, h, image::Luma([255]))
-            .save(masks.join(name))
-            .unwrap();
-    }
-    let m = masks.to_str().unwrap();
-    one_line_error(
-        &glomesh(
-            &[with(&["--features", "xfeat", "--masks"]), vec![m]].concat(),
-            None,
-        ),
-        &["--masks", "path F", "--features colmap"],
-    );
     // Weights not fetched: named with the command that fetches them, even without COLMAP.
     let empty = dir.path().join("weights");
     std::fs::create_dir(&empty).unwrap();
@@ -229,6 +202,72 @@ fn path_f_options_are_one_line_before_any_work() {
     assert!(!run.exists(), "a refused option left a run directory");
 }
 
+/// Path A with retrieval: COLMAP's SIFT, our VLAD of it choosing the pairs, COLMAP's matcher
+/// on exactly those pairs (`matches_importer`); a name COLMAP's pair list cannot hold is
+/// refused before any work.
+#[test]
+fn colmap_retrieval_matches_only_the_retrieved_pairs() {
+    use glomesh::io::colmap_db::ColmapDatabase;
+    use glomesh::pipeline::features::{
+        check_extractor, check_photos, extract_and_match, FeatureError, FeatureOptions, Matching,
+        PATH_A_PAIRS,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let photos_dir = dir.path().join("photos");
+    lund_photos(&photos_dir, 8);
+    let photos = check_photos(&photos_dir).unwrap();
+    let options = FeatureOptions {
+        matching: Some(Matching::Retrieval),
+        retrieval_k: 2,
+        max_features: 1024,
+        ..FeatureOptions::default()
+    };
+    check_extractor(&options, &photos, false).unwrap();
+    let out = dir.path().join("01-features");
+    std::fs::create_dir_all(&out).unwrap();
+    let db = extract_and_match(&photos_dir, None, &out, &photos, &options, false).unwrap();
+    let list = std::fs::read_to_string(out.join(PATH_A_PAIRS)).unwrap();
+    let listed: std::collections::BTreeSet<(String, String)> = list
+        .lines()
+        .map(|l| {
+            let (a, b) = l.split_once(' ').unwrap();
+            (a.to_string(), b.to_string())
+        })
+        .collect();
+    // 8 photos, k = 2, numbered names (2 sequential neighbours each): at most 16 + 13 of 28.
+    assert!(
+        (8..=16 + 13).contains(&listed.len()),
+        "{} pairs",
+        listed.len()
+    );
+    let db = ColmapDatabase::open(&db).unwrap();
+    let names = db.images().unwrap();
+    let name = |id| names[&id].name.clone();
+    let matched = db.matches().unwrap();
+    assert_eq!(matched.len(), listed.len(), "COLMAP matched other pairs");
+    for m in &matched {
+        let (a, b) = (name(m.image_id1), name(m.image_id2));
+        assert!(listed.contains(&(a.clone(), b.clone())) || listed.contains(&(b, a)));
+    }
+    let verified = db
+        .two_view_geometries()
+        .unwrap()
+        .into_iter()
+        .filter(|g| g.inlier_matches.len() >= 30)
+        .count();
+    assert!(verified >= 8, "{verified} pairs verified");
+    let spaced = dir.path().join("spaced");
+    std::fs::create_dir(&spaced).unwrap();
+    for (i, (photo, _, _)) in photos.iter().take(4).enumerate() {
+        std::fs::copy(photo, spaced.join(format!("photo {i}.jpg"))).unwrap();
+    }
+    let err = check_extractor(&options, &check_photos(&spaced).unwrap(), false).unwrap_err();
+    assert!(
+        matches!(err, FeatureError::NameUnfitForMatchList { .. }),
+        "{err}"
+    );
+}
+
 /// Path F as the features stage: a COLMAP database of every photo with XFeat keypoints and
 /// verified pairs, and its report with the pairs it chose; a rerun replaces the database.
 /// Needs the weights (`bash scripts/fetch-xfeat-weights.sh`, which scripts/test.sh runs).
@@ -277,6 +316,29 @@ fn xfeat_features_stage_writes_a_database_and_its_report() {
         assert_eq!(report["options"]["pairs"]["mode"], "retrieval");
         assert_eq!(report["options"]["matcher"], "mnn");
     }
+    // With masks (here in STEM.png naming, the left half of each photo): keypoints only there,
+    // and the photos on white for training, as path A makes them.
+    let masks = dir.path().join("masks");
+    std::fs::create_dir(&masks).unwrap();
+    for (photo, w, h) in &photos {
+        let stem = photo.file_stem().unwrap().to_str().unwrap();
+        let w = *w;
+        image::GrayImage::from_fn(w, *h, |x, _| {
+            image::Luma([if x < w / 2 { 200 } else { 20 }])
+        })
+        .save(masks.join(format!("{stem}.png")))
+        .unwrap();
+    }
+    let db = extract_and_match(&photos_dir, Some(&masks), &out, &photos, &options, false).unwrap();
+    let db = ColmapDatabase::open(&db).unwrap();
+    let width = photos[0].1 as f32;
+    for &id in db.images().unwrap().keys() {
+        let k = db.keypoints(id).unwrap().unwrap();
+        assert!(k.len() >= 50, "{} keypoints on the object half", k.len());
+        assert!((0..k.len()).all(|i| k.xy(i)[0] <= width / 2.0 + 0.5));
+    }
+    let on_white = out.join(glomesh::pipeline::features::PHOTOS_ON_WHITE);
+    assert_eq!(std::fs::read_dir(on_white).unwrap().count(), 4);
 }
 
 #[test]

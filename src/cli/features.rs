@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use glomesh::features::pairs::PairMode;
 use glomesh::features::stage::{self, Matcher, PathFOptions};
-use glomesh::features::xfeat::STRIDE;
 
 /// Path F: XFeat keypoints and descriptors, pairs by retrieval (or every pair, or neighbours in
 /// name order), LighterGlue matches, geometric verification (E, F and H with COLMAP's
@@ -43,6 +42,10 @@ pub struct FeaturesArgs {
     /// The matcher: LighterGlue, or XFeat's mutual nearest neighbours (much faster, fewer matches).
     #[arg(long, value_enum, default_value_t = Matcher::Lighterglue)]
     pub matcher: Matcher,
+    /// Object masks in COLMAP's convention (`--ImageReader.mask_path`): DIR/<photo name>.png
+    /// of the photo's size; keypoints on pixels where the mask is 0 are dropped.
+    #[arg(long, value_name = "DIR")]
+    pub masks: Option<PathBuf>,
     /// One camera per photo (default: one per photo size, like COLMAP's single_camera).
     #[arg(long)]
     pub camera_per_image: bool,
@@ -66,21 +69,17 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
     options.matcher = args.matcher;
     options.camera_per_image = args.camera_per_image;
     options.weights = args.weights;
-    if args.max_keypoints == 0 {
-        anyhow::bail!("--max-keypoints must be at least 1");
-    }
-    if args.max_image_size < STRIDE {
-        anyhow::bail!("--max-image-size must be at least {STRIDE} (XFeat's stride)");
-    }
-    if args.k == 0 || args.overlap == 0 {
-        anyhow::bail!("--k and --overlap must be at least 1 (0 chooses no pair)");
+    // Only the flags' fields can be out of range: the rest are defaults.
+    if let Err(bad) = options.check() {
+        anyhow::bail!(bad.as_flag());
     }
     if let Some(parent) = args.database.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .map_err(|e| anyhow::anyhow!("{}: {e}", parent.display()))?;
     }
     let show = !args.json && std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let report = stage::run(&args.images, &args.database, &options, show)?;
+    let masks = args.masks.as_deref();
+    let report = stage::run(&args.images, masks, &args.database, &options, show)?;
     if !report.images_without_keypoints.is_empty() {
         eprintln!(
             "warning: no keypoints in {} photo(s) (flat or black?): {}",

@@ -32,8 +32,10 @@ pub struct ReconstructArgs {
     #[arg(long, value_enum)]
     pub features: Option<Extractor>,
     /// Image pairs to match (default: colmap exhaustive up to 200 photos and sequential above;
-    /// xfeat its [features.xfeat.pairs] mode, retrieval, which pairs every photo while they are
-    /// no more than k + 1). Sets that mode too. Retrieval needs --features xfeat.
+    /// xfeat its [features.xfeat.pairs] mode, retrieval, which the flag sets too). Retrieval:
+    /// each photo with its k nearest by VLAD of its own descriptors (k: [features] retrieval_k
+    /// for colmap, [features.xfeat.pairs] k for xfeat; 20), plus name-order neighbours for
+    /// numbered names; every pair while the photos are no more than k + 1.
     #[arg(long, value_enum)]
     pub matching: Option<Matching>,
     /// Options from a TOML file: the layout of OUTPUT/config.toml and of --dump-config, whose
@@ -143,20 +145,12 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     }
     let photos = glomesh::pipeline::features::check_photos(images)?;
     let config = args.config(&photos)?;
-    if let Some(masks) = &args.masks {
-        if config.features.extractor == Extractor::Xfeat {
-            return Err(glomesh::pipeline::features::FeatureError::MasksNeedColmap.into());
-        }
-        glomesh::pipeline::masks::check_masks(masks, &photos)?;
-    }
     let mut inputs = vec![("IMAGES_DIR", images.as_path())];
     inputs.extend(args.gt_poses.as_deref().map(|p| ("--gt-poses", p)));
     inputs.extend(args.gt_mesh.as_deref().map(|p| ("--gt-mesh", p)));
     inputs.extend(args.masks.as_deref().map(|p| ("--masks", p)));
     inputs.extend(args.config.as_deref().map(|p| ("--config", p)));
     crate::options::check_output("--output", output, &inputs, &[])?;
-    let _lock = glomesh::io::lock::OutputLock::acquire(output)?;
-    let ctx = glomesh::gpu::GpuContext::new()?;
     let job = Reconstruction {
         images,
         output,
@@ -168,7 +162,10 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         compare_colmap: args.compare_colmap,
         progress: true,
     };
-    let report = glomesh::pipeline::reconstruct(&ctx, &job)?;
+    let checked = glomesh::pipeline::check(&job)?;
+    let _lock = glomesh::io::lock::OutputLock::acquire(output)?;
+    let ctx = glomesh::gpu::GpuContext::new()?;
+    let report = glomesh::pipeline::run_checked(&ctx, &job, checked)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());

@@ -2,7 +2,9 @@
 //! descriptors, pairs chosen by retrieval, matches, geometric verification, written as a COLMAP 3.8
 //! database that both COLMAP's mapper and ours read.
 
+pub mod db_retrieval;
 pub mod lighterglue;
+pub mod mask;
 pub mod mnn;
 pub mod pairs;
 pub mod sample;

@@ -7,7 +7,7 @@
 
 use std::collections::BTreeSet;
 
-use rand::seq::SliceRandom;
+use rand::seq::SliceRandom as _;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -55,12 +55,14 @@ impl Default for PairOptions {
     }
 }
 
-/// Pairs (i, j) with i < j of `names.len()` images (indices into `names`), sorted.
-pub fn select_pairs(
+/// Pairs (i, j) with i < j of `names.len()` images (indices into `names`), sorted. `global`
+/// gives each image's unit global descriptor ([`Codebook::vlad`]); it is called only for
+/// retrieval among more than `k` + 1 images, where the nearest are not simply all.
+pub fn select_pairs<E>(
     names: &[String],
-    features: &[XFeatFeatures],
     options: &PairOptions,
-) -> Vec<(usize, usize)> {
+    global: impl FnOnce() -> Result<Vec<Vec<f32>>, E>,
+) -> Result<Vec<(usize, usize)>, E> {
     let n = names.len();
     let mut pairs = BTreeSet::new();
     match options.mode {
@@ -70,15 +72,22 @@ pub fn select_pairs(
             if options.k + 1 >= n {
                 add_all(n, &mut pairs);
             } else {
-                let vlad = vlad_descriptors(features, options.vlad_words, options.seed);
-                add_nearest(&vlad, options.k, &mut pairs);
+                add_nearest(&global()?, options.k, &mut pairs);
                 if names_are_numbered(names) {
                     add_sequential(n, options.overlap.min(options.k), &mut pairs);
                 }
             }
         }
     }
-    pairs.into_iter().collect()
+    Ok(pairs.into_iter().collect())
+}
+
+/// Path F's global descriptors: VLAD of each image's XFeat descriptors.
+pub fn xfeat_vlad(features: &[XFeatFeatures], options: &PairOptions) -> Vec<Vec<f32>> {
+    let images: Vec<&[f32]> = features.iter().map(|f| f.descriptors.as_slice()).collect();
+    let sample = codebook_sample(&images, DESCRIPTOR_DIM, options.vlad_words);
+    let codebook = Codebook::learn(&sample, DESCRIPTOR_DIM, options.vlad_words, options.seed);
+    images.iter().map(|d| codebook.vlad(d)).collect()
 }
 
 fn add_all(n: usize, pairs: &mut BTreeSet<(usize, usize)>) {
@@ -138,83 +147,101 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// k-means codebook (`words` centres) from a sample of all images' descriptors.
-fn codebook(features: &[XFeatFeatures], words: usize, seed: u64) -> Vec<[f32; DESCRIPTOR_DIM]> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut all: Vec<&[f32]> = features
-        .iter()
-        .flat_map(|f| (0..f.len()).map(move |i| f.descriptor(i)))
-        .collect();
-    all.shuffle(&mut rng);
-    // 500 descriptors per word is plenty for a codebook this size and bounds the cost.
-    all.truncate(500 * words);
-    let words = words.min(all.len()).max(1);
-    let mut centres: Vec<[f32; DESCRIPTOR_DIM]> = all
-        .iter()
-        .take(words)
-        .map(|d| std::array::from_fn(|k| d[k]))
-        .collect();
-    if centres.is_empty() {
-        return vec![[0.0; DESCRIPTOR_DIM]];
+/// Descriptors the codebook is learned from: about 500 per word in all (plenty for a codebook
+/// this size, and a bound on its cost), spread evenly over the images and within each image, so
+/// that every image speaks and one can be read at a time (`images`: each image's rows of `dim`).
+pub fn codebook_sample(images: &[&[f32]], dim: usize, words: usize) -> Vec<f32> {
+    let per_image = (500 * words).div_ceil(images.len().max(1)).max(1);
+    let mut sample = Vec::new();
+    for local in images {
+        sample.extend(sample_rows(local, dim, per_image));
     }
-    for _ in 0..15 {
-        let mut sums = vec![[0f32; DESCRIPTOR_DIM]; centres.len()];
-        let mut counts = vec![0usize; centres.len()];
-        for d in &all {
-            let w = nearest_word(&centres, d);
-            counts[w] += 1;
-            for k in 0..DESCRIPTOR_DIM {
-                sums[w][k] += d[k];
-            }
-        }
-        for (c, (s, &n)) in centres.iter_mut().zip(sums.iter().zip(&counts)) {
-            if n > 0 {
-                *c = std::array::from_fn(|k| s[k] / n as f32);
-            }
-        }
-    }
-    centres
+    sample
 }
 
-fn nearest_word(centres: &[[f32; DESCRIPTOR_DIM]], d: &[f32]) -> usize {
-    let mut best = (f32::INFINITY, 0);
-    for (w, c) in centres.iter().enumerate() {
-        let dist: f32 = c.iter().zip(d).map(|(a, b)| (a - b) * (a - b)).sum();
-        if dist < best.0 {
-            best = (dist, w);
-        }
-    }
-    best.1
-}
-
-/// VLAD per image: residuals to the nearest word summed per word, signed square root, each
-/// word's block L2-normalized (intra-normalization, Arandjelović & Zisserman 2013), then the whole.
-pub fn vlad_descriptors(features: &[XFeatFeatures], words: usize, seed: u64) -> Vec<Vec<f32>> {
-    let centres = codebook(features, words, seed);
-    features
-        .iter()
-        .map(|f| {
-            let mut v = vec![0f32; centres.len() * DESCRIPTOR_DIM];
-            for i in 0..f.len() {
-                let d = f.descriptor(i);
-                let w = nearest_word(&centres, d);
-                for k in 0..DESCRIPTOR_DIM {
-                    v[w * DESCRIPTOR_DIM + k] += d[k] - centres[w][k];
-                }
-            }
-            for x in v.iter_mut() {
-                *x = x.signum() * x.abs().sqrt();
-            }
-            for block in v.chunks_mut(DESCRIPTOR_DIM) {
-                normalize(block);
-            }
-            normalize(&mut v);
-            v
-        })
+/// Up to `count` of `local`'s rows (of `dim` values), evenly spaced, concatenated.
+pub fn sample_rows(local: &[f32], dim: usize, count: usize) -> Vec<f32> {
+    let rows = local.len() / dim;
+    let step = rows.div_ceil(count.max(1)).max(1);
+    (0..rows)
+        .step_by(step)
+        .flat_map(|r| local[r * dim..(r + 1) * dim].iter().copied())
         .collect()
 }
 
-fn normalize(v: &mut [f32]) {
+/// A VLAD codebook: `words` k-means centres of local descriptors of `dim` values.
+pub struct Codebook {
+    dim: usize,
+    centres: Vec<Vec<f32>>,
+}
+
+impl Codebook {
+    /// k-means (15 Lloyd iterations) of `sample`'s rows, started from `words` rows drawn with
+    /// `seed`; one zero centre when the sample is empty.
+    pub fn learn(sample: &[f32], dim: usize, words: usize, seed: u64) -> Self {
+        let rows: Vec<&[f32]> = sample.chunks_exact(dim).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut centres: Vec<Vec<f32>> = rows
+            .choose_multiple(&mut rng, words.max(1))
+            .map(|r| r.to_vec())
+            .collect();
+        if centres.is_empty() {
+            centres.push(vec![0.0; dim]);
+        }
+        let mut codebook = Self { dim, centres };
+        for _ in 0..15 {
+            let mut sums = vec![vec![0f32; dim]; codebook.centres.len()];
+            let mut counts = vec![0usize; codebook.centres.len()];
+            for d in &rows {
+                let w = codebook.nearest_word(d);
+                counts[w] += 1;
+                sums[w].iter_mut().zip(*d).for_each(|(s, x)| *s += x);
+            }
+            for (c, (s, &n)) in codebook.centres.iter_mut().zip(sums.iter().zip(&counts)) {
+                if n > 0 {
+                    c.iter_mut().zip(s).for_each(|(c, s)| *c = s / n as f32);
+                }
+            }
+        }
+        codebook
+    }
+
+    fn nearest_word(&self, d: &[f32]) -> usize {
+        let mut best = (f32::INFINITY, 0);
+        for (w, c) in self.centres.iter().enumerate() {
+            let dist: f32 = c.iter().zip(d).map(|(a, b)| (a - b) * (a - b)).sum();
+            if dist < best.0 {
+                best = (dist, w);
+            }
+        }
+        best.1
+    }
+
+    /// VLAD of one image's rows: residuals to the nearest word summed per word, signed square
+    /// root, each word's block L2-normalized (intra-normalization, Arandjelović & Zisserman
+    /// 2013), then the whole.
+    pub fn vlad(&self, local: &[f32]) -> Vec<f32> {
+        let dim = self.dim;
+        let mut v = vec![0f32; self.centres.len() * dim];
+        for d in local.chunks_exact(dim) {
+            let w = self.nearest_word(d);
+            let block = &mut v[w * dim..(w + 1) * dim];
+            for ((b, x), c) in block.iter_mut().zip(d).zip(&self.centres[w]) {
+                *b += x - c;
+            }
+        }
+        for x in v.iter_mut() {
+            *x = x.signum() * x.abs().sqrt();
+        }
+        for block in v.chunks_mut(dim) {
+            normalize(block);
+        }
+        normalize(&mut v);
+        v
+    }
+}
+
+pub fn normalize(v: &mut [f32]) {
     let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
     if n > 0.0 {
         v.iter_mut().for_each(|x| *x /= n);
@@ -263,16 +290,16 @@ mod tests {
 
     #[test]
     fn exhaustive_and_sequential_counts() {
-        let f = vec![XFeatFeatures::default(); 6];
         let mut o = PairOptions {
             mode: PairMode::Exhaustive,
             ..Default::default()
         };
-        assert_eq!(select_pairs(&names(6), &f, &o).len(), 15);
+        let no_global = || -> Result<Vec<Vec<f32>>, ()> { panic!("not retrieval") };
+        assert_eq!(select_pairs(&names(6), &o, no_global).unwrap().len(), 15);
         o.mode = PairMode::Sequential;
         o.overlap = 2;
         assert_eq!(
-            select_pairs(&names(6), &f, &o),
+            select_pairs(&names(6), &o, no_global).unwrap(),
             vec![
                 (0, 1),
                 (0, 2),
@@ -297,7 +324,7 @@ mod tests {
             k: 5,
             ..Default::default()
         };
-        let pairs = select_pairs(&unordered, &f, &o);
+        let pairs = select_pairs(&unordered, &o, || Ok::<_, ()>(xfeat_vlad(&f, &o))).unwrap();
         assert!(pairs.len() <= 24 * 5 && pairs.len() >= 24 * 5 / 2);
         let same = pairs.iter().filter(|(i, j)| i % 3 == j % 3).count();
         assert_eq!(same, pairs.len(), "every retrieved pair shows one place");

@@ -12,13 +12,15 @@ use crate::ids::{CameraId, ImageId};
 use crate::io::colmap_db::{
     DatabaseWriter, DbCamera, DbError, DbImage, Descriptors, Keypoints, TwoViewConfig,
 };
+use crate::pipeline::config::{check, BadValue};
 
 use super::lighterglue::{LighterGlue, LighterGlueError, LighterGlueOptions};
-use super::pairs::{select_pairs, PairOptions};
+use super::pairs::{select_pairs, xfeat_vlad, PairOptions};
 use super::verify::{matcher_row, verify_pair, VerifyOptions};
 use super::weights::{self, WeightsError};
 use super::xfeat::{
     extraction_size, to_colmap_xy, XFeat, XFeatError, XFeatFeatures, XFeatOptions, DESCRIPTOR_DIM,
+    STRIDE,
 };
 
 /// The matcher of each pair.
@@ -62,6 +64,68 @@ impl Default for PathFOptions {
             camera_per_image: false,
             weights: None,
         }
+    }
+}
+
+impl PathFOptions {
+    /// Every range check of path F's options (`glomesh features`' flags and the config's
+    /// `[features.xfeat]` alike), the first failure named as the config names it.
+    pub fn check(&self) -> Result<(), BadValue> {
+        let (x, p, g, v) = (&self.xfeat, &self.pairs, &self.lighterglue, &self.verify);
+        let unit = |x: f64| (0.0..=1.0).contains(&x);
+        let (in_unit, one) = ("must be in [0, 1]", "must be at least 1");
+        let sec = "features.xfeat.xfeat";
+        check(
+            x.max_keypoints >= 1,
+            sec,
+            "max_keypoints",
+            x.max_keypoints,
+            one,
+        )?;
+        let (size, what) = (x.max_image_size, "must be at least 32 (XFeat's stride)");
+        check(size >= STRIDE, sec, "max_image_size", size, what)?;
+        let t = f64::from(x.detection_threshold);
+        check(unit(t), sec, "detection_threshold", t, in_unit)?;
+        let (sec, what) = (
+            "features.xfeat.pairs",
+            "must be at least 1 (0 chooses no pair)",
+        );
+        check(p.k >= 1, sec, "k", p.k, what)?;
+        check(p.overlap >= 1, sec, "overlap", p.overlap, what)?;
+        check(p.vlad_words >= 1, sec, "vlad_words", p.vlad_words, one)?;
+        let sec = "features.xfeat.lighterglue";
+        let t = f64::from(g.filter_threshold);
+        check(unit(t), sec, "filter_threshold", t, in_unit)?;
+        let (w, what) = (
+            f64::from(g.width_confidence),
+            "must be at most 1 (≤ 0: no pruning)",
+        );
+        check(w <= 1.0, sec, "width_confidence", w, what)?;
+        let c = f64::from(self.min_cossim);
+        let what = "must be in [−1, 1]";
+        check(
+            (-1.0..=1.0).contains(&c),
+            "features.xfeat",
+            "min_cossim",
+            c,
+            what,
+        )?;
+        let sec = "features.xfeat.verify";
+        let (e, what) = (v.max_error, "must be above 0 (pixels)");
+        check(e > 0.0 && e.is_finite(), sec, "max_error", e, what)?;
+        let (c, what) = (v.confidence, "must be in (0, 1)");
+        check(c > 0.0 && c < 1.0, sec, "confidence", c, what)?;
+        let (lo, hi) = (v.min_num_trials, v.max_num_trials);
+        let what = "must be at least 1 and at most max_num_trials";
+        check(lo >= 1 && lo <= hi, sec, "min_num_trials", lo, what)?;
+        let (r, what) = (v.min_inlier_ratio, "must be in (0, 1]");
+        check(r > 0.0 && r <= 1.0, sec, "min_inlier_ratio", r, what)?;
+        let (n, what) = (v.min_num_inliers, "must be at least 5 (E's minimal sample)");
+        check(n >= 5, sec, "min_num_inliers", n, what)?;
+        let r = v.min_e_f_inlier_ratio;
+        check(unit(r), sec, "min_e_f_inlier_ratio", r, in_unit)?;
+        let r = v.max_h_inlier_ratio;
+        check(unit(r), sec, "max_h_inlier_ratio", r, in_unit)
     }
 }
 
@@ -118,6 +182,8 @@ pub enum PathFError {
     },
     #[error(transparent)]
     Database(#[from] DbError),
+    #[error(transparent)]
+    Mask(#[from] super::mask::MaskError),
 }
 
 /// The photos in `dir`, sorted by name, each readable and large enough for XFeat at its
@@ -198,9 +264,11 @@ fn progress(shown: bool, len: usize, what: &str) -> indicatif::ProgressBar {
     bar
 }
 
-/// Runs path F on the photos in `images` and writes `database` (which must not exist).
+/// Runs path F on the photos in `images` and writes `database` (which must not exist). With
+/// `masks` (COLMAP's convention, [`super::mask`]) only the keypoints on the object are kept.
 pub fn run(
     images: &Path,
+    masks: Option<&Path>,
     database: &Path,
     options: &PathFOptions,
     show_progress: bool,
@@ -208,6 +276,9 @@ pub fn run(
     let start = Instant::now();
     let mut report = PathFReport::default();
     let paths = list_photos(images, &options.xfeat)?;
+    if let Some(dir) = masks {
+        super::mask::check_masks(dir, &paths)?;
+    }
     let Networks {
         xfeat,
         lighterglue: glue,
@@ -235,7 +306,10 @@ pub fn run(
                 path: path.clone(),
                 source,
             })?;
-        features.push(f);
+        features.push(match masks {
+            Some(dir) => super::mask::keep_inside(f, &super::mask::read_mask(dir, path)?),
+            None => f,
+        });
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -251,7 +325,9 @@ pub fn run(
         })
         .collect();
     let t = Instant::now();
-    let pairs = select_pairs(&names, &features, &options.pairs);
+    let pairs = select_pairs(&names, &options.pairs, || {
+        Ok::<_, PathFError>(xfeat_vlad(&features, &options.pairs))
+    })?;
     report.seconds_pairs = t.elapsed().as_secs_f64();
 
     let t = Instant::now();

@@ -127,7 +127,8 @@ impl BadValue {
     }
 }
 
-fn check(
+/// `Ok` when `ok`, else the bad value of `[section] field` and why.
+pub(crate) fn check(
     ok: bool,
     section: &'static str,
     field: &'static str,
@@ -302,36 +303,24 @@ impl ReconstructConfig {
         )?;
         if self.features.extractor == Extractor::Xfeat {
             self.validate_path_f()?;
+        } else if self.features.matching == Some(Matching::Retrieval) {
+            let k = self.features.retrieval_k;
+            let what = "must be at least 1 (0 chooses no pair)";
+            check(k >= 1, "features", "retrieval_k", k, what)?;
         }
         validate_surface(&self.surface)
     }
 
     /// `[features.xfeat]`, checked only when path F runs.
     fn validate_path_f(&self) -> Result<(), BadValue> {
-        let (extractor, pairs) = (&self.features.xfeat.xfeat, &self.features.xfeat.pairs);
+        let pairs = &self.features.xfeat.pairs;
         if let Some(matching) = self.features.matching {
             let mode = Matching::from(pairs.mode);
             let what = "disagrees with [features.xfeat.pairs] mode, path F's pairs: set one";
             let name = format!("{matching:?}").to_lowercase();
             check(matching == mode, "features", "matching", name, what)?;
         }
-        let sec = "features.xfeat.xfeat";
-        let keypoints = extractor.max_keypoints;
-        check(
-            keypoints >= 1,
-            sec,
-            "max_keypoints",
-            keypoints,
-            "must be at least 1",
-        )?;
-        let size = extractor.max_image_size;
-        let what = "must be at least 32 (XFeat's stride)";
-        let stride = crate::features::xfeat::STRIDE;
-        check(size >= stride, sec, "max_image_size", size, what)?;
-        let sec = "features.xfeat.pairs";
-        let what = "must be at least 1 (0 chooses no pair)";
-        check(pairs.k >= 1, sec, "k", pairs.k, what)?;
-        check(pairs.overlap >= 1, sec, "overlap", pairs.overlap, what)
+        self.features.xfeat.check()
     }
 
     /// The training stage's config.
@@ -421,6 +410,28 @@ mod tests {
         assert_eq!((err.section, err.field), ("features", "matching"));
         config.features.xfeat.pairs.mode = crate::features::pairs::PairMode::Exhaustive;
         assert!(config.validate().is_ok());
+        // Every section of path F's options, named where the config has it.
+        let bad = |edit: &dyn Fn(&mut ReconstructConfig)| {
+            let mut c = config.clone();
+            edit(&mut c);
+            let e = c.validate().unwrap_err();
+            (e.section, e.field)
+        };
+        let pairs = bad(&|c| c.features.xfeat.pairs.vlad_words = 0);
+        assert_eq!(pairs, ("features.xfeat.pairs", "vlad_words"));
+        let verify = bad(&|c| c.features.xfeat.verify.confidence = 1.0);
+        assert_eq!(verify, ("features.xfeat.verify", "confidence"));
+        let glue = bad(&|c| c.features.xfeat.lighterglue.filter_threshold = -0.1);
+        assert_eq!(glue, ("features.xfeat.lighterglue", "filter_threshold"));
+        let mnn = bad(&|c| c.features.xfeat.min_cossim = 2.0);
+        assert_eq!(mnn, ("features.xfeat", "min_cossim"));
+        // Path A's retrieval k, checked where it retrieves.
+        let mut colmap = ReconstructConfig::default();
+        colmap.features.retrieval_k = 0;
+        assert!(colmap.validate().is_ok());
+        colmap.features.matching = Some(Matching::Retrieval);
+        let e = colmap.validate().unwrap_err();
+        assert_eq!((e.section, e.field), ("features", "retrieval_k"));
         // `[train.mesh]` through the phase's own check, named with its section.
         let mut config = ReconstructConfig::default();
         config.train.mesh.sdf_reset_stop_fraction = 1.5;

@@ -10,7 +10,8 @@ use std::process::{Command, Stdio};
 
 use serde::{Deserialize, Serialize};
 
-use crate::features::pairs::PairMode;
+use crate::features::db_retrieval::{self, DbRetrievalError};
+use crate::features::pairs::{PairMode, PairOptions};
 use crate::features::stage::{PathFError, PathFOptions};
 
 /// Which features and matcher make the database.
@@ -33,8 +34,9 @@ pub enum Matching {
     Exhaustive,
     /// Each photo with its neighbours in name order (COLMAP `sequential_matcher`): video frames.
     Sequential,
-    /// Each photo with its nearest photos by a global descriptor (path F's VLAD retrieval;
-    /// every pair while the photos are no more than its `k` + 1).
+    /// Each photo with its nearest photos by a global descriptor (VLAD of the photos' own SIFT
+    /// or XFeat descriptors), plus neighbours in name order where the names are numbered; every
+    /// pair while the photos are no more than `k` + 1.
     Retrieval,
 }
 
@@ -71,6 +73,9 @@ pub struct FeatureOptions {
     pub matching: Option<Matching>,
     /// Path A: SIFT features per image (COLMAP's default 8192; 4096 halves matching time).
     pub max_features: u32,
+    /// Path A with retrieval matching: nearest photos per photo (GloSplat-F's k = 20, SPEC §8;
+    /// path F's is `xfeat.pairs.k`).
+    pub retrieval_k: usize,
     /// The COLMAP binary (path A, and `--compare-colmap`).
     pub colmap: PathBuf,
     /// Path F's options (`glomesh features`' flags).
@@ -83,6 +88,7 @@ impl Default for FeatureOptions {
             extractor: Extractor::Colmap,
             matching: None,
             max_features: 4096,
+            retrieval_k: 20,
             colmap: PathBuf::from("colmap"),
             xfeat: PathFOptions::default(),
         }
@@ -90,6 +96,15 @@ impl Default for FeatureOptions {
 }
 
 impl FeatureOptions {
+    /// Path A's retrieval: path F's pair options but for `k`.
+    pub fn colmap_retrieval(&self) -> PairOptions {
+        PairOptions {
+            mode: PairMode::Retrieval,
+            k: self.retrieval_k,
+            ..PairOptions::default()
+        }
+    }
+
     /// The pairs matched for `photos` photos.
     pub fn matching_for(&self, photos: usize) -> Matching {
         self.matching.unwrap_or(match self.extractor {
@@ -131,14 +146,13 @@ pub enum FeatureError {
     #[error(transparent)]
     PathF(Box<PathFError>),
     #[error(
-        "matching retrieval (--matching or [features] matching): only path F chooses pairs by \
-         retrieval; use --features xfeat, or exhaustive or sequential matching with COLMAP"
+        "{}: a space in the name, which COLMAP's match list cannot hold (retrieval matching \
+         with --features colmap); rename it, or use exhaustive or sequential matching",
+        path.display()
     )]
-    RetrievalNeedsXfeat,
-    #[error(
-        "--masks: path F (--features xfeat) does not read masks yet; use --features colmap with masks"
-    )]
-    MasksNeedColmap,
+    NameUnfitForMatchList { path: PathBuf },
+    #[error(transparent)]
+    Retrieval(#[from] DbRetrievalError),
     #[error("colmap {step} failed (exit {code}); its log: {}", log.display())]
     Colmap {
         step: &'static str,
@@ -226,7 +240,13 @@ pub fn check_extractor(
     match options.extractor {
         Extractor::Colmap => {
             if options.matching_for(photos.len()) == Matching::Retrieval {
-                return Err(FeatureError::RetrievalNeedsXfeat);
+                if let Some((path, _, _)) = photos.iter().find(|(p, _, _)| {
+                    !db_retrieval::name_fits_match_list(
+                        &p.file_name().unwrap_or_default().to_string_lossy(),
+                    )
+                }) {
+                    return Err(FeatureError::NameUnfitForMatchList { path: path.clone() });
+                }
             }
             check_colmap(options)
         }
@@ -326,6 +346,9 @@ pub fn options_in_effect(options: &FeatureOptions) -> serde_json::Value {
         // Path F's matching does not depend on the photo count.
         options.xfeat.pairs.mode = options.matching_for(0).into();
         options.matching = None;
+        // The networks that run: other weights, other features.
+        let weights = options.xfeat.weights.take();
+        options.xfeat.weights = Some(weights.unwrap_or_else(crate::features::weights::weights_dir));
     }
     let mut value = serde_json::to_value(&options).unwrap_or_default();
     if let Some(map) = value.as_object_mut() {
@@ -333,9 +356,23 @@ pub fn options_in_effect(options: &FeatureOptions) -> serde_json::Value {
             // Exactly the keys path A hashed before path F existed: its runs are not redone.
             Extractor::Colmap => {
                 map.remove("xfeat");
-                map.remove("extractor")
+                map.remove("extractor");
+                if options.matching != Some(Matching::Retrieval) {
+                    map.remove("retrieval_k");
+                }
             }
-            Extractor::Xfeat => map.remove("max_features"),
+            Extractor::Xfeat => {
+                for unused in ["max_features", "retrieval_k", "colmap"] {
+                    map.remove(unused);
+                }
+                let unused = match options.xfeat.matcher {
+                    crate::features::stage::Matcher::Lighterglue => "min_cossim",
+                    crate::features::stage::Matcher::Mnn => "lighterglue",
+                };
+                if let Some(path_f) = map.get_mut("xfeat").and_then(|x| x.as_object_mut()) {
+                    path_f.remove(unused);
+                }
+            }
         };
     }
     value
@@ -354,7 +391,7 @@ fn fresh_database(dir: &Path) -> Result<PathBuf, FeatureError> {
 pub const PATH_F_REPORT: &str = "features.json";
 
 /// Extracts and matches features of the photos in `images` into `dir/database.db` by the
-/// options' extractor ([`Extractor`]). Path A with `masks` keeps SIFT features only where the
+/// options' extractor ([`Extractor`]). With `masks` either path keeps features only where the
 /// photo's mask shows the object ([`super::masks`]: written binarized to `dir/masks`, and the
 /// photos composited onto white to `dir/`[`PHOTOS_ON_WHITE`]).
 pub fn extract_and_match(
@@ -365,20 +402,17 @@ pub fn extract_and_match(
     options: &FeatureOptions,
     progress: bool,
 ) -> Result<PathBuf, FeatureError> {
-    if options.extractor == Extractor::Xfeat {
-        if masks.is_some() {
-            return Err(FeatureError::MasksNeedColmap);
-        }
-        return xfeat_extract_and_match(images, dir, photos.len(), options, progress);
-    }
-
     let mask_dir = masks
         .map(|m| {
             let on_white = dir.join(PHOTOS_ON_WHITE);
             super::masks::prepare_masks(m, photos, &dir.join("masks"), Some(&on_white))
         })
-        .transpose()?
-        .map(|d| d.to_string_lossy().to_string());
+        .transpose()?;
+    if options.extractor == Extractor::Xfeat {
+        let masks = mask_dir.as_deref();
+        return xfeat_extract_and_match(images, masks, dir, photos.len(), options, progress);
+    }
+    let mask_dir = mask_dir.map(|d| d.to_string_lossy().to_string());
     let count = photos.len();
     // COLMAP reads subfolders too: give it exactly the photos that were checked and hashed.
     let list_path = dir.join("image_list.txt");
@@ -422,22 +456,56 @@ pub fn extract_and_match(
         &dir.join("feature_extractor.log"),
         &bar,
     )?;
+    bar.set_message("matches");
+    let mut args = vec!["--database_path", &db, "--SiftMatching.use_gpu", "0"];
     let step = match options.matching_for(count) {
         Matching::Exhaustive => "exhaustive_matcher",
         Matching::Sequential => "sequential_matcher",
-        Matching::Retrieval => return Err(FeatureError::RetrievalNeedsXfeat),
+        Matching::Retrieval => "matches_importer",
     };
-    bar.set_message("matches");
-    let args = ["--database_path", &db, "--SiftMatching.use_gpu", "0"];
+    let pairs_path = dir.join(PATH_A_PAIRS);
+    let pairs_arg = pairs_path.to_string_lossy().to_string();
+    if step == "matches_importer" {
+        write_retrieval_pairs(&database, photos, &options.colmap_retrieval(), &pairs_path)?;
+        args.extend(["--match_list_path", &pairs_arg, "--match_type", "pairs"]);
+    }
     run_colmap(options, step, &args, &dir.join(format!("{step}.log")), &bar)?;
     bar.finish_and_clear();
     Ok(database)
+}
+
+/// Path A's retrieval pairs, COLMAP's match list, in the features stage's folder.
+pub const PATH_A_PAIRS: &str = "pairs.txt";
+
+/// The retrieval pairs of `photos` from the SIFT descriptors in `database`, as COLMAP's match
+/// list at `path`.
+fn write_retrieval_pairs(
+    database: &Path,
+    photos: &[(PathBuf, u32, u32)],
+    options: &PairOptions,
+    path: &Path,
+) -> Result<(), FeatureError> {
+    let names: Vec<String> = photos
+        .iter()
+        .map(|(p, _, _)| {
+            p.file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    let db =
+        crate::io::colmap_db::ColmapDatabase::open(database).map_err(DbRetrievalError::from)?;
+    let pairs = db_retrieval::database_pairs(&db, &names, options)?;
+    crate::io::write_atomic(path, db_retrieval::match_list(&names, &pairs).as_bytes())
+        .map_err(io_err(path))
 }
 
 /// Path F into `dir/database.db`, its report (counts, per-step seconds, options) in
 /// `dir/`[`PATH_F_REPORT`].
 fn xfeat_extract_and_match(
     images: &Path,
+    masks: Option<&Path>,
     dir: &Path,
     count: usize,
     options: &FeatureOptions,
@@ -446,7 +514,7 @@ fn xfeat_extract_and_match(
     let database = fresh_database(dir)?;
     let mut path_f = options.xfeat.clone();
     path_f.pairs.mode = options.matching_for(count).into();
-    let report = crate::features::stage::run(images, &database, &path_f, progress)?;
+    let report = crate::features::stage::run(images, masks, &database, &path_f, progress)?;
     if report.verified_pairs == 0 {
         eprintln!("warning: path F verified no pair: the mapper has nothing to map");
     }
@@ -489,13 +557,30 @@ mod tests {
         // Path A's result does not change with path F's options.
         let mut other = colmap.clone();
         other.xfeat.pairs.k = 5;
+        other.retrieval_k = 5;
         assert_eq!(options_in_effect(&other), value);
+        // Path A's retrieval k counts only where it retrieves.
+        let retrieval = FeatureOptions {
+            matching: Some(Matching::Retrieval),
+            ..colmap.clone()
+        };
+        assert_eq!(options_in_effect(&retrieval)["retrieval_k"], 20);
         let xfeat = FeatureOptions {
             extractor: Extractor::Xfeat,
             ..FeatureOptions::default()
         };
         let value = options_in_effect(&xfeat);
-        assert!(value.get("max_features").is_none());
+        assert!(value.get("max_features").is_none() && value.get("retrieval_k").is_none());
+        // Not COLMAP's path, nor the matcher that does not run; the weights that do.
+        assert!(value.get("colmap").is_none());
+        assert!(value["xfeat"].get("min_cossim").is_none());
+        assert!(value["xfeat"]["lighterglue"].is_object());
+        assert!(value["xfeat"]["weights"].is_string());
+        let mut mnn = xfeat.clone();
+        mnn.xfeat.matcher = crate::features::stage::Matcher::Mnn;
+        assert!(options_in_effect(&mnn)["xfeat"]
+            .get("lighterglue")
+            .is_none());
         assert_eq!(value["xfeat"]["pairs"]["mode"], "retrieval");
         // `--matching retrieval` is what path F does by default: the same stage.
         let said = FeatureOptions {

@@ -1,6 +1,6 @@
 //! Object masks for the features stage: COLMAP's feature extractor reads one mask per photo
-//! (`--ImageReader.mask_path`, `<photo name>.png`, features where the mask is 0 dropped), so
-//! SIFT sees only the object.
+//! (`--ImageReader.mask_path`, `<photo name>.png`, features where the mask is 0 dropped), and
+//! path F the same ([`crate::features::mask`]), so the features are only the object's.
 //!
 //! Why a user brings them: a capture whose background does not move with the object (a
 //! turntable, an object turned by hand in front of a fixed camera, a museum piece photographed

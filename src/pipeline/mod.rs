@@ -159,17 +159,16 @@ pub struct Reconstruction<'a> {
     pub progress: bool,
 }
 
-/// Runs every stage whose manifest does not match or whose files are not intact, and every
-/// stage after one that ran (module docs). Checks everything it can before it writes anything.
-pub fn reconstruct(
-    ctx: &GpuContext,
-    job: &Reconstruction<'_>,
-) -> Result<ReconstructReport, ReconstructError> {
+/// A job whose inputs and options [`check`] found sound: the photos, with their sizes.
+pub struct Checked {
+    photos: Vec<(PathBuf, u32, u32)>,
+}
+
+/// Checks everything that can be checked before anything is written or a GPU is opened: the
+/// photos, masks, options, the chosen features path (COLMAP found, or path F's weights), the
+/// exact poses and the GT mesh. One line each.
+pub fn check(job: &Reconstruction<'_>) -> Result<Checked, ReconstructError> {
     let photos = features::check_photos(job.images)?;
-    let path_f = job.config.features.extractor == features::Extractor::Xfeat;
-    if job.masks.is_some() && path_f && job.gt_poses.is_none() {
-        return Err(features::FeatureError::MasksNeedColmap.into());
-    }
     if let Some(dir) = job.masks {
         masks::check_masks(dir, &photos)?;
     }
@@ -184,6 +183,25 @@ pub fn reconstruct(
             message: e.to_string(),
         })?;
     }
+    Ok(Checked { photos })
+}
+
+/// [`check`]s the job, then [`run_checked`].
+pub fn reconstruct(
+    ctx: &GpuContext,
+    job: &Reconstruction<'_>,
+) -> Result<ReconstructReport, ReconstructError> {
+    run_checked(ctx, job, check(job)?)
+}
+
+/// Runs every stage whose manifest does not match or whose files are not intact, and every
+/// stage after one that ran (module docs), of a job that [`check`] passed.
+pub fn run_checked(
+    ctx: &GpuContext,
+    job: &Reconstruction<'_>,
+    checked: Checked,
+) -> Result<ReconstructReport, ReconstructError> {
+    let photos = checked.photos;
     std::fs::create_dir_all(job.output).map_err(io_err(job.output))?;
     let config_path = job.output.join("config.toml");
     crate::io::write_atomic(&config_path, job.config.to_toml().as_bytes())

@@ -343,8 +343,8 @@ pub fn memory(m: &TrainMetrics, report_process_mib: f64) -> String {
     let body = format!(
         "{}<p>Peak resident memory (on lavapipe the GPU buffers live there too). Training's is \
          from 03-train's metrics.json: the process that trained, up to the end of training \
-         (with <code>glomesh reconstruct</code>, the SfM before it too; COLMAP runs as its own \
-         process). The report writer's covers the mesh stage when the pipeline writes the \
+         (with <code>glomesh reconstruct</code>, the features and SfM stages before it too: path \
+         F's networks run in that process, COLMAP's SIFT (path A) in its own). The report writer's covers the mesh stage when the pipeline writes the \
          report, only the report under <code>glomesh report</code>.</p>",
         table(&rows)
     );

@@ -203,12 +203,53 @@ fn features_cases(s: &Scratch) -> Vec<Case> {
             &["features-existing.db", "exists"],
         )
         .keep(&existing),
+        Case::new(
+            "features --masks without a photo's mask",
+            features(&two, &db, &["--masks", two.to_str().unwrap()]),
+            &["features-two/01.jpg.png", "the mask of"],
+        )
+        .keep(&out),
+    ]
+}
+
+/// `pairs`: a database that is not one, options that choose no pair, and a list that would
+/// overwrite its database are one line each.
+fn pairs_cases(s: &Scratch) -> Vec<Case> {
+    let out = s.out();
+    let list = out.join("pairs.txt");
+    let text = s.file("pairs-text.db", "this is not a database\n".repeat(10));
+    let db = lund().join("database.db");
+    let pairs = |db: &std::path::Path, list: &std::path::Path, extra: &[&str]| {
+        let mut a = args!["pairs", "--database", db, "--output", list];
+        a.extend(extra.iter().map(std::ffi::OsString::from));
+        a
+    };
+    vec![
+        Case::new(
+            "pairs a text file",
+            pairs(&text, &list, &[]),
+            &["pairs-text.db", "no SQLite magic string"],
+        )
+        .keep(&out),
+        Case::new(
+            "pairs --k 0",
+            pairs(&db, &list, &["--k", "0"]),
+            &["--k", "at least 1"],
+        )
+        .keep(&out),
+        Case::new(
+            "pairs --output is the database",
+            pairs(&text, &text, &[]),
+            &["--output", "pairs-text.db"],
+        )
+        .keep(&text),
     ]
 }
 
 pub fn cases(s: &Scratch) -> Vec<Case> {
     let mut cases = mesh_cases(s);
     cases.extend(features_cases(s));
+    cases.extend(pairs_cases(s));
     cases.extend(reconstruct_cases(s));
     cases.extend(report_cases(s));
     cases
