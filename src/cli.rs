@@ -129,13 +129,14 @@ pub enum Command {
         /// COLMAP `database.db` with descriptors.
         #[arg(long, value_name = "DB")]
         database: PathBuf,
-        /// The match list to write (one `NAME1 NAME2` line per pair).
+        /// The match list to write (one `NAME1 NAME2` line per pair; an older one is replaced).
         #[arg(long, value_name = "PAIRS.txt")]
         output: PathBuf,
         /// Nearest images per image (GloSplat-F's k = 20).
         #[arg(long, default_value_t = 20)]
         k: usize,
-        /// Following images per image for numbered names (COLMAP's sequential overlap, 10).
+        /// Following images per image, in the order of their numbers, where the names are
+        /// numbered (COLMAP's sequential overlap, 10; 0: none).
         #[arg(long, default_value_t = 10)]
         overlap: usize,
     },

@@ -170,16 +170,20 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         } => {
             use glomesh::features::db_retrieval as dr;
             at_least_one("k", k as u64, "must be at least 1 (0 chooses no pair)")?;
-            at_least_one("overlap", overlap as u64, "must be at least 1")?;
             check_output("--output", &output, &[("--database", &database)], &[])?;
             let database = glomesh::io::colmap_db::ColmapDatabase::open(&database)?;
             let mut names: Vec<String> = database.images()?.into_values().map(|i| i.name).collect();
             names.sort();
+            if names.len() < 2 {
+                let db = database.path().display();
+                anyhow::bail!("{db}: {} image(s); pairs need at least 2", names.len());
+            }
             if let Some(name) = names.iter().find(|n| !dr::name_fits_match_list(n)) {
                 anyhow::bail!(
-                    "{}: image `{name}` has a space in its name, which COLMAP's match list \
-                     cannot hold",
-                    database.path().display()
+                    "{}: image `{}`: COLMAP's match list cannot hold a name with a space or line \
+                     break, or one that starts with #",
+                    database.path().display(),
+                    name.escape_debug()
                 );
             }
             let options = glomesh::features::pairs::PairOptions {
@@ -188,6 +192,25 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
                 ..Default::default()
             };
             let pairs = dr::database_pairs(&database, &names, &options)?;
+            let mut paired = vec![false; names.len()];
+            pairs
+                .iter()
+                .for_each(|&(i, j)| (paired[i], paired[j]) = (true, true));
+            let alone: Vec<&str> = (0..names.len())
+                .filter(|&i| !paired[i])
+                .map(|i| names[i].as_str())
+                .collect();
+            if !alone.is_empty() {
+                eprintln!(
+                    "warning: {} image(s) in no pair (without descriptors?): {}",
+                    alone.len(),
+                    alone.join(", ")
+                );
+            }
+            if let Some(parent) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
+                std::fs::create_dir_all(parent)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", parent.display()))?;
+            }
             glomesh::io::write_atomic(&output, dr::match_list(&names, &pairs).as_bytes())
                 .map_err(|e| anyhow::anyhow!("{}: {e}", output.display()))?;
             println!(

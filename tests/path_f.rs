@@ -98,6 +98,8 @@ fn spot_mini_renders_to_a_database_that_colmap_and_glomesh_map() {
             db.as_os_str(),
             "--k".as_ref(),
             "8".as_ref(),
+            "--overlap".as_ref(),
+            "8".as_ref(),
             "--json".as_ref(),
         ],
         None,
@@ -109,7 +111,7 @@ fn spot_mini_renders_to_a_database_that_colmap_and_glomesh_map() {
     assert_eq!(report["images"], 24);
     assert_eq!(report["cameras"], 1);
     // Retrieval: at most k pairs per photo (8·24 = 192; pairs found from both sides count once),
-    // plus the numbered names' sequential neighbours (overlap min(10, k) = 8 per photo).
+    // plus the numbered names' sequential neighbours (--overlap 8 per photo).
     let pairs = report["pairs"].as_u64().unwrap();
     assert!((96..=276).contains(&pairs), "{pairs} pairs");
     assert!(report["keypoints_per_image"].as_f64().unwrap() > 150.0);

@@ -103,6 +103,16 @@ fn bad_folders_are_one_line_and_leave_nothing() {
         &["a.jpg.png", "10×10, but its photo is"],
     );
     assert!(!run.exists(), "a wrong-size mask left a run directory");
+    // A mask that keeps nothing is found before any work too, not half-way through the stage.
+    let (w, h) = image::image_dimensions(photos.join("a.jpg")).unwrap();
+    for name in ["a.jpg.png", "b.jpg.png"] {
+        image::GrayImage::new(w, h).save(masks.join(name)).unwrap();
+    }
+    one_line_error(
+        &glomesh(&["reconstruct", p, "--output", run_s, "--masks", m], None),
+        &["a.jpg.png", "keeps no pixel"],
+    );
+    assert!(!run.exists(), "an empty mask left a run directory");
     let gt = spot().join("sparse_gt");
     let gt = gt.to_str().unwrap();
     one_line_error(

@@ -36,7 +36,8 @@ pub struct FeaturesArgs {
     /// Retrieval: neighbours per photo.
     #[arg(long, default_value_t = 20)]
     pub k: usize,
-    /// Sequential: following photos matched per photo (retrieval adds them where names are numbered).
+    /// Sequential: following photos matched per photo; retrieval adds them where the names are
+    /// numbered, in the order of the numbers (0: none).
     #[arg(long, default_value_t = 10)]
     pub overlap: usize,
     /// The matcher: LighterGlue, or XFeat's mutual nearest neighbours (much faster, fewer matches).
@@ -82,7 +83,7 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
     let report = stage::run(&args.images, masks, &args.database, &options, show)?;
     if !report.images_without_keypoints.is_empty() {
         eprintln!(
-            "warning: no keypoints in {} photo(s) (flat or black?): {}",
+            "warning: no keypoints in {} photo(s) (flat or black, or masked out?): {}",
             report.images_without_keypoints.len(),
             report.images_without_keypoints.join(", ")
         );

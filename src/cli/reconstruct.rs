@@ -26,7 +26,7 @@ pub struct ReconstructArgs {
     /// high (full size, 7,000) [default: the config file's, else default].
     #[arg(long, value_enum)]
     pub quality: Option<Quality>,
-    /// Features and matcher: colmap (SIFT, COLMAP's exhaustive or sequential matcher) or xfeat
+    /// Features and matcher: colmap (SIFT and COLMAP's matcher on the chosen pairs) or xfeat
     /// (path F: XFeat + LighterGlue on the CPU, as `glomesh features`; weights from
     /// `bash scripts/fetch-xfeat-weights.sh`) [default: the config file's, else colmap].
     #[arg(long, value_enum)]
@@ -134,12 +134,6 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
         anyhow::bail!("IMAGES_DIR and --output are required (clap checks them)");
     };
     // Bad photos and options are one line before any GPU or COLMAP work.
-    if args.compare_colmap && args.gt_poses.is_some() {
-        anyhow::bail!("--compare-colmap: --gt-poses skips the SfM stage that it compares");
-    }
-    if args.masks.is_some() && args.gt_poses.is_some() {
-        anyhow::bail!("--masks: --gt-poses skips the features stage, which the masks are for");
-    }
     if args.gt_poses.is_some() && (args.features.is_some() || args.matching.is_some()) {
         anyhow::bail!("--features, --matching: --gt-poses skips the features stage");
     }
@@ -165,7 +159,7 @@ pub fn run(args: ReconstructArgs) -> anyhow::Result<()> {
     let checked = glomesh::pipeline::check(&job)?;
     let _lock = glomesh::io::lock::OutputLock::acquire(output)?;
     let ctx = glomesh::gpu::GpuContext::new()?;
-    let report = glomesh::pipeline::run_checked(&ctx, &job, checked)?;
+    let report = glomesh::pipeline::run_checked(&ctx, checked)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use crate::ids::ImageId;
 use crate::io::colmap_db::{ColmapDatabase, DbError, Descriptors};
 
-use super::pairs::{normalize, sample_rows, select_pairs, Codebook, PairOptions};
+use super::pairs::{normalize, sample_per_image, sample_rows, select_pairs, Codebook, PairOptions};
 
 #[derive(Debug, thiserror::Error)]
 pub enum DbRetrievalError {
@@ -19,6 +19,19 @@ pub enum DbRetrievalError {
     MissingImage {
         database: std::path::PathBuf,
         name: String,
+    },
+    #[error("{}: no image has descriptors: nothing to retrieve by", database.display())]
+    NoDescriptors { database: std::path::PathBuf },
+    #[error(
+        "{}: `{name}` has descriptors of {cols} values, `{first}` of {dim}: one feature type per database",
+        database.display()
+    )]
+    MixedWidths {
+        database: std::path::PathBuf,
+        name: String,
+        cols: usize,
+        first: String,
+        dim: usize,
     },
 }
 
@@ -53,8 +66,9 @@ fn image_ids(db: &ColmapDatabase, names: &[String]) -> Result<Vec<ImageId>, DbRe
         .collect()
 }
 
-/// VLAD of each named image's stored descriptors (an image without any: a zero vector, which no
-/// image retrieves). Two passes over the database: a sample for the codebook, then the VLADs.
+/// VLAD of each named image's stored descriptors (an image without any: a zero vector, which
+/// [`select_pairs`] neither retrieves nor retrieves for). Two passes over the database, one image
+/// at a time: a sample for the codebook, then the VLADs.
 pub fn database_vlad(
     db: &ColmapDatabase,
     names: &[String],
@@ -63,30 +77,38 @@ pub fn database_vlad(
     let ids = image_ids(db, names)?;
     let read = |id: ImageId| -> Result<(Vec<f32>, usize), DbRetrievalError> {
         Ok(match db.descriptors(id)? {
-            Some(d) => (unit_rows(&d), d.cols),
-            None => (Vec::new(), 0),
+            Some(d) if !d.is_empty() => (unit_rows(&d), d.cols),
+            _ => (Vec::new(), 0),
         })
     };
-    let per_image = (500 * options.vlad_words).div_ceil(ids.len().max(1)).max(1);
+    let per_image = sample_per_image(ids.len(), options.vlad_words);
     let mut sample = Vec::new();
-    let mut dim = 0;
-    for &id in &ids {
+    let mut first: Option<(usize, usize)> = None;
+    for (i, &id) in ids.iter().enumerate() {
         let (rows, cols) = read(id)?;
-        if cols > 0 {
-            dim = cols;
-            sample.extend(sample_rows(&rows, cols, per_image));
+        if cols == 0 {
+            continue;
         }
+        let (f, dim) = *first.get_or_insert((i, cols));
+        if cols != dim {
+            return Err(DbRetrievalError::MixedWidths {
+                database: db.path().to_path_buf(),
+                name: names[i].clone(),
+                cols,
+                first: names[f].clone(),
+                dim,
+            });
+        }
+        sample.extend(sample_rows(&rows, cols, per_image));
     }
-    if dim == 0 {
-        return Ok(vec![Vec::new(); ids.len()]);
-    }
+    let Some((_, dim)) = first else {
+        return Err(DbRetrievalError::NoDescriptors {
+            database: db.path().to_path_buf(),
+        });
+    };
     let codebook = Codebook::learn(&sample, dim, options.vlad_words, options.seed);
     ids.iter()
-        .map(|&id| {
-            let (rows, cols) = read(id)?;
-            // Rows of another width cannot be compared: the image stays a zero vector.
-            Ok(codebook.vlad(if cols == dim { &rows } else { &[] }))
-        })
+        .map(|&id| Ok(codebook.vlad(&read(id)?.0)))
         .collect()
 }
 
@@ -99,8 +121,8 @@ pub fn database_pairs(
     select_pairs(names, options, || database_vlad(db, names, options))
 }
 
-/// COLMAP's match list: one `NAME1 NAME2` line per pair (COLMAP splits at the space: names
-/// must have none, [`name_fits_match_list`]).
+/// COLMAP's match list: one `NAME1 NAME2` line per pair (names that
+/// [`name_fits_match_list`]).
 pub fn match_list(names: &[String], pairs: &[(usize, usize)]) -> String {
     pairs
         .iter()
@@ -108,9 +130,10 @@ pub fn match_list(names: &[String], pairs: &[(usize, usize)]) -> String {
         .collect()
 }
 
-/// Whether COLMAP can read `name` back from a match list.
+/// Whether COLMAP can read `name` back from a match list: it splits lines at spaces and skips
+/// those that start with `#`.
 pub fn name_fits_match_list(name: &str) -> bool {
-    !name.contains([' ', '\n', '\r'])
+    !name.contains([' ', '\n', '\r']) && !name.starts_with('#')
 }
 
 #[cfg(test)]
@@ -215,6 +238,48 @@ mod tests {
             missing,
             Err(DbRetrievalError::MissingImage { .. })
         ));
-        assert!(!name_fits_match_list("my photo.jpg") && name_fits_match_list("a.jpg"));
+        assert!(!name_fits_match_list("my photo.jpg") && !name_fits_match_list("#1.jpg"));
+        assert!(name_fits_match_list("a.jpg"));
+    }
+
+    /// A copy of lund-mini's database with `sql` run on it.
+    fn edited(sql: &str) -> (tempfile::TempDir, ColmapDatabase) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("database.db");
+        std::fs::copy(lund().path(), &path).unwrap();
+        rusqlite::Connection::open(&path)
+            .unwrap()
+            .execute_batch(sql)
+            .unwrap();
+        let db = ColmapDatabase::open(&path).unwrap();
+        (dir, db)
+    }
+
+    #[test]
+    fn images_without_descriptors_are_left_to_the_sequence_and_mixed_widths_refused() {
+        let options = PairOptions {
+            k: 2,
+            overlap: 0,
+            ..Default::default()
+        };
+        let (_dir, db) = edited("DELETE FROM descriptors WHERE image_id = 5;");
+        let names = names(&db);
+        let name = &db.images().unwrap()[&ImageId(5)].name;
+        let five = names.iter().position(|n| n == name).unwrap();
+        let pairs = database_pairs(&db, &names, &options).unwrap();
+        assert!(
+            pairs.iter().all(|&(i, j)| i != five && j != five),
+            "{pairs:?}"
+        );
+        let (_dir, db) = edited("DELETE FROM descriptors;");
+        let none = database_pairs(&db, &names, &options);
+        assert!(matches!(none, Err(DbRetrievalError::NoDescriptors { .. })));
+        let (_dir, db) =
+            edited("UPDATE descriptors SET cols = 64, rows = rows * 2 WHERE image_id = 12;");
+        let mixed = database_pairs(&db, &names, &options);
+        assert!(
+            matches!(mixed, Err(DbRetrievalError::MixedWidths { .. })),
+            "{mixed:?}"
+        );
     }
 }

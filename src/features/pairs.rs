@@ -35,9 +35,10 @@ pub struct PairOptions {
     /// Retrieval: neighbours per photo (GloSplat-F's k = 20, SPEC §8).
     pub k: usize,
     /// Sequential: following photos per photo (COLMAP's `SequentialMatching.overlap` is 10);
-    /// retrieval adds this many too where the names are numbered.
+    /// retrieval adds this many too where the names are numbered (0: none).
     pub overlap: usize,
-    /// VLAD codebook size (Jégou et al. use 16–256; 32 keeps the descriptor at 2,048 values).
+    /// VLAD codebook size (Jégou et al. use 16–256; 32 keeps the descriptor at 2,048 values
+    /// for XFeat's 64-d descriptors, 4,096 for SIFT's 128).
     pub vlad_words: usize,
     /// Seed of the k-means initialisation.
     pub seed: u64,
@@ -64,17 +65,23 @@ pub fn select_pairs<E>(
     global: impl FnOnce() -> Result<Vec<Vec<f32>>, E>,
 ) -> Result<Vec<(usize, usize)>, E> {
     let n = names.len();
+    // Numbered names in the order of their numbers (f2 before f10), else in name order.
+    let order = capture_order(names);
+    let in_name_order: Vec<usize> = (0..n).collect();
     let mut pairs = BTreeSet::new();
     match options.mode {
         PairMode::Exhaustive => add_all(n, &mut pairs),
-        PairMode::Sequential => add_sequential(n, options.overlap, &mut pairs),
+        PairMode::Sequential => {
+            let order = order.as_deref().unwrap_or(&in_name_order);
+            add_sequential(order, options.overlap, &mut pairs);
+        }
         PairMode::Retrieval => {
             if options.k + 1 >= n {
                 add_all(n, &mut pairs);
             } else {
                 add_nearest(&global()?, options.k, &mut pairs);
-                if names_are_numbered(names) {
-                    add_sequential(n, options.overlap.min(options.k), &mut pairs);
+                if let Some(order) = &order {
+                    add_sequential(order, options.overlap, &mut pairs);
                 }
             }
         }
@@ -98,21 +105,24 @@ fn add_all(n: usize, pairs: &mut BTreeSet<(usize, usize)>) {
     }
 }
 
-fn add_sequential(n: usize, overlap: usize, pairs: &mut BTreeSet<(usize, usize)>) {
-    for i in 0..n {
-        for j in i + 1..(i + 1 + overlap).min(n) {
-            pairs.insert((i, j));
+/// Each image with the `overlap` images after it in `order` (indices into the names).
+fn add_sequential(order: &[usize], overlap: usize, pairs: &mut BTreeSet<(usize, usize)>) {
+    for (p, &i) in order.iter().enumerate() {
+        for &j in order.iter().skip(p + 1).take(overlap) {
+            pairs.insert((i.min(j), i.max(j)));
         }
     }
 }
 
 /// Each image with its `k` most similar others (cosine of the global descriptors); a pair found
-/// from either side is kept once.
+/// from either side is kept once. An image whose descriptor is zero (it had no features)
+/// retrieves none and is retrieved by none.
 fn add_nearest(global: &[Vec<f32>], k: usize, pairs: &mut BTreeSet<(usize, usize)>) {
     let n = global.len();
-    for i in 0..n {
+    let empty: Vec<bool> = global.iter().map(|g| g.iter().all(|&x| x == 0.0)).collect();
+    for i in (0..n).filter(|&i| !empty[i]) {
         let mut sims: Vec<(f32, usize)> = (0..n)
-            .filter(|&j| j != i)
+            .filter(|&j| j != i && !empty[j])
             .map(|j| (dot(&global[i], &global[j]), j))
             .collect();
         sims.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
@@ -122,25 +132,31 @@ fn add_nearest(global: &[Vec<f32>], k: usize, pairs: &mut BTreeSet<(usize, usize
     }
 }
 
-/// True when every name is one shared prefix, a number, and a shared suffix (`IMG_0012.jpg`,
-/// `frame_00012.png`): a capture order worth adding sequential pairs for.
-pub fn names_are_numbered(names: &[String]) -> bool {
-    let split = |name: &str| -> Option<(String, String)> {
+/// When every name is one shared prefix, a number, and a shared suffix (`IMG_0012.jpg`,
+/// `frame_12.png`): the indices in the order of the numbers, a capture order worth adding
+/// sequential pairs for.
+pub fn capture_order(names: &[String]) -> Option<Vec<usize>> {
+    let split = |name: &str| -> Option<(String, String, u128)> {
         let stem_end = name.rfind('.').unwrap_or(name.len());
         let stem = &name[..stem_end];
         let digits_start = stem.trim_end_matches(|c: char| c.is_ascii_digit()).len();
-        (digits_start < stem.len()).then(|| {
-            (
-                stem[..digits_start].to_string(),
-                name[stem_end..].to_string(),
-            )
-        })
+        let number = stem[digits_start..].parse().ok()?;
+        let (prefix, suffix) = (&stem[..digits_start], &name[stem_end..]);
+        Some((prefix.to_string(), suffix.to_string(), number))
     };
-    let mut keys = names.iter().map(|n| split(n));
-    match keys.next() {
-        Some(Some(first)) => keys.all(|k| k.as_ref() == Some(&first)),
-        _ => false,
+    let keys: Vec<_> = names.iter().map(|n| split(n)).collect::<Option<_>>()?;
+    let first = keys.first()?;
+    if !keys.iter().all(|k| (&k.0, &k.1) == (&first.0, &first.1)) {
+        return None;
     }
+    let mut order: Vec<usize> = (0..names.len()).collect();
+    order.sort_by(|&a, &b| keys[a].2.cmp(&keys[b].2).then(names[a].cmp(&names[b])));
+    Some(order)
+}
+
+/// Whether the names are numbered ([`capture_order`]).
+pub fn names_are_numbered(names: &[String]) -> bool {
+    capture_order(names).is_some()
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
@@ -151,12 +167,17 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// this size, and a bound on its cost), spread evenly over the images and within each image, so
 /// that every image speaks and one can be read at a time (`images`: each image's rows of `dim`).
 pub fn codebook_sample(images: &[&[f32]], dim: usize, words: usize) -> Vec<f32> {
-    let per_image = (500 * words).div_ceil(images.len().max(1)).max(1);
+    let per_image = sample_per_image(images.len(), words);
     let mut sample = Vec::new();
     for local in images {
         sample.extend(sample_rows(local, dim, per_image));
     }
     sample
+}
+
+/// Rows per image for the codebook's sample ([`codebook_sample`]) of `images` images.
+pub fn sample_per_image(images: usize, words: usize) -> usize {
+    (500 * words).div_ceil(images.max(1)).max(1)
 }
 
 /// Up to `count` of `local`'s rows (of `dim` values), evenly spaced, concatenated.
@@ -328,6 +349,47 @@ mod tests {
         assert!(pairs.len() <= 24 * 5 && pairs.len() >= 24 * 5 / 2);
         let same = pairs.iter().filter(|(i, j)| i % 3 == j % 3).count();
         assert_eq!(same, pairs.len(), "every retrieved pair shows one place");
+    }
+
+    #[test]
+    fn sequential_pairs_follow_the_numbers_not_the_spelling() {
+        // Sorted as text: f1, f10, f11, f2, …; captured f1, f2, …, f11.
+        let mut names: Vec<String> = (1..=11).map(|i| format!("f{i}.jpg")).collect();
+        names.sort();
+        let o = PairOptions {
+            mode: PairMode::Sequential,
+            overlap: 1,
+            ..Default::default()
+        };
+        let no_global = || -> Result<Vec<Vec<f32>>, ()> { panic!("not retrieval") };
+        let pairs = select_pairs(&names, &o, no_global).unwrap();
+        let named: Vec<(&str, &str)> = pairs
+            .iter()
+            .map(|&(i, j)| (names[i].as_str(), names[j].as_str()))
+            .collect();
+        assert_eq!(pairs.len(), 10);
+        assert!(named.contains(&("f10.jpg", "f9.jpg")) && named.contains(&("f10.jpg", "f11.jpg")));
+        assert!(!named.contains(&("f1.jpg", "f10.jpg")));
+    }
+
+    #[test]
+    fn an_image_without_features_is_not_retrieved() {
+        let names: Vec<String> = (0..5)
+            .map(|i| format!("p{}.jpg", (b'a' + i) as char))
+            .collect();
+        let mut global = vec![
+            vec![1.0, 0.0],
+            vec![0.9, 0.1],
+            vec![0.0, 1.0],
+            vec![0.1, 0.9],
+        ];
+        global.insert(2, vec![0.0, 0.0]);
+        let o = PairOptions {
+            k: 1,
+            ..Default::default()
+        };
+        let pairs = select_pairs(&names, &o, || Ok::<_, ()>(global)).unwrap();
+        assert_eq!(pairs, vec![(0, 1), (3, 4)]);
     }
 
     #[test]

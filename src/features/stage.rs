@@ -91,7 +91,15 @@ impl PathFOptions {
             "must be at least 1 (0 chooses no pair)",
         );
         check(p.k >= 1, sec, "k", p.k, what)?;
-        check(p.overlap >= 1, sec, "overlap", p.overlap, what)?;
+        // Retrieval without sequential neighbours is overlap 0.
+        let sequential = p.mode == super::pairs::PairMode::Sequential;
+        check(
+            p.overlap >= 1 || !sequential,
+            sec,
+            "overlap",
+            p.overlap,
+            what,
+        )?;
         check(p.vlad_words >= 1, sec, "vlad_words", p.vlad_words, one)?;
         let sec = "features.xfeat.lighterglue";
         let t = f64::from(g.filter_threshold);

@@ -96,13 +96,20 @@ impl Default for FeatureOptions {
 }
 
 impl FeatureOptions {
-    /// Path A's retrieval: path F's pair options but for `k`.
+    /// Path A's retrieval: `retrieval_k`, and the pair defaults for the rest (COLMAP's
+    /// sequential overlap 10 for numbered names, a codebook of 32 words).
     pub fn colmap_retrieval(&self) -> PairOptions {
         PairOptions {
             mode: PairMode::Retrieval,
             k: self.retrieval_k,
             ..PairOptions::default()
         }
+    }
+
+    /// Whether path A chooses pairs by retrieval for `photos` photos: not where the `k` nearest
+    /// are every photo, which COLMAP's exhaustive matcher pairs at once.
+    fn colmap_retrieves(&self, photos: usize) -> bool {
+        self.matching_for(photos) == Matching::Retrieval && photos > self.retrieval_k + 1
     }
 
     /// The pairs matched for `photos` photos.
@@ -146,8 +153,9 @@ pub enum FeatureError {
     #[error(transparent)]
     PathF(Box<PathFError>),
     #[error(
-        "{}: a space in the name, which COLMAP's match list cannot hold (retrieval matching \
-         with --features colmap); rename it, or use exhaustive or sequential matching",
+        "{}: a space or line break in the name, or a leading #, which COLMAP's match list cannot \
+         hold (retrieval matching with --features colmap); rename it, or use exhaustive or \
+         sequential matching",
         path.display()
     )]
     NameUnfitForMatchList { path: PathBuf },
@@ -239,7 +247,7 @@ pub fn check_extractor(
 ) -> Result<(), FeatureError> {
     match options.extractor {
         Extractor::Colmap => {
-            if options.matching_for(photos.len()) == Matching::Retrieval {
+            if options.colmap_retrieves(photos.len()) {
                 if let Some((path, _, _)) = photos.iter().find(|(p, _, _)| {
                     !db_retrieval::name_fits_match_list(
                         &p.file_name().unwrap_or_default().to_string_lossy(),
@@ -459,9 +467,9 @@ pub fn extract_and_match(
     bar.set_message("matches");
     let mut args = vec!["--database_path", &db, "--SiftMatching.use_gpu", "0"];
     let step = match options.matching_for(count) {
-        Matching::Exhaustive => "exhaustive_matcher",
+        Matching::Retrieval if options.colmap_retrieves(count) => "matches_importer",
+        Matching::Exhaustive | Matching::Retrieval => "exhaustive_matcher",
         Matching::Sequential => "sequential_matcher",
-        Matching::Retrieval => "matches_importer",
     };
     let pairs_path = dir.join(PATH_A_PAIRS);
     let pairs_arg = pairs_path.to_string_lossy().to_string();

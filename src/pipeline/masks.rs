@@ -54,8 +54,8 @@ fn size_error(path: PathBuf, (w, h): (u32, u32), (width, height): (u32, u32)) ->
     }
 }
 
-/// Checks that every photo has a mask file in `masks` ([`find_mask`]) whose header declares the
-/// photo's size; contents are checked when the features stage decodes them.
+/// Checks, before any work, that every photo has a mask file in `masks` ([`find_mask`]) of the
+/// photo's size that decodes and keeps some of the object ([`read_object_mask`]).
 pub fn check_masks(masks: &Path, photos: &[(PathBuf, u32, u32)]) -> Result<(), FeatureError> {
     if !masks.is_dir() {
         let what = if masks.exists() {
@@ -78,7 +78,35 @@ pub fn check_masks(masks: &Path, photos: &[(PathBuf, u32, u32)]) -> Result<(), F
             return Err(size_error(path, (w, h), (*width, *height)));
         }
         Ok(())
-    })
+    })?;
+    photos
+        .iter()
+        .try_for_each(|photo| read_object_mask(masks, photo).map(drop))
+}
+
+/// `photo`'s mask from `masks` ([`find_mask`]), decoded (grey, or a cut-out's alpha), with its
+/// size and at least one object pixel checked.
+fn read_object_mask(
+    masks: &Path,
+    (photo, width, height): &(PathBuf, u32, u32),
+) -> Result<image::GrayImage, FeatureError> {
+    let path = find_mask(masks, photo)?;
+    let grey = crate::io::images::read_mask8(&path).map_err(|e| FeatureError::Mask {
+        path: path.clone(),
+        message: e.kind.to_string(),
+    })?;
+    // The header's size was checked with the others; a decoder that disagrees with its
+    // header is refused all the same.
+    if grey.dimensions() != (*width, *height) {
+        return Err(size_error(path, grey.dimensions(), (*width, *height)));
+    }
+    if !grey.iter().any(|&v| v >= OBJECT_THRESHOLD) {
+        return Err(FeatureError::Mask {
+            path,
+            message: format!("keeps no pixel of its photo (none at or above {OBJECT_THRESHOLD})"),
+        });
+    }
+    Ok(grey)
 }
 
 /// Checks a mask for every photo (found by [`find_mask`], the photo's size, some object pixels)
@@ -103,29 +131,14 @@ pub fn prepare_masks(
             source,
         })?;
     }
-    for (photo, width, height) in photos {
-        let path = find_mask(masks, photo)?;
-        let mut grey = crate::io::images::read_mask8(&path)
-            .map_err(|e| mask_error(&path, e.kind.to_string()))?;
-        // The header's size was checked with the others (`check_masks`); a decoder that
-        // disagrees with its header is refused all the same.
-        if grey.dimensions() != (*width, *height) {
-            return Err(size_error(path, grey.dimensions(), (*width, *height)));
-        }
+    for entry in photos {
+        let photo = &entry.0;
+        let mut grey = read_object_mask(masks, entry)?;
         if let Some(dir) = on_white {
             composite_on_white(photo, &grey, dir)?;
         }
-        let mut object = 0usize;
         for value in grey.iter_mut() {
-            let inside = *value >= OBJECT_THRESHOLD;
-            object += usize::from(inside);
-            *value = if inside { 255 } else { 0 };
-        }
-        if object == 0 {
-            return Err(mask_error(
-                &path,
-                format!("keeps no pixel of its photo (none at or above {OBJECT_THRESHOLD})"),
-            ));
+            *value = if *value >= OBJECT_THRESHOLD { 255 } else { 0 };
         }
         let name = photo.file_name().unwrap_or_default().to_string_lossy();
         let target = out.join(format!("{name}.png"));

@@ -104,6 +104,9 @@ pub enum ReconstructError {
     Config(#[from] config::BadValue),
     #[error("--gt-mesh {}: {message}", path.display())]
     GtMesh { path: PathBuf, message: String },
+    /// Two inputs that cannot go together, and why.
+    #[error("{0}")]
+    Conflict(&'static str),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -160,14 +163,25 @@ pub struct Reconstruction<'a> {
 }
 
 /// A job whose inputs and options [`check`] found sound: the photos, with their sizes.
-pub struct Checked {
+pub struct Checked<'j, 'a> {
+    job: &'j Reconstruction<'a>,
     photos: Vec<(PathBuf, u32, u32)>,
 }
 
 /// Checks everything that can be checked before anything is written or a GPU is opened: the
 /// photos, masks, options, the chosen features path (COLMAP found, or path F's weights), the
 /// exact poses and the GT mesh. One line each.
-pub fn check(job: &Reconstruction<'_>) -> Result<Checked, ReconstructError> {
+pub fn check<'j, 'a>(job: &'j Reconstruction<'a>) -> Result<Checked<'j, 'a>, ReconstructError> {
+    if job.gt_poses.is_some() {
+        if job.masks.is_some() {
+            let why = "--masks: --gt-poses skips the features stage, which the masks are for";
+            return Err(ReconstructError::Conflict(why));
+        }
+        if job.compare_colmap {
+            let why = "--compare-colmap: --gt-poses skips the SfM stage that it compares";
+            return Err(ReconstructError::Conflict(why));
+        }
+    }
     let photos = features::check_photos(job.images)?;
     if let Some(dir) = job.masks {
         masks::check_masks(dir, &photos)?;
@@ -183,7 +197,7 @@ pub fn check(job: &Reconstruction<'_>) -> Result<Checked, ReconstructError> {
             message: e.to_string(),
         })?;
     }
-    Ok(Checked { photos })
+    Ok(Checked { job, photos })
 }
 
 /// [`check`]s the job, then [`run_checked`].
@@ -191,17 +205,16 @@ pub fn reconstruct(
     ctx: &GpuContext,
     job: &Reconstruction<'_>,
 ) -> Result<ReconstructReport, ReconstructError> {
-    run_checked(ctx, job, check(job)?)
+    run_checked(ctx, check(job)?)
 }
 
 /// Runs every stage whose manifest does not match or whose files are not intact, and every
 /// stage after one that ran (module docs), of a job that [`check`] passed.
 pub fn run_checked(
     ctx: &GpuContext,
-    job: &Reconstruction<'_>,
-    checked: Checked,
+    checked: Checked<'_, '_>,
 ) -> Result<ReconstructReport, ReconstructError> {
-    let photos = checked.photos;
+    let Checked { job, photos } = checked;
     std::fs::create_dir_all(job.output).map_err(io_err(job.output))?;
     let config_path = job.output.join("config.toml");
     crate::io::write_atomic(&config_path, job.config.to_toml().as_bytes())
