@@ -433,6 +433,9 @@ fn main() -> ExitCode {
         env_logger::Env::default().default_filter_or("warn,wgpu_hal::gles=off"),
     )
     .init();
+    if let Err(e) = glomesh::io::interrupt::install() {
+        eprintln!("warning: Ctrl-C will not remove temporary files: {e}");
+    }
     match run(cli, &matches) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -333,6 +333,51 @@ fn masks_keep_only_the_keypoints_on_the_object() {
     assert!(kept > 100 && kept < all, "{kept} of {all} keypoints kept");
 }
 
+/// Ctrl-C (SIGINT) while path F extracts: the temp database goes, no database is left, the
+/// status is 130 and stderr says what was removed.
+#[test]
+fn interrupted_features_leave_no_temp_file() {
+    let work = tempfile::tempdir().unwrap();
+    let out = work.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let images = fixture("spot-mini").join("images");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_glomesh"))
+        .arg("features")
+        .arg("--images")
+        .arg(&images)
+        .arg("--database")
+        .arg(out.join("f.db"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The temp database appears once the networks are loaded, before the 24 photos' extraction.
+    let start = std::time::Instant::now();
+    let temp_exists = || {
+        std::fs::read_dir(&out)
+            .unwrap()
+            .any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp"))
+    };
+    while !temp_exists() {
+        assert!(
+            start.elapsed().as_secs() < 60,
+            "no temp database after 60 s"
+        );
+        assert!(child.try_wait().unwrap().is_none(), "features ended first");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    // SAFETY: sending a signal to our own child process.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
 #[test]
 fn bad_input_is_one_clear_line() {
     let work = tempfile::tempdir().unwrap();

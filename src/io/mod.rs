@@ -7,6 +7,7 @@ pub mod colmap_model;
 pub mod exif;
 pub mod ground_truth;
 pub mod images;
+pub mod interrupt;
 pub mod lock;
 pub mod nerf_transforms;
 pub mod staged_dir;
@@ -89,6 +90,7 @@ pub fn is_same_or_inside(path: &Path, dir: &Path) -> std::io::Result<bool> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     remove_stale_temps(path);
     let tmp = temp_sibling(path);
+    let _tracked = interrupt::track(&tmp);
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;
         file.write_all(bytes)?;

@@ -50,6 +50,8 @@ pub struct DatabaseWriter {
 struct TempGuard {
     tmp: PathBuf,
     armed: bool,
+    /// Ctrl-C removes the temp file too ([`crate::io::interrupt`]).
+    _tracked: crate::io::interrupt::Tracked,
 }
 
 impl Drop for TempGuard {
@@ -101,6 +103,7 @@ impl DatabaseWriter {
         let guard = TempGuard {
             tmp: tmp.clone(),
             armed: true,
+            _tracked: crate::io::interrupt::track(&tmp),
         };
         setup().map_err(|e| err(e.into()))?;
         Ok(DatabaseWriter {
