@@ -121,8 +121,8 @@ pub enum Command {
     },
     /// Retrieval pairs of a COLMAP database's images, as COLMAP's match list: each image with
     /// its K nearest by VLAD of its own descriptors (e.g. the SIFT of COLMAP's
-    /// feature_extractor), plus OVERLAP neighbours in name order where the names are numbered;
-    /// every pair while the images are no more than K + 1. Then `colmap matches_importer
+    /// feature_extractor), plus OVERLAP neighbours in the order of the numbers where the names
+    /// are numbered; every pair while the images are no more than K + 1. Then `colmap matches_importer
     /// --database_path DB --match_list_path PAIRS.txt --match_type pairs` matches just those:
     /// COLMAP's vocab_tree_matcher without a vocabulary-tree file.
     Pairs {

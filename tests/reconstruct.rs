@@ -225,6 +225,11 @@ fn colmap_retrieval_matches_only_the_retrieved_pairs() {
     let dir = tempfile::tempdir().unwrap();
     let photos_dir = dir.path().join("photos");
     lund_photos(&photos_dir, 8);
+    // Unnumbered names: no sequential pairs, only the retrieved ones.
+    for (i, entry) in check_photos(&photos_dir).unwrap().iter().enumerate() {
+        let name = format!("photo-{}.jpg", (b'a' + i as u8) as char);
+        std::fs::rename(&entry.0, photos_dir.join(name)).unwrap();
+    }
     let photos = check_photos(&photos_dir).unwrap();
     let options = FeatureOptions {
         matching: Some(Matching::Retrieval),
@@ -244,12 +249,8 @@ fn colmap_retrieval_matches_only_the_retrieved_pairs() {
             (a.to_string(), b.to_string())
         })
         .collect();
-    // 8 photos, k = 2, numbered names (2 sequential neighbours each): at most 16 + 13 of 28.
-    assert!(
-        (8..=16 + 13).contains(&listed.len()),
-        "{} pairs",
-        listed.len()
-    );
+    // 8 photos, k = 2: at most 16 of the 28 pairs (one found from both sides counts once).
+    assert!((8..=16).contains(&listed.len()), "{} pairs", listed.len());
     let db = ColmapDatabase::open(&db).unwrap();
     let names = db.images().unwrap();
     let name = |id| names[&id].name.clone();

@@ -34,8 +34,8 @@ pub struct ReconstructArgs {
     /// Image pairs to match (default: colmap exhaustive up to 200 photos and sequential above;
     /// xfeat its [features.xfeat.pairs] mode, retrieval, which the flag sets too). Retrieval:
     /// each photo with its k nearest by VLAD of its own descriptors (k: [features] retrieval_k
-    /// for colmap, [features.xfeat.pairs] k for xfeat; 20), plus name-order neighbours for
-    /// numbered names; every pair while the photos are no more than k + 1.
+    /// for colmap, [features.xfeat.pairs] k for xfeat; 20), plus numbered names' neighbours in
+    /// the order of the numbers; every pair while the photos are no more than k + 1.
     #[arg(long, value_enum)]
     pub matching: Option<Matching>,
     /// Options from a TOML file: the layout of OUTPUT/config.toml and of --dump-config, whose

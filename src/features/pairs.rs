@@ -20,7 +20,8 @@ use super::xfeat::{XFeatFeatures, DESCRIPTOR_DIM};
 pub enum PairMode {
     /// Every pair: n(n−1)/2, best for up to a few hundred photos.
     Exhaustive,
-    /// Each photo with the next `overlap` photos in name order (video frames).
+    /// Each photo with the next `overlap` photos in name order, numbered names in the order of
+    /// their numbers (video frames).
     Sequential,
     /// Each photo with its `k` nearest photos by a global descriptor (VLAD of XFeat
     /// descriptors), plus the sequential neighbours when the names are numbered in order.

@@ -35,8 +35,8 @@ pub enum Matching {
     /// Each photo with its neighbours in name order (COLMAP `sequential_matcher`): video frames.
     Sequential,
     /// Each photo with its nearest photos by a global descriptor (VLAD of the photos' own SIFT
-    /// or XFeat descriptors), plus neighbours in name order where the names are numbered; every
-    /// pair while the photos are no more than `k` + 1.
+    /// or XFeat descriptors), plus neighbours in the order of the numbers where the names are
+    /// numbered; every pair while the photos are no more than `k` + 1.
     Retrieval,
 }
 
