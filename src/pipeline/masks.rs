@@ -57,6 +57,15 @@ fn size_error(path: PathBuf, (w, h): (u32, u32), (width, height): (u32, u32)) ->
 /// Checks, before any work, that every photo has a mask file in `masks` ([`find_mask`]) of the
 /// photo's size that decodes and keeps some of the object ([`read_object_mask`]).
 pub fn check_masks(masks: &Path, photos: &[(PathBuf, u32, u32)]) -> Result<(), FeatureError> {
+    check_mask_headers(masks, photos)?;
+    photos
+        .iter()
+        .try_for_each(|photo| read_object_mask(masks, photo).map(drop))
+}
+
+/// Every photo's mask found and of the photo's size by its header: the cheap pass that fails
+/// before any mask is decoded or written.
+fn check_mask_headers(masks: &Path, photos: &[(PathBuf, u32, u32)]) -> Result<(), FeatureError> {
     if !masks.is_dir() {
         let what = if masks.exists() {
             "not a directory of masks"
@@ -78,10 +87,7 @@ pub fn check_masks(masks: &Path, photos: &[(PathBuf, u32, u32)]) -> Result<(), F
             return Err(size_error(path, (w, h), (*width, *height)));
         }
         Ok(())
-    })?;
-    photos
-        .iter()
-        .try_for_each(|photo| read_object_mask(masks, photo).map(drop))
+    })
 }
 
 /// `photo`'s mask from `masks` ([`find_mask`]), decoded (grey, or a cut-out's alpha), with its
@@ -124,7 +130,8 @@ pub fn prepare_masks(
         path: path.to_path_buf(),
         message,
     };
-    check_masks(masks, photos)?;
+    // Decoded once, in the loop below ([`check`](super::check) decoded them before the run).
+    check_mask_headers(masks, photos)?;
     for dir in std::iter::once(out).chain(on_white) {
         std::fs::create_dir_all(dir).map_err(|source| FeatureError::Io {
             path: dir.to_path_buf(),
